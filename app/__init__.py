@@ -1,0 +1,1 @@
+"""quadsim's browser tuning app (viser): a thin layer over the headless `quadsim` package."""

@@ -1,0 +1,3 @@
+from quadsim.cli import main
+
+raise SystemExit(main())

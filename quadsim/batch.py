@@ -1,0 +1,96 @@
+"""Many flights in one call, spread over the cores (numba prange), metrics only: what tuning and
+sweeps call. Each run varies the gains and/or start and stop points of a base scenario."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadsim._jit import JIT_ENABLED
+from quadsim.dynamics import N_STATE, initial_state
+from quadsim.kernel import N_ACC, run_batch
+from quadsim.metrics import Metrics
+from quadsim.simulate import Scenario, kernel_args
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Per-run metrics of B flights, in input order; arrays (B,) for quick filtering."""
+
+    metrics: tuple[Metrics, ...]
+    final_state: np.ndarray  # (B, N_STATE)
+
+    @property
+    def mse_m2(self) -> np.ndarray:
+        return np.array([m.mse_m2 for m in self.metrics])
+
+    @property
+    def iterations(self) -> np.ndarray:
+        return np.array([m.iterations for m in self.metrics])
+
+    @property
+    def status(self) -> np.ndarray:
+        return np.array([m.status for m in self.metrics])
+
+    def __len__(self) -> int:
+        return len(self.metrics)
+
+
+def _points(name: str, pts, n: int, default) -> np.ndarray:
+    if pts is None:
+        return np.tile(np.asarray(default, dtype=float), (n, 1))
+    arr = np.asarray(pts, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name}: expected shape (B, 3), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite")
+    return arr
+
+
+def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None, stops=None,
+                   threads: int | None = None) -> BatchResult:
+    """Fly base with each of `gains` (sequence of gains records of one controller type) and/or
+    each start/stop point (B, 3) [m]; sequences given must agree in length B.
+    threads: numba worker threads (default: all cores)."""
+    lengths = {len(x) for x in (gains, starts, stops) if x is not None}
+    if len(lengths) > 1:
+        raise ValueError(f"batch: gains, starts and stops must have one length, got {sorted(lengths)}")
+    n = lengths.pop() if lengths else 1
+    if n == 0:
+        raise ValueError("batch: no runs given")
+    gains_list = list(gains) if gains is not None else [base.controller] * n
+    if any(type(g) is not type(gains_list[0]) for g in gains_list):
+        raise ValueError("gains: every run of a batch must use the same controller type")
+    first = base.with_(controller=gains_list[0])
+    args = kernel_args(first)
+    psi0 = float(first.trajectory.evaluate(0.0).yaw_rad[0])
+    gains_rows = np.array([g.packed(base.vehicle, design_yaw_rad=psi0) for g in gains_list])
+    x0s = np.array([initial_state(base.vehicle, p) for p in _points("starts", starts, n, base.start)])
+    stop_rows = _points("stops", stops, n, base.stop)
+    x_final = np.empty((n, N_STATE))
+    accs = np.empty((n, N_ACC))
+    if JIT_ENABLED:
+        import numba
+
+        prev = numba.get_num_threads()
+        numba.set_num_threads(max(1, min(threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        run_batch(x0s, args["veh"], args["ctrl_id"], gains_rows, args["ref"], stop_rows,
+                  args["steps_per_sample"], args["samples_per_iter"], args["steps_per_outer"],
+                  args["steps_per_inner"], args["max_iter"], args["dt"], args["pos_tol"], args["vel_tol"],
+                  args["diverge_m"], x_final, accs)
+    finally:
+        if JIT_ENABLED:
+            numba.set_num_threads(prev)
+    metrics = []
+    for b in range(n):
+        p = x_final[b, 0:3]
+        goal = float(np.linalg.norm(p - stop_rows[b])) if np.all(np.isfinite(p)) else math.inf
+        metrics.append(Metrics.from_accumulators(accs[b], goal_distance_m=goal))
+    return BatchResult(metrics=tuple(metrics), final_state=x_final)
+
+
+__all__ = ["BatchResult", "simulate_batch"]

@@ -1,0 +1,179 @@
+"""`quadsim` command line: run a scenario, write gains files, reproduce the report's table.
+
+Bad input exits with code 2 and one line naming the field (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small LQR designs: ~1 ms single-threaded
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        raise _UsageError(message)
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _point(text: str):
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z (three numbers), got {text!r}")
+    try:
+        return tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z (three numbers), got {text!r}") from None
+
+
+def _kv(text: str):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    k, val = text.split("=", 1)
+    try:
+        return k.strip(), float(val)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{k.strip()}: expected a number, got {val!r}") from None
+
+
+def _build_parser() -> _Parser:
+    from quadsim.controllers import CONTROLLERS
+    from quadsim.trajectories import TRAJECTORIES
+
+    p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="simulate one flight and print its metrics")
+    run.add_argument("--controller", choices=list(CONTROLLERS), default=None,
+                     help="controller (default: the gains file's, else pd)")
+    run.add_argument("--trajectory", choices=list(TRAJECTORIES), default="diamond")
+    run.add_argument("--traj-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+                     help="trajectory parameter, e.g. radius_m=1.5 (repeatable)")
+    run.add_argument("--gains", metavar="FILE", help="gains TOML (see `quadsim gains`)")
+    run.add_argument("--preset", choices=["report", "tuned"], default="report",
+                     help="gains preset when no --gains file is given")
+    run.add_argument("--start", type=_point, metavar="X,Y,Z", help="start point [m] (default: trajectory start)")
+    run.add_argument("--stop", type=_point, metavar="X,Y,Z", help="goal point [m] (default: trajectory end)")
+    run.add_argument("--physics-rate", type=float, default=1000.0, metavar="HZ")
+    run.add_argument("--outer-rate", type=float, default=None, metavar="HZ",
+                     help="position-loop rate (default: physics rate)")
+    run.add_argument("--inner-rate", type=float, default=None, metavar="HZ",
+                     help="attitude-loop rate (default: physics rate)")
+    run.add_argument("--max-time", type=float, default=30.0, metavar="S")
+    run.add_argument("--motor-lag", type=float, default=None, metavar="K",
+                     help="first-order motor lag gain k [1/s] (default: ideal motors)")
+    run.add_argument("--course-yaw", action="store_true",
+                     help="pass the yaw moment through unclamped, as the course simulator did")
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--csv", metavar="FILE", help="write the 0.01 s samples to FILE")
+
+    g = sub.add_parser("gains", help="write a controller's gains as TOML")
+    g.add_argument("--controller", choices=list(CONTROLLERS), default="pd")
+    g.add_argument("--preset", choices=["report", "tuned"], default="report")
+    g.add_argument("-o", "--output", metavar="FILE", help="file to write (default: stdout)")
+
+    t = sub.add_parser("table", help="reproduce the report's table (PD, LQR; both helices; both starts)")
+    t.add_argument("--json", action="store_true")
+
+    sub.add_parser("warmup", help="compile and cache the simulation kernel")
+    return p
+
+
+def _scenario(ns):
+    from quadsim import io
+    from quadsim.controllers import default_gains
+    from quadsim.params import SimConfig, Vehicle
+    from quadsim.simulate import Scenario
+    from quadsim.trajectories import make_trajectory
+
+    if ns.gains:
+        gains = io.load_gains(ns.gains, controller=ns.controller)
+    else:
+        gains = default_gains(ns.controller or "pd", ns.preset)
+    rate = ns.physics_rate
+    cfg = SimConfig(physics_rate_hz=rate, outer_rate_hz=ns.outer_rate or rate,
+                    inner_rate_hz=ns.inner_rate or rate, max_time_s=ns.max_time)
+    vehicle = Vehicle(motor_lag_per_s=ns.motor_lag, yaw_through_rotors=not ns.course_yaw)
+    traj = make_trajectory(ns.trajectory, **dict(ns.traj_param))
+    return Scenario(trajectory=traj, controller=gains, vehicle=vehicle, config=cfg,
+                    start_m=ns.start, stop_m=ns.stop)
+
+
+def _cmd_run(ns) -> int:
+    from quadsim import io
+    from quadsim.simulate import simulate
+
+    result = simulate(_scenario(ns))
+    if ns.csv:
+        io.write_csv(result, ns.csv)
+    s = result.summary()
+    if ns.json:
+        print(json.dumps(s))
+    else:
+        m = result.metrics
+        print(f"{s['controller']} on {s['trajectory']}: {result.reason}")
+        print(f"  MSE {m.mse_m2:.5f} m² (x {m.mse_axis_m2[0]:.5f}, y {m.mse_axis_m2[1]:.5f}, "
+              f"z {m.mse_axis_m2[2]:.5f}), RMSE {m.rmse_m:.4f} m, max error {m.max_error_m:.4f} m")
+        print(f"  iterations {m.iterations}, flight time {m.flight_time_s:.2f} s, "
+              f"rotor at a limit {100 * m.rotor_limit_fraction:.1f} % of samples")
+    return 0
+
+
+def _cmd_gains(ns) -> int:
+    from quadsim import io
+    from quadsim.controllers import default_gains
+
+    text = io.gains_to_toml(default_gains(ns.controller, ns.preset))
+    if ns.output:
+        try:
+            with open(ns.output, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as exc:
+            raise ValueError(f"output: cannot write {ns.output}: {exc.strerror or exc}") from None
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def _cmd_table(ns) -> int:
+    from quadsim.report import reproduce_table, table_markdown
+
+    rows = reproduce_table()
+    print(json.dumps(rows, indent=1) if ns.json else table_markdown(rows))
+    return 0
+
+
+def _cmd_warmup(ns) -> int:
+    import time
+
+    from quadsim.warmup import warm_up
+
+    t0 = time.perf_counter()
+    warm_up()
+    print(f"kernel ready in {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _build_parser()
+    try:
+        ns = parser.parse_args(argv)
+        return {"run": _cmd_run, "gains": _cmd_gains, "table": _cmd_table, "warmup": _cmd_warmup}[ns.command](ns)
+    except _UsageError as exc:
+        print(f"quadsim: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"quadsim: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,171 @@
+"""LQR on the hover-linearised model (report §2.2, eqs. 12-13, Table 2).
+
+Linear model about hover at yaw ψ: q̇ = A(ψ)q + Bu with q = (r, ṙ, (φ, θ, ψ), (p, q, r)) (12,)
+and u = (u1 - m·g [N], M1, M2, M3 [N·m]) (4,):
+    ẍ = g(θ cosψ + φ sinψ),  ÿ = g(θ sinψ - φ cosψ)   (report eqs. 7-8),  z̈ = u1/m,
+    (φ̇, θ̇, ψ̇) = (p, q, r),  (ṗ, q̇, ṙ) = M / (Ixx, Iyy, Izz).
+
+Input units. "physical": R weighs (N, N·m)², as the report. With Table 2 (R = 1e-5) the gains are
+~7e3 N/m and ~1e4 N·m/rad, far beyond what the rotors give, so the loop runs into the thrust
+limits (bang-bang). "acceleration": R weighs the inputs as accelerations, ũ = (u1/m [m/s²],
+M/I [rad/s²]), i.e. B̃ = B·S with S = diag(m, Ixx, Iyy, Izz) and K = S·K̃: the scaling that
+makes Q and R comparable and the tuning sensible (the `tuned` preset).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadsim import _validate as v
+from quadsim.controllers.base import CTRL_LQR, G_DESIGN_YAW, G_FEEDFORWARD, G_K, N_GAINS
+from quadsim.params import Vehicle
+
+REPORT_Q = (500.0, 500.0, 500.0, 100.0, 100.0, 100.0, 1000.0, 1000.0, 1000.0, 10.0, 10.0, 10.0)
+REPORT_R = (1e-5, 1e-5, 1e-5, 1e-5)
+# Tuned in acceleration units with feedforward (see README "LQR tuning"): position and
+# velocity weights give a ~5.6 rad/s translational loop, attitude weights a fast inner loop.
+TUNED_Q = (2000.0, 2000.0, 2000.0, 60.0, 60.0, 60.0, 20.0, 20.0, 5.0, 0.2, 0.2, 0.2)
+TUNED_R = (1.0, 1.0e-3, 1.0e-3, 1.0e-3)
+INPUT_UNITS = ("physical", "acceleration")
+_FIELDS = ("q_diag", "r_diag", "input_units", "feedforward")
+
+
+def hover_linearization(vehicle: Vehicle, yaw_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(A (12, 12), B (12, 4)) of report eqs. (12)-(13) at hover with yaw ψ = yaw_rad."""
+    g, m = vehicle.gravity_mps2, vehicle.mass_kg
+    s, c = np.sin(yaw_rad), np.cos(yaw_rad)
+    A = np.zeros((12, 12))
+    A[0:3, 3:6] = np.eye(3)
+    A[3, 6], A[3, 7] = g * s, g * c
+    A[4, 6], A[4, 7] = -g * c, g * s
+    A[6:9, 9:12] = np.eye(3)
+    B = np.zeros((12, 4))
+    B[5, 0] = 1.0 / m
+    B[9:12, 1:4] = np.diag(1.0 / np.asarray(vehicle.inertia_kgm2))
+    return A, B
+
+
+def _check_weight(name: str, M: np.ndarray, n: int, *, definite: bool) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    if M.shape != (n, n):
+        raise ValueError(f"{name}: expected a {n}x{n} matrix, got shape {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"{name}: must be finite")
+    if not np.allclose(M, M.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(M).max())):
+        raise ValueError(f"{name}: must be symmetric")
+    lam = np.linalg.eigvalsh(M)
+    tol = 1e-12 * max(1.0, np.abs(lam).max())
+    if definite and lam.min() <= 0.0:
+        raise ValueError(f"{name}: must be positive definite (smallest eigenvalue {lam.min():.3g})")
+    if not definite and lam.min() < -tol:
+        raise ValueError(f"{name}: must be positive semi-definite (smallest eigenvalue {lam.min():.3g})")
+    return M
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
+    """(K (m, n), S (n, n), closed-loop eigenvalues (n,)) of the continuous-time LQR
+    min ∫ qᵀQq + uᵀRu, u = -Kq, via python-control's `lqr` (Riccati solve).
+    Raises ValueError naming Q or R when they are not symmetric PSD / PD."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    Q = _check_weight("Q", Q, A.shape[0], definite=False)
+    R = _check_weight("R", R, B.shape[1], definite=True)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import control
+
+    try:
+        K, S, E = control.lqr(A, B, Q, R)
+    except Exception as exc:  # slycot/scipy raise assorted types for unstabilisable designs
+        raise ValueError(f"Q: LQR design failed ({exc})") from None
+    return np.asarray(K), np.asarray(S), np.asarray(E)
+
+
+@dataclass(frozen=True)
+class LQRDesign:
+    """Result of an LQR design: K (4, 12) in physical units (u = K·(q_des - q)), Riccati solution
+    S (12, 12) of the scaled problem, closed-loop eigenvalues (12,), the model A, B, yaw."""
+
+    K: np.ndarray
+    S: np.ndarray
+    eigenvalues: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    yaw_rad: float
+
+
+@functools.lru_cache(maxsize=256)
+def _design(gains: LQRGains, vehicle: Vehicle, yaw_rad: float) -> LQRDesign:
+    A, B = hover_linearization(vehicle, yaw_rad)
+    S_u = gains.input_scale(vehicle)
+    K_scaled, S, E = lqr_gain(A, B * S_u, np.diag(gains.q_diag), np.diag(gains.r_diag))
+    K = S_u[:, None] * K_scaled
+    for arr in (K, S, E, A, B):
+        arr.setflags(write=False)
+    return LQRDesign(K=K, S=S, eigenvalues=E, A=A, B=B, yaw_rad=yaw_rad)
+
+
+@dataclass(frozen=True)
+class LQRGains:
+    """q_diag (12,) state weights for (x, y, z [1/m²], ẋ, ẏ, ż [s²/m²], φ, θ, ψ [1/rad²],
+    p, q, r [s²/rad²]); r_diag (4,) input weights in `input_units`; feedforward: add the
+    trajectory's acceleration (thrust and tilt) to the law. Defaults: report Table 2, whose Q tail
+    is cut off in the report after "10, 1": we use 10 for each of the last three."""
+
+    q_diag: tuple[float, ...] = REPORT_Q
+    r_diag: tuple[float, ...] = REPORT_R
+    input_units: str = "physical"
+    feedforward: bool = False
+
+    name = "lqr"
+    ctrl_id = CTRL_LQR
+
+    def __post_init__(self):
+        object.__setattr__(self, "q_diag", v.vector("gains.lqr.q_diag", self.q_diag, 12, sign="nonnegative"))
+        object.__setattr__(self, "r_diag", v.vector("gains.lqr.r_diag", self.r_diag, 4, sign="positive"))
+        if self.input_units not in INPUT_UNITS:
+            raise ValueError(f"gains.lqr.input_units: {self.input_units!r} is not one of {', '.join(INPUT_UNITS)}")
+        if not isinstance(self.feedforward, (bool, np.bool_)):
+            raise ValueError(f"gains.lqr.feedforward: expected true or false, got {self.feedforward!r}")
+
+    @classmethod
+    def preset(cls, name: str = "report") -> LQRGains:
+        """'report': Table 2 in physical units, no feedforward. 'tuned': acceleration units with
+        feedforward, tuned to beat the PD preset on both helices (README)."""
+        if name == "report":
+            return cls()
+        if name == "tuned":
+            return cls(q_diag=TUNED_Q, r_diag=TUNED_R, input_units="acceleration", feedforward=True)
+        raise ValueError(f"preset: unknown {name!r} for lqr; choose report or tuned")
+
+    def input_scale(self, vehicle: Vehicle) -> np.ndarray:
+        """S (4,): u = S·ũ, with ũ the inputs in which r_diag is expressed."""
+        if self.input_units == "physical":
+            return np.ones(4)
+        return np.array([vehicle.mass_kg, *vehicle.inertia_kgm2])
+
+    def design(self, vehicle: Vehicle, yaw_rad: float = 0.0) -> LQRDesign:
+        """LQR design on A(yaw_rad), B of `vehicle` (cached: gains, vehicle and yaw are immutable)."""
+        return _design(self, vehicle, float(yaw_rad))
+
+    def packed(self, vehicle: Vehicle, *, design_yaw_rad: float = 0.0) -> np.ndarray:
+        """(N_GAINS,) kernel gain vector: K designed at ψ0 = design_yaw_rad, then flags."""
+        g = np.zeros(N_GAINS)
+        g[G_K:G_K + 48] = self.design(vehicle, design_yaw_rad).K.reshape(-1)
+        g[G_FEEDFORWARD] = 1.0 if self.feedforward else 0.0
+        g[G_DESIGN_YAW] = design_yaw_rad
+        return g
+
+    def to_dict(self) -> dict:
+        return {"q_diag": list(self.q_diag), "r_diag": list(self.r_diag),
+                "input_units": self.input_units, "feedforward": bool(self.feedforward)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> LQRGains:
+        unknown = set(d) - set(_FIELDS)
+        if unknown:
+            raise ValueError(f"gains.lqr.{sorted(unknown)[0]}: unknown field; expected {', '.join(_FIELDS)}")
+        return cls(**d)

@@ -1,0 +1,57 @@
+"""Cascaded PD controller on differential flatness (report §2.1, eqs. 6-11, Table 1)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from quadsim import _validate as v
+from quadsim.controllers.base import CTRL_PD, G_KD_ATT, G_KD_POS, G_KP_ATT, G_KP_POS, N_GAINS
+
+_FIELDS = ("kp_pos", "kd_pos", "kp_att", "kd_att")
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """kp_pos (3,) [1/s²] and kd_pos (3,) [1/s] for x, y, z (world); kp_att (3,) [1/s²] and
+    kd_att (3,) [1/s] for roll, pitch, yaw (the attitude law multiplies by the inertia I).
+    Defaults: report Table 1."""
+
+    kp_pos: tuple[float, float, float] = (6.19, 9.0, 18.5)
+    kd_pos: tuple[float, float, float] = (6.9, 7.0, 22.0)
+    kp_att: tuple[float, float, float] = (1000.0, 1000.0, 300.0)
+    kd_att: tuple[float, float, float] = (80.0, 80.0, 60.0)
+
+    name = "pd"
+    ctrl_id = CTRL_PD
+
+    def __post_init__(self):
+        for f in _FIELDS:
+            object.__setattr__(self, f, v.vector(f"gains.pd.{f}", getattr(self, f), 3, sign="nonnegative"))
+
+    @classmethod
+    def preset(cls, name: str = "report") -> PDGains:
+        """'report' (Table 1) or 'tuned' (Table 1 is already the tuned set of the report)."""
+        if name not in ("report", "tuned"):
+            raise ValueError(f"preset: unknown {name!r} for pd; choose report or tuned")
+        return cls()
+
+    def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
+        """(N_GAINS,) kernel gain vector."""
+        g = np.zeros(N_GAINS)
+        g[G_KP_POS:G_KP_POS + 3] = self.kp_pos
+        g[G_KD_POS:G_KD_POS + 3] = self.kd_pos
+        g[G_KP_ATT:G_KP_ATT + 3] = self.kp_att
+        g[G_KD_ATT:G_KD_ATT + 3] = self.kd_att
+        return g
+
+    def to_dict(self) -> dict:
+        return {k: list(val) for k, val in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PDGains:
+        unknown = set(d) - set(_FIELDS)
+        if unknown:
+            raise ValueError(f"gains.pd.{sorted(unknown)[0]}: unknown field; expected {', '.join(_FIELDS)}")
+        return cls(**d)

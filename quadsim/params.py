@@ -1,0 +1,167 @@
+"""Vehicle and simulation parameters as immutable records, with the `crazyflie` preset.
+
+Frames: world W is z-up; body b has b1 forward (rotor 1), b2 left (rotor 2), b3 up.
+Rotors in "+" layout: 1 on +b1, 2 on +b2, 3 on -b1, 4 on -b2; 1 and 3 give +kM·ω² yaw moment,
+2 and 4 give -kM·ω² (report eqs. 1-2, DESIGN §1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadsim import _validate as v
+
+# Index layout of the packed vehicle vector handed to the compiled kernel (one place).
+P_MASS, P_G, P_IXX, P_IYY, P_IZZ, P_L, P_KF, P_KM = range(8)
+P_FMIN, P_FMAX, P_DX, P_DY, P_DZ, P_MOTOR_K, P_YAW_ROTORS = range(8, 15)
+N_VEHICLE = 15
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Rigid-body quadrotor.
+
+    mass_kg: total mass m [kg]. gravity_mps2: g [m/s²].
+    inertia_kgm2: (3,) principal inertia diag(Ixx, Iyy, Izz) about the body axes [kg·m²].
+    arm_length_m: L, centre of mass to each rotor axis [m].
+    k_f: thrust coefficient kF [N/rpm²]; k_m: yaw-moment coefficient kM [N·m/rpm²].
+    thrust_min_frac / thrust_max_frac: per-rotor thrust limits as fractions of m·g/4
+        (course simulator: 0.05 and 2.5).
+    drag_Nspm: (3,) linear drag coefficients along b1, b2, b3 [N·s/m]; force f_w = -R·D·Rᵀ·v_w.
+    motor_lag_per_s: first-order motor lag gain k [1/s] in ω̇ = k(ω_des - ω); None = ideal motors.
+    yaw_through_rotors: True (default) = all four inputs are allocated to the rotors and limited by
+        their thrust bounds; False = the course simulator's shortcut, where the yaw moment M3 is
+        passed through unclamped. Both give identical PD runs of the report (no rotor saturates);
+        the report's LQR (yaw gain ~1e4 N·m/rad) diverges within 5 ms under the shortcut at any
+        practical fixed rate, hence the default (README, "Departures").
+    """
+
+    mass_kg: float = 0.030
+    gravity_mps2: float = 9.81
+    inertia_kgm2: tuple[float, float, float] = (1.43e-5, 1.43e-5, 2.89e-5)
+    arm_length_m: float = 0.046
+    k_f: float = 6.11e-8
+    k_m: float = 1.5e-9
+    thrust_min_frac: float = 0.05
+    thrust_max_frac: float = 2.5
+    drag_Nspm: tuple[float, float, float] = (0.05, 0.05, 0.0)
+    motor_lag_per_s: float | None = None
+    yaw_through_rotors: bool = True
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "mass_kg", v.positive("vehicle.mass_kg", self.mass_kg))
+        set_(self, "gravity_mps2", v.nonnegative("vehicle.gravity_mps2", self.gravity_mps2))
+        set_(self, "inertia_kgm2", v.vector("vehicle.inertia_kgm2", self.inertia_kgm2, 3, sign="positive"))
+        set_(self, "arm_length_m", v.positive("vehicle.arm_length_m", self.arm_length_m))
+        set_(self, "k_f", v.positive("vehicle.k_f", self.k_f))
+        set_(self, "k_m", v.positive("vehicle.k_m", self.k_m))
+        set_(self, "thrust_min_frac", v.nonnegative("vehicle.thrust_min_frac", self.thrust_min_frac))
+        set_(self, "thrust_max_frac", v.positive("vehicle.thrust_max_frac", self.thrust_max_frac))
+        if self.thrust_max_frac <= self.thrust_min_frac:
+            raise ValueError("vehicle.thrust_max_frac: must exceed vehicle.thrust_min_frac")
+        set_(self, "drag_Nspm", v.vector("vehicle.drag_Nspm", self.drag_Nspm, 3, sign="nonnegative"))
+        if self.motor_lag_per_s is not None:
+            set_(self, "motor_lag_per_s", v.positive("vehicle.motor_lag_per_s", self.motor_lag_per_s))
+        set_(self, "yaw_through_rotors", bool(self.yaw_through_rotors))
+
+    @property
+    def hover_thrust_N(self) -> float:
+        """Total thrust m·g [N] that holds hover."""
+        return self.mass_kg * self.gravity_mps2
+
+    @property
+    def rotor_thrust_limits_N(self) -> tuple[float, float]:
+        """(min, max) thrust of one rotor [N]."""
+        quarter = self.hover_thrust_N / 4.0
+        return self.thrust_min_frac * quarter, self.thrust_max_frac * quarter
+
+    def rotor_speed_rpm(self, thrust_N: np.ndarray) -> np.ndarray:
+        """Rotor speed ω [rpm] that produces thrust_N (any shape) [N]: ω = sqrt(F/kF)."""
+        return np.sqrt(np.maximum(np.asarray(thrust_N, dtype=float), 0.0) / self.k_f)
+
+    def packed(self) -> np.ndarray:
+        """(N_VEHICLE,) float64 vector in the kernel's layout (see P_* indices)."""
+        p = np.zeros(N_VEHICLE)
+        p[P_MASS], p[P_G] = self.mass_kg, self.gravity_mps2
+        p[P_IXX], p[P_IYY], p[P_IZZ] = self.inertia_kgm2
+        p[P_L], p[P_KF], p[P_KM] = self.arm_length_m, self.k_f, self.k_m
+        p[P_FMIN], p[P_FMAX] = self.rotor_thrust_limits_N
+        p[P_DX], p[P_DY], p[P_DZ] = self.drag_Nspm
+        p[P_MOTOR_K] = 0.0 if self.motor_lag_per_s is None else self.motor_lag_per_s
+        p[P_YAW_ROTORS] = 1.0 if self.yaw_through_rotors else 0.0
+        return p
+
+
+def crazyflie(**overrides) -> Vehicle:
+    """The course simulator's Crazyflie 2.0 model (DESIGN §1); keyword overrides allowed."""
+    return Vehicle(**overrides)
+
+
+VEHICLE_PRESETS = {"crazyflie": crazyflie}
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Fixed-step simulation settings (DESIGN §1 defaults).
+
+    physics_rate_hz: RK4 step rate; must give a whole number of steps per sample.
+    outer_rate_hz: position-loop rate (PD outer loop); inner_rate_hz: attitude-loop rate (PD inner
+        loop; LQR and other single-loop controllers run here). Each must divide physics_rate_hz.
+    iteration_s: the report's "iteration" (termination is checked after each) [s].
+    sample_s: time-series sampling interval [s]; max_time_s: timeout [s].
+    goal_pos_tol_m / goal_vel_tol_mps: reached goal when ‖p - stop‖ < tol and ‖v‖ < tol.
+    diverge_error_m: the run is stopped as diverged when ‖p - p_des‖ exceeds this [m].
+    """
+
+    physics_rate_hz: float = 1000.0
+    outer_rate_hz: float = 1000.0
+    inner_rate_hz: float = 1000.0
+    iteration_s: float = 0.05
+    sample_s: float = 0.01
+    max_time_s: float = 30.0
+    goal_pos_tol_m: float = 0.05
+    goal_vel_tol_mps: float = 0.05
+    diverge_error_m: float = 10.0
+    _derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("physics_rate_hz", "outer_rate_hz", "inner_rate_hz", "iteration_s", "sample_s",
+                     "max_time_s", "goal_pos_tol_m", "goal_vel_tol_mps", "diverge_error_m"):
+            object.__setattr__(self, name, v.positive(f"config.{name}", getattr(self, name)))
+        dt = 1.0 / self.physics_rate_hz
+        d = self._derived
+        d["steps_per_sample"] = v.integer_multiple("config.sample_s", self.sample_s, dt)
+        d["samples_per_iteration"] = v.integer_multiple("config.iteration_s", self.iteration_s, self.sample_s)
+        d["steps_per_outer"] = v.integer_multiple("config.outer_rate_hz", self.physics_rate_hz, self.outer_rate_hz)
+        d["steps_per_inner"] = v.integer_multiple("config.inner_rate_hz", self.physics_rate_hz, self.inner_rate_hz)
+        if d["steps_per_outer"] % d["steps_per_inner"]:
+            raise ValueError("config.outer_rate_hz: must be a whole fraction of config.inner_rate_hz")
+        max_iter = self.max_time_s / self.iteration_s
+        d["max_iterations"] = max(1, int(np.floor(max_iter + 1e-9)))
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.physics_rate_hz
+
+    @property
+    def steps_per_sample(self) -> int:
+        return self._derived["steps_per_sample"]
+
+    @property
+    def samples_per_iteration(self) -> int:
+        return self._derived["samples_per_iteration"]
+
+    @property
+    def steps_per_outer(self) -> int:
+        return self._derived["steps_per_outer"]
+
+    @property
+    def steps_per_inner(self) -> int:
+        return self._derived["steps_per_inner"]
+
+    @property
+    def max_iterations(self) -> int:
+        return self._derived["max_iterations"]

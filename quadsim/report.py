@@ -1,0 +1,57 @@
+"""The report's table (DESIGN §1) and our re-run of every case, for the README and `quadsim table`."""
+
+from __future__ import annotations
+
+from quadsim.controllers import default_gains
+from quadsim.simulate import Scenario, simulate
+from quadsim.trajectories import CircleHelix, DiamondHelix
+
+# (controller, preset, trajectory, start, stop, report's iterations, flight time [s], MSE [m²])
+CASES = (
+    ("pd", "report", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 180, 9.0, 0.012),
+    ("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 600, 30.0, 0.027),
+    ("pd", "report", "circle", None, None, None, None, None),
+    ("lqr", "report", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 193, 9.63, 0.035),
+    ("lqr", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 300, 15.0, 0.064),
+    ("lqr", "report", "circle", None, None, None, None, None),
+    ("lqr", "tuned", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), None, None, None),
+    ("lqr", "tuned", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), None, None, None),
+    ("lqr", "tuned", "circle", None, None, None, None, None),
+)
+_TRAJ = {"diamond": DiamondHelix, "circle": CircleHelix}
+
+
+def case_scenario(controller: str, preset: str, trajectory: str, start, stop, **overrides) -> Scenario:
+    return Scenario(trajectory=_TRAJ[trajectory](), controller=default_gains(controller, preset),
+                    start_m=start, stop_m=stop, **overrides)
+
+
+def reproduce_table(**overrides) -> list[dict]:
+    """One row per CASES entry: the report's figures beside ours."""
+    rows = []
+    for ctrl, preset, traj, start, stop, it, t, mse in CASES:
+        sc = case_scenario(ctrl, preset, traj, start, stop, **overrides)
+        m = simulate(sc).metrics
+        rows.append({"controller": ctrl, "preset": preset, "trajectory": traj, "start_m": list(sc.start),
+                     "stop_m": list(sc.stop), "report_iterations": it, "report_time_s": t, "report_mse_m2": mse,
+                     "iterations": m.iterations, "flight_time_s": m.flight_time_s, "status": m.status,
+                     "mse_m2": m.mse_m2, "rotor_limit_fraction": m.rotor_limit_fraction})
+    return rows
+
+
+def table_markdown(rows: list[dict]) -> str:
+    def pt(p):
+        return "(" + ", ".join(f"{c:g}" for c in p) + ")"
+
+    def rep(r):
+        if r["report_iterations"] is None:
+            return "—"
+        return f"{r['report_iterations']} it, {r['report_time_s']:g} s, {r['report_mse_m2']:g}"
+
+    out = ["| controller | trajectory | start → stop | report | ours: iterations, time, status | ours: MSE [m²] "
+           "| rotor at limit |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['controller']} ({r['preset']}) | {r['trajectory']} | {pt(r['start_m'])} → {pt(r['stop_m'])} "
+                   f"| {rep(r)} | {r['iterations']}, {r['flight_time_s']:.2f} s, {r['status']} | {r['mse_m2']:.4f} "
+                   f"| {100 * r['rotor_limit_fraction']:.0f} % |")
+    return "\n".join(out)

@@ -1,0 +1,174 @@
+"""Scenario in, Result out: the public entry point of the simulator."""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from quadsim import _validate as v
+from quadsim.controllers import LQRGains, PDGains
+from quadsim.dynamics import N_STATE, initial_state
+from quadsim.kernel import (
+    A_STATUS,
+    DIVERGED_ERROR,
+    DIVERGED_NONFINITE,
+    N_ACC,
+    run_one,
+)
+from quadsim.metrics import Metrics
+from quadsim.params import SimConfig, Vehicle
+from quadsim.trajectories import DiamondHelix, FlatOutputs, Trajectory
+
+Gains = PDGains | LQRGains
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One flight: trajectory, controller gains, vehicle, config, and start/stop points [m] (3,)
+    in W (None = the trajectory's own start / end point). Immutable and hashable."""
+
+    trajectory: Trajectory = field(default_factory=DiamondHelix)
+    controller: Gains = field(default_factory=PDGains)
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    config: SimConfig = field(default_factory=SimConfig)
+    start_m: tuple[float, float, float] | None = None
+    stop_m: tuple[float, float, float] | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.trajectory, Trajectory):
+            raise ValueError(f"trajectory: expected a Trajectory, got {type(self.trajectory).__name__}")
+        if not isinstance(self.controller, (PDGains, LQRGains)):
+            raise ValueError(f"controller: expected PDGains or LQRGains, got {type(self.controller).__name__}")
+        if not isinstance(self.vehicle, Vehicle):
+            raise ValueError(f"vehicle: expected a Vehicle, got {type(self.vehicle).__name__}")
+        if not isinstance(self.config, SimConfig):
+            raise ValueError(f"config: expected a SimConfig, got {type(self.config).__name__}")
+        for name in ("start_m", "stop_m"):
+            val = getattr(self, name)
+            if val is not None:
+                object.__setattr__(self, name, v.vector(name.removesuffix("_m"), val, 3))
+
+    @property
+    def start(self) -> tuple[float, float, float]:
+        return self.start_m if self.start_m is not None else self.trajectory.start_m
+
+    @property
+    def stop(self) -> tuple[float, float, float]:
+        return self.stop_m if self.stop_m is not None else self.trajectory.end_m
+
+    def with_(self, **changes) -> Scenario:
+        """A copy with fields replaced."""
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Result:
+    """A simulated flight. Time series at the sample times t_s (N,) [s]:
+    pos_m, vel_mps (N, 3) in W; quat_wb (N, 4) (w, x, y, z); euler_rad (N, 3) (φ, θ, ψ), Z-X-Y;
+    omega_b (N, 3) [rad/s]; ref: the reference at t_s; wrench (N, 4) applied (F [N], M [N·m]);
+    rotor_thrust_N (N, 4); rotor_speed_rpm (N, 4); rotor_saturated (N,) bool.
+    final_state (N_STATE,) at t_end. reason: why the run stopped, in words."""
+
+    scenario: Scenario
+    metrics: Metrics
+    t_s: np.ndarray
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    quat_wb: np.ndarray
+    euler_rad: np.ndarray
+    omega_b: np.ndarray
+    ref: FlatOutputs
+    wrench: np.ndarray
+    rotor_thrust_N: np.ndarray
+    rotor_speed_rpm: np.ndarray
+    rotor_saturated: np.ndarray
+    final_state: np.ndarray
+    reason: str
+
+    @property
+    def status(self) -> str:
+        return self.metrics.status
+
+    @property
+    def error_m(self) -> np.ndarray:
+        """(N, 3) position error p - p_des [m]."""
+        return self.pos_m - self.ref.pos_m
+
+    def summary(self) -> dict:
+        """Metrics plus identity of the run, JSON-ready."""
+        sc = self.scenario
+        d = {"controller": sc.controller.name, "trajectory": sc.trajectory.name,
+             "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason}
+        d.update(self.metrics.to_dict())
+        return d
+
+
+@functools.lru_cache(maxsize=32)
+def reference_table(trajectory: Trajectory, config: SimConfig) -> np.ndarray:
+    """(n_steps + 1, REF_COLS) reference at every physics step t_k = k·dt of the longest run."""
+    n_steps = config.max_iterations * config.samples_per_iteration * config.steps_per_sample
+    table = trajectory.evaluate(np.arange(n_steps + 1) * config.dt_s).packed()
+    table.setflags(write=False)
+    return table
+
+
+def kernel_args(scenario: Scenario) -> dict:
+    """The compiled loop's arguments for a scenario (shared by simulate and the batch API)."""
+    sc, cfg = scenario, scenario.config
+    psi0 = float(sc.trajectory.evaluate(0.0).yaw_rad[0])
+    return dict(
+        veh=sc.vehicle.packed(), ctrl_id=sc.controller.ctrl_id,
+        gains=sc.controller.packed(sc.vehicle, design_yaw_rad=psi0),
+        ref=reference_table(sc.trajectory, cfg), stop=np.asarray(sc.stop, dtype=float),
+        steps_per_sample=cfg.steps_per_sample, samples_per_iter=cfg.samples_per_iteration,
+        steps_per_outer=cfg.steps_per_outer, steps_per_inner=cfg.steps_per_inner,
+        max_iter=cfg.max_iterations, dt=cfg.dt_s, pos_tol=cfg.goal_pos_tol_m,
+        vel_tol=cfg.goal_vel_tol_mps, diverge_m=cfg.diverge_error_m,
+    )
+
+
+def _reason(metrics: Metrics, code: int, scenario: Scenario) -> str:
+    cfg = scenario.config
+    t = metrics.n_samples * cfg.sample_s
+    if code == DIVERGED_NONFINITE:
+        return f"diverged at t = {t:.2f} s: state became non-finite"
+    if code == DIVERGED_ERROR:
+        return f"diverged at t = {t:.2f} s: tracking error exceeded {cfg.diverge_error_m:g} m"
+    if metrics.status == "reached_goal":
+        return f"reached goal after {metrics.iterations} iterations ({metrics.flight_time_s:.2f} s)"
+    return f"timeout at {metrics.flight_time_s:.2f} s ({metrics.iterations} iterations)"
+
+
+def simulate(scenario: Scenario | None = None) -> Result:
+    """Fly `scenario` (default: PD on the diamond helix) and return the Result."""
+    sc = Scenario() if scenario is None else scenario
+    if not isinstance(sc, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(sc).__name__}")
+    cfg = sc.config
+    args = kernel_args(sc)
+    n_max = cfg.max_iterations * cfg.samples_per_iteration
+    out_x = np.empty((n_max, N_STATE))
+    out_s = np.empty((n_max, 12))
+    out_w = np.empty((n_max, 4))
+    out_f = np.empty((n_max, 4))
+    out_sat = np.zeros(n_max, dtype=np.bool_)
+    acc = np.zeros(N_ACC)
+    x = initial_state(sc.vehicle, sc.start)
+    run_one(x, args["veh"], args["ctrl_id"], args["gains"], args["ref"], args["stop"],
+            args["steps_per_sample"], args["samples_per_iter"], args["steps_per_outer"],
+            args["steps_per_inner"], args["max_iter"], args["dt"], args["pos_tol"], args["vel_tol"],
+            args["diverge_m"], True, out_x, out_s, out_w, out_f, out_sat, acc)
+    goal = float(np.linalg.norm(x[0:3] - args["stop"])) if np.all(np.isfinite(x[0:3])) else math.inf
+    metrics = Metrics.from_accumulators(acc, goal_distance_m=goal)
+    n = metrics.n_samples
+    t = np.arange(n) * cfg.sample_s
+    return Result(
+        scenario=sc, metrics=metrics, t_s=t, pos_m=out_x[:n, 0:3].copy(), vel_mps=out_x[:n, 3:6].copy(),
+        quat_wb=out_x[:n, 6:10].copy(), euler_rad=out_s[:n, 6:9].copy(), omega_b=out_x[:n, 10:13].copy(),
+        ref=sc.trajectory.evaluate(t), wrench=out_w[:n].copy(), rotor_thrust_N=out_f[:n].copy(),
+        rotor_speed_rpm=out_x[:n, 13:17].copy(), rotor_saturated=out_sat[:n].copy(), final_state=x,
+        reason=_reason(metrics, int(acc[A_STATUS]), sc),
+    )
