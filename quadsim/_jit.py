@@ -11,15 +11,18 @@ import os
 JIT_ENABLED = os.environ.get("QUADSIM_NO_JIT", "").strip().lower() in ("", "0", "false", "no")
 
 
-def jit(fn=None, *, parallel: bool = False):
-    """numba.njit(cache=True) when JIT_ENABLED, else the function itself."""
+def jit(fn=None, *, parallel: bool = False, inline: bool = False):
+    """numba.njit(cache=True, nogil=True) when JIT_ENABLED, else the function itself.
+    inline=True inlines the function into its compiled callers (numba IR inlining: small hot
+    functions, whose array arguments would otherwise cost a wide call)."""
 
     def wrap(f):
         if not JIT_ENABLED:
             return f
         import numba
 
-        return numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy")(f)
+        return numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy",
+                          inline="always" if inline else "never")(f)
 
     return wrap if fn is None else wrap(fn)
 

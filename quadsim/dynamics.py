@@ -27,13 +27,16 @@ from quadsim.params import (
     P_FMAX,
     P_FMIN,
     P_G,
+    P_INV_IXX,
+    P_INV_IYY,
+    P_INV_IZZ,
+    P_INV_MASS,
     P_IXX,
     P_IYY,
     P_IZZ,
     P_KF,
     P_KM,
     P_L,
-    P_MASS,
     P_MOTOR_K,
     P_YAW_ROTORS,
     Vehicle,
@@ -43,15 +46,15 @@ N_STATE = 17
 QUAT_GAIN = 2.0  # [1/s] the course simulator's pull of |q| back to 1: q̇ += K(1 - |q|²)q
 
 
-@jit
-def mix(u_cmd, veh, thrust_out, wrench_out) -> bool:
-    """Commanded wrench u_cmd (4,) -> clamped rotor thrusts thrust_out (4,) [N] and the wrench
-    they produce, wrench_out (4,). Returns True when any rotor hit a thrust limit.
+@jit(inline=True)
+def mix(u_cmd, veh):
+    """Commanded wrench u_cmd (F [N], M1, M2, M3 [N·m]) -> (rotor thrusts (f1..f4) [N] after the
+    per-rotor limits, the wrench they produce (F, M1, M2, M3), True when any rotor hit a limit).
 
     Course simulator (veh yaw flag 0): F, M1, M2 are allocated to the rotors ignoring M3, each
     rotor is clamped to [Fmin, Fmax], F, M1, M2 are recomputed from the clamped thrusts and M3 is
     passed through. With the yaw flag set, M3 is allocated too (M3 = γ(F1 - F2 + F3 - F4),
-    γ = kM/kF) and recomputed from the clamped thrusts.
+    γ = kM/kF) and recomputed from the clamped thrusts. A NaN command gives minimum thrust.
     """
     L = veh[P_L]
     fmin, fmax = veh[P_FMIN], veh[P_FMAX]
@@ -59,59 +62,163 @@ def mix(u_cmd, veh, thrust_out, wrench_out) -> bool:
     gamma = veh[P_KM] / veh[P_KF]
     F, M1, M2, M3 = u_cmd[0], u_cmd[1], u_cmd[2], u_cmd[3]
     y = M3 / (4.0 * gamma) if yaw else 0.0
-    thrust_out[0] = 0.25 * F - M2 / (2.0 * L) + y
-    thrust_out[1] = 0.25 * F + M1 / (2.0 * L) - y
-    thrust_out[2] = 0.25 * F + M2 / (2.0 * L) + y
-    thrust_out[3] = 0.25 * F - M1 / (2.0 * L) - y
-    hit = False
-    for i in range(4):
-        f = thrust_out[i]
-        if f < fmin:
-            thrust_out[i] = fmin
-            hit = True
-        elif f > fmax:
-            thrust_out[i] = fmax
-            hit = True
-        elif not (f == f):  # NaN command: no thrust rather than NaN thrust
-            thrust_out[i] = fmin
-            hit = True
-    f1, f2, f3, f4 = thrust_out[0], thrust_out[1], thrust_out[2], thrust_out[3]
-    wrench_out[0] = f1 + f2 + f3 + f4
-    wrench_out[1] = L * (f2 - f4)
-    wrench_out[2] = L * (f3 - f1)
-    wrench_out[3] = gamma * (f1 - f2 + f3 - f4) if yaw else M3
-    return hit
+    a = 0.25 * F - M2 / (2.0 * L) + y
+    b = 0.25 * F + M1 / (2.0 * L) - y
+    c = 0.25 * F + M2 / (2.0 * L) + y
+    d = 0.25 * F - M1 / (2.0 * L) - y
+    f1 = min(max(a, fmin), fmax) if a == a else fmin
+    f2 = min(max(b, fmin), fmax) if b == b else fmin
+    f3 = min(max(c, fmin), fmax) if c == c else fmin
+    f4 = min(max(d, fmin), fmax) if d == d else fmin
+    hit = f1 != a or f2 != b or f3 != c or f4 != d
+    m3 = gamma * (f1 - f2 + f3 - f4) if yaw else M3
+    return (f1, f2, f3, f4), (f1 + f2 + f3 + f4, L * (f2 - f4), L * (f3 - f1), m3), hit
 
 
-@jit
-def derivative(x, wrench, omega_des, veh, out) -> None:
-    """ẋ (N_STATE,) into out, for state x, applied wrench (4,) and rotor speed command omega_des (4,)
-    [rpm] (used only with motor lag; then the thrust and moments come from the rotor states).
+@jit(inline=True)
+def rotor_speed(thrust, veh):
+    """(ω1..ω4) [rpm] = sqrt(F_i / kF) for rotor thrusts (f1..f4) [N]."""
+    kf = veh[P_KF]
+    return (
+        math.sqrt(max(thrust[0], 0.0) / kf),
+        math.sqrt(max(thrust[1], 0.0) / kf),
+        math.sqrt(max(thrust[2], 0.0) / kf),
+        math.sqrt(max(thrust[3], 0.0) / kf),
+    )
+
+
+# The hot loop carries the state as tuples of floats (held in registers by numba): 3-4x faster
+# than arrays, whose possible aliasing blocks the optimiser. Arrays are used at the edges only.
+# With ideal motors the loop integrates the 13 rigid-body states alone (rk4_rigid); with motor
+# lag it integrates all N_STATE = 17 (rk4).
+
+
+@jit(inline=True)
+def as_tuple(a):
+    """The first N_STATE entries of array a as a tuple."""
+    return (
+        a[0],
+        a[1],
+        a[2],
+        a[3],
+        a[4],
+        a[5],
+        a[6],
+        a[7],
+        a[8],
+        a[9],
+        a[10],
+        a[11],
+        a[12],
+        a[13],
+        a[14],
+        a[15],
+        a[16],
+    )
+
+
+@jit(inline=True)
+def _axpy13(x, h, k):
+    """x[:13] + h·k[:13] as a 13-tuple."""
+    return (
+        x[0] + h * k[0],
+        x[1] + h * k[1],
+        x[2] + h * k[2],
+        x[3] + h * k[3],
+        x[4] + h * k[4],
+        x[5] + h * k[5],
+        x[6] + h * k[6],
+        x[7] + h * k[7],
+        x[8] + h * k[8],
+        x[9] + h * k[9],
+        x[10] + h * k[10],
+        x[11] + h * k[11],
+        x[12] + h * k[12],
+    )
+
+
+@jit(inline=True)
+def _axpy17(x, h, k):
+    """x + h·k for 17-tuples."""
+    return (
+        x[0] + h * k[0],
+        x[1] + h * k[1],
+        x[2] + h * k[2],
+        x[3] + h * k[3],
+        x[4] + h * k[4],
+        x[5] + h * k[5],
+        x[6] + h * k[6],
+        x[7] + h * k[7],
+        x[8] + h * k[8],
+        x[9] + h * k[9],
+        x[10] + h * k[10],
+        x[11] + h * k[11],
+        x[12] + h * k[12],
+        x[13] + h * k[13],
+        x[14] + h * k[14],
+        x[15] + h * k[15],
+        x[16] + h * k[16],
+    )
+
+
+@jit(inline=True)
+def _combine13(x, h6, k1, k2, k3, k4):
+    """x + h/6·(k1 + 2k2 + 2k3 + k4) over the first 13 entries (h6 = h/6)."""
+    return (
+        x[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+        x[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+        x[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+        x[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+        x[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+        x[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+        x[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+        x[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+        x[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+        x[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
+        x[10] + h6 * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10]),
+        x[11] + h6 * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11]),
+        x[12] + h6 * (k1[12] + 2.0 * (k2[12] + k3[12]) + k4[12]),
+    )
+
+
+@jit(inline=True)
+def _combine17(x, h6, k1, k2, k3, k4):
+    """x + h/6·(k1 + 2k2 + 2k3 + k4) for 17-tuples (h6 = h/6)."""
+    return (
+        x[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+        x[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+        x[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+        x[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+        x[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+        x[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+        x[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+        x[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+        x[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+        x[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
+        x[10] + h6 * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10]),
+        x[11] + h6 * (k1[11] + 2.0 * (k2[11] + k3[11]) + k4[11]),
+        x[12] + h6 * (k1[12] + 2.0 * (k2[12] + k3[12]) + k4[12]),
+        x[13] + h6 * (k1[13] + 2.0 * (k2[13] + k3[13]) + k4[13]),
+        x[14] + h6 * (k1[14] + 2.0 * (k2[14] + k3[14]) + k4[14]),
+        x[15] + h6 * (k1[15] + 2.0 * (k2[15] + k3[15]) + k4[15]),
+        x[16] + h6 * (k1[16] + 2.0 * (k2[16] + k3[16]) + k4[16]),
+    )
+
+
+@jit(inline=True)
+def rigid_body_dot(x, F, M1, M2, M3, veh):
+    """ẋ[0:13] as a 13-tuple for state x (tuple or array; entries 0..12 read) under thrust F [N]
+    along b3 and body moments (M1, M2, M3) [N·m]:
 
     m·v̇_w = -m·g·e3 + R_wb·(0, 0, F) - R_wb·D·R_wbᵀ·v_w              (report eq. 3 plus drag)
     I·ω̇_b = M - ω_b × (I·ω_b)                                        (report eq. 4)
     q̇ = ½·q ⊗ (0, ω_b) + K(1 - |q|²)·q
     """
-    m, g = veh[P_MASS], veh[P_G]
     ixx, iyy, izz = veh[P_IXX], veh[P_IYY], veh[P_IZZ]
-    k_motor = veh[P_MOTOR_K]
-    F, M1, M2, M3 = wrench[0], wrench[1], wrench[2], wrench[3]
-    if k_motor > 0.0:
-        kf, L = veh[P_KF], veh[P_L]
-        f1, f2, f3, f4 = (kf * x[13] * x[13], kf * x[14] * x[14], kf * x[15] * x[15], kf * x[16] * x[16])
-        F = f1 + f2 + f3 + f4
-        M1 = L * (f2 - f4)
-        M2 = L * (f3 - f1)
-        if veh[P_YAW_ROTORS] > 0.5:
-            M3 = veh[P_KM] / kf * (f1 - f2 + f3 - f4)
-        for i in range(4):
-            out[13 + i] = k_motor * (omega_des[i] - x[13 + i])
-    else:
-        for i in range(4):
-            out[13 + i] = 0.0
+    vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     p, q, r = x[10], x[11], x[12]
-    # R_wb columns (quaternion to rotation, as rotation.quat_to_rot, inlined: no allocation)
+    # R_wb from the quaternion (rotation.quat_to_rot, inlined)
     r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
     r01 = 2.0 * (qx * qy - qw * qz)
     r02 = 2.0 * (qx * qz + qw * qy)
@@ -121,56 +228,97 @@ def derivative(x, wrench, omega_des, veh, out) -> None:
     r20 = 2.0 * (qx * qz - qw * qy)
     r21 = 2.0 * (qy * qz + qw * qx)
     r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    vx, vy, vz = x[3], x[4], x[5]
-    # drag: v_b = R_wbᵀ v_w, f_b = -D v_b, f_w = R_wb f_b
+    # drag: v_b = R_wbᵀ v_w, f_b = -D v_b (+ thrust along b3), f_w = R_wb f_b
     vbx = r00 * vx + r10 * vy + r20 * vz
     vby = r01 * vx + r11 * vy + r21 * vz
     vbz = r02 * vx + r12 * vy + r22 * vz
     fbx = -veh[P_DX] * vbx
     fby = -veh[P_DY] * vby
     fbz = -veh[P_DZ] * vbz + F
-    out[0], out[1], out[2] = vx, vy, vz
-    out[3] = (r00 * fbx + r01 * fby + r02 * fbz) / m
-    out[4] = (r10 * fbx + r11 * fby + r12 * fbz) / m
-    out[5] = (r20 * fbx + r21 * fby + r22 * fbz) / m - g
+    inv_m = veh[P_INV_MASS]
     kq = QUAT_GAIN * (1.0 - (qw * qw + qx * qx + qy * qy + qz * qz))
-    out[6] = 0.5 * (-qx * p - qy * q - qz * r) + kq * qw
-    out[7] = 0.5 * (qw * p + qy * r - qz * q) + kq * qx
-    out[8] = 0.5 * (qw * q - qx * r + qz * p) + kq * qy
-    out[9] = 0.5 * (qw * r + qx * q - qy * p) + kq * qz
-    out[10] = (M1 - (q * izz * r - r * iyy * q)) / ixx
-    out[11] = (M2 - (r * ixx * p - p * izz * r)) / iyy
-    out[12] = (M3 - (p * iyy * q - q * ixx * p)) / izz
+    return (
+        vx,
+        vy,
+        vz,
+        (r00 * fbx + r01 * fby + r02 * fbz) * inv_m,
+        (r10 * fbx + r11 * fby + r12 * fbz) * inv_m,
+        (r20 * fbx + r21 * fby + r22 * fbz) * inv_m - veh[P_G],
+        0.5 * (-qx * p - qy * q - qz * r) + kq * qw,
+        0.5 * (qw * p + qy * r - qz * q) + kq * qx,
+        0.5 * (qw * q - qx * r + qz * p) + kq * qy,
+        0.5 * (qw * r + qx * q - qy * p) + kq * qz,
+        (M1 - (izz - iyy) * q * r) * veh[P_INV_IXX],
+        (M2 - (ixx - izz) * r * p) * veh[P_INV_IYY],
+        (M3 - (iyy - ixx) * p * q) * veh[P_INV_IZZ],
+    )
+
+
+@jit(inline=True)
+def state_dot(x, wrench, omega_des, veh):
+    """ẋ as a 17-tuple for state x (17-tuple or array), applied wrench (F [N], M1, M2, M3 [N·m])
+    and rotor speed command omega_des (4,) [rpm] (both arrays or 4-tuples).
+    With motor lag (veh motor gain k > 0): ω̇_i = k(ω_des,i - ω_i), and F, M1, M2 (and M3 when the
+    yaw goes through the rotors) come from the rotor states, F_i = kF·ω_i²; else ω̇ = 0 and the
+    wrench acts directly."""
+    k_motor = veh[P_MOTOR_K]
+    if k_motor > 0.0:
+        kf, L = veh[P_KF], veh[P_L]
+        f1, f2, f3, f4 = kf * x[13] * x[13], kf * x[14] * x[14], kf * x[15] * x[15], kf * x[16] * x[16]
+        m3 = veh[P_KM] / kf * (f1 - f2 + f3 - f4) if veh[P_YAW_ROTORS] > 0.5 else wrench[3]
+        d = rigid_body_dot(x, f1 + f2 + f3 + f4, L * (f2 - f4), L * (f3 - f1), m3, veh)
+        return d + (
+            k_motor * (omega_des[0] - x[13]),
+            k_motor * (omega_des[1] - x[14]),
+            k_motor * (omega_des[2] - x[15]),
+            k_motor * (omega_des[3] - x[16]),
+        )
+    d = rigid_body_dot(x, wrench[0], wrench[1], wrench[2], wrench[3], veh)
+    return d + (0.0, 0.0, 0.0, 0.0)
 
 
 @jit
-def rk4_step(x, wrench, omega_des, veh, dt, k1, k2, k3, k4, xt) -> None:
-    """One classical RK4 step of length dt [s] in place on x, inputs held (zero-order hold)."""
-    n = x.shape[0]
-    derivative(x, wrench, omega_des, veh, k1)
-    for i in range(n):
-        xt[i] = x[i] + 0.5 * dt * k1[i]
-    derivative(xt, wrench, omega_des, veh, k2)
-    for i in range(n):
-        xt[i] = x[i] + 0.5 * dt * k2[i]
-    derivative(xt, wrench, omega_des, veh, k3)
-    for i in range(n):
-        xt[i] = x[i] + dt * k3[i]
-    derivative(xt, wrench, omega_des, veh, k4)
-    for i in range(n):
-        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+def derivative(x, wrench, omega_des, veh, out) -> None:
+    """Array form of state_dot: ẋ (N_STATE,) into out for x (N_STATE,)."""
+    d = state_dot(as_tuple(x), wrench, omega_des, veh)
+    for i in range(N_STATE):
+        out[i] = d[i]
+
+
+@jit(inline=True)
+def rk4_rigid(x, wrench, veh, dt):
+    """One classical RK4 step of length dt [s] of the rigid-body state x[:13] (tuple) under a
+    wrench held over the step (zero-order hold, ideal motors); returns the new 13-tuple."""
+    F, M1, M2, M3 = wrench[0], wrench[1], wrench[2], wrench[3]
+    k1 = rigid_body_dot(x, F, M1, M2, M3, veh)
+    k2 = rigid_body_dot(_axpy13(x, 0.5 * dt, k1), F, M1, M2, M3, veh)
+    k3 = rigid_body_dot(_axpy13(x, 0.5 * dt, k2), F, M1, M2, M3, veh)
+    k4 = rigid_body_dot(_axpy13(x, dt, k3), F, M1, M2, M3, veh)
+    return _combine13(x, dt / 6.0, k1, k2, k3, k4)
+
+
+@jit(inline=True)
+def rk4(x, wrench, omega_des, veh, dt):
+    """One classical RK4 step of length dt [s] of the full 17-tuple x (rotor states included),
+    inputs held over the step; returns the new 17-tuple."""
+    k1 = state_dot(x, wrench, omega_des, veh)
+    k2 = state_dot(_axpy17(x, 0.5 * dt, k1), wrench, omega_des, veh)
+    k3 = state_dot(_axpy17(x, 0.5 * dt, k2), wrench, omega_des, veh)
+    k4 = state_dot(_axpy17(x, dt, k3), wrench, omega_des, veh)
+    return _combine17(x, dt / 6.0, k1, k2, k3, k4)
 
 
 @jit
-def rotor_speed_command(thrust, veh, out) -> None:
-    """ω_i = sqrt(F_i / kF) [rpm] for rotor thrusts thrust (4,) [N]."""
-    kf = veh[P_KF]
-    for i in range(4):
-        out[i] = math.sqrt(max(thrust[i], 0.0) / kf)
+def rk4_step(x, wrench, omega_des, veh, dt) -> None:
+    """Array form of rk4: one step in place on x (N_STATE,)."""
+    y = rk4(as_tuple(x), wrench, omega_des, veh, dt)
+    for i in range(N_STATE):
+        x[i] = y[i]
 
 
-def initial_state(vehicle: Vehicle, position_m, *, velocity_mps=(0.0, 0.0, 0.0),
-                  quat_wb=(1.0, 0.0, 0.0, 0.0), omega_b=(0.0, 0.0, 0.0)) -> np.ndarray:
+def initial_state(
+    vehicle: Vehicle, position_m, *, velocity_mps=(0.0, 0.0, 0.0), quat_wb=(1.0, 0.0, 0.0, 0.0), omega_b=(0.0, 0.0, 0.0)
+) -> np.ndarray:
     """(N_STATE,) state at position_m (3,) [m]; at rest and level by default, rotors at hover speed."""
     from quadsim import _validate as v
 
@@ -187,8 +335,9 @@ def initial_state(vehicle: Vehicle, position_m, *, velocity_mps=(0.0, 0.0, 0.0),
     return x
 
 
-def state_derivative(x: np.ndarray, wrench: np.ndarray, vehicle: Vehicle, *,
-                     omega_des_rpm: np.ndarray | None = None) -> np.ndarray:
+def state_derivative(
+    x: np.ndarray, wrench: np.ndarray, vehicle: Vehicle, *, omega_des_rpm: np.ndarray | None = None
+) -> np.ndarray:
     """ẋ (N_STATE,) of state x (N_STATE,) under an applied wrench (4,) = (F [N], M [N·m]) —
     no rotor limits applied here (see `mix`)."""
     out = np.empty(N_STATE)

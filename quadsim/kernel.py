@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from quadsim._jit import jit, prange
-from quadsim.controllers.base import N_CMD, controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, mix, rk4_step, rotor_speed_command
+from quadsim.controllers.base import controller_inner, controller_outer
+from quadsim.dynamics import N_STATE, as_tuple, mix, rk4, rk4_rigid, rotor_speed
 from quadsim.params import P_G, P_KF, P_MASS, P_MOTOR_K
 from quadsim.rotation import euler_zxy_from_quat
 
@@ -30,14 +30,11 @@ A_SSE, A_MAX_ERR, A_N_SAT, A_EFFORT, A_FINAL_ERR, A_T_END, A_N_SAMPLES, A_ITER, 
 N_ACC = 11
 
 
-@jit
-def controller_view(x, s) -> None:
-    """The controllers' 12-state s (12,) = (p, v, (φ, θ, ψ), ω_b) of the full state x."""
-    for i in range(6):
-        s[i] = x[i]
+@jit(inline=True)
+def controller_view(x):
+    """The controllers' 12-state (p, v, (φ, θ, ψ), ω_b) as a tuple, of the full state x (array or tuple)."""
     phi, theta, psi = euler_zxy_from_quat(x[6], x[7], x[8], x[9])
-    s[6], s[7], s[8] = phi, theta, psi
-    s[9], s[10], s[11] = x[10], x[11], x[12]
+    return (x[0], x[1], x[2], x[3], x[4], x[5], phi, theta, psi, x[10], x[11], x[12])
 
 
 @jit
@@ -50,51 +47,53 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
     With store, the sample series go to out_x (N, N_STATE), out_s (N, 12) [controller view],
     out_wrench (N, 4) [applied F, M], out_thrust (N, 4) [N], out_sat (N,) [rotor at a limit].
     """
-    s = np.zeros(12)
-    s_rec = np.zeros(12)
-    cmd = np.zeros(N_CMD)
-    wrench_cmd = np.zeros(4)
-    wrench = np.zeros(4)
-    thrust = np.zeros(4)
-    omega_des = np.zeros(4)
-    k1 = np.empty(N_STATE)
-    k2 = np.empty(N_STATE)
-    k3 = np.empty(N_STATE)
-    k4 = np.empty(N_STATE)
-    xt = np.empty(N_STATE)
     for i in range(N_ACC):
         acc[i] = 0.0
     f_hover = veh[P_MASS] * veh[P_G] / 4.0
+    kf = veh[P_KF]
     lag = veh[P_MOTOR_K] > 0.0
     sample_dt = dt * steps_per_sample
+    y = as_tuple(x)  # the state, as a tuple in the hot loop
+    s = controller_view(y)
+    cmd = (0.0, 0.0, 0.0, 0.0, 0.0)
+    thrust = (0.0, 0.0, 0.0, 0.0)
+    wrench = (0.0, 0.0, 0.0, 0.0)
+    omega_des = (y[13], y[14], y[15], y[16])
+    sat = False
+    to_inner = 0  # physics steps until the next inner / outer controller update (no modulo in the loop)
+    inner_per_outer = steps_per_outer // steps_per_inner
+    to_outer = 0
     status = RUNNING
     n_samples = 0
     k = 0
     it = 0
-    sat = False
     while status == RUNNING:
         for _ in range(samples_per_iter):
             for sub in range(steps_per_sample):
-                new_inner = k % steps_per_inner == 0
-                if new_inner:
-                    controller_view(x, s)
-                    if k % steps_per_outer == 0:
-                        controller_outer(ctrl_id, ref[k], s, gains, veh, cmd)
-                    controller_inner(ctrl_id, ref[k], cmd, s, gains, veh, wrench_cmd)
-                    sat = mix(wrench_cmd, veh, thrust, wrench)
-                    rotor_speed_command(thrust, veh, omega_des)
-                    if not lag:
-                        for i in range(4):
-                            x[13 + i] = omega_des[i]
+                if to_inner == 0:
+                    to_inner = steps_per_inner
+                    s = controller_view(y)
+                    if to_outer == 0:
+                        to_outer = inner_per_outer
+                        cmd = controller_outer(ctrl_id, ref, k, s, gains, veh, cmd)
+                    to_outer -= 1
+                    wrench_cmd = controller_inner(ctrl_id, ref, k, cmd, s, gains, veh)
+                    thrust, wrench, sat = mix(wrench_cmd, veh)
+                    if lag:
+                        omega_des = rotor_speed(thrust, veh)
                 if sub == 0:
                     # --- sample at t = n_samples·Δ ---
-                    ex = x[0] - ref[k, 0]
-                    ey = x[1] - ref[k, 1]
-                    ez = x[2] - ref[k, 2]
+                    if not lag:  # ideal motors: the rotor states are the commanded speeds
+                        w = rotor_speed(thrust, veh) if k > 0 else omega_des
+                        y = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11], y[12],
+                             w[0], w[1], w[2], w[3])
+                    ex = y[0] - ref[k, 0]
+                    ey = y[1] - ref[k, 1]
+                    ez = y[2] - ref[k, 2]
                     err = math.sqrt(ex * ex + ey * ey + ez * ez)
                     finite = True
                     for i in range(N_STATE):
-                        if not math.isfinite(x[i]):
+                        if not math.isfinite(y[i]):
                             finite = False
                     if not finite:
                         status = DIVERGED_NONFINITE
@@ -108,48 +107,45 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                     if err > acc[A_MAX_ERR]:
                         acc[A_MAX_ERR] = err
                     if lag:
-                        kf = veh[P_KF]
-                        eff = 0.0
-                        for i in range(4):
-                            f = kf * x[13 + i] * x[13 + i]
-                            eff += (f - f_hover) ** 2
+                        f = (kf * y[13] * y[13], kf * y[14] * y[14], kf * y[15] * y[15], kf * y[16] * y[16])
                     else:
-                        eff = 0.0
-                        for i in range(4):
-                            eff += (thrust[i] - f_hover) ** 2
-                    acc[A_EFFORT] += eff * sample_dt
+                        f = thrust
+                    acc[A_EFFORT] += ((f[0] - f_hover) ** 2 + (f[1] - f_hover) ** 2 + (f[2] - f_hover) ** 2
+                                      + (f[3] - f_hover) ** 2) * sample_dt
                     if sat:
                         acc[A_N_SAT] += 1.0
                     if store:
                         for i in range(N_STATE):
-                            out_x[n_samples, i] = x[i]
-                        if new_inner:
-                            for i in range(12):
-                                out_s[n_samples, i] = s[i]
-                        else:
-                            controller_view(x, s_rec)
-                            for i in range(12):
-                                out_s[n_samples, i] = s_rec[i]
+                            out_x[n_samples, i] = y[i]
+                        sv = controller_view(y)
+                        for i in range(12):
+                            out_s[n_samples, i] = sv[i]
                         for i in range(4):
                             out_wrench[n_samples, i] = wrench[i]
-                            out_thrust[n_samples, i] = (veh[P_KF] * x[13 + i] * x[13 + i]) if lag else thrust[i]
+                            out_thrust[n_samples, i] = f[i]
                         out_sat[n_samples] = sat
                     n_samples += 1
-                rk4_step(x, wrench, omega_des, veh, dt, k1, k2, k3, k4, xt)
+                if lag:
+                    y = rk4(y, wrench, omega_des, veh, dt)
+                else:
+                    y = rk4_rigid(y, wrench, veh, dt) + (y[13], y[14], y[15], y[16])
                 k += 1
+                to_inner -= 1
             if status != RUNNING:
                 break
         if status != RUNNING:
             break
         it += 1
-        dx, dy, dz = x[0] - stop[0], x[1] - stop[1], x[2] - stop[2]
-        speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+        dx, dy, dz = y[0] - stop[0], y[1] - stop[1], y[2] - stop[2]
+        speed = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
         if not math.isfinite(speed):
             status = DIVERGED_NONFINITE
         elif math.sqrt(dx * dx + dy * dy + dz * dz) < pos_tol and speed < vel_tol:
             status = REACHED_GOAL
         elif it >= max_iter:
             status = TIMEOUT
+    for i in range(N_STATE):
+        x[i] = y[i]
     acc[A_N_SAMPLES] = n_samples
     acc[A_ITER] = it
     acc[A_STATUS] = status

@@ -16,7 +16,8 @@ from quadsim import _validate as v
 # Index layout of the packed vehicle vector handed to the compiled kernel (one place).
 P_MASS, P_G, P_IXX, P_IYY, P_IZZ, P_L, P_KF, P_KM = range(8)
 P_FMIN, P_FMAX, P_DX, P_DY, P_DZ, P_MOTOR_K, P_YAW_ROTORS = range(8, 15)
-N_VEHICLE = 15
+P_INV_MASS, P_INV_IXX, P_INV_IYY, P_INV_IZZ = range(15, 19)  # reciprocals: multiplies in the hot loop
+N_VEHICLE = 19
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,8 @@ class Vehicle:
         p[P_DX], p[P_DY], p[P_DZ] = self.drag_Nspm
         p[P_MOTOR_K] = 0.0 if self.motor_lag_per_s is None else self.motor_lag_per_s
         p[P_YAW_ROTORS] = 1.0 if self.yaw_through_rotors else 0.0
+        p[P_INV_MASS] = 1.0 / self.mass_kg
+        p[P_INV_IXX], p[P_INV_IYY], p[P_INV_IZZ] = (1.0 / i for i in self.inertia_kgm2)
         return p
 
 

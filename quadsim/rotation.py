@@ -31,7 +31,7 @@ def quat_to_rot(q: np.ndarray) -> np.ndarray:
     return R
 
 
-@jit
+@jit(inline=True)
 def euler_zxy_from_quat(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """(φ, θ, ψ) [rad] of the unit quaternion (w, x, y, z), Z-X-Y convention.
 
@@ -123,7 +123,8 @@ def body_rates_to_euler_rates(phi: float, theta: float, p: float, q: float,
     return dphi, dtheta, dpsi
 
 
-@jit
+@jit(inline=True)
 def wrap_angle(a: float) -> float:
-    """a [rad] wrapped to [-π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """a [rad] wrapped to [-π, π) (floor, not fmod: this runs in the hot loop)."""
+    two_pi = 2.0 * math.pi
+    return a - two_pi * math.floor((a + math.pi) / two_pi)

@@ -15,8 +15,9 @@ import numpy as np
 
 from quadsim import _validate as v
 
-# Columns of the packed reference table handed to the kernel: (N, REF_COLS).
-REF_POS, REF_VEL, REF_ACC, REF_YAW, REF_YAW_RATE, REF_COLS = 0, 3, 6, 9, 10, 11
+# Columns of the packed reference table handed to the kernel: (N, REF_COLS); sin and cos of the
+# yaw are precomputed so that the hot loop needs no trigonometry for them.
+REF_POS, REF_VEL, REF_ACC, REF_YAW, REF_YAW_RATE, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 0, 3, 6, 9, 10, 11, 12, 13
 
 
 @dataclass(frozen=True)
@@ -31,8 +32,9 @@ class FlatOutputs:
     yaw_rate_radps: np.ndarray
 
     def packed(self) -> np.ndarray:
-        """(N, REF_COLS) table: pos, vel, acc, yaw, yaw rate."""
-        return np.column_stack([self.pos_m, self.vel_mps, self.acc_mps2, self.yaw_rad, self.yaw_rate_radps])
+        """(N, REF_COLS) table: pos, vel, acc, yaw, yaw rate, sin yaw, cos yaw."""
+        return np.column_stack([self.pos_m, self.vel_mps, self.acc_mps2, self.yaw_rad, self.yaw_rate_radps,
+                                np.sin(self.yaw_rad), np.cos(self.yaw_rad)])
 
 
 def _rest_to_rest(tau: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -26,10 +26,11 @@ from quadsim.params import Vehicle
 
 REPORT_Q = (500.0, 500.0, 500.0, 100.0, 100.0, 100.0, 1000.0, 1000.0, 1000.0, 10.0, 10.0, 10.0)
 REPORT_R = (1e-5, 1e-5, 1e-5, 1e-5)
-# Tuned in acceleration units with feedforward (see README "LQR tuning"): position and
-# velocity weights give a ~5.6 rad/s translational loop, attitude weights a fast inner loop.
-TUNED_Q = (2000.0, 2000.0, 2000.0, 60.0, 60.0, 60.0, 20.0, 20.0, 5.0, 0.2, 0.2, 0.2)
-TUNED_R = (1.0, 1.0e-3, 1.0e-3, 1.0e-3)
+# Tuned in acceleration units with feedforward by a batch sweep (README "LQR tuning"): the best
+# worst-case MSE ratio to the PD preset over both helices and both start points among designs
+# whose rotors stay off their limits but for the first ~0.1 s of a 1 m start offset.
+TUNED_Q = (2000.0, 2000.0, 2000.0, 60.0, 60.0, 60.0, 20.0, 20.0, 5.0, 1.0, 1.0, 1.0)
+TUNED_R = (1.0, 1.0e-4, 1.0e-4, 1.0e-4)
 INPUT_UNITS = ("physical", "acceleration")
 _FIELDS = ("q_diag", "r_diag", "input_units", "feedforward")
 
@@ -157,6 +158,7 @@ class LQRGains:
         g[G_K:G_K + 48] = self.design(vehicle, design_yaw_rad).K.reshape(-1)
         g[G_FEEDFORWARD] = 1.0 if self.feedforward else 0.0
         g[G_DESIGN_YAW] = design_yaw_rad
+        g[G_DESIGN_YAW + 1], g[G_DESIGN_YAW + 2] = np.sin(design_yaw_rad), np.cos(design_yaw_rad)
         return g
 
     def to_dict(self) -> dict:

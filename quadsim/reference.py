@@ -1,0 +1,87 @@
+"""Independent reference integrator: the course simulator's scheme, with scipy's `solve_ivp`
+(DOP853, tight tolerances) and the controller evaluated continuously inside the ODE right-hand
+side (no zero-order hold), one 0.05 s iteration per call as the course's ode45 loop did.
+
+Used by the tests and the benchmark to bound the error of the fixed-step kernel. It is slow
+(pure-Python right-hand side) and meant for smooth runs: a loop whose rotors saturate makes the
+right-hand side discontinuous and the adaptive steps tiny.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from quadsim.controllers.base import controller_inner, controller_outer
+from quadsim.dynamics import N_STATE, derivative, initial_state, mix, rotor_speed
+from quadsim.kernel import controller_view
+from quadsim.simulate import Scenario
+
+
+@dataclass(frozen=True)
+class ReferenceRun:
+    """Samples t_s (N,) [s], pos_m (N, 3) [m], pos_des_m (N, 3); status, iterations, mse_m2, nfev."""
+
+    t_s: np.ndarray
+    pos_m: np.ndarray
+    pos_des_m: np.ndarray
+    status: str
+    iterations: int
+    mse_m2: float
+    nfev: int
+
+
+def continuous_rhs(scenario: Scenario):
+    """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
+    veh = scenario.vehicle.packed()
+    psi0 = float(scenario.trajectory.evaluate(0.0).yaw_rad[0])
+    gains = scenario.controller.packed(scenario.vehicle, design_yaw_rad=psi0)
+    ctrl = scenario.controller.ctrl_id
+    traj = scenario.trajectory
+    lag = scenario.vehicle.motor_lag_per_s is not None
+    out = np.empty(N_STATE)
+    cmd0 = (0.0,) * 5
+
+    def f(t, x):
+        ref = traj.evaluate(t).packed()
+        s = controller_view(x)
+        cmd = controller_outer(ctrl, ref, 0, s, gains, veh, cmd0)
+        wrench_cmd = controller_inner(ctrl, ref, 0, cmd, s, gains, veh)
+        thrust, wrench, _ = mix(wrench_cmd, veh)
+        omega_des = np.asarray(rotor_speed(thrust, veh)) if lag else np.zeros(4)
+        derivative(x, np.asarray(wrench), omega_des, veh, out)
+        return out.copy()
+
+    return f
+
+
+def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float = 1e-12,
+                       method: str = "DOP853") -> ReferenceRun:
+    """Fly `scenario` with solve_ivp and the continuous controller; same termination as the kernel."""
+    cfg = scenario.config
+    f = continuous_rhs(scenario)
+    x = initial_state(scenario.vehicle, scenario.start)
+    stop = np.asarray(scenario.stop)
+    n = cfg.samples_per_iteration
+    t_all, p_all, nfev, status, it = [], [], 0, "timeout", 0
+    for it in range(1, cfg.max_iterations + 1):
+        t0 = (it - 1) * cfg.iteration_s
+        t_eval = t0 + np.arange(n + 1) * cfg.sample_s
+        sol = solve_ivp(f, (t0, t_eval[-1]), x, method=method, t_eval=t_eval, rtol=rtol, atol=atol)
+        nfev += sol.nfev
+        if not sol.success or not np.all(np.isfinite(sol.y)):
+            status = "diverged"
+            break
+        t_all.append(sol.t[:-1])
+        p_all.append(sol.y[0:3, :-1].T)
+        x = sol.y[:, -1].copy()
+        if np.linalg.norm(x[0:3] - stop) < cfg.goal_pos_tol_m and np.linalg.norm(x[3:6]) < cfg.goal_vel_tol_mps:
+            status = "reached_goal"
+            break
+    t = np.concatenate(t_all) if t_all else np.zeros(0)
+    p = np.concatenate(p_all) if p_all else np.zeros((0, 3))
+    p_des = scenario.trajectory.evaluate(t).pos_m
+    mse = float(np.mean(np.sum((p - p_des) ** 2, axis=1))) if len(t) else float("nan")
+    return ReferenceRun(t_s=t, pos_m=p, pos_des_m=p_des, status=status, iterations=it, mse_m2=mse, nfev=nfev)
