@@ -1,0 +1,149 @@
+"""Simulator benchmark: prints one JSON object (DESIGN §4 targets; never asserted in tests).
+
+    python benchmarks/bench_sim.py            # ~1-2 minutes on the 2-core machine
+
+CPU times are medians of time.process_time() over repeated runs in this process (compiled kernel
+loaded from numba's cache); ratios are measured in the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import quadsim as q  # noqa: E402
+from quadsim.batch import simulate_batch  # noqa: E402
+from quadsim.report import case_scenario  # noqa: E402
+
+CIRCLE = case_scenario("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 30 s, timeout
+DIAMOND = case_scenario("pd", "report", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 9 s
+
+
+def cpu_ms(sc: q.Scenario, n: int = 15) -> tuple[float, int]:
+    q.simulate(sc)
+    ts = []
+    for _ in range(n):
+        t0 = time.process_time()
+        r = q.simulate(sc)
+        ts.append(time.process_time() - t0)
+    steps = round(r.metrics.flight_time_s * sc.config.physics_rate_hz)
+    return 1e3 * statistics.median(ts), steps
+
+
+def batch_rate(threads: int, n: int = 400) -> float:
+    gains = [q.PDGains(kp_pos=(k, 9.0, 18.5)) for k in np.linspace(4.0, 9.0, n)]
+    simulate_batch(DIAMOND, gains=gains[:4], threads=threads)
+    best = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        simulate_batch(DIAMOND, gains=gains, threads=threads)
+        best.append(time.perf_counter() - t0)
+    return n / statistics.median(best)
+
+
+def subprocess_json(code: str, env: dict | None = None, timeout: float = 300) -> dict:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
+                         env={**os.environ, **(env or {})}, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+COLD = """
+import json, time
+t0 = time.perf_counter()
+import quadsim
+from quadsim.report import case_scenario
+quadsim.simulate(case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
+print(json.dumps({'s': time.perf_counter() - t0}))
+"""
+
+# Peak RSS of the process, and what the work adds over the imported, warmed-up baseline
+# (numba/llvmlite, scipy and python-control alone take most of the baseline).
+PEAK_RUN = """
+import json, resource, tracemalloc
+import quadsim
+from quadsim.report import case_scenario
+from quadsim.warmup import warm_up
+warm_up()
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+sc = case_scenario('pd', 'report', 'circle', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+tracemalloc.start()
+quadsim.simulate(sc)
+alloc = tracemalloc.get_traced_memory()[1] / 2**20
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({'mb': peak, 'base': base, 'alloc': alloc}))
+"""
+
+PEAK_BATCH = """
+import json, resource, tracemalloc
+import numpy as np, quadsim
+from quadsim.batch import simulate_batch
+from quadsim.report import case_scenario
+from quadsim.warmup import warm_up
+warm_up()
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+sc = case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+starts = np.random.default_rng(0).uniform(-0.2, 0.2, size=(10000, 3))
+tracemalloc.start()
+b = simulate_batch(sc, starts=starts)
+alloc = tracemalloc.get_traced_memory()[1] / 2**20
+assert len(b) == 10000
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({'mb': peak, 'base': base, 'alloc': alloc}))
+"""
+
+PLAIN = """
+import json, time, quadsim
+from quadsim.report import case_scenario
+sc = case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+t0 = time.process_time(); quadsim.simulate(sc); print(json.dumps({'s': time.process_time() - t0}))
+"""
+
+
+def main() -> None:
+    from quadsim.reference import simulate_reference
+    from quadsim.warmup import warm_up
+
+    warm_up()
+    out: dict = {}
+    out["circle_1khz_cpu_ms"], circle_steps = cpu_ms(CIRCLE)
+    cfg500 = q.SimConfig(physics_rate_hz=500.0, outer_rate_hz=500.0, inner_rate_hz=500.0)
+    out["circle_500hz_cpu_ms"], _ = cpu_ms(CIRCLE.with_(config=cfg500))
+    out["diamond_1khz_cpu_ms"], _ = cpu_ms(DIAMOND)
+    out["lqr_circle_1khz_cpu_ms"], _ = cpu_ms(CIRCLE.with_(controller=q.LQRGains.preset("tuned")))
+    out["ns_per_step"] = out["circle_1khz_cpu_ms"] * 1e6 / circle_steps
+    out["batch_runs_per_s_1core"] = batch_rate(1)
+    out["batch_runs_per_s_2cores"] = batch_rate(2)
+    out["batch_speedup_2cores"] = out["batch_runs_per_s_2cores"] / out["batch_runs_per_s_1core"]
+    out["cold_start_cached_s"] = statistics.median(subprocess_json(COLD)["s"] for _ in range(3))
+    with tempfile.TemporaryDirectory() as cache:
+        out["cold_start_uncached_s"] = subprocess_json(COLD, env={"NUMBA_CACHE_DIR": cache})["s"]
+    for key, code in (("run", PEAK_RUN), ("batch_10k", PEAK_BATCH)):
+        m = subprocess_json(code)
+        out[f"{key}_peak_mb"] = m["mb"]
+        out[f"{key}_added_rss_mb"] = m["mb"] - m["base"]
+        out[f"{key}_alloc_peak_mb"] = m["alloc"]
+    out["import_baseline_rss_mb"] = m["base"]
+    plain_s = subprocess_json(PLAIN, env={"QUADSIM_NO_JIT": "1"})["s"]
+    out["uncompiled_diamond_cpu_ms"] = 1e3 * plain_s
+    out["ratio_vs_uncompiled"] = 1e3 * plain_s / out["diamond_1khz_cpu_ms"]
+    t0 = time.process_time()
+    ref = simulate_reference(DIAMOND, rtol=1e-9, atol=1e-11)
+    ivp_s = time.process_time() - t0
+    r = q.simulate(DIAMOND)
+    out["solve_ivp_diamond_cpu_ms"] = 1e3 * ivp_s
+    out["ratio_vs_solve_ivp"] = 1e3 * ivp_s / out["diamond_1khz_cpu_ms"]
+    out["max_pos_diff_vs_solve_ivp_m"] = float(np.linalg.norm(ref.pos_m - r.pos_m, axis=1).max())
+    print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,13 @@
+"""The code base passes ruff (configured in pyproject.toml)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_ruff_clean():
+    p = subprocess.run([sys.executable, "-m", "ruff", "check", "quadsim", "app", "tests", "benchmarks", "assets"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr

@@ -1,0 +1,177 @@
+"""The whole loop: the report's table, termination, divergence, metrics, batch and compiled/plain
+equality, and the distance to a tight continuous-control solve_ivp run."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import quadsim as q
+from quadsim.batch import simulate_batch
+from quadsim.io import CSV_COLUMNS, result_table
+from quadsim.metrics import mse_from_series
+from quadsim.reference import simulate_reference
+from quadsim.report import case_scenario
+
+REPORT_START = dict(start=(0.0, 0.0, 0.0), stop=(1.0, 0.0, 0.0))
+
+
+def run(ctrl, preset, traj, start=None, stop=None, **kw):
+    return q.simulate(case_scenario(ctrl, preset, traj, start, stop, **kw))
+
+
+@pytest.fixture(scope="module")
+def pd_diamond():
+    return run("pd", "report", "diamond", **REPORT_START)
+
+
+def test_report_pd_diamond(pd_diamond):
+    m = pd_diamond.metrics
+    assert (m.iterations, m.status) == (180, "reached_goal")
+    assert m.flight_time_s == pytest.approx(9.0)
+    assert m.mse_m2 == pytest.approx(0.0126, rel=0.03)
+
+
+def test_report_pd_circle_with_the_diamonds_start_and_stop():
+    m = run("pd", "report", "circle", **REPORT_START).metrics
+    assert (m.iterations, m.status) == (600, "timeout")
+    assert m.mse_m2 == pytest.approx(0.0280, rel=0.03)
+
+
+def test_pd_circle_from_its_own_start():
+    m = run("pd", "report", "circle").metrics
+    assert (m.iterations, m.status) == (157, "reached_goal")
+    assert m.mse_m2 == pytest.approx(0.0156, rel=0.03)
+
+
+@pytest.mark.parametrize("traj", ["diamond", "circle"])
+def test_report_lqr_runs_to_the_end_bounded(traj):
+    r = run("lqr", "report", traj)
+    assert r.status != "diverged"
+    assert r.metrics.iterations == 600 or r.status == "reached_goal"
+    assert np.all(np.isfinite(r.pos_m)) and r.metrics.max_error_m < 2.0
+    assert r.metrics.rotor_limit_fraction > 0.9  # the gains are far beyond what the rotors give
+
+
+def test_report_lqr_diverges_with_the_course_yaw_shortcut():
+    """Why yaw goes through the rotors by default: the unclamped yaw moment of Table 2's gains."""
+    r = run("lqr", "report", "diamond", vehicle=q.Vehicle(yaw_through_rotors=False))
+    assert r.status == "diverged" and r.metrics.flight_time_s < 0.1
+    assert "non-finite" in r.reason
+
+
+def test_course_yaw_shortcut_leaves_the_pd_runs_unchanged(pd_diamond):
+    r = run("pd", "report", "diamond", vehicle=q.Vehicle(yaw_through_rotors=False), **REPORT_START)
+    assert r.metrics.iterations == 180
+    np.testing.assert_allclose(r.pos_m, pd_diamond.pos_m, atol=1e-12)
+
+
+@pytest.mark.parametrize("traj,start,stop", [("diamond", None, None), ("circle", None, None),
+                                             ("circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))])
+def test_tuned_lqr_beats_pd_without_chatter(traj, start, stop):
+    lqr = run("lqr", "tuned", traj, start, stop).metrics
+    pd = run("pd", "report", traj, start, stop).metrics
+    assert lqr.status == pd.status
+    assert lqr.mse_m2 <= pd.mse_m2
+    # rotors off their limits; from a 1 m start offset only during the first ~0.1 s
+    assert lqr.rotor_limit_fraction <= (0.0 if start is None else 0.01)
+
+
+def test_metrics_agree_with_the_time_series(pd_diamond):
+    r, m = pd_diamond, pd_diamond.metrics
+    assert len(r.t_s) == m.n_samples == 5 * m.iterations
+    np.testing.assert_allclose(r.t_s, np.arange(900) * 0.01)
+    assert m.mse_m2 == pytest.approx(mse_from_series(r.pos_m, r.ref.pos_m), rel=1e-12)
+    np.testing.assert_allclose(m.mse_axis_m2, np.mean(r.error_m**2, axis=0), rtol=1e-12)
+    assert m.rmse_m == pytest.approx(math.sqrt(m.mse_m2))
+    assert m.max_error_m == pytest.approx(np.linalg.norm(r.error_m, axis=1).max())
+    # reached goal means the final state passes the goal test, and the sample before it did not
+    stop = np.array(r.scenario.stop)
+    assert np.linalg.norm(r.final_state[0:3] - stop) < 0.05 and np.linalg.norm(r.final_state[3:6]) < 0.05
+    assert m.goal_distance_m == pytest.approx(np.linalg.norm(r.final_state[0:3] - stop))
+    # euler angles of the samples are those of the stored quaternions; thrusts within limits
+    lo, hi = r.scenario.vehicle.rotor_thrust_limits_N
+    assert np.all(r.rotor_thrust_N >= lo - 1e-15) and np.all(r.rotor_thrust_N <= hi + 1e-15)
+    np.testing.assert_allclose(r.wrench[:, 0], r.rotor_thrust_N.sum(axis=1), rtol=1e-12)
+    assert result_table(r).shape == (900, len(CSV_COLUMNS))
+
+
+def test_divergence_is_detected_and_keeps_the_partial_result():
+    gains = q.PDGains(kp_pos=(60.0, 60.0, 18.5), kd_pos=(0.0, 0.0, 22.0))  # undamped, fast: unstable
+    r = q.simulate(q.Scenario(controller=gains, config=q.SimConfig(diverge_error_m=0.5)))
+    assert r.status == "diverged"
+    assert "tracking error exceeded 0.5 m" in r.reason
+    assert 0 < len(r.t_s) < 900 and np.linalg.norm(r.error_m, axis=1).max() <= 0.5
+    assert r.metrics.flight_time_s < 9.0
+
+
+def test_separate_loop_rates_and_motor_lag():
+    base = case_scenario("pd", "report", "diamond", None, None)
+    slow = q.simulate(base.with_(config=q.SimConfig(outer_rate_hz=100.0, inner_rate_hz=500.0)))
+    assert slow.status == "reached_goal" and slow.metrics.mse_m2 == pytest.approx(0.0126, rel=0.1)
+    lag = q.simulate(base.with_(vehicle=q.Vehicle(motor_lag_per_s=1000.0)))
+    assert lag.status == "reached_goal" and lag.metrics.mse_m2 == pytest.approx(0.0126, rel=0.05)
+    sluggish = q.simulate(base.with_(vehicle=q.Vehicle(motor_lag_per_s=5.0)))
+    assert sluggish.metrics.mse_m2 > lag.metrics.mse_m2
+    with pytest.raises(ValueError, match="config.inner_rate_hz"):
+        q.SimConfig(inner_rate_hz=300.0)
+    with pytest.raises(ValueError, match="config.physics_rate_hz"):
+        q.SimConfig(physics_rate_hz=0.0)
+    with pytest.raises(ValueError, match="config.outer_rate_hz"):
+        q.SimConfig(outer_rate_hz=-5.0)
+
+
+def test_batch_equals_single_runs():
+    base = case_scenario("pd", "report", "diamond", None, None)
+    gains = [q.PDGains(kp_pos=(k, 9.0, 18.5)) for k in (3.0, 6.19, 12.0)]
+    starts = [(0.0, 0.0, 0.0), (0.1, -0.1, 0.0), (0.0, 0.2, 0.1)]
+    b = simulate_batch(base, gains=gains, starts=starts)
+    for g, s, m in zip(gains, starts, b.metrics, strict=True):
+        single = q.simulate(base.with_(controller=g, start_m=s)).metrics
+        assert m == single
+    lq = simulate_batch(case_scenario("lqr", "tuned", "circle", None, None), gains=[q.LQRGains.preset("tuned")] * 2)
+    assert lq.metrics[0] == lq.metrics[1] == run("lqr", "tuned", "circle").metrics
+    with pytest.raises(ValueError, match="batch: gains, starts and stops must have one length"):
+        simulate_batch(base, gains=gains, starts=starts[:2])
+    with pytest.raises(ValueError, match="gains: every run"):
+        simulate_batch(base, gains=[q.PDGains(), q.LQRGains()])
+
+
+def test_compiled_and_plain_python_paths_agree(tmp_path, pd_diamond):
+    code = ("import json, quadsim as q\n"
+            "from quadsim.report import case_scenario\n"
+            "r = q.simulate(case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)))\n"
+            "print(json.dumps({'pos': r.pos_m.tolist(), 'mse': r.metrics.mse_m2, 'it': r.metrics.iterations}))\n")
+    env = dict(os.environ, QUADSIM_NO_JIT="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300, check=True)
+    plain = json.loads(out.stdout)
+    assert plain["it"] == pd_diamond.metrics.iterations
+    np.testing.assert_allclose(np.array(plain["pos"]), pd_diamond.pos_m, rtol=0, atol=1e-12)
+    assert plain["mse"] == pytest.approx(pd_diamond.metrics.mse_m2, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_fixed_step_kernel_is_close_to_continuous_solve_ivp():
+    """The course integrated with ode45 and the controller inside the ODE; our 1 kHz zero-order
+    hold differs by O(dt): on the circle from its own start by under 1e-5 m."""
+    sc = case_scenario("pd", "report", "circle", None, None)
+    ref = simulate_reference(sc, rtol=1e-9, atol=1e-11)
+    r = q.simulate(sc)
+    assert ref.status == r.status and ref.iterations == r.metrics.iterations
+    assert np.linalg.norm(ref.pos_m - r.pos_m, axis=1).max() < 1e-5
+    assert r.metrics.mse_m2 == pytest.approx(ref.mse_m2, rel=1e-4)
+
+
+def test_bad_scenarios_name_the_field():
+    with pytest.raises(ValueError, match=r"start\[1\]: must be finite"):
+        q.Scenario(start_m=(0.0, float("nan"), 0.0))
+    with pytest.raises(ValueError, match="stop: expected 3 numbers"):
+        q.Scenario(stop_m=(1.0, 2.0))
+    with pytest.raises(ValueError, match="controller: expected PDGains or LQRGains"):
+        q.Scenario(controller="pd")
+    with pytest.raises(ValueError, match="controller: unknown 'mpc'"):
+        q.default_gains("mpc")
