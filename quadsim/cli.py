@@ -42,14 +42,10 @@ def _kv(text: str):
         raise argparse.ArgumentTypeError(f"{k.strip()}: expected a number, got {val!r}") from None
 
 
-def _build_parser() -> _Parser:
+def _add_scenario_args(run) -> None:
     from quadsim.controllers import CONTROLLERS
     from quadsim.trajectories import TRAJECTORIES
 
-    p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR).")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    run = sub.add_parser("run", help="simulate one flight and print its metrics")
     run.add_argument("--controller", choices=list(CONTROLLERS), default=None,
                      help="controller (default: the gains file's, else pd)")
     run.add_argument("--trajectory", choices=list(TRAJECTORIES), default="diamond")
@@ -70,8 +66,23 @@ def _build_parser() -> _Parser:
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
+
+
+def _build_parser() -> _Parser:
+    from quadsim.controllers import CONTROLLERS
+
+    p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="simulate one flight and print its metrics")
+    _add_scenario_args(run)
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--csv", metavar="FILE", help="write the 0.01 s samples to FILE")
+
+    ex = sub.add_parser("export", help="simulate one flight and write the report's figures, JSON and CSV")
+    _add_scenario_args(ex)
+    ex.add_argument("--out", metavar="DIR", default="exports", help="output folder (default: exports)")
+    ex.add_argument("--dpi", type=float, default=120.0)
 
     g = sub.add_parser("gains", help="write a controller's gains as TOML")
     g.add_argument("--controller", choices=list(CONTROLLERS), default="pd")
@@ -125,6 +136,24 @@ def _cmd_run(ns) -> int:
     return 0
 
 
+def _cmd_export(ns) -> int:
+    from pathlib import Path
+
+    from quadsim import io
+    from quadsim.figures import save_report_figures
+    from quadsim.simulate import simulate
+
+    result = simulate(_scenario(ns))
+    out = Path(ns.out)
+    paths = save_report_figures(result, out, dpi=ns.dpi)
+    (out / "run.json").write_text(json.dumps(result.summary(), indent=1) + "\n", encoding="utf-8")
+    paths += [out / "run.json", io.write_csv(result, out / "run.csv")]
+    print(f"{result.reason}; MSE {result.metrics.mse_m2:.5f} m²")
+    for p in paths:
+        print(f"  wrote {p}")
+    return 0
+
+
 def _cmd_gains(ns) -> int:
     from quadsim import io
     from quadsim.controllers import default_gains
@@ -164,7 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
     try:
         ns = parser.parse_args(argv)
-        return {"run": _cmd_run, "gains": _cmd_gains, "table": _cmd_table, "warmup": _cmd_warmup}[ns.command](ns)
+        commands = {"run": _cmd_run, "export": _cmd_export, "gains": _cmd_gains, "table": _cmd_table,
+                    "warmup": _cmd_warmup}
+        return commands[ns.command](ns)
     except _UsageError as exc:
         print(f"quadsim: error: {exc}", file=sys.stderr)
         return 2

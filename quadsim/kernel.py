@@ -91,11 +91,10 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                     ey = y[1] - ref[k, 1]
                     ez = y[2] - ref[k, 2]
                     err = math.sqrt(ex * ex + ey * ey + ez * ez)
-                    finite = True
+                    total = 0.0  # NaN or inf anywhere makes the sum non-finite
                     for i in range(N_STATE):
-                        if not math.isfinite(y[i]):
-                            finite = False
-                    if not finite:
+                        total += y[i]
+                    if not math.isfinite(total):
                         status = DIVERGED_NONFINITE
                         break
                     if err > diverge_m:

@@ -97,3 +97,13 @@ def test_table_command(capsys):
     rows = json.loads(capsys.readouterr().out)
     pd = [r for r in rows if r["controller"] == "pd"]
     assert [r["iterations"] for r in pd] == [180, 600, 157]
+
+
+def test_export_writes_figures_json_and_csv(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["export", "--trajectory", "circle", "--out", str(out), "--dpi", "60"]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["path3d.png", "xyz.png", "errors.png", "attitude.png", "rotors.png", "run.json", "run.csv"])
+    for p in out.glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+    assert json.loads((out / "run.json").read_text())["iterations"] == 157
