@@ -53,5 +53,5 @@ def table_markdown(rows: list[dict]) -> str:
     for r in rows:
         out.append(f"| {r['controller']} ({r['preset']}) | {r['trajectory']} | {pt(r['start_m'])} → {pt(r['stop_m'])} "
                    f"| {rep(r)} | {r['iterations']}, {r['flight_time_s']:.2f} s, {r['status']} | {r['mse_m2']:.4f} "
-                   f"| {100 * r['rotor_limit_fraction']:.0f} % |")
+                   f"| {100 * r['rotor_limit_fraction']:.1f} % |")
     return "\n".join(out)
