@@ -198,7 +198,7 @@ def blade(spin: int) -> trimesh.Trimesh:
 
     phi = np.linspace(0.0, 2 * np.pi, n_sec, endpoint=False)
     rings = []
-    for ri, c, t, th, sw in zip(r, chord, thick, theta, sweep):
+    for ri, c, t, th, sw in zip(r, chord, thick, theta, sweep, strict=True):
         s = 0.5 * c * np.cos(phi)  # chordwise, + = leading edge
         h = 0.5 * t * np.sin(phi) + 0.04 * c * (1.0 - (2.0 * s / c) ** 2)  # camber
         s = s + sw

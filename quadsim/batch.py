@@ -66,7 +66,7 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
         raise ValueError("gains: every run of a batch must use the same controller type")
     first = base.with_(controller=gains_list[0])
     args = kernel_args(first)
-    psi0 = float(first.trajectory.evaluate(0.0).yaw_rad[0])
+    psi0 = first.trajectory.initial_yaw_rad
     gains_rows = np.array([g.packed(base.vehicle, design_yaw_rad=psi0) for g in gains_list])
     x0s = np.array([initial_state(base.vehicle, p) for p in _points("starts", starts, n, base.start)])
     stop_rows = _points("stops", stops, n, base.stop)

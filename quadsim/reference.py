@@ -36,7 +36,7 @@ class ReferenceRun:
 def continuous_rhs(scenario: Scenario):
     """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
     veh = scenario.vehicle.packed()
-    psi0 = float(scenario.trajectory.evaluate(0.0).yaw_rad[0])
+    psi0 = scenario.trajectory.initial_yaw_rad
     gains = scenario.controller.packed(scenario.vehicle, design_yaw_rad=psi0)
     ctrl = scenario.controller.ctrl_id
     traj = scenario.trajectory

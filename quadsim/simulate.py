@@ -118,7 +118,7 @@ def reference_table(trajectory: Trajectory, config: SimConfig) -> np.ndarray:
 def kernel_args(scenario: Scenario) -> dict:
     """The compiled loop's arguments for a scenario (shared by simulate and the batch API)."""
     sc, cfg = scenario, scenario.config
-    psi0 = float(sc.trajectory.evaluate(0.0).yaw_rad[0])
+    psi0 = sc.trajectory.initial_yaw_rad
     return dict(
         veh=sc.vehicle.packed(), ctrl_id=sc.controller.ctrl_id,
         gains=sc.controller.packed(sc.vehicle, design_yaw_rad=psi0),

@@ -8,6 +8,7 @@ Rest-to-rest polynomials on τ = t/T ∈ [0, 1]:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -63,15 +64,20 @@ class Trajectory:
     name: str = ""
     yaw_rad: float = 0.0
 
-    @property
+    @functools.cached_property
     def start_m(self) -> tuple[float, float, float]:
         """Reference position at t = 0 (the default start point) [m]."""
         return _clean(self.evaluate(np.zeros(1)).pos_m[0])
 
-    @property
+    @functools.cached_property
     def end_m(self) -> tuple[float, float, float]:
         """Reference position once the trajectory holds (the default stop point) [m]."""
         return _clean(self.evaluate(np.array([self.duration_s])).pos_m[0])
+
+    @functools.cached_property
+    def initial_yaw_rad(self) -> float:
+        """Reference yaw at t = 0 [rad] (the LQR design yaw ψ0)."""
+        return float(self.evaluate(np.zeros(1)).yaw_rad[0])
 
     def evaluate(self, t_s) -> FlatOutputs:
         """Flat outputs at times t_s (N,) [s] (a scalar gives N = 1)."""

@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from quadsim.rotation import (
-    body_rates_to_euler_rates, euler_rates_to_body_rates, euler_zxy_from_quat, euler_zxy_to_rot, quat_to_rot,
-    rot_to_quat, wrap_angle,
+    body_rates_to_euler_rates,
+    euler_rates_to_body_rates,
+    euler_zxy_from_quat,
+    euler_zxy_to_rot,
+    quat_to_rot,
+    rot_to_quat,
+    wrap_angle,
 )
 
 rng = np.random.default_rng(7)
