@@ -84,7 +84,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                 if sub == 0:
                     # --- sample at t = n_samples·Δ ---
                     if not lag:  # ideal motors: the rotor states are the commanded speeds
-                        w = rotor_speed(thrust, veh) if k > 0 else omega_des
+                        w = rotor_speed(thrust, veh)
                         y = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11], y[12],
                              w[0], w[1], w[2], w[3])
                     ex = y[0] - ref[k, 0]
