@@ -65,16 +65,16 @@ quadsim.simulate(case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0,
 print(json.dumps({'s': time.perf_counter() - t0}))
 """
 
-# Peak RSS of the process, and what the work adds over the imported, warmed-up baseline
-# (numba/llvmlite, scipy and python-control alone take most of the baseline).
+# Peak RSS of a fresh process doing only this work (PD: python-control, ~80 MB, is not loaded),
+# and what the work adds over the baseline of the imported package with its kernel loaded
+# (numba/llvmlite take most of that baseline).
 PEAK_RUN = """
 import json, resource, tracemalloc
 import quadsim
 from quadsim.report import case_scenario
-from quadsim.warmup import warm_up
-warm_up()
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 sc = case_scenario('pd', 'report', 'circle', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+quadsim.simulate(sc.with_(config=quadsim.SimConfig(max_time_s=0.05)))  # load the compiled kernel
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 tracemalloc.start()
 quadsim.simulate(sc)
 alloc = tracemalloc.get_traced_memory()[1] / 2**20
@@ -87,10 +87,9 @@ import json, resource, tracemalloc
 import numpy as np, quadsim
 from quadsim.batch import simulate_batch
 from quadsim.report import case_scenario
-from quadsim.warmup import warm_up
-warm_up()
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 sc = case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+simulate_batch(sc.with_(config=quadsim.SimConfig(max_time_s=0.05)), starts=np.zeros((2, 3)))  # load kernel
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 starts = np.random.default_rng(0).uniform(-0.2, 0.2, size=(10000, 3))
 tracemalloc.start()
 b = simulate_batch(sc, starts=starts)
