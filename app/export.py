@@ -1,0 +1,127 @@
+"""Export of the shown run: a PNG of the 3D view (rendered by the browser), plot PNGs (matplotlib,
+headless), the run's JSON summary and CSV samples, into `<exports>/<timestamp>/`; the session then
+offers them as one zip download.
+
+Plot PNGs come from `quadsim.figures.save_report_figures` when that module is present; otherwise
+`_fallback_figures` draws a minimal set here (one module, Agg canvas, no pyplot).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import quadsim
+from quadsim.io import write_csv
+
+
+@dataclass
+class ExportResult:
+    folder: Path
+    files: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def zip_bytes(self) -> bytes:
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for p in self.files:
+                zf.write(p, arcname=f"{self.folder.name}/{p.name}")
+        return buf.getvalue()
+
+
+def new_export_dir(root: Path) -> Path:
+    """A fresh `<root>/<YYYYmmdd-HHMMSS>[-n]/` folder."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    root = Path(root)
+    for n in range(1000):
+        folder = root / (stamp if n == 0 else f"{stamp}-{n}")
+        try:
+            folder.mkdir(parents=True, exist_ok=False)
+            return folder
+        except FileExistsError:
+            continue
+    raise ValueError(f"exports: cannot create a new folder under {root}")
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """PNG of an (H, W, 3|4) uint8 image; RGBA is composited over white (get_render's PNG has a
+    transparent background)."""
+    from PIL import Image
+
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 4:
+        a = img[..., 3:4].astype(np.float32) / 255.0
+        img = (img[..., :3].astype(np.float32) * a + 255.0 * (1.0 - a)).round().astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def export_run(result: quadsim.Result, folder: Path, *, scene_png: bytes | None = None,
+               previous: quadsim.Result | None = None) -> ExportResult:
+    """Write scene.png (if given), the plot PNGs, summary.json and samples.csv into `folder`."""
+    out = ExportResult(Path(folder))
+    out.folder.mkdir(parents=True, exist_ok=True)
+    if scene_png is not None:
+        p = out.folder / "scene.png"
+        p.write_bytes(scene_png)
+        out.files.append(p)
+    try:
+        out.files += _figures(result, out.folder, previous)
+    except Exception as exc:  # plots are a bonus: never lose the data files over them
+        out.warnings.append(f"plot PNGs failed: {exc}")
+    summary = out.folder / "summary.json"
+    summary.write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
+    out.files.append(summary)
+    out.files.append(write_csv(result, out.folder / "samples.csv"))
+    gains = out.folder / "gains.toml"
+    gains.write_text(quadsim.io.gains_to_toml(result.scenario.controller), encoding="utf-8")
+    out.files.append(gains)
+    return out
+
+
+def _figures(result, folder: Path, previous) -> list[Path]:
+    try:
+        from quadsim.figures import save_report_figures
+    except ImportError:
+        return _fallback_figures(result, folder)
+    return save_report_figures(result, folder, ghost=previous)
+
+
+def _fallback_figures(result: quadsim.Result, folder: Path) -> list[Path]:
+    """Minimal plots (error, position, attitude, thrust) when quadsim.figures is not available."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    t = result.t_s
+    lo, hi = result.scenario.vehicle.rotor_thrust_limits_N
+    panels = [
+        ("position error [m]", [(result.error_m[:, i], f"e{a}", "-") for i, a in enumerate("xyz")]),
+        ("position [m]", [(result.pos_m[:, i], a, "-") for i, a in enumerate("xyz")]
+         + [(result.ref.pos_m[:, i], f"{a} des", "--") for i, a in enumerate("xyz")]),
+        ("attitude [deg]", [(np.degrees(result.euler_rad[:, i]), n, "-")
+                            for i, n in enumerate(("roll", "pitch", "yaw"))]),
+        ("rotor thrust [N]", [(result.rotor_thrust_N[:, i], f"f{i + 1}", "-") for i in range(4)]
+         + [(np.full(len(t), lo), "min", ":"), (np.full(len(t), hi), "max", ":")]),
+    ]
+    fig = Figure(figsize=(8, 10))
+    FigureCanvasAgg(fig)
+    for k, (ylabel, lines) in enumerate(panels):
+        ax = fig.add_subplot(len(panels), 1, k + 1)
+        for y, label, style in lines:
+            ax.plot(t, y, style, label=label, linewidth=1.0)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    fig.axes[-1].set_xlabel("t [s]")
+    fig.suptitle(result.reason)
+    fig.tight_layout()
+    path = folder / "plots.png"
+    fig.savefig(path, dpi=100)
+    return [path]

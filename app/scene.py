@@ -1,0 +1,215 @@
+"""3D scene of one tab: an adapter that owns its scene handles and updates them in place
+(`handle.position = …`, `handle.points = …`); nodes are added once, in `__init__`.
+
+Frames: world W is z-up (viser's up direction is +z). quadsim quaternions are (w, x, y, z), the
+same order as viser's wxyz, so they pass through unchanged.
+
+Vehicle: body mesh + four propeller frames at the hub positions of assets/quadrotor_layout.json,
+each spinning about its own +z with the rotor speed (drawn slowed down: SPIN_VISUAL_SCALE) in the
+layout's spin direction. The 12 cm vehicle is drawn enlarged (vehicle scale) so it is visible next
+to a metre-sized trajectory.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import quadsim
+
+log = logging.getLogger(__name__)
+
+ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
+SPIN_VISUAL_SCALE = 0.1  # propellers drawn at 1/10 of the rotor speed (the true ~1100 rpm strobes at 30 fps)
+ERROR_COLOR_MAX_M = 0.2  # path colour saturates (red) at this tracking error
+PATH_STRIDE = 2  # draw every 2nd 0.01 s sample of the flown path
+TARGET_DT_S = 0.02
+
+
+@dataclass(frozen=True)
+class Assets:
+    """Mesh bytes and the layout (hub positions [m] (4, 3) in b, spin directions (4,))."""
+
+    body_glb: bytes | None
+    prop_glbs: tuple[bytes | None, ...]
+    hub_positions_m: np.ndarray
+    spin_directions: np.ndarray
+
+
+@functools.lru_cache(maxsize=1)
+def load_assets(assets_dir: Path = ASSETS_DIR) -> Assets:
+    """GLB bytes (passed as bytes to add_glb: a trimesh round trip drops the vertex colours).
+    Falls back to primitive shapes (None meshes) when the assets folder is missing."""
+    try:
+        layout = json.loads((assets_dir / "quadrotor_layout.json").read_text(encoding="utf-8"))
+        body = (assets_dir / layout["body_mesh"]).read_bytes()
+        cache: dict[str, bytes] = {}
+        props = []
+        for name in layout["propeller_meshes"]:
+            if name not in cache:
+                cache[name] = (assets_dir / name).read_bytes()
+            props.append(cache[name])
+        return Assets(body, tuple(props), np.asarray(layout["hub_positions"], dtype=float),
+                      np.asarray(layout["spin_directions"], dtype=float))
+    except (OSError, KeyError, ValueError) as exc:
+        log.warning("quadrotor assets not found in %s (%s): drawing a simple stand-in", assets_dir, exc)
+        L = quadsim.Vehicle().arm_length_m
+        hubs = np.array([[L, 0, 0.01], [0, L, 0.01], [-L, 0, 0.01], [0, -L, 0.01]])
+        return Assets(None, (None,) * 4, hubs, np.array([-1.0, 1.0, -1.0, 1.0]))
+
+
+def error_colors(err_m: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 colours green (0) → yellow → red (≥ ERROR_COLOR_MAX_M) for errors err_m (N,) [m]."""
+    u = np.clip(np.nan_to_num(err_m, nan=ERROR_COLOR_MAX_M) / ERROR_COLOR_MAX_M, 0.0, 1.0)
+    r = np.clip(2.0 * u, 0.0, 1.0)
+    g = np.clip(2.0 * (1.0 - u), 0.0, 1.0)
+    b = np.full_like(u, 0.15)
+    srgb = np.column_stack([r * 0.9 + 0.05, g * 0.75 + 0.05, b])
+    # three.js takes vertex colours as linear (uniform colours are converted from sRGB for us).
+    return np.round(srgb**2.2 * 255).astype(np.uint8)
+
+
+def _segments(points: np.ndarray) -> np.ndarray:
+    """(N, 3) polyline → (N-1, 2, 3) segments (at least one, degenerate if needed)."""
+    p = np.asarray(points, dtype=np.float32)
+    if len(p) < 2:
+        p = np.vstack([p, p]) if len(p) else np.zeros((2, 3), np.float32)
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def bbox_camera(points: np.ndarray, fov_rad: float = math.radians(50)) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, look-at point) framing the bounding box of points (N, 3) [m]: looking along
+    the box's thinnest direction (so a planar helix is seen face-on), from slightly above."""
+    lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)
+    center = (lo + hi) / 2.0
+    ext = np.maximum(hi - lo, 0.05)
+    w = 1.0 / (ext + 0.4 * ext.max())
+    direction = np.array([w[0], -w[1], w[2]])
+    direction /= np.linalg.norm(direction)
+    direction[2] = max(direction[2], 0.45)
+    direction /= np.linalg.norm(direction)
+    radius = 0.5 * float(np.linalg.norm(ext))
+    dist = 0.85 * max(radius, 0.5) / math.tan(fov_rad / 2.0)
+    return center + dist * direction, center
+
+
+class SceneView:
+    """Scene handles of one client; `show_result` updates the paths, `set_pose` the vehicle."""
+
+    def __init__(self, scene, *, assets: Assets | None = None, vehicle_scale: float = 4.0):
+        self._scene = scene
+        self.assets = assets or load_assets()
+        self.vehicle_scale = float(vehicle_scale)
+        self._rotor_angle = np.zeros(4)
+        # Cheap lighting: no environment map (the default HDRI costs seconds under software WebGL),
+        # the default directional lights without shadows, plus an ambient fill.
+        scene.configure_environment_map(None)
+        scene.configure_default_lights(True, cast_shadow=False)
+        scene.add_light_ambient("/lights/ambient", intensity=1.2)
+        self.grid = scene.add_grid("/ground", width=6.0, height=6.0, cell_size=0.25, section_size=1.0,
+                                   plane="xy", shadow_opacity=0.0)
+        seg = _segments(np.zeros((2, 3)))
+        self.target = scene.add_line_segments("/target", seg, (40, 90, 220), thickness=3.0,
+                                              thickness_units="screen")
+        self.ghost = scene.add_line_segments("/ghost", seg, (190, 190, 190), thickness=2.0,
+                                             thickness_units="screen", visible=False)
+        # Per-vertex colours from the start: three.js does not recompile a line material that
+        # switches from a uniform colour to vertex colours (the path would stay white).
+        self.path = scene.add_line_segments("/path", seg, np.full(seg.shape, 255, np.uint8), thickness=4.0,
+                                            thickness_units="screen", visible=False)
+        self.start_marker = scene.add_icosphere("/start", radius=0.035, color=(30, 170, 60))
+        self.goal_marker = scene.add_icosphere("/goal", radius=0.035, color=(220, 40, 40))
+        self.start_label = scene.add_label("/start/label", "start", position=(0.0, 0.0, 0.06))
+        self.goal_label = scene.add_label("/goal/label", "goal", position=(0.0, 0.0, 0.06))
+
+        # Vehicle: /quad (pose) → body mesh, /quad/rotor_i (hub, spin) → propeller mesh.
+        self.quad = scene.add_frame("/quad", show_axes=False)
+        s = self.vehicle_scale
+        if self.assets.body_glb is not None:
+            self.body = scene.add_glb("/quad/body", self.assets.body_glb, scale=s)
+        else:
+            L = quadsim.Vehicle().arm_length_m
+            self.body = scene.add_box("/quad/body", color=(60, 60, 60), dimensions=(2 * L, 0.012, 0.006),
+                                      scale=s)
+        self.rotors, self.props = [], []
+        for i in range(4):
+            rotor = scene.add_frame(f"/quad/rotor_{i + 1}", show_axes=False,
+                                    position=self.assets.hub_positions_m[i] * s)
+            glb = self.assets.prop_glbs[i]
+            if glb is not None:
+                prop = scene.add_glb(f"/quad/rotor_{i + 1}/prop", glb, scale=s)
+            else:
+                prop = scene.add_box(f"/quad/rotor_{i + 1}/prop", color=(200, 30, 30) if i == 0 else (30, 30, 30),
+                                     dimensions=(0.044, 0.006, 0.002), scale=s)
+            self.rotors.append(rotor)
+            self.props.append(prop)
+
+    # ---- results ---------------------------------------------------------------------------------
+
+    def show_result(self, result: quadsim.Result, previous: quadsim.Result | None) -> None:
+        """Target line, error-coloured flown path, ghost of `previous`, start/goal markers."""
+        sc = result.scenario
+        t_end = max(sc.trajectory.duration_s, float(result.t_s[-1]) if len(result.t_s) else 0.0)
+        t = np.arange(0.0, t_end + 1e-9, TARGET_DT_S)
+        self.target.points = _segments(sc.trajectory.evaluate(t).pos_m)
+        idx = np.unique(np.r_[np.arange(0, len(result.t_s), PATH_STRIDE), len(result.t_s) - 1])
+        pos = result.pos_m[idx]
+        err = np.linalg.norm(result.error_m[idx], axis=1)
+        seg = _segments(pos)
+        col = error_colors(0.5 * (err[:-1] + err[1:]) if len(err) > 1 else err)
+        self.path.points = seg
+        self.path.colors = np.repeat(col[:, None, :], 2, axis=1)[: len(seg)]
+        self.path.visible = True
+        if previous is not None:
+            self.ghost.points = _segments(previous.pos_m[::PATH_STRIDE])
+            self.ghost.visible = True
+        self.start_marker.position = np.asarray(sc.start, dtype=float)
+        self.goal_marker.position = np.asarray(sc.stop, dtype=float)
+        xy = np.abs(np.vstack([pos, self.target.points.reshape(-1, 3)])[:, :2])
+        size = min(max(2.0 * float(np.ceil(np.nanmax(xy) + 0.5)), 4.0), 40.0)
+        self.grid.width = self.grid.height = size
+
+    def set_vehicle_scale(self, scale: float) -> None:
+        s = float(scale)
+        self.vehicle_scale = s
+        self.body.scale = s
+        for i in range(4):
+            self.rotors[i].position = self.assets.hub_positions_m[i] * s
+            self.props[i].scale = s
+
+    # ---- playback --------------------------------------------------------------------------------
+
+    def set_pose(self, result: quadsim.Result, t_s: float, *, spin_dt_s: float = 0.0) -> None:
+        """Place the vehicle at time t_s of `result` (linear position, normalised-lerp attitude) and
+        advance the propellers by spin_dt_s of simulated time."""
+        n = len(result.t_s)
+        if n == 0:
+            return
+        dt = result.scenario.config.sample_s
+        x = min(max(t_s / dt, 0.0), n - 1.0)
+        i = min(int(x), n - 1)
+        j = min(i + 1, n - 1)
+        a = x - i
+        pos = (1.0 - a) * result.pos_m[i] + a * result.pos_m[j]
+        q0, q1 = result.quat_wb[i], result.quat_wb[j]
+        if np.dot(q0, q1) < 0.0:
+            q1 = -q1
+        q = (1.0 - a) * q0 + a * q1
+        norm = np.linalg.norm(q)
+        q = q / norm if norm > 0 and np.all(np.isfinite(q)) else np.array([1.0, 0.0, 0.0, 0.0])
+        if np.all(np.isfinite(pos)):
+            self.quad.position = pos
+        self.quad.wxyz = q
+        if spin_dt_s:
+            rpm = np.nan_to_num(result.rotor_speed_rpm[i])
+            self._rotor_angle = (self._rotor_angle + self.assets.spin_directions * rpm * (2 * math.pi / 60.0)
+                                 * spin_dt_s * SPIN_VISUAL_SCALE) % (2 * math.pi)
+            for k in range(4):
+                half = 0.5 * self._rotor_angle[k]
+                self.rotors[k].wxyz = (math.cos(half), 0.0, 0.0, math.sin(half))

@@ -1,0 +1,338 @@
+"""One browser tab: its panel, scene, plots, runner and playback thread (DESIGN §2).
+
+Created in `server.on_client_connect`, closed in `on_client_disconnect`. Every GUI and scene element
+is added through `client.gui` / `client.scene`, so two tabs never share (or fight over) a widget.
+
+Data flow of a change: a widget callback reads the panel into a Scenario (`Panel.scenario`) and
+hands it to the runner; the runner's worker simulates and calls `_apply`, which updates scene,
+plots and readout inside `client.atomic()` and flushes. A run that fails (ValueError text shown) or
+diverges (its reason shown) leaves the last good result on screen.
+
+The previous run (ghost path, "previous" MSE) is the last result that stayed on screen for at least
+`ghost_settle_s`: while a slider is dragged, the ghost keeps showing the run from before the drag
+rather than the one from 50 ms ago.
+"""
+
+from __future__ import annotations
+
+import collections
+import html
+import logging
+import threading
+import time
+from pathlib import Path
+
+import quadsim
+from app.export import ExportResult, export_run, new_export_dir, png_bytes
+from app.panel import Panel
+from app.plots import Plots, readout_markdown
+from app.runner import Job, Runner
+from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, load_assets
+from quadsim.io import gains_from_toml, gains_to_toml
+
+log = logging.getLogger(__name__)
+
+PLAYBACK_FPS = 30.0
+END_HOLD_S = 1.0  # playback pauses this long (simulated time) on the last frame before looping
+
+
+def _error_markdown(text: str, note: str = "") -> str:
+    note = f"<br/><small>{note}</small>" if note else ""
+    return f'<span style="color:#c62828"><b>Error:</b> {html.escape(text)}</span>{note}'
+
+
+class Session:
+    def __init__(self, client, *, exports_root: Path | str = "exports", simulate=quadsim.simulate,
+                 vehicle_scale: float = 4.0, ghost_settle_s: float = 0.8, render_timeout_s: float = 10.0,
+                 playback: bool = True, plots_panel: bool = True):
+        self.client = client
+        self.exports_root = Path(exports_root)
+        self.ghost_settle_s = ghost_settle_s
+        self.render_timeout_s = render_timeout_s
+        self._lock = threading.RLock()  # serialises scene/GUI writes (runner vs playback vs callbacks)
+        self._closed = threading.Event()
+        self.shown: quadsim.Result | None = None  # last good result (on screen)
+        self.previous: quadsim.Result | None = None  # ghost
+        self.latest: quadsim.Result | None = None  # newest simulated result (may have diverged)
+        self.error: str | None = None
+        self.last_job: Job | None = None
+        self.last_export: ExportResult | None = None
+        self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)
+        self._shown_since = 0.0
+        self._t = 0.0
+        self._playing = True
+        self._frame = 0
+
+        # Runner first: a widget callback may fire as soon as the widget exists.
+        self.runner = Runner(self._apply, simulate=simulate, name=f"quadsim-runner-{client.client_id}")
+        gui, scene = client.gui, client.scene
+        with client.atomic():
+            gui.set_panel_label("quadsim · gain tuning")
+            gui.main_panel.dock_right()
+            with gui.add_folder("Result", order=0):
+                self.readout = gui.add_markdown(readout_markdown(None, None))
+                self.error_md = gui.add_markdown("", visible=False)
+            with gui.add_folder("Playback", order=15):
+                self.play_button = gui.add_button("Pause", icon="player-pause")
+                self.time_slider = gui.add_slider("Time [s]", 0.0, 1.0, 0.01, 0.0)
+                self.speed = gui.add_slider("Speed ×", 0.25, 4.0, 0.25, 1.0)
+                self.vehicle_scale = gui.add_slider("Vehicle size ×", 1.0, 10.0, 0.5, vehicle_scale,
+                                                    hint="the 12 cm vehicle is drawn enlarged to be visible")
+                self.view_note = gui.add_markdown(self._view_note(vehicle_scale))
+                self.reset_view = gui.add_button("Reset camera view")
+            self.panel = Panel(gui, on_change=self.request_run, order=10)
+            with gui.add_folder("Gains file (TOML)", order=20):
+                self.save_button = gui.add_button("Save gains", hint="download the gains as the TOML file "
+                                                  "`quadsim run --gains` reads")
+                self.load_button = gui.add_upload_button("Load gains", mime_type=".toml,text/plain,application/toml")
+            with gui.add_folder("Export", order=30):
+                self.export_button = gui.add_button("Export run", hint="3D view PNG, plot PNGs, JSON summary, "
+                                                    "CSV samples and gains → exports folder + zip download")
+                self.export_md = gui.add_markdown(f"<small>writes into `{self.exports_root}/<timestamp>/`</small>")
+            if plots_panel:
+                self.plots_panel = gui.add_panel()
+                with self.plots_panel.add_tab("Plots"):
+                    self.plots = Plots(gui)
+                self.plots_panel.dock_left()
+                wide = getattr(client.camera, "image_width", 0) >= 1500
+                self.plots_panel.set_width(380 if wide else 330)
+            else:
+                self.plots_panel = None
+                with gui.add_folder("Plots", order=5):
+                    self.plots = Plots(gui)
+            self.scene = SceneView(scene, assets=load_assets(), vehicle_scale=vehicle_scale)
+
+        self.play_button.on_click(self._toggle_play)
+        self.time_slider.on_update(self._scrubbed)
+        self.vehicle_scale.on_update(self._rescaled)
+        self.reset_view.on_click(lambda _e: self.aim_camera())
+        self.save_button.on_click(self._save_gains)
+        self.load_button.on_upload(self._load_gains)
+        self.export_button.on_click(self._export)
+        self.panel.trajectory.on_update(lambda _e: self.aim_camera())
+
+        self.aim_camera()
+        self.request_run()
+        self._player = None
+        if playback:
+            self._player = threading.Thread(target=self._play_loop, name=f"quadsim-playback-{client.client_id}",
+                                            daemon=True)
+            self._player.start()
+
+    # ---- lifecycle -------------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        """True once closed, or once the tab's connection is gone (viser closes the connection a
+        moment before on_client_disconnect runs; writes in between would only pile up)."""
+        if self._closed.is_set():
+            return True
+        try:
+            gone = self.client._websock_connection.get_message_buffer().done  # viser internals, read-only
+        except Exception:
+            gone = False
+        if gone:
+            self._closed.set()
+        return gone
+
+    def close(self) -> None:
+        """Stop the runner and the playback thread (the client is gone: nothing is removed)."""
+        self._closed.set()
+        self.runner.close()
+        if self._player is not None and self._player is not threading.current_thread():
+            self._player.join(timeout=2.0)
+
+    # ---- simulation ------------------------------------------------------------------------------
+
+    def request_run(self) -> int:
+        """Read the panel and hand the scenario (or the reason it is invalid) to the runner."""
+        t_event = time.time()
+        try:
+            scenario = self.panel.scenario()
+        except ValueError as exc:
+            return self.runner.submit(error=str(exc), t_event=t_event)
+        except Exception as exc:  # a bug in the panel must not take the tab down
+            log.exception("reading the panel failed")
+            return self.runner.submit(error=f"internal error: {type(exc).__name__}: {exc}", t_event=t_event)
+        return self.runner.submit(scenario, t_event=t_event)
+
+    def _apply(self, job: Job, result: quadsim.Result | None, error: str | None) -> None:
+        with self._lock:
+            if self.closed:
+                return
+            with self.client.atomic():
+                if error is not None:
+                    self.error = error
+                    self.error_md.content = _error_markdown(error, "The last good result stays on screen.")
+                    self.error_md.visible = True
+                else:
+                    self.error = None
+                    self.error_md.visible = False
+                    self.latest = result
+                    if result.status == "diverged":
+                        self.readout.content = readout_markdown(self.shown, self.previous, latest=result)
+                    else:
+                        now = time.monotonic()
+                        if self.shown is not None and (self.previous is None
+                                                       or now - self._shown_since >= self.ghost_settle_s):
+                            self.previous = self.shown
+                        self.shown, self._shown_since = result, now
+                        self.scene.show_result(result, self.previous)
+                        self.plots.update(result)
+                        self.readout.content = readout_markdown(result, self.previous)
+                        t_end = float(result.t_s[-1]) if len(result.t_s) else 0.0
+                        self._t = min(self._t, t_end)
+                        self.time_slider.max = max(t_end, 0.01)
+                        self.time_slider.value = round(self._t, 2)
+                        self.scene.set_pose(result, self._t)
+            self.client.flush()
+            self.last_job = job
+            self.latencies_s.append(time.time() - job.t_event)
+
+    # ---- playback --------------------------------------------------------------------------------
+
+    def _play_loop(self) -> None:
+        period = 1.0 / PLAYBACK_FPS
+        next_t = time.monotonic()
+        while not self._closed.wait(max(0.0, next_t - time.monotonic())):
+            next_t += period
+            now = time.monotonic()
+            if next_t < now - period:
+                next_t = now  # fell behind (e.g. GIL busy): skip frames, do not catch up
+            try:
+                self._step(period)
+            except Exception:
+                if self.closed:
+                    return
+                log.exception("playback step failed")
+
+    def _step(self, period: float) -> None:
+        with self._lock:
+            r = self.shown
+            if r is None or not self._playing or self.closed or not len(r.t_s):
+                return
+            dt = period * float(self.speed.value)
+            t_end = float(r.t_s[-1])
+            self._t += dt
+            if self._t > t_end + END_HOLD_S:
+                self._t = 0.0
+            self._frame += 1
+            t = min(self._t, t_end)
+            with self.client.atomic():
+                self.scene.set_pose(r, t, spin_dt_s=dt if self._t <= t_end else 0.0)
+                if self._frame % 3 == 0:
+                    self.time_slider.value = round(t, 2)
+
+    def _toggle_play(self, _e=None) -> None:
+        with self._lock:
+            self._set_playing(not self._playing)
+
+    def _set_playing(self, playing: bool) -> None:
+        self._playing = playing
+        self.play_button.label = "Pause" if playing else "Play"
+        self.play_button.icon = "player-pause" if playing else "player-play"
+
+    def _scrubbed(self, event) -> None:
+        if event.client is None:  # our own write from playback / apply
+            return
+        with self._lock:
+            self._set_playing(False)
+            self._t = float(self.time_slider.value)
+            if self.shown is not None:
+                self.scene.set_pose(self.shown, self._t)
+
+    def _rescaled(self, _e) -> None:
+        with self._lock:
+            s = float(self.vehicle_scale.value)
+            self.scene.set_vehicle_scale(s)
+            self.view_note.content = self._view_note(s)
+
+    @staticmethod
+    def _view_note(scale: float) -> str:
+        return (f"<small>Vehicle drawn {scale:g}× life size (real arm 4.6 cm). Propellers spin at "
+                f"1/{round(1 / SPIN_VISUAL_SCALE)} of the rotor speed. Path colour = tracking error: "
+                f"green 0 → red ≥ 20 cm; grey = previous run; blue = target.</small>")
+
+    def aim_camera(self) -> None:
+        """Point the camera at the bounding box of the current trajectory (and start/stop points)."""
+        try:
+            traj = self.panel.trajectory_obj()
+            import numpy as np
+
+            pts = traj.evaluate(np.linspace(0.0, traj.duration_s, 200)).pos_m
+            try:
+                sc = self.panel.scenario()
+                pts = np.vstack([pts, sc.start, sc.stop])
+            except ValueError:
+                pass
+            position, look_at = bbox_camera(pts)
+        except ValueError:
+            return
+        cam = self.client.camera
+        cam.up_direction = (0.0, 0.0, 1.0)
+        cam.position = position
+        cam.look_at = look_at
+
+    # ---- files -----------------------------------------------------------------------------------
+
+    def _show_error(self, text: str) -> None:
+        with self._lock:
+            self.error = text
+            self.error_md.content = _error_markdown(text)
+            self.error_md.visible = True
+
+    def _save_gains(self, _e=None) -> None:
+        try:
+            gains = self.panel.gains()
+            text = gains_to_toml(gains)
+        except ValueError as exc:
+            self._show_error(f"cannot save gains: {exc}")
+            return
+        self.client.send_file_download(f"quadsim_{gains.name}_gains.toml", text.encode("utf-8"))
+
+    def _load_gains(self, event) -> None:
+        f = event.target.value
+        try:
+            try:
+                text = f.content.decode("utf-8")
+            except UnicodeDecodeError:
+                raise ValueError("gains: file is not UTF-8 text") from None
+            gains = gains_from_toml(text)
+        except ValueError as exc:
+            self._show_error(f"could not load {f.name or 'file'}: {exc}")
+            return
+        self.panel.load_gains(gains)
+
+    def _export(self, _e=None) -> ExportResult | None:
+        with self._lock:
+            result, previous = self.shown, self.previous
+        if result is None:
+            self.export_md.content = "Nothing to export yet."
+            return None
+        self.export_button.disabled = True
+        self.export_md.content = "Exporting…"
+        try:
+            warnings = []
+            png = None
+            try:
+                cam = self.client.camera
+                h = int(min(max(cam.image_height, 64), 1440))
+                w = int(min(max(cam.image_width, 64), 2560))
+                png = png_bytes(self.client.get_render(h, w, transport_format="png", timeout=self.render_timeout_s))
+            except Exception as exc:
+                warnings.append(f"3D view not captured ({type(exc).__name__}: {exc})")
+            try:
+                folder = new_export_dir(self.exports_root)
+                res = export_run(result, folder, scene_png=png, previous=previous)
+            except (OSError, ValueError) as exc:
+                self.export_md.content = f"Export failed: {exc}"
+                return None
+            res.warnings[:0] = warnings
+            self.client.send_file_download(f"quadsim_export_{folder.name}.zip", res.zip_bytes())
+            names = ", ".join(p.name for p in res.files)
+            warn = "".join(f"\n\nWarning: {w}" for w in res.warnings)
+            self.export_md.content = f"Saved to `{folder}`: {names}. Zip download offered.{warn}"
+            self.last_export = res
+            return res
+        finally:
+            self.export_button.disabled = False

@@ -1,0 +1,197 @@
+"""Measurements of the app (DESIGN §4; printed, never asserted):
+
+    python benchmarks/bench_app.py [--startup N] [--tabs 5] [--no-browser]
+
+- startup: process start of `python -m app --port 0` → first HTTP 200 of the page (median of N);
+- latency: slider event → result pushed (server side; `Session.latencies_s`), median and p95, for a
+  PD and an LQR drag at the browser's 20 Hz update rate and for a tight burst;
+- memory: RSS of a server process with --tabs headless-Chromium pages open (Playwright, software
+  WebGL), and its CPU use while they play back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--disable-quic"]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def _start_server(exports: str) -> tuple[subprocess.Popen, str, float]:
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", "0", "--exports", exports],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=_env())
+    url = None
+    for line in proc.stdout:
+        m = re.search(r"serving (http://\S+)", line)
+        if m:
+            url = m.group(1)
+            break
+    if url is None:
+        raise RuntimeError("server printed no URL")
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=5) as r:
+                if r.status == 200:
+                    return proc, url, time.monotonic() - t0
+        except OSError:
+            if time.monotonic() - t0 > 60:
+                raise
+            time.sleep(0.01)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    import signal
+
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+def _pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, max(0, math.ceil(q * len(xs)) - 1))]
+
+
+def bench_startup(n: int) -> None:
+    times = []
+    with tempfile.TemporaryDirectory() as d:
+        for _ in range(n):
+            proc, _, t = _start_server(d)
+            times.append(t)
+            _stop(proc)
+    print(f"startup: process start -> first HTTP 200: median {statistics.median(times):.2f} s, "
+          f"max {max(times):.2f} s over {n} starts")
+
+
+def bench_latency() -> None:
+    import quadsim
+    from app.server import create_app
+    from app.testing import HeadlessClient
+
+    with tempfile.TemporaryDirectory() as d:
+        app = create_app("127.0.0.1", 0, exports_dir=d)
+        try:
+            if app.warmup_thread is not None:
+                app.warmup_thread.join(300)  # measure the steady state, not the first seconds of warm-up
+            client = HeadlessClient(app.port)
+            (s,) = app.wait_for_sessions(1, 120)
+            s.runner.wait_idle(180)
+
+            def drag(slider, values, spacing_s):
+                s.latencies_s.clear()
+                n0 = s.runner.n_simulated
+                for v in values:
+                    slider.value = v
+                    if spacing_s:
+                        time.sleep(spacing_s)
+                s.runner.wait_idle(30)
+                lat = [1e3 * x for x in s.latencies_s]
+                return lat, s.runner.n_simulated - n0
+
+            pd = s.panel.pd_sliders[("kp_pos", 1)]
+            lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(60)], 0.05)
+            print(f"latency PD diamond, 60 events at 20 Hz: median {statistics.median(lat):.1f} ms, "
+                  f"p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
+            lat, ran = drag(pd, [round(9.0 + 0.05 * i, 2) for i in range(60)], 0.0)
+            print(f"latency PD diamond, burst of 60 events: median {statistics.median(lat):.1f} ms, "
+                  f"p95 {_pct(lat, 0.95):.1f} ms ({ran} runs for 60 events: latest wins)")
+            s.panel.set_gains(quadsim.LQRGains.preset("tuned"))
+            s.runner.wait_idle(30)
+            q = s.panel.q_sliders[0]
+            lat, ran = drag(q, [round(3.0 + 0.01 * i, 2) for i in range(60)], 0.05)
+            print(f"latency LQR tuned diamond (re-design + run), 60 events at 20 Hz: median "
+                  f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
+            client.close()
+        finally:
+            app.stop()
+
+
+def _rss_mb(pid: int) -> tuple[float, float]:
+    status = Path(f"/proc/{pid}/status").read_text()
+    rss = int(re.search(r"VmRSS:\s+(\d+)", status).group(1)) / 1024
+    hwm = int(re.search(r"VmHWM:\s+(\d+)", status).group(1)) / 1024
+    return rss, hwm
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def bench_memory(tabs: int) -> None:
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).exists():
+        print(f"memory: skipped ({CHROMIUM} missing)")
+        return
+    exports = tempfile.mkdtemp()
+    user_data = tempfile.mkdtemp()
+    proc, url, _ = _start_server(exports)
+    try:
+        time.sleep(3.0)  # background warm-up done
+        print(f"memory: server RSS with no tab: {_rss_mb(proc.pid)[0]:.0f} MB")
+        with sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                       headless=True, viewport={"width": 1280, "height": 800})
+            pages = []
+            for k in range(tabs):
+                page = ctx.new_page()
+                page.goto(url, timeout=120000)
+                page.get_by_text(re.compile(r"MSE \S+ m²")).first.wait_for(timeout=120000)
+                pages.append(page)
+                if k == 0:
+                    time.sleep(2.0)
+                    print(f"memory: server RSS with 1 tab: {_rss_mb(proc.pid)[0]:.0f} MB")
+            time.sleep(3.0)
+            rss, hwm = _rss_mb(proc.pid)
+            c0, t0 = _cpu_s(proc.pid), time.monotonic()
+            time.sleep(5.0)
+            cpu = (_cpu_s(proc.pid) - c0) / (time.monotonic() - t0)
+            print(f"memory: server RSS with {tabs} tabs: {rss:.0f} MB (peak {hwm:.0f} MB); "
+                  f"server CPU while {tabs} tabs play back: {100 * cpu:.0f} % of one core")
+            ctx.close()
+    finally:
+        _stop(proc)
+        shutil.rmtree(exports, ignore_errors=True)
+        shutil.rmtree(user_data, ignore_errors=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="benchmarks/bench_app.py", description=__doc__.splitlines()[0])
+    ap.add_argument("--startup", type=int, default=5, metavar="N", help="server starts to time (0: skip)")
+    ap.add_argument("--tabs", type=int, default=5, help="browser tabs for the memory measurement (0: skip)")
+    ap.add_argument("--no-browser", action="store_true", help="skip the Playwright memory measurement")
+    ns = ap.parse_args(argv)
+    if ns.startup:
+        bench_startup(ns.startup)
+    bench_latency()
+    if ns.tabs and not ns.no_browser:
+        bench_memory(ns.tabs)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,184 @@
+"""The tuning app in headless Chromium (Playwright, Debian's /usr/bin/chromium, software WebGL).
+
+The server runs in-process on 127.0.0.1 (free port) so the tests can also look at the session the
+page created. Page load under SwiftShader takes several seconds: every wait is explicit, with a
+timeout."""
+
+from __future__ import annotations
+
+import io
+import re
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import quadsim
+from app.panel import fmt_weight
+from app.plots import fmt_mse
+from app.server import create_app
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--disable-quic"]
+VIEWPORT = {"width": 1400, "height": 850}
+LOAD_TIMEOUT_S = 60.0
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
+]
+
+MSE_RE = re.compile(r"MSE (\S+) m²")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
+    yield a
+    a.stop()
+
+
+@pytest.fixture(scope="module")
+def context():
+    from playwright.sync_api import sync_playwright
+
+    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                   headless=True, viewport=VIEWPORT)
+        try:
+            yield ctx
+        finally:
+            ctx.close()
+            shutil.rmtree(user_data, ignore_errors=True)
+
+
+def wait_for(cond, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while True:
+        value = cond()
+        if value:
+            return value
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+@pytest.fixture
+def tab(app, context):
+    """(page, session): a page showing its first result."""
+    before = set(app.sessions)
+    page = context.new_page()
+    page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+    (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+    session = app.sessions[cid]
+    assert session.runner.wait_idle(180)  # the first run may wait for a cold numba compile
+    page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
+    yield page, session
+    page.close()
+
+
+def mse_text(page) -> str:
+    return MSE_RE.search(page.get_by_text(MSE_RE).first.inner_text()).group(0)
+
+
+def canvas_box(page) -> dict:
+    """Bounding box of the 3D canvas (the largest canvas; the plots are canvases too)."""
+    boxes = [c.bounding_box() for c in page.locator("canvas").all()]
+    boxes = [b for b in boxes if b and b["width"] > 0 and b["height"] > 0]
+    return max(boxes, key=lambda b: b["width"] * b["height"])
+
+
+def screenshot_rgb(page, clip: dict) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(page.screenshot(clip=clip))).convert("RGB"))
+
+
+def test_page_loads_and_webgl_canvas_renders(tab):
+    page, session = tab
+    box = canvas_box(page)
+    assert box["width"] > 400 and box["height"] > 400
+
+    def rendered():  # the scene's own content: the blue target line must be drawn
+        img = screenshot_rgb(page, box).astype(int)
+        blue = (img[..., 2] > 150) & (img[..., 0] < 110) & (img[..., 1] < 150)
+        return [img] if blue.sum() > 200 else None
+    (img,) = wait_for(rendered, 30.0, "the target line in the WebGL canvas")
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # not blank, not a flat fill
+    assert img.std() > 5.0
+
+
+def test_moving_a_pd_slider_changes_the_mse_readout(tab):
+    page, session = tab
+    before = mse_text(page)
+    assert before == f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
+    slider = session.panel.pd_sliders[("kp_pos", 0)]  # Kp x, 0..60, report 6.19
+    root = page.locator(f'[id="{slider._impl.uuid}"]')
+    thumb = root.locator('[role="slider"]')
+    thumb.scroll_into_view_if_needed()
+    track = root.bounding_box()
+    tb = thumb.bounding_box()
+    # drag the thumb to ~20 % of the track (Kp x ≈ 12)
+    page.mouse.move(tb["x"] + tb["width"] / 2, tb["y"] + tb["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(track["x"] + 0.2 * track["width"], tb["y"] + tb["height"] / 2, steps=8)
+    page.mouse.up()
+    wait_for(lambda: session.shown.scenario.controller.kp_pos[0] > 9.0, 30.0, "the dragged gain on the server")
+    session.runner.wait_idle(10)
+    dragged = session.shown.scenario.controller.kp_pos[0]
+    # keyboard arrows on the focused thumb also work
+    thumb.focus()
+    for _ in range(5):
+        page.keyboard.press("ArrowRight")
+
+    def synced():  # the thumb's value has reached the server and been simulated
+        shown = round(float(thumb.get_attribute("aria-valuenow")), 2)
+        return session.runner.wait_idle(1) and session.shown.scenario.controller.kp_pos[0] == shown
+
+    wait_for(synced, 30.0, "the arrow-key value on the server")
+    assert session.shown.scenario.controller.kp_pos[0] > dragged
+    expected = f"MSE {fmt_mse(quadsim.simulate(session.panel.scenario()).metrics.mse_m2)} m²"
+    wait_for(lambda: mse_text(page) == expected, 30.0, f"the readout to show {expected}")
+    assert expected != before
+
+
+def test_switching_to_lqr_shows_q_and_r_sliders(tab):
+    page, session = tab
+    assert page.get_by_text("Kp x", exact=True).is_visible()
+    report = quadsim.LQRGains()  # Table 2
+    q_label, r_label = f"Q x = {fmt_weight(report.q_diag[0])}", f"R F = {fmt_weight(report.r_diag[0])}"
+    assert not page.get_by_text(q_label).is_visible()
+    page.locator(f'[id="{session.panel.controller._impl.uuid}"]').click()
+    page.get_by_role("option", name="LQR", exact=True).click()
+    page.get_by_text(q_label).wait_for(state="visible", timeout=30000)
+    assert page.get_by_text(r_label).is_visible()
+    page.get_by_text("Kp x", exact=True).wait_for(state="hidden", timeout=30000)
+    wait_for(lambda: session.runner.wait_idle(1) and isinstance(session.shown.scenario.controller,
+                                                                quadsim.LQRGains), 30.0, "an LQR result")
+    expected = f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
+    wait_for(lambda: mse_text(page) == expected, 30.0, "the LQR MSE in the readout")
+
+
+def test_export_saves_a_png_of_the_scene(tab):
+    from PIL import Image
+
+    page, session = tab
+    wait_for(lambda: session.shown is not None, 30.0, "a result")
+    time.sleep(1.0)  # let the GLB meshes decode (get_render does not wait for asset loads)
+    page.get_by_role("button", name="Export run").click()
+    res = wait_for(lambda: session.last_export, 60.0, "the export")
+    png = res.folder / "scene.png"
+    assert png in res.files, res.warnings
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(data) > 10_000
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape[0] > 200 and img.shape[1] > 200
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # not a single colour
+    assert {"summary.json", "samples.csv"} <= {p.name for p in res.files}
+    page.get_by_text("Saved to").wait_for(timeout=30000)
