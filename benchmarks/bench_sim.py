@@ -141,7 +141,7 @@ def main() -> None:
     out["solve_ivp_diamond_cpu_ms"] = 1e3 * ivp_s
     out["ratio_vs_solve_ivp"] = 1e3 * ivp_s / out["diamond_1khz_cpu_ms"]
     out["max_pos_diff_vs_solve_ivp_m"] = float(np.linalg.norm(ref.pos_m - r.pos_m, axis=1).max())
-    print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}, indent=1))
+    print(json.dumps({k: (float(f"{v:.4g}") if isinstance(v, float) else v) for k, v in out.items()}, indent=1))
 
 
 if __name__ == "__main__":
