@@ -6,11 +6,24 @@ trajectory-tracking controllers (headless; see `app` for the browser UI).
     >>> r.metrics.iterations, r.status
 """
 
-from quadsim.controllers import LQRGains, PDGains, default_gains
-from quadsim.metrics import Metrics
-from quadsim.params import SimConfig, Vehicle, crazyflie
-from quadsim.simulate import Result, Scenario, simulate
-from quadsim.trajectories import CircleHelix, DiamondHelix, FlatOutputs, Hover, Step, make_trajectory
+import os as _os
+
+# Small linear algebra (LQR designs, ~1 ms single-threaded; 10-30 ms with threaded OpenBLAS here).
+# Effective only when quadsim is imported before numpy; an explicit setting wins.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from quadsim.controllers import LQRGains, PDGains, default_gains  # noqa: E402
+from quadsim.metrics import Metrics  # noqa: E402
+from quadsim.params import SimConfig, Vehicle, crazyflie  # noqa: E402
+from quadsim.simulate import Result, Scenario, simulate  # noqa: E402
+from quadsim.trajectories import (  # noqa: E402
+    CircleHelix,
+    DiamondHelix,
+    FlatOutputs,
+    Hover,
+    Step,
+    make_trajectory,
+)
 
 __all__ = [
     "CircleHelix", "DiamondHelix", "FlatOutputs", "Hover", "LQRGains", "Metrics", "PDGains", "Result",

@@ -78,10 +78,8 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
         prev = numba.get_num_threads()
         numba.set_num_threads(max(1, min(threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
     try:
-        run_batch(x0s, args["veh"], args["ctrl_id"], gains_rows, args["ref"], stop_rows,
-                  args["steps_per_sample"], args["samples_per_iter"], args["steps_per_outer"],
-                  args["steps_per_inner"], args["max_iter"], args["dt"], args["pos_tol"], args["vel_tol"],
-                  args["diverge_m"], x_final, accs)
+        del args["gains"], args["stop"]
+        run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, x_final=x_final, accs=accs)
     finally:
         if JIT_ENABLED:
             numba.set_num_threads(prev)

@@ -7,10 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small LQR designs: ~1 ms single-threaded
 
 
 class _Parser(argparse.ArgumentParser):
@@ -125,7 +122,7 @@ def _cmd_run(ns) -> int:
         io.write_csv(result, ns.csv)
     s = result.summary()
     if ns.json:
-        print(json.dumps(s))
+        print(io.dumps_json(s))
     else:
         m = result.metrics
         print(f"{s['controller']} on {s['trajectory']}: {result.reason}")
@@ -146,7 +143,7 @@ def _cmd_export(ns) -> int:
     result = simulate(_scenario(ns))
     out = Path(ns.out)
     paths = save_report_figures(result, out, dpi=ns.dpi)
-    (out / "run.json").write_text(json.dumps(result.summary(), indent=1) + "\n", encoding="utf-8")
+    (out / "run.json").write_text(io.dumps_json(result.summary(), indent=1) + "\n", encoding="utf-8")
     paths += [out / "run.json", io.write_csv(result, out / "run.csv")]
     print(f"{result.reason}; MSE {result.metrics.mse_m2:.5f} m²")
     for p in paths:

@@ -41,6 +41,7 @@ from quadsim.params import (
     P_YAW_ROTORS,
     Vehicle,
 )
+from quadsim.rotation import quat_to_rot_tuple
 
 N_STATE = 17
 QUAT_GAIN = 2.0  # [1/s] the course simulator's pull of |q| back to 1: q̇ += K(1 - |q|²)q
@@ -218,16 +219,7 @@ def rigid_body_dot(x, F, M1, M2, M3, veh):
     vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     p, q, r = x[10], x[11], x[12]
-    # R_wb from the quaternion (rotation.quat_to_rot, inlined)
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_tuple(qw, qx, qy, qz)
     # drag: v_b = R_wbᵀ v_w, f_b = -D v_b (+ thrust along b3), f_w = R_wb f_b
     vbx = r00 * vx + r10 * vy + r20 * vz
     vby = r01 * vx + r11 * vy + r21 * vz

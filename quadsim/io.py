@@ -70,10 +70,13 @@ def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQ
     unknown = [k for k in doc if k not in CONTROLLERS and k != "controller"]
     if unknown:
         raise ValueError(f"gains.{unknown[0]}: unknown key")
-    section = doc.get(name, {})
-    if not isinstance(section, dict):
-        raise ValueError(f"gains.{name}: expected a table")
-    return CONTROLLERS[name].from_dict(section)
+    parsed = {}
+    for key in {name, *sections}:  # every section present must be valid, not only the one used
+        section = doc.get(key, {})
+        if not isinstance(section, dict):
+            raise ValueError(f"gains.{key}: expected a table")
+        parsed[key] = CONTROLLERS[key].from_dict(section)
+    return parsed[name]
 
 
 def save_gains(gains: PDGains | LQRGains, path: str | Path) -> Path:
@@ -90,6 +93,23 @@ def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | 
     except UnicodeDecodeError:
         raise ValueError(f"gains: {path} is not UTF-8 text") from None
     return gains_from_toml(text, controller=controller)
+
+
+def json_safe(obj):
+    """obj with every non-finite float (NaN, ±inf) replaced by None, recursively through dicts,
+    lists and tuples: strict JSON (`json.dumps(..., allow_nan=False)`) then accepts it."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def dumps_json(obj, **kw) -> str:
+    """Strict JSON text of obj (non-finite numbers as null)."""
+    return json.dumps(json_safe(obj), allow_nan=False, **kw)
 
 
 CSV_COLUMNS = ("t,x,y,z,x_des,y_des,z_des,vx,vy,vz,vx_des,vy_des,vz_des,phi,theta,psi,p,q,r,"

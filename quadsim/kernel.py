@@ -18,7 +18,7 @@ import numpy as np
 from quadsim._jit import jit, prange
 from quadsim.controllers.base import controller_inner, controller_outer
 from quadsim.dynamics import N_STATE, as_tuple, mix, rk4, rk4_rigid, rotor_speed
-from quadsim.params import P_G, P_KF, P_MASS, P_MOTOR_K
+from quadsim.params import P_G, P_KF, P_KM, P_L, P_MASS, P_MOTOR_K, P_YAW_ROTORS
 from quadsim.rotation import euler_zxy_from_quat
 
 RUNNING, REACHED_GOAL, TIMEOUT, DIVERGED_NONFINITE, DIVERGED_ERROR = 0, 1, 2, 3, 4
@@ -39,11 +39,12 @@ def controller_view(x):
 
 @jit
 def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_iter, steps_per_outer,
-            steps_per_inner, max_iter, dt, pos_tol, vel_tol, diverge_m, store,
+            steps_per_inner, max_iter, goal_from_iter, dt, pos_tol, vel_tol, diverge_m, store,
             out_x, out_s, out_wrench, out_thrust, out_sat, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,).
 
-    ref (n_steps + 1, REF_COLS): reference at every physics step t_k = k·dt.
+    ref (n_steps + 1, REF_COLS): reference at every physics step t_k = k·dt. The goal test runs after
+    each iteration from iteration goal_from_iter on; the run times out after max_iter iterations.
     With store, the sample series go to out_x (N, N_STATE), out_s (N, 12) [controller view],
     out_wrench (N, 4) [applied F, M], out_thrust (N, 4) [N], out_sat (N,) [rotor at a limit].
     """
@@ -51,6 +52,9 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
         acc[i] = 0.0
     f_hover = veh[P_MASS] * veh[P_G] / 4.0
     kf = veh[P_KF]
+    arm = veh[P_L]
+    gamma = veh[P_KM] / kf
+    yaw_rotors = veh[P_YAW_ROTORS] > 0.5
     lag = veh[P_MOTOR_K] > 0.0
     sample_dt = dt * steps_per_sample
     y = as_tuple(x)  # the state, as a tuple in the hot loop
@@ -105,10 +109,13 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                     acc[A_SSE + 2] += ez * ez
                     if err > acc[A_MAX_ERR]:
                         acc[A_MAX_ERR] = err
-                    if lag:
+                    if lag:  # thrust and wrench of the rotor states (the command lags behind)
                         f = (kf * y[13] * y[13], kf * y[14] * y[14], kf * y[15] * y[15], kf * y[16] * y[16])
+                        m3 = gamma * (f[0] - f[1] + f[2] - f[3]) if yaw_rotors else wrench[3]
+                        w_applied = (f[0] + f[1] + f[2] + f[3], arm * (f[1] - f[3]), arm * (f[2] - f[0]), m3)
                     else:
                         f = thrust
+                        w_applied = wrench
                     acc[A_EFFORT] += ((f[0] - f_hover) ** 2 + (f[1] - f_hover) ** 2 + (f[2] - f_hover) ** 2
                                       + (f[3] - f_hover) ** 2) * sample_dt
                     if sat:
@@ -120,7 +127,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                         for i in range(12):
                             out_s[n_samples, i] = sv[i]
                         for i in range(4):
-                            out_wrench[n_samples, i] = wrench[i]
+                            out_wrench[n_samples, i] = w_applied[i]
                             out_thrust[n_samples, i] = f[i]
                         out_sat[n_samples] = sat
                     n_samples += 1
@@ -139,7 +146,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
         speed = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
         if not math.isfinite(speed):
             status = DIVERGED_NONFINITE
-        elif math.sqrt(dx * dx + dy * dy + dz * dz) < pos_tol and speed < vel_tol:
+        elif it >= goal_from_iter and math.sqrt(dx * dx + dy * dy + dz * dz) < pos_tol and speed < vel_tol:
             status = REACHED_GOAL
         elif it >= max_iter:
             status = TIMEOUT
@@ -155,7 +162,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
 
 @jit(parallel=True)
 def run_batch(x0s, veh, ctrl_id, gains_rows, ref, stops, steps_per_sample, samples_per_iter,
-              steps_per_outer, steps_per_inner, max_iter, dt, pos_tol, vel_tol, diverge_m,
+              steps_per_outer, steps_per_inner, max_iter, goal_from_iter, dt, pos_tol, vel_tol, diverge_m,
               x_final, accs) -> None:
     """run_one for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), in
     parallel (numba prange), metrics only: accumulators into accs (B, N_ACC), end states x_final."""
@@ -165,7 +172,7 @@ def run_batch(x0s, veh, ctrl_id, gains_rows, ref, stops, steps_per_sample, sampl
         x = x0s[b].copy()
         acc = np.zeros(N_ACC)
         run_one(x, veh, ctrl_id, gains_rows[b], ref, stops[b], steps_per_sample, samples_per_iter,
-                steps_per_outer, steps_per_inner, max_iter, dt, pos_tol, vel_tol, diverge_m, False,
+                steps_per_outer, steps_per_inner, max_iter, goal_from_iter, dt, pos_tol, vel_tol, diverge_m, False,
                 dummy2, dummy2, dummy2, dummy2, dummy1, acc)
         accs[b] = acc
         x_final[b] = x

@@ -106,6 +106,9 @@ def crazyflie(**overrides) -> Vehicle:
 VEHICLE_PRESETS = {"crazyflie": crazyflie}
 
 
+MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference table and samples
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Fixed-step simulation settings (DESIGN §1 defaults).
@@ -114,7 +117,7 @@ class SimConfig:
     outer_rate_hz: position-loop rate (PD outer loop); inner_rate_hz: attitude-loop rate (PD inner
         loop; LQR and other single-loop controllers run here). Each must divide physics_rate_hz.
     iteration_s: the report's "iteration" (termination is checked after each) [s].
-    sample_s: time-series sampling interval [s]; max_time_s: timeout [s].
+    sample_s: time-series sampling interval [s]; max_time_s: timeout [s] (at most 3600 s).
     goal_pos_tol_m / goal_vel_tol_mps: reached goal when ‖p - stop‖ < tol and ‖v‖ < tol.
     diverge_error_m: the run is stopped as diverged when ‖p - p_des‖ exceeds this [m].
     """
@@ -142,8 +145,11 @@ class SimConfig:
         d["steps_per_inner"] = v.integer_multiple("config.inner_rate_hz", self.physics_rate_hz, self.inner_rate_hz)
         if d["steps_per_outer"] % d["steps_per_inner"]:
             raise ValueError("config.outer_rate_hz: must be a whole fraction of config.inner_rate_hz")
-        max_iter = self.max_time_s / self.iteration_s
-        d["max_iterations"] = max(1, int(np.floor(max_iter + 1e-9)))
+        if self.max_time_s > MAX_TIME_LIMIT_S:
+            raise ValueError(f"config.max_time_s: must be <= {MAX_TIME_LIMIT_S:g} s, got {self.max_time_s:g}")
+        # the run times out after the iteration that reaches max_time_s (30 s: after 600 iterations,
+        # as the course simulator's loop of max_time/0.05 iterations)
+        d["max_iterations"] = max(1, int(np.ceil(self.max_time_s / self.iteration_s - 1e-9)))
 
     @property
     def dt_s(self) -> float:

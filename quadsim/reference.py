@@ -2,6 +2,8 @@
 (DOP853, tight tolerances) and the controller evaluated continuously inside the ODE right-hand
 side (no zero-order hold), one 0.05 s iteration per call as the course's ode45 loop did.
 
+It reuses the kernel's dynamics, mixing and controller functions, so it checks the integration
+and the zero-order hold, not the physics (the closed-form and report tests do that).
 Used by the tests and the benchmark to bound the error of the fixed-step kernel. It is slow
 (pure-Python right-hand side) and meant for smooth runs: a loop whose rotors saturate makes the
 right-hand side discontinuous and the adaptive steps tiny.
@@ -65,6 +67,7 @@ def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float =
     x = initial_state(scenario.vehicle, scenario.start)
     stop = np.asarray(scenario.stop)
     n = cfg.samples_per_iteration
+    goal_from_s = scenario.trajectory.goal_check_from_s
     t_all, p_all, nfev, status, it = [], [], 0, "timeout", 0
     for it in range(1, cfg.max_iterations + 1):
         t0 = (it - 1) * cfg.iteration_s
@@ -77,7 +80,9 @@ def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float =
         t_all.append(sol.t[:-1])
         p_all.append(sol.y[0:3, :-1].T)
         x = sol.y[:, -1].copy()
-        if np.linalg.norm(x[0:3] - stop) < cfg.goal_pos_tol_m and np.linalg.norm(x[3:6]) < cfg.goal_vel_tol_mps:
+        reached = (np.linalg.norm(x[0:3] - stop) < cfg.goal_pos_tol_m
+                   and np.linalg.norm(x[3:6]) < cfg.goal_vel_tol_mps)
+        if reached and it * cfg.iteration_s >= goal_from_s - 1e-9:
             status = "reached_goal"
             break
     t = np.concatenate(t_all) if t_all else np.zeros(0)

@@ -14,20 +14,22 @@ import numpy as np
 from quadsim._jit import jit
 
 
+@jit(inline=True)
+def quat_to_rot_tuple(w: float, x: float, y: float, z: float):
+    """R_wb of the unit quaternion (w, x, y, z) as a row-major 9-tuple (r00, r01, …, r22)."""
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
 @jit
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     """R_wb (3, 3) from a unit quaternion q (4,) = (w, x, y, z)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
+    r = quat_to_rot_tuple(q[0], q[1], q[2], q[3])
     R = np.empty((3, 3))
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - w * z)
-    R[0, 2] = 2.0 * (x * z + w * y)
-    R[1, 0] = 2.0 * (x * y + w * z)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - w * x)
-    R[2, 0] = 2.0 * (x * z - w * y)
-    R[2, 1] = 2.0 * (y * z + w * x)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = r[3 * i + j]
     return R
 
 

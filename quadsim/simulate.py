@@ -116,7 +116,7 @@ def reference_table(trajectory: Trajectory, config: SimConfig) -> np.ndarray:
 
 
 def kernel_args(scenario: Scenario) -> dict:
-    """The compiled loop's arguments for a scenario (shared by simulate and the batch API)."""
+    """The compiled loop's keyword arguments for a scenario (shared by simulate and the batch API)."""
     sc, cfg = scenario, scenario.config
     psi0 = sc.trajectory.initial_yaw_rad
     return dict(
@@ -125,8 +125,9 @@ def kernel_args(scenario: Scenario) -> dict:
         ref=reference_table(sc.trajectory, cfg), stop=np.asarray(sc.stop, dtype=float),
         steps_per_sample=cfg.steps_per_sample, samples_per_iter=cfg.samples_per_iteration,
         steps_per_outer=cfg.steps_per_outer, steps_per_inner=cfg.steps_per_inner,
-        max_iter=cfg.max_iterations, dt=cfg.dt_s, pos_tol=cfg.goal_pos_tol_m,
-        vel_tol=cfg.goal_vel_tol_mps, diverge_m=cfg.diverge_error_m,
+        max_iter=cfg.max_iterations,
+        goal_from_iter=int(math.ceil(sc.trajectory.goal_check_from_s / cfg.iteration_s - 1e-9)),
+        dt=cfg.dt_s, pos_tol=cfg.goal_pos_tol_m, vel_tol=cfg.goal_vel_tol_mps, diverge_m=cfg.diverge_error_m,
     )
 
 
@@ -157,10 +158,8 @@ def simulate(scenario: Scenario | None = None) -> Result:
     out_sat = np.zeros(n_max, dtype=np.bool_)
     acc = np.zeros(N_ACC)
     x = initial_state(sc.vehicle, sc.start)
-    run_one(x, args["veh"], args["ctrl_id"], args["gains"], args["ref"], args["stop"],
-            args["steps_per_sample"], args["samples_per_iter"], args["steps_per_outer"],
-            args["steps_per_inner"], args["max_iter"], args["dt"], args["pos_tol"], args["vel_tol"],
-            args["diverge_m"], True, out_x, out_s, out_w, out_f, out_sat, acc)
+    run_one(x, **args, store=True, out_x=out_x, out_s=out_s, out_wrench=out_w, out_thrust=out_f, out_sat=out_sat,
+            acc=acc)
     goal = float(np.linalg.norm(x[0:3] - args["stop"])) if np.all(np.isfinite(x[0:3])) else math.inf
     metrics = Metrics.from_accumulators(acc, goal_distance_m=goal)
     n = metrics.n_samples

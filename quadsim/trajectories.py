@@ -74,6 +74,12 @@ class Trajectory:
         """Reference position once the trajectory holds (the default stop point) [m]."""
         return _clean(self.evaluate(np.array([self.duration_s])).pos_m[0])
 
+    @property
+    def goal_check_from_s(self) -> float:
+        """Time [s] from which the goal test may end the run (the helices: 0, as the course
+        simulator; a hover or step reference would otherwise end at once where start is stop)."""
+        return 0.0
+
     @functools.cached_property
     def initial_yaw_rad(self) -> float:
         """Reference yaw at t = 0 [rad] (the LQR design yaw ψ0)."""
@@ -165,7 +171,7 @@ class DiamondHelix(Trajectory):
 
 @dataclass(frozen=True)
 class Hover(Trajectory):
-    """Hold position_m (3,) [m] for duration_s."""
+    """Hold position_m (3,) [m]; the goal test starts after duration_s."""
 
     position_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
     duration_s: float = 5.0
@@ -177,6 +183,10 @@ class Hover(Trajectory):
         object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
         _check_yaw(self)
 
+    @property
+    def goal_check_from_s(self) -> float:
+        return self.duration_s
+
     def _position(self, t):
         pos = np.tile(np.asarray(self.position_m), (t.size, 1))
         return pos, np.zeros_like(pos), np.zeros_like(pos)
@@ -184,7 +194,8 @@ class Hover(Trajectory):
 
 @dataclass(frozen=True)
 class Step(Trajectory):
-    """Reference jumps from from_m to to_m (3,) [m] at step_time_s; velocity and acceleration zero."""
+    """Reference jumps from from_m to to_m (3,) [m] at step_time_s; velocity and acceleration zero;
+    the goal test starts at step_time_s."""
 
     from_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     to_m: tuple[float, float, float] = (1.0, 0.0, 0.5)
@@ -201,6 +212,10 @@ class Step(Trajectory):
         if self.step_time_s > self.duration_s:
             raise ValueError("trajectory.step_time_s: must not exceed trajectory.duration_s")
         _check_yaw(self)
+
+    @property
+    def goal_check_from_s(self) -> float:
+        return self.step_time_s
 
     def _position(self, t):
         after = (t >= self.step_time_s)[:, None]

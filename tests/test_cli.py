@@ -87,6 +87,18 @@ def test_bad_gains_files(tmp_path, capsys, text, message):
     assert message in err and err.count("\n") == 1
 
 
+def test_json_is_strict_when_a_run_diverges_at_once(capsys):
+    assert main(["run", "--start", "20,0,0", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert d["status"] == "diverged" and d["mse_m2"] is None and d["iterations"] == 0
+
+
+def test_gains_file_sections_are_all_checked():
+    text = io.gains_to_toml(q.PDGains()) + "\n[lqr]\nq_diag = [1.0]\n"
+    with pytest.raises(ValueError, match=r"gains\.lqr\.q_diag: expected 12 numbers"):
+        io.gains_from_toml(text)
+
+
 def test_subprocess_bad_input_has_no_traceback():
     p = cli("run", "--stop", "1,inf,0", timeout=120)
     assert p.returncode == 2 and p.stderr.strip() == "quadsim: error: stop[1]: must be finite, got inf"

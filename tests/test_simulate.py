@@ -16,6 +16,7 @@ from quadsim.io import CSV_COLUMNS, result_table
 from quadsim.metrics import mse_from_series
 from quadsim.reference import simulate_reference
 from quadsim.report import case_scenario
+from quadsim.rotation import euler_zxy_from_quat
 
 REPORT_START = dict(start=(0.0, 0.0, 0.0), stop=(1.0, 0.0, 0.0))
 
@@ -83,17 +84,23 @@ def test_tuned_lqr_beats_pd_without_chatter(traj, start, stop):
 
 def test_metrics_agree_with_the_time_series(pd_diamond):
     r, m = pd_diamond, pd_diamond.metrics
-    assert len(r.t_s) == m.n_samples == 5 * m.iterations
-    np.testing.assert_allclose(r.t_s, np.arange(900) * 0.01)
+    assert len(r.t_s) == m.n_samples == 5 * m.iterations == 900
     assert m.mse_m2 == pytest.approx(mse_from_series(r.pos_m, r.ref.pos_m), rel=1e-12)
     np.testing.assert_allclose(m.mse_axis_m2, np.mean(r.error_m**2, axis=0), rtol=1e-12)
     assert m.rmse_m == pytest.approx(math.sqrt(m.mse_m2))
     assert m.max_error_m == pytest.approx(np.linalg.norm(r.error_m, axis=1).max())
-    # reached goal means the final state passes the goal test, and the sample before it did not
+    # reached goal means the final state passes the goal test ...
     stop = np.array(r.scenario.stop)
     assert np.linalg.norm(r.final_state[0:3] - stop) < 0.05 and np.linalg.norm(r.final_state[3:6]) < 0.05
     assert m.goal_distance_m == pytest.approx(np.linalg.norm(r.final_state[0:3] - stop))
-    # euler angles of the samples are those of the stored quaternions; thrusts within limits
+    # ... and the state after iteration 179 (the first sample of iteration 180) did not
+    x179 = np.concatenate([r.pos_m[895], r.vel_mps[895]])
+    assert np.linalg.norm(x179[0:3] - stop) >= 0.05 or np.linalg.norm(x179[3:6]) >= 0.05
+    # the Euler angles of the samples are those of the stored quaternions (Z-X-Y, report eq. 5)
+    for k in (0, 123, 450, 899):
+        np.testing.assert_allclose(r.euler_rad[k], euler_zxy_from_quat(*r.quat_wb[k]), atol=1e-15)
+    assert np.abs(r.euler_rad[:, 0]).max() > 0.2  # the diamond's sideways legs need real roll
+    # thrusts within limits and the wrench their sum
     lo, hi = r.scenario.vehicle.rotor_thrust_limits_N
     assert np.all(r.rotor_thrust_N >= lo - 1e-15) and np.all(r.rotor_thrust_N <= hi + 1e-15)
     np.testing.assert_allclose(r.wrench[:, 0], r.rotor_thrust_N.sum(axis=1), rtol=1e-12)
@@ -115,6 +122,12 @@ def test_separate_loop_rates_and_motor_lag():
     assert slow.status == "reached_goal" and slow.metrics.mse_m2 == pytest.approx(0.0126, rel=0.1)
     lag = q.simulate(base.with_(vehicle=q.Vehicle(motor_lag_per_s=1000.0)))
     assert lag.status == "reached_goal" and lag.metrics.mse_m2 == pytest.approx(0.0126, rel=0.05)
+    # with lag the recorded thrusts and wrench are those of the rotor states: F = Σ kF·ω²
+    np.testing.assert_allclose(lag.rotor_thrust_N, lag.scenario.vehicle.k_f * lag.rotor_speed_rpm**2, rtol=1e-12)
+    np.testing.assert_allclose(lag.wrench[:, 0], lag.rotor_thrust_N.sum(axis=1), rtol=1e-12)
+    L = lag.scenario.vehicle.arm_length_m
+    f = lag.rotor_thrust_N
+    np.testing.assert_allclose(lag.wrench[:, 1], L * (f[:, 1] - f[:, 3]), rtol=1e-9, atol=1e-15)
     sluggish = q.simulate(base.with_(vehicle=q.Vehicle(motor_lag_per_s=5.0)))
     assert sluggish.metrics.mse_m2 > lag.metrics.mse_m2
     with pytest.raises(ValueError, match="config.inner_rate_hz"):
@@ -123,6 +136,37 @@ def test_separate_loop_rates_and_motor_lag():
         q.SimConfig(physics_rate_hz=0.0)
     with pytest.raises(ValueError, match="config.outer_rate_hz"):
         q.SimConfig(outer_rate_hz=-5.0)
+
+
+def test_hover_and_step_run_their_duration_before_the_goal_test():
+    h = q.simulate(q.Scenario(trajectory=q.Hover(position_m=(0.0, 0.0, 1.0), duration_s=5.0)))
+    assert h.status == "reached_goal" and h.metrics.iterations == 100 and h.metrics.mse_m2 < 1e-20
+    climb = q.simulate(q.Scenario(trajectory=q.Hover(position_m=(0.0, 0.0, 1.0), duration_s=2.0), start_m=(0, 0, 0)))
+    assert climb.status == "reached_goal" and climb.metrics.iterations >= 40
+    assert abs(climb.final_state[2] - 1.0) < 0.05
+    s = q.simulate(q.Scenario(trajectory=q.Step(from_m=(0, 0, 0), to_m=(0.5, 0, 0.5), step_time_s=1.0)))
+    assert s.status == "reached_goal" and s.metrics.iterations > 20
+    assert np.abs(s.pos_m[:19] - 0.0).max() < 1e-9  # at rest before the step
+
+
+@pytest.mark.parametrize("ctrl,preset", [("pd", "report"), ("lqr", "tuned")])
+def test_a_yawed_reference_is_tracked_like_the_unyawed_one(ctrl, preset):
+    """Yaw is a symmetry of the model: flying the diamond with ψ_T = 0.7 rad must track about as
+    well as with ψ_T = 0 (the start is level at yaw 0, so the run first turns to 0.7 rad)."""
+    yaw = 0.7
+    sc = q.Scenario(trajectory=q.DiamondHelix(yaw_rad=yaw), controller=q.default_gains(ctrl, preset))
+    r0 = q.simulate(sc.with_(trajectory=q.DiamondHelix()))
+    r = q.simulate(sc)  # starts level at yaw 0: turns to 0.7 rad first
+    assert r.status == "reached_goal"
+    np.testing.assert_allclose(r.euler_rad[-50:, 2], yaw, atol=0.02)
+    assert r.metrics.mse_m2 == pytest.approx(r0.metrics.mse_m2, rel=0.1)
+
+
+def test_timeout_iterations_and_time_limit():
+    base = case_scenario("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    assert q.simulate(base.with_(config=q.SimConfig(max_time_s=2.02))).metrics.iterations == 41  # ceil
+    with pytest.raises(ValueError, match="config.max_time_s: must be <= 3600"):
+        q.SimConfig(max_time_s=1e7)
 
 
 def test_batch_equals_single_runs():

@@ -15,7 +15,6 @@ makes Q and R comparable and the tuning sensible (the `tuned` preset).
 from __future__ import annotations
 
 import functools
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,7 +74,6 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
     B = np.asarray(B, dtype=float)
     Q = _check_weight("Q", Q, A.shape[0], definite=False)
     R = _check_weight("R", R, B.shape[1], definite=True)
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import control
 
     try:
