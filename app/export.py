@@ -2,8 +2,8 @@
 headless), the run's JSON summary and CSV samples, into `<exports>/<timestamp>/`; the session then
 offers them as one zip download.
 
-Plot PNGs come from `quadsim.figures.save_report_figures` when that module is present; otherwise
-`_fallback_figures` draws a minimal set here (one module, Agg canvas, no pyplot).
+Plot PNGs come from `quadsim.figures.save_report_figures`. summary.json is strict JSON: non-finite
+numbers (a run that diverged at its first sample has mse_m2 = NaN) are written as null.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import quadsim
-from quadsim.io import write_csv
+from quadsim.io import json_safe, write_csv
 
 
 @dataclass
@@ -77,7 +77,8 @@ def export_run(result: quadsim.Result, folder: Path, *, scene_png: bytes | None 
     except Exception as exc:  # plots are a bonus: never lose the data files over them
         out.warnings.append(f"plot PNGs failed: {exc}")
     summary = out.folder / "summary.json"
-    summary.write_text(json.dumps(result.summary(), indent=2) + "\n", encoding="utf-8")
+    summary.write_text(json.dumps(json_safe(result.summary()), indent=2, allow_nan=False) + "\n",
+                       encoding="utf-8")
     out.files.append(summary)
     out.files.append(write_csv(result, out.folder / "samples.csv"))
     gains = out.folder / "gains.toml"
@@ -87,41 +88,7 @@ def export_run(result: quadsim.Result, folder: Path, *, scene_png: bytes | None 
 
 
 def _figures(result, folder: Path, previous) -> list[Path]:
-    try:
-        from quadsim.figures import save_report_figures
-    except ImportError:
-        return _fallback_figures(result, folder)
+    from quadsim.figures import save_report_figures  # matplotlib (Agg) is imported on first export only
+
     return save_report_figures(result, folder, ghost=previous)
 
-
-def _fallback_figures(result: quadsim.Result, folder: Path) -> list[Path]:
-    """Minimal plots (error, position, attitude, thrust) when quadsim.figures is not available."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    t = result.t_s
-    lo, hi = result.scenario.vehicle.rotor_thrust_limits_N
-    panels = [
-        ("position error [m]", [(result.error_m[:, i], f"e{a}", "-") for i, a in enumerate("xyz")]),
-        ("position [m]", [(result.pos_m[:, i], a, "-") for i, a in enumerate("xyz")]
-         + [(result.ref.pos_m[:, i], f"{a} des", "--") for i, a in enumerate("xyz")]),
-        ("attitude [deg]", [(np.degrees(result.euler_rad[:, i]), n, "-")
-                            for i, n in enumerate(("roll", "pitch", "yaw"))]),
-        ("rotor thrust [N]", [(result.rotor_thrust_N[:, i], f"f{i + 1}", "-") for i in range(4)]
-         + [(np.full(len(t), lo), "min", ":"), (np.full(len(t), hi), "max", ":")]),
-    ]
-    fig = Figure(figsize=(8, 10))
-    FigureCanvasAgg(fig)
-    for k, (ylabel, lines) in enumerate(panels):
-        ax = fig.add_subplot(len(panels), 1, k + 1)
-        for y, label, style in lines:
-            ax.plot(t, y, style, label=label, linewidth=1.0)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=4, loc="upper right")
-    fig.axes[-1].set_xlabel("t [s]")
-    fig.suptitle(result.reason)
-    fig.tight_layout()
-    path = folder / "plots.png"
-    fig.savefig(path, dpi=100)
-    return [path]

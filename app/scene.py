@@ -29,7 +29,9 @@ ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
 SPIN_VISUAL_SCALE = 0.1  # propellers drawn at 1/10 of the rotor speed (the true ~1100 rpm strobes at 30 fps)
 ERROR_COLOR_MAX_M = 0.2  # path colour saturates (red) at this tracking error
 PATH_STRIDE = 2  # draw every 2nd 0.01 s sample of the flown path
-TARGET_DT_S = 0.02
+TARGET_DT_S = 0.02  # target line sampling, coarsened when that would exceed TARGET_MAX_POINTS
+TARGET_MAX_POINTS = 2000
+TARGET_MAX_T_S = 600.0  # the target line covers at most this long (the panel allows ≤ 120 s)
 
 
 @dataclass(frozen=True)
@@ -156,7 +158,9 @@ class SceneView:
         """Target line, error-coloured flown path, ghost of `previous`, start/goal markers."""
         sc = result.scenario
         t_end = max(sc.trajectory.duration_s, float(result.t_s[-1]) if len(result.t_s) else 0.0)
-        t = np.arange(0.0, t_end + 1e-9, TARGET_DT_S)
+        t_end = min(t_end, TARGET_MAX_T_S) if math.isfinite(t_end) else TARGET_MAX_T_S
+        n = min(TARGET_MAX_POINTS, max(2, math.ceil(t_end / TARGET_DT_S - 1e-9) + 1))
+        t = np.linspace(0.0, t_end, n)
         self.target.points = _segments(sc.trajectory.evaluate(t).pos_m)
         idx = np.unique(np.r_[np.arange(0, len(result.t_s), PATH_STRIDE), len(result.t_s) - 1])
         pos = result.pos_m[idx]

@@ -62,9 +62,19 @@ class Session:
         self._t = 0.0
         self._playing = True
         self._frame = 0
+        self._player: threading.Thread | None = None
 
-        # Runner first: a widget callback may fire as soon as the widget exists.
+        # Runner first: a widget callback may fire as soon as the widget exists. If building the
+        # tab fails after that, the runner (and a playback thread) must not outlive the session.
         self.runner = Runner(self._apply, simulate=simulate, name=f"quadsim-runner-{client.client_id}")
+        try:
+            self._build(client, vehicle_scale=vehicle_scale, playback=playback, plots_panel=plots_panel)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self, client, *, vehicle_scale: float, playback: bool, plots_panel: bool) -> None:
+        """Widgets, scene, callbacks, the first run and the playback thread."""
         gui, scene = client.gui, client.scene
         with client.atomic():
             gui.set_panel_label("quadsim · gain tuning")
@@ -113,7 +123,6 @@ class Session:
 
         self.aim_camera()
         self.request_run()
-        self._player = None
         if playback:
             self._player = threading.Thread(target=self._play_loop, name=f"quadsim-playback-{client.client_id}",
                                             daemon=True)

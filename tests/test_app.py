@@ -13,6 +13,7 @@ import signal
 import statistics
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 import pytest
 
 import quadsim
+from app.export import export_run
 from app.panel import fmt_weight
 from app.plots import MAX_POINTS, fmt_mse
 from app.server import create_app
@@ -190,6 +192,111 @@ def test_bad_values_show_error_and_keep_last_good(app, tab):
     assert http_ok(app)
 
 
+def test_app_limits_on_number_inputs(app, tab):
+    _, s = tab
+    p = s.panel
+    assert (p.duration.min, p.duration.max) == (0.5, 120.0)
+    for h in (p.radius, p.height, p.length, p.corner):
+        assert h.max == 20.0 and h.min in (0.0, -20.0)
+    assert tuple(p.start.min) == (-50.0,) * 3 and tuple(p.stop.max) == (50.0,) * 3
+    good = s.shown
+    n_sim = s.runner.n_simulated
+    p.duration.value = 1e6  # once took 8.3 GB and a 1.1 GB target line
+    settle(s)
+    assert s.error == "trajectory.duration_s: must be ≤ 120 s in the app, got 1e+06"
+    assert s.error_md.visible and "trajectory.duration_s" in s.error_md.content
+    assert s.shown is good and s.runner.n_simulated == n_sim  # refused before simulating
+    assert p.duration.value == 1e6  # shown as typed, not clamped
+    assert http_ok(app)
+    p.duration.value = 0.1
+    settle(s)
+    assert "trajectory.duration_s" in s.error and "≥ 0.5 s" in s.error
+    p.duration.value = 100.0  # large but allowed: the target line stays small
+    settle(s)
+    assert s.error is None and s.shown.scenario.trajectory.duration_s == 100.0
+    pts = s.scene.target.points
+    assert len(pts) + 1 <= 2001  # polyline vertices
+    assert np.allclose(pts[-1, 1], s.shown.scenario.trajectory.end_m, atol=1e-6)
+    p.duration.value = 8.0
+    p.length.value = 25.0
+    settle(s)
+    assert "trajectory.length_m" in s.error and "±20 m" in s.error
+    p.length.value = 1.0
+    p.start_stop.value = "custom"
+    p.start.value = (0.0, 60.0, 0.0)
+    settle(s)
+    assert s.error.startswith("start_m[1]: must be within ±50 m in the app")
+    p.start.value = (0.0, 0.0, 0.0)
+    p.start_stop.value = p.start_stop.options[0]
+    settle(s)
+    assert s.error is None and s.shown.scenario == quadsim.Scenario()
+
+
+def test_loaded_gains_beyond_slider_range_widen_the_slider(tab):
+    client, s = tab
+    p = s.panel
+    text = "controller = 'pd'\n[pd]\nkp_att = [9000, 9000, 300]\n"
+    client.upload(s.load_button, "stiff.toml", text.encode())
+    wait_for(lambda: s.shown.scenario.controller.kp_att == (9000.0, 9000.0, 300.0))
+    assert p.scenario().controller.kp_att == (9000.0, 9000.0, 300.0)
+    assert p.pd_sliders[("kp_att", 0)].max >= 9000.0 and p.pd_sliders[("kp_att", 1)].max >= 9000.0
+    assert p.pd_sliders[("kp_att", 0)].value == 9000.0
+    assert p.pd_sliders[("kp_att", 2)].max == 5000.0  # in range: unchanged
+    # LQR weights outside the log range: the range is extended, the exact weight kept
+    report = quadsim.LQRGains()
+    g = quadsim.LQRGains(q_diag=(1e7,) + report.q_diag[1:], r_diag=(1e-9,) + report.r_diag[1:])
+    p.load_gains(g)
+    settle(s)
+    assert s.shown.scenario.controller == g
+    assert p.q_sliders[0].max >= 7.0 and p.q_sliders[0].value == pytest.approx(7.0)
+    assert p.r_sliders[0].min <= -9.0 and p.r_sliders[0].value == pytest.approx(-9.0)
+    assert p.q_sliders[1].max == 6.0  # in range: unchanged
+    assert p.scenario().controller.q_diag[0] == 1e7  # a later read does not adopt a rounded slider value
+    p.set_gains(quadsim.PDGains())
+    settle(s)
+    assert p.pd_sliders[("kp_att", 0)].max == 5000.0 and s.shown.scenario.controller == quadsim.PDGains()
+
+
+def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
+    _, s = tab
+    p = s.panel
+    p.controller.value = "LQR"
+    settle(s)
+    g = quadsim.LQRGains(q_diag=(1e7,) + quadsim.LQRGains().q_diag[1:])
+    seen, readers = [], []
+
+    def read_mid_load(_e):  # runs while set_gains writes slider 0: another callback thread reads
+        t = threading.Thread(target=lambda: seen.append(p.gains()))
+        t.start()
+        t.join(0.2)  # the panel lock makes the reader wait for the load to finish
+        readers.append(t)
+
+    p.q_sliders[0].on_update(read_mid_load)
+    p.load_gains(g)
+    p.q_sliders[0].remove_update_callback(read_mid_load)
+    for t in readers:
+        t.join(5.0)
+    assert seen and all(x.q_diag[0] == 1e7 for x in seen), seen
+    settle(s)
+    assert s.shown.scenario.controller == g
+
+
+def test_failed_session_build_closes_its_runner():
+    from app.session import Session
+
+    class Broken:
+        client_id = "broken-build"
+
+        @property
+        def gui(self):
+            raise RuntimeError("no gui")
+
+    with pytest.raises(RuntimeError, match="no gui"):
+        Session(Broken(), playback=True)
+    time.sleep(0.05)
+    assert not [t for t in threading.enumerate() if t.name.endswith("broken-build") and t.is_alive()]
+
+
 def test_start_stop_modes(tab):
     _, s = tab
     s.panel.trajectory.value = "Circle helix"
@@ -275,6 +382,19 @@ def test_export_writes_files_without_a_browser(tab):
     (name, content), = sent
     assert name.endswith(".zip") and content[:2] == b"PK"
     assert "3D view not captured" in s.export_md.content
+
+
+def test_export_summary_is_strict_json_for_a_run_diverged_at_once(tmp_path):
+    r = quadsim.simulate(quadsim.Scenario(start_m=(20.0, 0.0, 0.0)))  # 20 m off the target: diverged at t = 0
+    assert r.status == "diverged" and math.isnan(r.metrics.mse_m2)
+    res = export_run(r, tmp_path / "x")
+
+    def no_constants(name):
+        raise AssertionError(f"non-standard JSON constant {name}")
+
+    summary = json.loads((res.folder / "summary.json").read_text(), parse_constant=no_constants)
+    assert summary["mse_m2"] is None and summary["mse_axis_m2"] == [None, None, None]
+    assert summary["status"] == "diverged" and summary["final_error_m"] == 20.0
 
 
 def test_two_tabs_are_independent_and_disconnect_frees_the_session(app, tab):
