@@ -68,34 +68,42 @@ print(json.dumps({'s': time.perf_counter() - t0}))
 # Peak RSS of a fresh process doing only this work (PD: python-control, ~80 MB, is not loaded),
 # and what the work adds over the baseline of the imported package with its kernel loaded
 # (numba/llvmlite take most of that baseline).
-PEAK_RUN = """
-import json, resource, tracemalloc
+# VmHWM, not ru_maxrss: the latter carries over the parent's peak across fork + exec.
+HWM = """
+def hwm_mb():
+    for line in open('/proc/self/status'):
+        if line.startswith('VmHWM:'):
+            return int(line.split()[1]) / 1024
+"""
+
+PEAK_RUN = HWM + """
+import json, tracemalloc
 import quadsim
 from quadsim.report import case_scenario
 sc = case_scenario('pd', 'report', 'circle', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 quadsim.simulate(sc.with_(config=quadsim.SimConfig(max_time_s=0.05)))  # load the compiled kernel
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+base = hwm_mb()
 tracemalloc.start()
 quadsim.simulate(sc)
 alloc = tracemalloc.get_traced_memory()[1] / 2**20
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+peak = hwm_mb()
 print(json.dumps({'mb': peak, 'base': base, 'alloc': alloc}))
 """
 
-PEAK_BATCH = """
-import json, resource, tracemalloc
+PEAK_BATCH = HWM + """
+import json, tracemalloc
 import numpy as np, quadsim
 from quadsim.batch import simulate_batch
 from quadsim.report import case_scenario
 sc = case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 simulate_batch(sc.with_(config=quadsim.SimConfig(max_time_s=0.05)), starts=np.zeros((2, 3)))  # load kernel
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+base = hwm_mb()
 starts = np.random.default_rng(0).uniform(-0.2, 0.2, size=(10000, 3))
 tracemalloc.start()
 b = simulate_batch(sc, starts=starts)
 alloc = tracemalloc.get_traced_memory()[1] / 2**20
 assert len(b) == 10000
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+peak = hwm_mb()
 print(json.dumps({'mb': peak, 'base': base, 'alloc': alloc}))
 """
 

@@ -27,6 +27,9 @@ from quadsim.params import (
     P_FMAX,
     P_FMIN,
     P_G,
+    P_GAMMA,
+    P_INV_2L,
+    P_INV_4GAMMA,
     P_INV_IXX,
     P_INV_IYY,
     P_INV_IZZ,
@@ -57,16 +60,16 @@ def mix(u_cmd, veh):
     passed through. With the yaw flag set, M3 is allocated too (M3 = γ(F1 - F2 + F3 - F4),
     γ = kM/kF) and recomputed from the clamped thrusts. A NaN command gives minimum thrust.
     """
-    L = veh[P_L]
+    L, inv_2l = veh[P_L], veh[P_INV_2L]
     fmin, fmax = veh[P_FMIN], veh[P_FMAX]
     yaw = veh[P_YAW_ROTORS] > 0.5
-    gamma = veh[P_KM] / veh[P_KF]
+    gamma = veh[P_GAMMA]
     F, M1, M2, M3 = u_cmd[0], u_cmd[1], u_cmd[2], u_cmd[3]
-    y = M3 / (4.0 * gamma) if yaw else 0.0
-    a = 0.25 * F - M2 / (2.0 * L) + y
-    b = 0.25 * F + M1 / (2.0 * L) - y
-    c = 0.25 * F + M2 / (2.0 * L) + y
-    d = 0.25 * F - M1 / (2.0 * L) - y
+    y = M3 * veh[P_INV_4GAMMA] if yaw else 0.0
+    a = 0.25 * F - M2 * inv_2l + y
+    b = 0.25 * F + M1 * inv_2l - y
+    c = 0.25 * F + M2 * inv_2l + y
+    d = 0.25 * F - M1 * inv_2l - y
     f1 = min(max(a, fmin), fmax) if a == a else fmin
     f2 = min(max(b, fmin), fmax) if b == b else fmin
     f3 = min(max(c, fmin), fmax) if c == c else fmin

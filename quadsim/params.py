@@ -17,7 +17,8 @@ from quadsim import _validate as v
 P_MASS, P_G, P_IXX, P_IYY, P_IZZ, P_L, P_KF, P_KM = range(8)
 P_FMIN, P_FMAX, P_DX, P_DY, P_DZ, P_MOTOR_K, P_YAW_ROTORS = range(8, 15)
 P_INV_MASS, P_INV_IXX, P_INV_IYY, P_INV_IZZ = range(15, 19)  # reciprocals: multiplies in the hot loop
-N_VEHICLE = 19
+P_GAMMA, P_INV_2L, P_INV_4GAMMA, P_INV_G = range(19, 23)  # γ = kM/kF [m], 1/(2L), 1/(4γ), 1/g
+N_VEHICLE = 23
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,10 @@ class Vehicle:
         p[P_YAW_ROTORS] = 1.0 if self.yaw_through_rotors else 0.0
         p[P_INV_MASS] = 1.0 / self.mass_kg
         p[P_INV_IXX], p[P_INV_IYY], p[P_INV_IZZ] = (1.0 / i for i in self.inertia_kgm2)
+        p[P_GAMMA] = self.k_m / self.k_f
+        p[P_INV_2L] = 0.5 / self.arm_length_m
+        p[P_INV_4GAMMA] = 0.25 / p[P_GAMMA]
+        p[P_INV_G] = 1.0 / self.gravity_mps2 if self.gravity_mps2 > 0.0 else np.inf
         return p
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from quadsim._jit import jit
-from quadsim.params import P_G, P_IXX, P_IYY, P_IZZ, P_MASS
+from quadsim.params import P_G, P_INV_G, P_IXX, P_IYY, P_IZZ, P_MASS
 from quadsim.rotation import wrap_angle
 from quadsim.trajectories import REF_ACC, REF_COS_YAW, REF_POS, REF_SIN_YAW, REF_VEL, REF_YAW, REF_YAW_RATE
 
@@ -33,7 +33,7 @@ def _pd_outer(ref, k, s, gains, veh):
     r̈_des = r̈_T + Kd∘(ṙ_T - ṙ) + Kp∘(r_T - r);  u1 = m(g + r̈_des,3);
     φ_des = (r̈1 sinψ_T - r̈2 cosψ_T)/g,  θ_des = (r̈1 cosψ_T + r̈2 sinψ_T)/g.
     Returns cmd = (u1 [N], φ_des, θ_des, ψ_des [rad], r_des [rad/s])."""
-    m, g = veh[P_MASS], veh[P_G]
+    m, g, inv_g = veh[P_MASS], veh[P_G], veh[P_INV_G]
     a0 = (ref[k, REF_ACC] + gains[G_KD_POS] * (ref[k, REF_VEL] - s[3])
           + gains[G_KP_POS] * (ref[k, REF_POS] - s[0]))
     a1 = (ref[k, REF_ACC + 1] + gains[G_KD_POS + 1] * (ref[k, REF_VEL + 1] - s[4])
@@ -42,7 +42,7 @@ def _pd_outer(ref, k, s, gains, veh):
           + gains[G_KP_POS + 2] * (ref[k, REF_POS + 2] - s[2]))
     psi_t = ref[k, REF_YAW]
     sp, cp = ref[k, REF_SIN_YAW], ref[k, REF_COS_YAW]
-    return m * (g + a2), (a0 * sp - a1 * cp) / g, (a0 * cp + a1 * sp) / g, psi_t, ref[k, REF_YAW_RATE]
+    return m * (g + a2), (a0 * sp - a1 * cp) * inv_g, (a0 * cp + a1 * sp) * inv_g, psi_t, ref[k, REF_YAW_RATE]
 
 
 @jit(inline=True)
