@@ -2,8 +2,9 @@
 
     python benchmarks/bench_sim.py            # ~1-2 minutes on the 2-core machine
 
-CPU times are medians of time.process_time() over repeated runs in this process (compiled kernel
-loaded from numba's cache); ratios are measured in the same run.
+CPU times are medians (and minima) of time.thread_time() over 31 runs in this process (compiled
+kernel loaded from numba's cache); ratios are measured in the same run. The machine is shared:
+medians move by ±30 % between runs.
 """
 
 from __future__ import annotations
@@ -28,15 +29,16 @@ CIRCLE = case_scenario("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0
 DIAMOND = case_scenario("pd", "report", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 9 s
 
 
-def cpu_ms(sc: q.Scenario, n: int = 15) -> tuple[float, int]:
+def cpu_ms(sc: q.Scenario, n: int = 31) -> tuple[float, float, int]:
+    """(median, min) CPU time [ms] of simulate(sc) on this thread, and the RK4 steps of the run."""
     q.simulate(sc)
     ts = []
     for _ in range(n):
-        t0 = time.process_time()
+        t0 = time.thread_time()
         r = q.simulate(sc)
-        ts.append(time.process_time() - t0)
+        ts.append(time.thread_time() - t0)
     steps = round(r.metrics.flight_time_s * sc.config.physics_rate_hz)
-    return 1e3 * statistics.median(ts), steps
+    return 1e3 * statistics.median(ts), 1e3 * min(ts), steps
 
 
 def batch_rate(threads: int, n: int = 400) -> float:
@@ -117,15 +119,12 @@ t0 = time.process_time(); quadsim.simulate(sc); print(json.dumps({'s': time.proc
 
 def main() -> None:
     from quadsim.reference import simulate_reference
-    from quadsim.warmup import warm_up
-
-    warm_up()
     out: dict = {}
-    out["circle_1khz_cpu_ms"], circle_steps = cpu_ms(CIRCLE)
+    out["circle_1khz_cpu_ms"], out["circle_1khz_cpu_ms_min"], circle_steps = cpu_ms(CIRCLE)
     cfg500 = q.SimConfig(physics_rate_hz=500.0, outer_rate_hz=500.0, inner_rate_hz=500.0)
-    out["circle_500hz_cpu_ms"], _ = cpu_ms(CIRCLE.with_(config=cfg500))
-    out["diamond_1khz_cpu_ms"], _ = cpu_ms(DIAMOND)
-    out["lqr_circle_1khz_cpu_ms"], _ = cpu_ms(CIRCLE.with_(controller=q.LQRGains.preset("tuned")))
+    out["circle_500hz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(config=cfg500))
+    out["diamond_1khz_cpu_ms"], out["diamond_1khz_cpu_ms_min"], _ = cpu_ms(DIAMOND)
+    out["lqr_circle_1khz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(controller=q.LQRGains.preset("tuned")))
     out["ns_per_step"] = out["circle_1khz_cpu_ms"] * 1e6 / circle_steps
     out["batch_runs_per_s_1core"] = batch_rate(1)
     out["batch_runs_per_s_2cores"] = batch_rate(2)
