@@ -18,7 +18,7 @@ import numpy as np
 from quadsim._jit import jit, prange
 from quadsim.controllers.base import controller_inner, controller_outer
 from quadsim.dynamics import N_STATE, as_tuple, mix, rk4, rk4_rigid, rotor_speed
-from quadsim.params import P_G, P_KF, P_KM, P_L, P_MASS, P_MOTOR_K, P_YAW_ROTORS
+from quadsim.params import P_G, P_GAMMA, P_KF, P_L, P_MASS, P_MOTOR_K, P_YAW_ROTORS
 from quadsim.rotation import euler_zxy_from_quat
 
 RUNNING, REACHED_GOAL, TIMEOUT, DIVERGED_NONFINITE, DIVERGED_ERROR = 0, 1, 2, 3, 4
@@ -53,7 +53,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
     f_hover = veh[P_MASS] * veh[P_G] / 4.0
     kf = veh[P_KF]
     arm = veh[P_L]
-    gamma = veh[P_KM] / kf
+    gamma = veh[P_GAMMA]
     yaw_rotors = veh[P_YAW_ROTORS] > 0.5
     lag = veh[P_MOTOR_K] > 0.0
     sample_dt = dt * steps_per_sample
