@@ -7,13 +7,55 @@ its session times out."""
 
 from __future__ import annotations
 
+import os
+import re
+import subprocess
+import sys
 import threading
 import time
+import urllib.request
+from pathlib import Path
 
 import msgspec
 import viser
 from viser import _messages
 from websockets.sync.client import connect
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def app_env() -> dict:
+    """The environment for a `python -m app` subprocess that imports this checkout."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def start_app_process(exports: str | Path, *, timeout_s: float = 60.0) -> tuple[subprocess.Popen, str, float]:
+    """Start `python -m app --port 0 --exports DIR` and wait for the first HTTP 200 of its page.
+    Returns (process, the URL it printed, seconds from process start to that 200)."""
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", "0", "--exports", str(exports)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=app_env())
+    url = None
+    for line in proc.stdout:
+        m = re.search(r"serving (http://\S+)", line)
+        if m:
+            url = m.group(1)
+            break
+    if url is None:
+        proc.kill()
+        raise RuntimeError("the app printed no URL")
+    while True:
+        try:
+            with urllib.request.urlopen(url, timeout=5) as r:
+                if r.status == 200:
+                    return proc, url, time.monotonic() - t0
+        except OSError:
+            if time.monotonic() - t0 > timeout_s:
+                proc.kill()
+                raise
+            time.sleep(0.01)
 
 
 class HeadlessClient:

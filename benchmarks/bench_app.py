@@ -18,46 +18,16 @@ import re
 import shutil
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
-import urllib.request
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from app.testing import start_app_process
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                  "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--disable-quic"]
-
-
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
-def _start_server(exports: str) -> tuple[subprocess.Popen, str, float]:
-    t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", "0", "--exports", exports],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=_env())
-    url = None
-    for line in proc.stdout:
-        m = re.search(r"serving (http://\S+)", line)
-        if m:
-            url = m.group(1)
-            break
-    if url is None:
-        raise RuntimeError("server printed no URL")
-    while True:
-        try:
-            with urllib.request.urlopen(url, timeout=5) as r:
-                if r.status == 200:
-                    return proc, url, time.monotonic() - t0
-        except OSError:
-            if time.monotonic() - t0 > 60:
-                raise
-            time.sleep(0.01)
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -79,7 +49,7 @@ def bench_startup(n: int) -> None:
     times = []
     with tempfile.TemporaryDirectory() as d:
         for _ in range(n):
-            proc, _, t = _start_server(d)
+            proc, _, t = start_app_process(d)
             times.append(t)
             _stop(proc)
     print(f"startup: process start -> first HTTP 200: median {statistics.median(times):.2f} s, "
@@ -149,7 +119,7 @@ def bench_memory(tabs: int) -> None:
         return
     exports = tempfile.mkdtemp()
     user_data = tempfile.mkdtemp()
-    proc, url, _ = _start_server(exports)
+    proc, url, _ = start_app_process(exports)
     try:
         time.sleep(3.0)  # background warm-up done
         print(f"memory: server RSS with no tab: {_rss_mb(proc.pid)[0]:.0f} MB")

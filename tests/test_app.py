@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import signal
 import statistics
@@ -16,7 +15,6 @@ import sys
 import threading
 import time
 import urllib.request
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,10 +24,8 @@ from app.export import export_run
 from app.panel import fmt_weight
 from app.plots import MAX_POINTS, fmt_mse
 from app.server import create_app
-from app.testing import HeadlessClient
+from app.testing import REPO, HeadlessClient, app_env, start_app_process
 from quadsim.io import gains_from_toml, gains_to_toml
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -442,42 +438,20 @@ def test_playback_moves_the_vehicle(tab):
 # ---- the command line ----------------------------------------------------------------------------
 
 
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
 @pytest.mark.parametrize("args", [["--port", "abc"], ["--port", "70000"], ["--bogus"], ["--host", ""]])
 def test_cli_bad_args_exit_2_with_one_line(args):
     r = subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, timeout=60,
-                       cwd=REPO, env=_env())
+                       cwd=REPO, env=app_env())
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert r.stderr.startswith("quadsim-app: error:")
 
 
 def test_cli_serves_page_and_stops_on_ctrl_c(tmp_path):
-    t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", "0", "--exports", str(tmp_path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=_env())
+    proc, url, t_served = start_app_process(tmp_path, timeout_s=30)
     try:
-        url = None
-        for line in proc.stdout:
-            m = re.search(r"serving (http://127\.0\.0\.1:\d+)", line)
-            if m:
-                url = m.group(1)
-                break
-        assert url, "no URL printed"
-        while True:
-            try:
-                with urllib.request.urlopen(url, timeout=5) as r:
-                    assert r.status == 200
-                    break
-            except OSError:
-                assert time.monotonic() - t0 < 30
-                time.sleep(0.02)
-        print(f"\nprocess start -> first HTTP 200: {time.monotonic() - t0:.2f} s")
+        assert re.fullmatch(r"http://127\.0\.0\.1:\d+", url), url  # loopback by default
+        print(f"\nprocess start -> first HTTP 200: {t_served:.2f} s")
         proc.send_signal(signal.SIGINT)
         rest, _ = proc.communicate(timeout=15)
         assert proc.returncode == 0, rest
