@@ -3,7 +3,6 @@ sweeps call. Each run varies the gains and/or start and stop points of a base sc
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -83,12 +82,9 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     finally:
         if JIT_ENABLED:
             numba.set_num_threads(prev)
-    metrics = []
-    for b in range(n):
-        p = x_final[b, 0:3]
-        goal = float(np.linalg.norm(p - stop_rows[b])) if np.all(np.isfinite(p)) else math.inf
-        metrics.append(Metrics.from_accumulators(accs[b], goal_distance_m=goal))
-    return BatchResult(metrics=tuple(metrics), final_state=x_final)
+    metrics = tuple(Metrics.from_accumulators(accs[b], final_pos_m=x_final[b, 0:3], stop_m=stop_rows[b])
+                    for b in range(n))
+    return BatchResult(metrics=metrics, final_state=x_final)
 
 
 __all__ = ["BatchResult", "simulate_batch"]

@@ -4,6 +4,7 @@ x, y, z, not averaged per axis)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -44,7 +45,10 @@ class Metrics:
     n_samples: int
 
     @classmethod
-    def from_accumulators(cls, acc: np.ndarray, *, goal_distance_m: float) -> Metrics:
+    def from_accumulators(cls, acc: np.ndarray, *, final_pos_m: np.ndarray, stop_m: np.ndarray) -> Metrics:
+        """Metrics of the kernel's accumulators acc (N_ACC,), the final position (3,) and the stop (3,) [m]."""
+        p = np.asarray(final_pos_m, dtype=float)
+        goal_distance_m = float(np.linalg.norm(p - np.asarray(stop_m))) if np.all(np.isfinite(p)) else math.inf
         n = int(acc[A_N_SAMPLES])
         sse = np.asarray(acc[A_SSE:A_SSE + 3], dtype=float)
         axis = tuple(float(x) for x in (sse / n if n else np.full(3, np.nan)))

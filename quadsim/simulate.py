@@ -160,8 +160,7 @@ def simulate(scenario: Scenario | None = None) -> Result:
     x = initial_state(sc.vehicle, sc.start)
     run_one(x, **args, store=True, out_x=out_x, out_s=out_s, out_wrench=out_w, out_thrust=out_f, out_sat=out_sat,
             acc=acc)
-    goal = float(np.linalg.norm(x[0:3] - args["stop"])) if np.all(np.isfinite(x[0:3])) else math.inf
-    metrics = Metrics.from_accumulators(acc, goal_distance_m=goal)
+    metrics = Metrics.from_accumulators(acc, final_pos_m=x[0:3], stop_m=args["stop"])
     n = metrics.n_samples
     t = np.arange(n) * cfg.sample_s
     return Result(
