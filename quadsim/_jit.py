@@ -2,13 +2,42 @@
 
 Set QUADSIM_NO_JIT=1 before importing quadsim to run every kernel function as ordinary Python
 (same source, no second copy of the physics). numba is imported lazily and only when compiling.
+
+The compiled code is cached in `<cache root>/numba-<digest of quadsim's sources>` (cache root:
+$NUMBA_CACHE_DIR if set, else $XDG_CACHE_HOME/quadsim or ~/.cache/quadsim). numba alone keys its
+cache on the timestamp of the file that holds the jitted function, so an edit of an inlined callee
+in another module (a controller in base.py, say) would silently keep running the stale kernel;
+keying the directory on every source file makes any edit a recompile.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
+from pathlib import Path
 
 JIT_ENABLED = os.environ.get("QUADSIM_NO_JIT", "").strip().lower() in ("", "0", "false", "no")
+
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def source_digest(package_dir: Path = PACKAGE_DIR) -> str:
+    """16 hex digits of a SHA-256 over the names and contents of every .py file below package_dir."""
+    h = hashlib.sha256()
+    for path in sorted(package_dir.rglob("*.py")):
+        h.update(path.relative_to(package_dir).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+@functools.cache
+def cache_dir() -> str:
+    """Where numba caches quadsim's compiled functions (see the module docstring)."""
+    root = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "quadsim")
+    return os.path.join(root, f"numba-{source_digest()}")
 
 
 def jit(fn=None, *, parallel: bool = False, inline: bool = False):
@@ -21,8 +50,15 @@ def jit(fn=None, *, parallel: bool = False, inline: bool = False):
             return f
         import numba
 
-        return numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy",
-                          inline="always" if inline else "never")(f)
+        # numba fixes a function's cache path when it is decorated: point it at our directory for
+        # this decoration only, leaving the process-wide setting to whoever else uses numba
+        previous = numba.config.CACHE_DIR
+        numba.config.CACHE_DIR = cache_dir()
+        try:
+            return numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy",
+                              inline="always" if inline else "never")(f)
+        finally:
+            numba.config.CACHE_DIR = previous
 
     return wrap if fn is None else wrap(fn)
 

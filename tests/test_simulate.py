@@ -219,3 +219,18 @@ def test_bad_scenarios_name_the_field():
         q.Scenario(controller="pd")
     with pytest.raises(ValueError, match="controller: unknown 'mpc'"):
         q.default_gains("mpc")
+
+
+def test_kernel_cache_is_keyed_on_every_source_file(tmp_path):
+    """numba keys its cache on the jitted function's own file only; an edit of an inlined callee
+    elsewhere must still land in a new cache directory (else a stale kernel runs silently)."""
+    from quadsim._jit import PACKAGE_DIR, source_digest
+
+    pkg = tmp_path / "pkg"
+    (pkg / "controllers").mkdir(parents=True)
+    (pkg / "kernel.py").write_text("x = 1\n")
+    (pkg / "controllers" / "base.py").write_text("G = 49\n")
+    before = source_digest(pkg)
+    (pkg / "controllers" / "base.py").write_text("G = 50\n")
+    assert source_digest(pkg) != before
+    assert len(source_digest(PACKAGE_DIR)) == 16
