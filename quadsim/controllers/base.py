@@ -23,8 +23,8 @@ N_CMD = 5  # outer-loop command: (F [N], φ_des, θ_des, ψ_des [rad], r_des [ra
 
 # PD gain layout
 G_KP_POS, G_KD_POS, G_KP_ATT, G_KD_ATT = 0, 3, 6, 9
-# LQR gain layout: K (4, 12) row-major, then flags; design yaw ψ0 at 49, sin ψ0 at 50, cos ψ0 at 51
-G_K, G_FEEDFORWARD, G_DESIGN_YAW = 0, 48, 49
+# LQR gain layout: K (4, 12) row-major, the feedforward flag, sin and cos of the design yaw ψ0
+G_K, G_FEEDFORWARD, G_SIN_YAW0, G_COS_YAW0 = 0, 48, 49, 50
 
 
 @jit(inline=True)
@@ -78,7 +78,7 @@ def _lqr(ref, k, s, gains, veh):
     m, g = veh[P_MASS], veh[P_G]
     psi_t = ref[k, REF_YAW]
     sp, cp = ref[k, REF_SIN_YAW], ref[k, REF_COS_YAW]
-    s0, c0 = gains[G_DESIGN_YAW + 1], gains[G_DESIGN_YAW + 2]
+    s0, c0 = gains[G_SIN_YAW0], gains[G_COS_YAW0]
     c, sn = cp * c0 + sp * s0, sp * c0 - cp * s0  # cos, sin of ψ_T - ψ0
     phi_ff = 0.0
     theta_ff = 0.0

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim import _validate as v
-from quadsim.controllers.base import CTRL_LQR, G_DESIGN_YAW, G_FEEDFORWARD, G_K, N_GAINS
+from quadsim.controllers.base import CTRL_LQR, G_COS_YAW0, G_FEEDFORWARD, G_K, G_SIN_YAW0, N_GAINS
 from quadsim.params import Vehicle
 
 REPORT_Q = (500.0, 500.0, 500.0, 100.0, 100.0, 100.0, 1000.0, 1000.0, 1000.0, 10.0, 10.0, 10.0)
@@ -155,8 +155,7 @@ class LQRGains:
         g = np.zeros(N_GAINS)
         g[G_K:G_K + 48] = self.design(vehicle, design_yaw_rad).K.reshape(-1)
         g[G_FEEDFORWARD] = 1.0 if self.feedforward else 0.0
-        g[G_DESIGN_YAW] = design_yaw_rad
-        g[G_DESIGN_YAW + 1], g[G_DESIGN_YAW + 2] = np.sin(design_yaw_rad), np.cos(design_yaw_rad)
+        g[G_SIN_YAW0], g[G_COS_YAW0] = np.sin(design_yaw_rad), np.cos(design_yaw_rad)
         return g
 
     def to_dict(self) -> dict:
