@@ -97,7 +97,7 @@ class App:
 def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | Path | None = None,
                warm_up: bool = True, verbose: bool = False, **session_kwargs) -> App:
     """Start the server (port 0: any free port) and return the App. Sessions appear as tabs connect."""
-    warm = warm_up_in_background() if warm_up else None
+    warm = warm_up_in_background(batch=False) if warm_up else None  # the app never batches
     server = viser.ViserServer(host=host, port=port, label="quadsim", verbose=verbose)
     # Server-wide (replayed to each new tab before its session exists): cheap lighting (no HDRI
     # environment map: seconds of load under software WebGL), no share button, an initial camera

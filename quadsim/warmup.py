@@ -1,4 +1,4 @@
-"""Compile (or load from numba's cache) every kernel entry point, so the first real run is fast.
+"""Compile (or load from numba's cache) the kernel entry points, so the first real run is fast.
 Cheap to call twice; safe from a background thread."""
 
 from __future__ import annotations
@@ -8,14 +8,15 @@ import threading
 from quadsim.params import SimConfig
 
 _lock = threading.Lock()
-_done = False
+_done: set[str] = set()
 
 
-def warm_up() -> None:
-    """Run a tiny flight with each controller through `simulate` and the batch API."""
-    global _done
+def warm_up(*, batch: bool = True) -> None:
+    """Run a tiny flight with each controller through `simulate` and, with batch, the batch API
+    (its parallel kernel is a separate compile: the app, which never batches, skips it)."""
+    parts = ("simulate", "batch") if batch else ("simulate",)
     with _lock:
-        if _done:
+        if _done.issuperset(parts):
             return
         from quadsim.batch import simulate_batch
         from quadsim.controllers import LQRGains, PDGains
@@ -25,12 +26,13 @@ def warm_up() -> None:
         for gains in (PDGains(), LQRGains.preset("tuned")):
             sc = Scenario(controller=gains, config=cfg)
             simulate(sc)
-            simulate_batch(sc, gains=[gains])
-        _done = True
+            if batch:
+                simulate_batch(sc, gains=[gains])
+        _done.update(parts)
 
 
-def warm_up_in_background() -> threading.Thread:
-    """Start warm_up() on a daemon thread and return it."""
-    t = threading.Thread(target=warm_up, name="quadsim-warmup", daemon=True)
+def warm_up_in_background(*, batch: bool = True) -> threading.Thread:
+    """Start warm_up(batch=batch) on a daemon thread and return it."""
+    t = threading.Thread(target=warm_up, kwargs={"batch": batch}, name="quadsim-warmup", daemon=True)
     t.start()
     return t
