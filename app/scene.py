@@ -13,10 +13,12 @@ to a metre-sized trajectory.
 from __future__ import annotations
 
 import functools
+import importlib.resources
 import json
 import logging
 import math
 from dataclasses import dataclass
+from importlib.abc import Traversable
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +27,6 @@ import quadsim
 
 log = logging.getLogger(__name__)
 
-ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
 SPIN_VISUAL_SCALE = 0.1  # propellers drawn at 1/10 of the rotor speed (the true ~1100 rpm strobes at 30 fps)
 ERROR_COLOR_MAX_M = 0.2  # path colour saturates (red) at this tracking error
 PATH_STRIDE = 2  # draw every 2nd 0.01 s sample of the flown path
@@ -44,23 +45,35 @@ class Assets:
     spin_directions: np.ndarray
 
 
-@functools.lru_cache(maxsize=1)
-def load_assets(assets_dir: Path = ASSETS_DIR) -> Assets:
-    """GLB bytes (passed as bytes to add_glb: a trimesh round trip drops the vertex colours).
-    Falls back to primitive shapes (None meshes) when the assets folder is missing."""
+def assets_dir() -> Traversable:
+    """Where the meshes are: the package data of `app.assets` (the repository's top-level assets/
+    folder, installed by pyproject.toml's package-dir mapping), or, in a checkout that was never
+    installed, the assets/ folder beside app/."""
     try:
-        layout = json.loads((assets_dir / "quadrotor_layout.json").read_text(encoding="utf-8"))
-        body = (assets_dir / layout["body_mesh"]).read_bytes()
+        return importlib.resources.files("app.assets")
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[1] / "assets"
+
+
+@functools.lru_cache(maxsize=4)
+def load_assets(folder: Traversable | Path | None = None) -> Assets:
+    """GLB bytes (passed as bytes to add_glb: a trimesh round trip drops the vertex colours) from
+    `folder` (default: `assets_dir()`). Falls back to primitive shapes (None meshes), with a warning
+    in the log, when the meshes cannot be read."""
+    where = folder if folder is not None else assets_dir()
+    try:
+        layout = json.loads((where / "quadrotor_layout.json").read_text(encoding="utf-8"))
+        body = (where / layout["body_mesh"]).read_bytes()
         cache: dict[str, bytes] = {}
         props = []
         for name in layout["propeller_meshes"]:
             if name not in cache:
-                cache[name] = (assets_dir / name).read_bytes()
+                cache[name] = (where / name).read_bytes()
             props.append(cache[name])
         return Assets(body, tuple(props), np.asarray(layout["hub_positions"], dtype=float),
                       np.asarray(layout["spin_directions"], dtype=float))
     except (OSError, KeyError, ValueError) as exc:
-        log.warning("quadrotor assets not found in %s (%s): drawing a simple stand-in", assets_dir, exc)
+        log.warning("quadrotor assets not found in %s (%s): drawing a simple stand-in", where, exc)
         L = quadsim.Vehicle().arm_length_m
         hubs = np.array([[L, 0, 0.01], [0, L, 0.01], [-L, 0, 0.01], [0, -L, 0.01]])
         return Assets(None, (None,) * 4, hubs, np.array([-1.0, 1.0, -1.0, 1.0]))
