@@ -24,6 +24,7 @@ from pathlib import Path
 
 import quadsim
 from app.export import ExportResult, export_run, new_export_dir, png_bytes
+from app.guard import install_guard
 from app.panel import Panel
 from app.plots import Plots, readout_markdown
 from app.runner import Job, Runner
@@ -67,7 +68,9 @@ class Session:
         # Runner first: a widget callback may fire as soon as the widget exists. If building the
         # tab fails after that, the runner (and a playback thread) must not outlive the session.
         self.runner = Runner(self._apply, simulate=simulate, name=f"quadsim-runner-{client.client_id}")
+        self.rejected = 0  # GUI values refused by the input guard (app/guard.py)
         try:
+            self.guarded = install_guard(client, self._rejected)
             self._build(client, vehicle_scale=vehicle_scale, playback=playback, plots_panel=plots_panel)
         except BaseException:
             self.close()
@@ -258,7 +261,8 @@ class Session:
 
     @staticmethod
     def _view_note(scale: float) -> str:
-        return (f"<small>Vehicle drawn {scale:g}× life size (real arm 4.6 cm). Propellers spin at "
+        arm_cm = 100.0 * quadsim.Vehicle().arm_length_m
+        return (f"<small>Vehicle drawn {scale:g}× life size (real arm {arm_cm:.3g} cm). Propellers spin at "
                 f"1/{round(1 / SPIN_VISUAL_SCALE)} of the rotor speed. Path colour = tracking error: "
                 f"green 0 → red ≥ 20 cm; grey = previous run; blue = target.</small>")
 
@@ -284,11 +288,21 @@ class Session:
 
     # ---- files -----------------------------------------------------------------------------------
 
-    def _show_error(self, text: str) -> None:
+    def _show_error(self, text: str, note: str = "") -> None:
         with self._lock:
             self.error = text
-            self.error_md.content = _error_markdown(text)
+            self.error_md.content = _error_markdown(text, note)
             self.error_md.visible = True
+
+    def _rejected(self, field: str, text: str) -> None:
+        """A GUI value the guard refused: named in the error line; the widget and the result on
+        screen stay as they were."""
+        with self._lock:
+            self.rejected += 1
+            if self.closed:
+                return
+        self._show_error(f"{field}: {text}", "The widget keeps its last valid value; the result on screen is "
+                                              "unchanged.")
 
     def _save_gains(self, _e=None) -> None:
         try:

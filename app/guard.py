@@ -1,0 +1,147 @@
+"""Checks every GUI value a tab sends before viser applies it (docs/architecture.md §4).
+
+A browser widget only sends values of its own kind: a slider a finite number inside its range, a
+dropdown one of its options. Anything can arrive over the websocket, though (NaN, ±inf, 1e308,
+strings, None, lists, dicts, an option that does not exist), and viser's own handler would feed it
+to `type(current)(value)` and to our callbacks: tracebacks, a `KeyError` for an unknown option, an
+`OverflowError` from 10**1e308 on a log slider.
+
+`install_guard(client, on_reject)` puts `check_value` in front of viser's handler of the client's
+`GuiUpdateMessage`s. A rejected message never reaches the widget: the server keeps the last valid
+value, the sender's widget is sent that value back, `on_reject(field, reason)` tells the session
+(which names the field in its error line and keeps the last good result on screen), and the log
+gets one line. A valid message goes on to viser unchanged.
+
+This reads two viser internals (`client.gui._websock_interface`, `._gui_input_handle_from_uuid`,
+`._handle_gui_updates`): `install_guard` returns False, and logs why, if they are not there.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+from viser import _gui_handles as gh
+from viser import _messages
+
+log = logging.getLogger(__name__)
+
+# Rejections are reported to the sessions off the event loop, one at a time, in arrival order.
+_REPORTER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="quadsim-guard")
+_NUMBER_HANDLES = (gh.GuiSliderHandle, gh.GuiNumberHandle)
+_OPTION_HANDLES = (gh.GuiDropdownHandle, gh.GuiButtonGroupHandle)
+
+
+def field_name(handle) -> str:
+    """The widget's label without a shown value ("Q x = 2000" → "Q x")."""
+    label = str(getattr(handle, "label", "") or "")
+    return label.split(" = ", 1)[0] or f"widget {handle._impl.uuid}"
+
+
+def short(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _number_problem(v, lo, hi) -> str | None:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return f"must be a number, got {type(v).__name__}"
+    if not math.isfinite(v):
+        return "must be a finite number"
+    if lo is not None and v < lo or hi is not None and v > hi:
+        return f"must be within [{lo:g}, {hi:g}]"
+    return None
+
+
+def check_value(handle, value) -> str | None:
+    """Why `value` is not one the widget `handle` can hold (None: it can)."""
+    if isinstance(handle, gh.GuiButtonHandle):
+        return None if value is True or value is False else "a button sends true or false"
+    if isinstance(handle, gh.GuiUploadButtonHandle):
+        return "files arrive as uploads, not as values"
+    if isinstance(handle, _OPTION_HANDLES):
+        options = tuple(handle.options)
+        if not isinstance(value, str) or value not in options:
+            return f"must be one of {', '.join(repr(o) for o in options)}"
+        return None
+    if isinstance(handle, gh.GuiCheckboxHandle):
+        return None if isinstance(value, bool) else "must be true or false"
+    if isinstance(handle, _NUMBER_HANDLES):
+        return _number_problem(value, handle.min, handle.max)
+    if isinstance(handle, gh.GuiVector3Handle):
+        if not isinstance(value, list | tuple) or len(value) != 3:
+            return "must be three numbers"
+        lo = handle.min or (None, None, None)
+        hi = handle.max or (None, None, None)
+        for i, v in enumerate(value):
+            problem = _number_problem(v, lo[i], hi[i])
+            if problem:
+                return f"[{i}] {problem}"
+        return None
+    # Any other input (text, colour, ...): same kind as its current value.
+    current = handle.value
+    if isinstance(current, str):
+        return None if isinstance(value, str) else "must be text"
+    if isinstance(current, bool):
+        return None if isinstance(value, bool) else "must be true or false"
+    if isinstance(current, int | float):
+        return _number_problem(value, getattr(handle, "min", None), getattr(handle, "max", None))
+    if isinstance(current, tuple):
+        if not isinstance(value, list | tuple) or len(value) != len(current):
+            return f"must be {len(current)} values"
+        pairs = zip(current, value, strict=True)
+        if any(isinstance(c, int | float) and _number_problem(v, None, None) for c, v in pairs):
+            return "must be finite numbers"
+        return None
+    return "this widget takes no values"
+
+
+def install_guard(client, on_reject: Callable[[str, str], None]) -> bool:
+    """Check the client's GUI updates before viser applies them (see the module docstring)."""
+    gui = client.gui
+    try:
+        conn = gui._websock_interface
+        handles = gui._gui_input_handle_from_uuid
+        viser_handler = gui._handle_gui_updates
+        conn.unregister_handler(_messages.GuiUpdateMessage, viser_handler)
+    except (AttributeError, AssertionError, ValueError) as exc:
+        log.warning("GUI input guard not installed (viser internals changed: %s)", exc)
+        return False
+
+    def report(client_id, field: str, text: str) -> None:
+        try:
+            on_reject(field, text)
+        except Exception as exc:  # the tab may be closing
+            log.warning("client %s: could not report a rejected value (%s: %s)", client_id, type(exc).__name__, exc)
+
+    async def guarded(client_id, message: _messages.GuiUpdateMessage) -> None:
+        uuid = message.uuid
+        handle = handles.get(uuid) if isinstance(uuid, str) else None
+        if handle is None:
+            if isinstance(uuid, str):
+                return await viser_handler(client_id, message)  # unknown or removed: viser ignores it
+            log.warning("client %s: rejected a GUI update for widget id %s", client_id, short(uuid))
+            return
+        updates = message.updates if isinstance(message.updates, dict) else {}
+        if not updates:
+            problem, shown = "empty update", short(message.updates)
+        elif any(k != "value" for k in updates):
+            problem, shown = f"cannot set {', '.join(short(k) for k in updates if k != 'value')}", short(updates)
+        else:
+            shown = short(updates["value"])
+            problem = check_value(handle, updates["value"])
+        if problem is None:
+            return await viser_handler(client_id, message)
+        field = field_name(handle)
+        log.warning("client %s: rejected %s = %s: %s", client_id, field, shown, problem)
+        if not isinstance(handle, gh.GuiButtonHandle | gh.GuiUploadButtonHandle):
+            # The server still holds the last valid value; put it back in the sender's widget.
+            conn.queue_message(_messages.GuiUpdateMessage(uuid, {"value": handle.value}))
+        # The session takes its lock (held around client.flush(), which waits for this event loop):
+        # report from a worker thread, never block the loop.
+        _REPORTER.submit(report, client_id, field, f"rejected {shown}: {problem}")
+
+    conn.register_handler(_messages.GuiUpdateMessage, guarded)
+    return True
