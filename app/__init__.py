@@ -4,6 +4,7 @@
 
 import os
 
-# Small LQR designs: single-threaded OpenBLAS is ~10x faster here (DESIGN §4). Only effective when
-# set before numpy is first imported, which is the case for the console script and `python -m app`.
+# Small LQR designs (12 states) are faster on single-threaded OpenBLAS: thread start-up dominates
+# (docs/architecture.md §4.4). Only effective when set before numpy is first imported, which is the
+# case for the console script and `python -m app`.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -1,5 +1,5 @@
 """Export of the shown run: a PNG of the 3D view (rendered by the browser), plot PNGs (matplotlib,
-headless), the run's JSON summary and CSV samples, into `<exports>/<timestamp>/`; the session then
+headless), the run's JSON summary, CSV samples and gains TOML, into `<exports>/<timestamp>/`; the session then
 offers them as one zip download.
 
 Plot PNGs come from `quadsim.figures.save_report_figures`. summary.json is strict JSON: non-finite
@@ -65,7 +65,7 @@ def png_bytes(image: np.ndarray) -> bytes:
 
 def export_run(result: quadsim.Result, folder: Path, *, scene_png: bytes | None = None,
                previous: quadsim.Result | None = None) -> ExportResult:
-    """Write scene.png (if given), the plot PNGs, summary.json and samples.csv into `folder`."""
+    """Write scene.png (if given), the plot PNGs, summary.json, samples.csv and gains.toml into `folder`."""
     out = ExportResult(Path(folder))
     out.folder.mkdir(parents=True, exist_ok=True)
     if scene_png is not None:

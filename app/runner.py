@@ -1,4 +1,4 @@
-"""Latest-wins simulation worker: one per session (DESIGN §2).
+"""Latest-wins simulation worker: one per session (docs/architecture.md §4.2).
 
 GUI callbacks call `submit()` with the scenario they read (or the error reading it raised) and
 return at once. The runner keeps only the newest pending job: a job that is still waiting when a

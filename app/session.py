@@ -1,4 +1,4 @@
-"""One browser tab: its panel, scene, plots, runner and playback thread (DESIGN §2).
+"""One browser tab: its panel, scene, plots, runner and playback thread (docs/architecture.md §4).
 
 Created in `server.on_client_connect`, closed in `on_client_disconnect`. Every GUI and scene element
 is added through `client.gui` / `client.scene`, so two tabs never share (or fight over) a widget.

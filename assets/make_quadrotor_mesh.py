@@ -22,8 +22,9 @@ Units are metres.  Body frame: x forward, y left, z up, origin at the
 (estimated) centre of mass.  "+" layout: rotor 1 on +x, rotor 2 on +y,
 rotor 3 on -x, rotor 4 on -y, arm length L = 0.046 m from the origin to each
 rotor axis.  Spin direction +1 means counter-clockwise seen from above
-(positive rotation about +z), -1 clockwise; rotors 1 and 3 are +1, rotors 2
-and 4 are -1.
+(positive rotation about +z), -1 clockwise; rotors 1 and 3 are -1 (clockwise:
+their reaction on the body is the +kM·ω² yaw moment of report eq. 2), rotors
+2 and 4 are +1.
 
 Coordinates are written exactly as in the body frame (z up).  They are *not*
 converted to glTF's y-up convention: a z-up viewer such as viser shows the

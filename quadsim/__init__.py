@@ -1,4 +1,4 @@
-"""quadsim: a quadrotor control lab — nonlinear 12-state simulator with PD and LQR
+"""quadsim: a quadrotor control lab — nonlinear rigid-body simulator with PD and LQR
 trajectory-tracking controllers (headless; see `app` for the browser UI).
 
     >>> import quadsim
@@ -8,7 +8,7 @@ trajectory-tracking controllers (headless; see `app` for the browser UI).
 
 import os as _os
 
-# Small linear algebra (LQR designs, ~1 ms single-threaded; 10-30 ms with threaded OpenBLAS here).
+# Small linear algebra (LQR designs, ~1 ms single-threaded; slower when OpenBLAS starts threads).
 # Effective only when quadsim is imported before numpy; an explicit setting wins.
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 

@@ -1,7 +1,7 @@
 """The one switch between compiled (numba, cached) and plain-Python execution of the kernel.
 
 Set QUADSIM_NO_JIT=1 before importing quadsim to run every kernel function as ordinary Python
-(same source, no second copy of the physics). numba is imported lazily and only when compiling.
+(same source, no second copy of the physics); numba is then never imported.
 
 The compiled code is cached in `<cache root>/numba-<digest of quadsim's sources>` (cache root:
 $NUMBA_CACHE_DIR if set, else $XDG_CACHE_HOME/quadsim or ~/.cache/quadsim). numba alone keys its

@@ -2,7 +2,7 @@
 termination and divergence checks, metric accumulation. numba-compiled (cached) unless
 QUADSIM_NO_JIT=1; the same source runs in both modes.
 
-Timeline (DESIGN §1): the run advances in iterations of `samples_per_iter` samples of
+Timeline (docs/architecture.md §2.2): the run advances in iterations of `samples_per_iter` samples of
 `steps_per_sample` RK4 steps. A sample (state, commands, rotor thrusts) is taken at the start of
 each sample interval, so samples are t = 0, Δ, …, t_end - Δ. After every iteration the goal test
 runs; the run times out after max_iter iterations. Divergence (non-finite state, or tracking error

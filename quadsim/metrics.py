@@ -1,4 +1,4 @@
-"""Tracking metrics of a flight (DESIGN §1): MSE is the mean over the 0.01 s samples
+"""Tracking metrics of a flight (docs/architecture.md §2.5): MSE is the mean over the 0.01 s samples
 t = 0, …, t_end - 0.01 of the squared Euclidean position error ‖p - p_des‖² [m²] (summed over
 x, y, z, not averaged per axis)."""
 

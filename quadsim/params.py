@@ -2,7 +2,7 @@
 
 Frames: world W is z-up; body b has b1 forward (rotor 1), b2 left (rotor 2), b3 up.
 Rotors in "+" layout: 1 on +b1, 2 on +b2, 3 on -b1, 4 on -b2; 1 and 3 give +kM·ω² yaw moment,
-2 and 4 give -kM·ω² (report eqs. 1-2, DESIGN §1).
+2 and 4 give -kM·ω² (report eqs. 1-2; docs/architecture.md §1.4).
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ class Vehicle:
 
 
 def crazyflie(**overrides) -> Vehicle:
-    """The course simulator's Crazyflie 2.0 model (DESIGN §1); keyword overrides allowed."""
+    """The course simulator's Crazyflie 2.0 model (docs/architecture.md §1.1); keyword overrides allowed."""
     return Vehicle(**overrides)
 
 
@@ -116,7 +116,7 @@ MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Fixed-step simulation settings (DESIGN §1 defaults).
+    """Fixed-step simulation settings (defaults: docs/architecture.md §2.1).
 
     physics_rate_hz: RK4 step rate; must give a whole number of steps per sample.
     outer_rate_hz: position-loop rate (PD outer loop); inner_rate_hz: attitude-loop rate (PD inner

@@ -1,4 +1,4 @@
-"""The report's table (DESIGN §1) and our re-run of every case, for the README and `quadsim table`."""
+"""The report's table (the README shows it) and our re-run of every case, for the README and `quadsim table`."""
 
 from __future__ import annotations
 

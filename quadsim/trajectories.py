@@ -1,5 +1,5 @@
 """Reference trajectories as flat outputs (position, velocity, acceleration, yaw, yaw rate),
-vectorised over time (DESIGN §1). Every trajectory holds its final point after its duration.
+vectorised over time (docs/architecture.md §1.5). Every trajectory holds its final point after its duration.
 
 Rest-to-rest polynomials on τ = t/T ∈ [0, 1]:
     quintic s5(τ) = 10τ³ - 15τ⁴ + 6τ⁵            (velocity, acceleration zero at both ends)
@@ -102,7 +102,7 @@ def _check_yaw(obj) -> None:
 
 @dataclass(frozen=True)
 class CircleHelix(Trajectory):
-    """x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (DESIGN §1)."""
+    """x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5)."""
 
     radius_m: float = 1.0
     height_m: float = 0.5
@@ -135,7 +135,7 @@ class CircleHelix(Trajectory):
 @dataclass(frozen=True)
 class DiamondHelix(Trajectory):
     """x = length·s5(t/T); (y, z) round the diamond (0,0) → (a,a) → (0,2a) → (-a,a) → (0,0) in
-    four equal legs, each a rest-to-rest quintic s from 0 to a (DESIGN §1; a = √2 by default)."""
+    four equal legs, each a rest-to-rest quintic s from 0 to a (docs/architecture.md §1.5; a = √2 by default)."""
 
     length_m: float = 1.0
     corner_m: float = math.sqrt(2.0)

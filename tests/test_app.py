@@ -9,7 +9,6 @@ import json
 import math
 import re
 import signal
-import statistics
 import subprocess
 import sys
 import threading
@@ -114,7 +113,7 @@ def test_slider_change_updates_result_plots_and_ghost(tab):
     assert s.time_slider.max == pytest.approx(ref.t_s[-1])
 
 
-def test_burst_latest_wins_and_latency(app, tab):
+def test_burst_latest_wins(tab):
     _, s = tab
     slider = s.panel.pd_sliders[("kd_pos", 1)]
     n0 = s.runner.n_simulated
@@ -129,20 +128,6 @@ def test_burst_latest_wins_and_latency(app, tab):
     assert s.shown.metrics.mse_m2 == quadsim.simulate(last).metrics.mse_m2
     assert shown_mse_text(s) == fmt_mse(s.shown.metrics.mse_m2)
     assert ran < 20, f"{ran} simulations for a burst of 20 changes"
-
-    # Latency, slider event -> result pushed (server side), for a drag at the browser's 20 Hz
-    # update rate: measured, printed, not asserted (DESIGN §4 target 50 ms).
-    if app.warmup_thread is not None:
-        app.warmup_thread.join(120)  # steady state, not the background warm-up's first seconds
-    s.latencies_s.clear()
-    for i in range(40):
-        slider.value = round(6.0 + 0.05 * i, 2)
-        time.sleep(0.05)
-    settle(s)
-    lat = sorted(1e3 * x for x in s.latencies_s)
-    p95 = lat[min(len(lat) - 1, math.ceil(0.95 * len(lat)) - 1)]
-    print(f"\nslider event -> result pushed: median {statistics.median(lat):.1f} ms, p95 {p95:.1f} ms "
-          f"over {len(lat)} applied results (PD diamond)")
 
 
 def test_diverging_gains_show_reason_and_keep_last_good(app, tab):

@@ -9,6 +9,7 @@ its .pth files, so the editable install of this checkout stays invisible to the 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -34,8 +35,13 @@ def run(argv, **kw) -> subprocess.CompletedProcess:
 def installed(tmp_path_factory):
     """(fresh venv folder, its environment for subprocesses, the wheel)."""
     tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"  # a copy of what the package is built from: the build leaves no build/ in the checkout
+    for name in ("quadsim", "app", "assets"):
+        shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(REPO / name, src / name)
     dist = tmp / "dist"
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist), str(REPO)],
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist), str(src)],
         cwd=tmp)
     (wheel,) = dist.glob("quadsim-*.whl")
     venv = tmp / "venv"
@@ -93,3 +99,16 @@ def test_installed_app_serves_the_real_mesh_from_another_folder(installed, tmp_p
             proc.kill()
     text = log.read_text(encoding="utf-8", errors="replace")
     assert "stand-in" not in text and "Traceback" not in text, text[-2000:]
+
+
+def test_scripts_use_the_active_environment():
+    """scripts/_env.sh inside an active venv: that venv's python, and no pip run while its install
+    stamp is current (the suite itself was installed by scripts/test into this environment)."""
+    stamps = list(Path(sys.prefix).glob(".quadsim-install-*"))
+    if not stamps:
+        pytest.skip("this environment was not set up by scripts/test or scripts/app")
+    env = {k: v for k, v in os.environ.items() if k not in ("CONDA_PREFIX", "CONDA_DEFAULT_ENV")}
+    env["VIRTUAL_ENV"] = sys.prefix
+    p = run(["bash", "-c", '. scripts/_env.sh && quadsim_env test && echo "PY=$PY"'], cwd=REPO, env=env)
+    assert p.stdout.strip().splitlines()[-1] == f"PY={sys.prefix}/bin/python"
+    assert "installing" not in p.stderr and "creating" not in p.stderr, p.stderr

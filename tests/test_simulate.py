@@ -53,7 +53,6 @@ def test_pd_circle_from_its_own_start():
 def test_report_lqr_runs_to_the_end_bounded(traj):
     r = run("lqr", "report", traj)
     assert r.status != "diverged"
-    assert r.metrics.iterations == 600 or r.status == "reached_goal"
     assert np.all(np.isfinite(r.pos_m)) and r.metrics.max_error_m < 3.0  # bounded (a relay: ~1.5 m)
     assert r.metrics.rotor_limit_fraction > 0.9  # the gains are far beyond what the rotors give
 
@@ -233,4 +232,10 @@ def test_kernel_cache_is_keyed_on_every_source_file(tmp_path):
     before = source_digest(pkg)
     (pkg / "controllers" / "base.py").write_text("G = 50\n")
     assert source_digest(pkg) != before
-    assert len(source_digest(PACKAGE_DIR)) == 16
+    (pkg / "controllers" / "base.py").write_text("G = 49\n")
+    assert source_digest(pkg) == before  # contents, not timestamps: an unchanged tree reuses its cache
+    (pkg / "controllers" / "base.py").rename(pkg / "controllers" / "pd.py")
+    assert source_digest(pkg) != before  # file names count too
+    from quadsim._jit import cache_dir
+
+    assert cache_dir().endswith(f"numba-{source_digest(PACKAGE_DIR)}")

@@ -2,7 +2,7 @@
 
 The controller sees the report's 12-state s (12,) = (p_w [m], v_w [m/s], (φ, θ, ψ) [rad],
 ω_b = (p, q, r) [rad/s]) and the reference table ref (N, REF_COLS) of `trajectories`, read at row k.
-It runs as two loops (DESIGN §1): the outer loop (position; SimConfig.outer_rate_hz) writes the
+It runs as two loops (docs/architecture.md §2.2): the outer loop (position; SimConfig.outer_rate_hz) writes the
 command tuple cmd (N_CMD floats); the inner loop (attitude; SimConfig.inner_rate_hz) turns it into the
 commanded wrench (F [N], M1, M2, M3 [N·m]). Single-loop controllers (LQR) do all their work in
 the inner loop.
