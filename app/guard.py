@@ -1,16 +1,18 @@
-"""Checks every GUI value a tab sends before viser applies it (docs/architecture.md §4).
+"""Checks every GUI value a tab sends before viser applies it (docs/architecture.md §4.2).
 
-A browser widget only sends values of its own kind: a slider a finite number inside its range, a
-dropdown one of its options. Anything can arrive over the websocket, though (NaN, ±inf, 1e308,
-strings, None, lists, dicts, an option that does not exist), and viser's own handler would feed it
-to `type(current)(value)` and to our callbacks: tracebacks, a `KeyError` for an unknown option, an
-`OverflowError` from 10**1e308 on a log slider.
+A browser widget sends values of its own kind: a slider or number box a finite number, a dropdown
+one of its options, a checkbox true or false. Anything can arrive over the websocket, though (NaN,
+±inf, 1e308, strings, None, lists, dicts, an option that does not exist), and viser's own handler
+would feed it to `type(current)(value)` and to our callbacks: tracebacks, a `KeyError` for an
+unknown option, an `OverflowError` from 10**1e308 on a log slider.
 
 `install_guard(client, on_reject)` puts `check_value` in front of viser's handler of the client's
 `GuiUpdateMessage`s. A rejected message never reaches the widget: the server keeps the last valid
-value, the sender's widget is sent that value back, `on_reject(field, reason)` tells the session
-(which names the field in its error line and keeps the last good result on screen), and the log
-gets one line. A valid message goes on to viser unchanged.
+value; `on_reject(field, reason)` tells the session, which names the field in its error line and
+keeps the last good result on screen; the log gets one line. The sender's widget is sent the last
+valid value back, except for a finite number outside the widget's range: a browser sends those
+while the user is typing (it clamps to the range only on blur), and writing over them would fight
+the typing (`typed_out_of_range`). A valid message goes on to viser unchanged.
 
 This reads two viser internals (`client.gui._websock_interface`, `._gui_input_handle_from_uuid`,
 `._handle_gui_updates`): `install_guard` returns False, and logs why, if they are not there.
@@ -53,6 +55,21 @@ def _number_problem(v, lo, hi) -> str | None:
     if lo is not None and v < lo or hi is not None and v > hi:
         return f"must be within [{lo:g}, {hi:g}]"
     return None
+
+
+def _finite(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def typed_out_of_range(handle, value) -> bool:
+    """True for finite numbers of the right shape in a widget one types into (number box, a
+    slider's box, vector fields): a browser sends those while the user types (Mantine clamps to
+    the range only on blur), so they are refused but not written back over the user's typing."""
+    if isinstance(handle, _NUMBER_HANDLES):
+        return _finite(value)
+    if isinstance(handle, gh.GuiVector3Handle):
+        return isinstance(value, list | tuple) and len(value) == 3 and all(_finite(v) for v in value)
+    return False
 
 
 def check_value(handle, value) -> str | None:
@@ -136,7 +153,8 @@ def install_guard(client, on_reject: Callable[[str, str], None]) -> bool:
             return await viser_handler(client_id, message)
         field = field_name(handle)
         log.warning("client %s: rejected %s = %s: %s", client_id, field, shown, problem)
-        if not isinstance(handle, gh.GuiButtonHandle | gh.GuiUploadButtonHandle):
+        if not isinstance(handle, gh.GuiButtonHandle | gh.GuiUploadButtonHandle) and \
+                not typed_out_of_range(handle, updates.get("value")):
             # The server still holds the last valid value; put it back in the sender's widget.
             conn.queue_message(_messages.GuiUpdateMessage(uuid, {"value": handle.value}))
         # The session takes its lock (held around client.flush(), which waits for this event loop):

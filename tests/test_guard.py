@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from app.guard import check_value, field_name
+from app.guard import check_value, field_name, typed_out_of_range
 from app.testing import HeadlessClient, start_app_process
 
 NAN, INF = float("nan"), float("inf")
@@ -190,3 +190,10 @@ def test_check_value_per_widget_kind(server):
     for h, value, words in bad:
         problem = check_value(h, value)
         assert problem is not None and words in problem, (h.label, value, problem)
+
+    # Finite numbers out of range are what a browser sends while the user types: refused, but not
+    # written back over the typing; anything else is written back.
+    assert typed_out_of_range(slider, 61.0) and typed_out_of_range(number, 0.0)
+    assert typed_out_of_range(vec, [0.0, 0.0, 99.0])
+    assert not typed_out_of_range(slider, NAN) and not typed_out_of_range(slider, "5")
+    assert not typed_out_of_range(vec, [0.0, INF, 0.0]) and not typed_out_of_range(dropdown, "abc")
