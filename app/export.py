@@ -3,7 +3,8 @@ headless), the run's JSON summary, CSV samples and gains TOML, into `<exports>/<
 offers them as one zip download.
 
 Plot PNGs come from `quadsim.figures.save_report_figures`. summary.json is strict JSON: non-finite
-numbers (a run that diverged at its first sample has mse_m2 = NaN) are written as null.
+numbers (a metric without a value, e.g. the final error of a run that became non-finite) are
+written as null.
 """
 
 from __future__ import annotations

@@ -10,9 +10,10 @@ unknown option, an `OverflowError` from 10**1e308 on a log slider.
 `GuiUpdateMessage`s. A rejected message never reaches the widget: the server keeps the last valid
 value; `on_reject(field, reason)` tells the session, which names the field in its error line and
 keeps the last good result on screen; the log gets one line. The sender's widget is sent the last
-valid value back, except for a finite number outside the widget's range: a browser sends those
-while the user is typing (it clamps to the range only on blur), and writing over them would fight
-the typing (`typed_out_of_range`). A valid message goes on to viser unchanged.
+valid value back; for a finite number outside the widget's range, which is what a browser sends
+while the user types (`typed_out_of_range`), only after a TYPING_PAUSE_S pause with no newer value
+from that widget, so the write-back never fights the typing. A valid message goes on to viser
+unchanged.
 
 This reads two viser internals (`client.gui._websock_interface`, `._gui_input_handle_from_uuid`,
 `._handle_gui_updates`): `install_guard` returns False, and logs why, if they are not there.
@@ -20,6 +21,7 @@ This reads two viser internals (`client.gui._websock_interface`, `._gui_input_ha
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 from collections.abc import Callable
@@ -32,6 +34,8 @@ log = logging.getLogger(__name__)
 
 # Rejections are reported to the sessions off the event loop, one at a time, in arrival order.
 _REPORTER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="quadsim-guard")
+MAX_TEXT = 200
+TYPING_PAUSE_S = 1.5  # a refused number being typed is written back after this pause
 _NUMBER_HANDLES = (gh.GuiSliderHandle, gh.GuiNumberHandle)
 _OPTION_HANDLES = (gh.GuiDropdownHandle, gh.GuiButtonGroupHandle)
 
@@ -72,8 +76,9 @@ def typed_out_of_range(handle, value) -> bool:
     return False
 
 
-def check_value(handle, value) -> str | None:
-    """Why `value` is not one the widget `handle` can hold (None: it can)."""
+def check_value(handle, value, limits: tuple | None = None) -> str | None:
+    """Why `value` is not one the widget `handle` can hold (None: it can). limits: the app's
+    (lo, hi) of a number or vector input that carries no browser min/max (scalars or 3-tuples)."""
     if isinstance(handle, gh.GuiButtonHandle):
         return None if value is True or value is False else "a button sends true or false"
     if isinstance(handle, gh.GuiUploadButtonHandle):
@@ -86,12 +91,13 @@ def check_value(handle, value) -> str | None:
     if isinstance(handle, gh.GuiCheckboxHandle):
         return None if isinstance(value, bool) else "must be true or false"
     if isinstance(handle, _NUMBER_HANDLES):
-        return _number_problem(value, handle.min, handle.max)
+        lo, hi = limits if limits is not None else (handle.min, handle.max)
+        return _number_problem(value, lo, hi)
     if isinstance(handle, gh.GuiVector3Handle):
         if not isinstance(value, list | tuple) or len(value) != 3:
             return "must be three numbers"
-        lo = handle.min or (None, None, None)
-        hi = handle.max or (None, None, None)
+        lo, hi = limits if limits is not None else (handle.min, handle.max)
+        lo, hi = lo or (None, None, None), hi or (None, None, None)
         for i, v in enumerate(value):
             problem = _number_problem(v, lo[i], hi[i])
             if problem:
@@ -100,7 +106,9 @@ def check_value(handle, value) -> str | None:
     # Any other input (text, colour, ...): same kind as its current value.
     current = handle.value
     if isinstance(current, str):
-        return None if isinstance(value, str) else "must be text"
+        if not isinstance(value, str):
+            return "must be text"
+        return None if len(value) <= MAX_TEXT else f"must be at most {MAX_TEXT} characters"
     if isinstance(current, bool):
         return None if isinstance(value, bool) else "must be true or false"
     if isinstance(current, int | float):
@@ -115,8 +123,11 @@ def check_value(handle, value) -> str | None:
     return "this widget takes no values"
 
 
-def install_guard(client, on_reject: Callable[[str, str], None]) -> bool:
-    """Check the client's GUI updates before viser applies them (see the module docstring)."""
+def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[str, tuple] | None = None) -> bool:
+    """Check the client's GUI updates before viser applies them (see the module docstring).
+    limits: widget uuid → (lo, hi) for inputs whose range the browser does not enforce (it may be
+    filled after this call: it is read per message)."""
+    limits = {} if limits is None else limits
     gui = client.gui
     try:
         conn = gui._websock_interface
@@ -133,6 +144,12 @@ def install_guard(client, on_reject: Callable[[str, str], None]) -> bool:
         except Exception as exc:  # the tab may be closing
             log.warning("client %s: could not report a rejected value (%s: %s)", client_id, type(exc).__name__, exc)
 
+    seq: dict[str, int] = {}  # messages seen per widget: a write-back is for the newest one only
+
+    def write_back(handle, uuid: str, n: int) -> None:
+        if seq.get(uuid) == n and not handle._impl.removed:
+            conn.queue_message(_messages.GuiUpdateMessage(uuid, {"value": handle.value}))
+
     async def guarded(client_id, message: _messages.GuiUpdateMessage) -> None:
         uuid = message.uuid
         handle = handles.get(uuid) if isinstance(uuid, str) else None
@@ -141,6 +158,7 @@ def install_guard(client, on_reject: Callable[[str, str], None]) -> bool:
                 return await viser_handler(client_id, message)  # unknown or removed: viser ignores it
             log.warning("client %s: rejected a GUI update for widget id %s", client_id, short(uuid))
             return
+        seq[uuid] = seq.get(uuid, 0) + 1
         updates = message.updates if isinstance(message.updates, dict) else {}
         if not updates:
             problem, shown = "empty update", short(message.updates)
@@ -148,15 +166,18 @@ def install_guard(client, on_reject: Callable[[str, str], None]) -> bool:
             problem, shown = f"cannot set {', '.join(short(k) for k in updates if k != 'value')}", short(updates)
         else:
             shown = short(updates["value"])
-            problem = check_value(handle, updates["value"])
+            problem = check_value(handle, updates["value"], limits.get(uuid))
         if problem is None:
             return await viser_handler(client_id, message)
         field = field_name(handle)
         log.warning("client %s: rejected %s = %s: %s", client_id, field, shown, problem)
-        if not isinstance(handle, gh.GuiButtonHandle | gh.GuiUploadButtonHandle) and \
-                not typed_out_of_range(handle, updates.get("value")):
-            # The server still holds the last valid value; put it back in the sender's widget.
-            conn.queue_message(_messages.GuiUpdateMessage(uuid, {"value": handle.value}))
+        if not isinstance(handle, gh.GuiButtonHandle | gh.GuiUploadButtonHandle):
+            # The server still holds the last valid value; put it back in the sender's widget: at
+            # once, or, for what may be a number being typed, once the typing has paused.
+            if typed_out_of_range(handle, updates.get("value")):
+                asyncio.get_running_loop().call_later(TYPING_PAUSE_S, write_back, handle, uuid, seq[uuid])
+            else:
+                write_back(handle, uuid, seq[uuid])
         # The session takes its lock (held around client.flush(), which waits for this event loop):
         # report from a worker thread, never block the loop.
         _REPORTER.submit(report, client_id, field, f"rejected {shown}: {problem}")

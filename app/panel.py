@@ -4,14 +4,22 @@ The panel never simulates. Every input calls `on_change()` (the session hands th
 runner); `scenario()` reads the widgets and raises `ValueError` naming the bad field. Bulk updates
 (presets, a loaded gains file) are made under `muted()` and end in one `on_change()`.
 
-LQR weights sit on logarithmic sliders: the slider holds log10(value), its label shows the value.
-The exact weights are kept beside the sliders (`_q`, `_r`), so a preset or a loaded file is simulated
-with exactly its numbers; a weight the user drags is rounded to 3 significant digits. A loaded value
-beyond a slider's range widens that slider (PD: max raised to the next 1-2-5 step; LQR: the log range
-extended to whole decades), so nothing is drawn at the slider's end or clamped by a later drag.
+Ranges are checked by the server, never clamped by the browser: number and vector inputs carry no
+browser min/max (the browser would clamp a typed 999 to 50 on blur, silently); their app limits are
+in `limits` (widget uuid → (lo, hi)) for the input guard (app/guard.py), which refuses an
+out-of-range value with the field named, and `scenario()` checks them again (APP limits: a 1e6 s
+duration would take gigabytes to simulate and draw).
 
-Number inputs carry app limits (APP_LIMITS: a 1e6 s duration would take gigabytes to simulate and
-draw); the browser enforces them as min/max, and `scenario()` checks them again, naming the field.
+Sliders step by about 1/200 of their range. Table 1 is always Table 1 ("Reset to Table 1"); a
+loaded file has its own "Revert to loaded file"; the folder headings name the preset the gains
+equal, or say "modified". "Link roll & pitch" moves the two attitude axes together.
+
+LQR weights are entered as weights: each has a text box holding the weight itself (any float
+notation, e.g. 2000 or 1e-5; the box a slider carries would show its log₁₀) and a log₁₀ slider to
+drag. The exact weights are kept beside the widgets (`_q`, `_r`), so a preset or a loaded file is
+simulated with exactly its numbers; a dragged weight is rounded to 3 significant digits. Switching
+the input units rescales R (R̃ = S·R·S, S = diag(m, Ixx, Iyy, Izz)) so the design K stays the same.
+
 One re-entrant lock (`_lock`) is held while gains are written (`set_gains`) and while the widgets
 are read (`gains()`, `scenario()`), so a read on another callback thread never sees half a load.
 """
@@ -24,7 +32,7 @@ import threading
 from collections.abc import Callable
 
 import quadsim
-from quadsim import CircleHelix, DiamondHelix, LQRGains, PDGains, Scenario
+from quadsim import CircleHelix, DiamondHelix, LQRGains, PDGains, Scenario, Vehicle
 from quadsim.controllers.lqr import INPUT_UNITS
 
 TRAJECTORIES = {"Diamond helix": "diamond", "Circle helix": "circle"}
@@ -35,20 +43,24 @@ START_STOP_CUSTOM = "custom"
 START_STOP = (START_STOP_OWN, START_STOP_REPORT, START_STOP_CUSTOM)
 REPORT_START, REPORT_STOP = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)
 
-# PD sliders: (field, index, label, max, step). Report Table 1 defaults come from PDGains().
+# PD sliders: (field, index, label, max, step ≈ max/200). Report Table 1 defaults come from PDGains().
 PD_SLIDERS = (
-    [("kp_pos", i, f"Kp {a}", 60.0, 0.01) for i, a in enumerate("xyz")]
-    + [("kd_pos", i, f"Kd {a}", 40.0, 0.01) for i, a in enumerate("xyz")]
-    + [("kp_att", i, f"Kp {a}", 5000.0, 1.0) for i, a in enumerate(("roll", "pitch", "yaw"))]
-    + [("kd_att", i, f"Kd {a}", 400.0, 0.1) for i, a in enumerate(("roll", "pitch", "yaw"))]
+    [("kp_pos", i, f"Kp {a}", 60.0, 0.25) for i, a in enumerate("xyz")]
+    + [("kd_pos", i, f"Kd {a}", 40.0, 0.2) for i, a in enumerate("xyz")]
+    + [("kp_att", i, f"Kp {a}", 5000.0, 25.0) for i, a in enumerate(("roll", "pitch", "yaw"))]
+    + [("kd_att", i, f"Kd {a}", 400.0, 2.0) for i, a in enumerate(("roll", "pitch", "yaw"))]
 )
+LINKED = (("kp_att", 0, 1), ("kd_att", 0, 1))  # roll ↔ pitch
 Q_NAMES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 R_NAMES = ("F", "M1", "M2", "M3")
 Q_LOG_RANGE = (-3.0, 6.0)
 R_LOG_RANGE = (-8.0, 3.0)
-LOG_STEP = 0.01
+LOG_STEP = 0.05  # 1/180 to 1/220 of the log ranges
+WEIGHT_MAX = 1e12
 
-# App limits of the number inputs: (min, max). Enforced by the browser and checked by scenario().
+LQR_PRESETS = {"report (Table 2)": "report", "tuned": "tuned"}
+
+# App limits of the number inputs: (min, max). Checked by the guard and by scenario().
 DURATION_RANGE_S = (0.5, 120.0)
 SIZE_MAX_M = 20.0  # radius, height, length, corner magnitudes
 POINT_MAX_M = 50.0  # custom start / stop coordinates
@@ -89,101 +101,158 @@ def sig3(x: float) -> float:
 
 
 def fmt_weight(x: float) -> str:
-    """A weight for a slider label: 3 significant digits, short exponent form outside [0.01, 1e5)."""
+    """A weight for display: 3 significant digits, short exponent form outside [0.01, 1e5)."""
     if x == 0.0 or not math.isfinite(x) or 0.01 <= abs(x) < 1e5:
         return f"{sig3(x):g}"
     mant, exp = f"{x:.2e}".split("e")
     return f"{mant.rstrip('0').rstrip('.')}e{int(exp)}"
 
 
-class Panel:
-    """Widgets of one tab (added through `gui`, a `client.gui`) → `Scenario`."""
+def weight_text(x: float) -> str:
+    """A weight for its text box: exact for the numbers people type (2000, 1e-5, 0.333)."""
+    return f"{x:.12g}"
 
-    def __init__(self, gui, *, on_change: Callable[[], None], order: float = 10.0):
+
+def parse_weight(text, *, positive: bool) -> float:
+    """The weight a text box holds (ValueError with the reason if it holds none)."""
+    try:
+        x = float(str(text).strip())
+    except ValueError:
+        raise ValueError(f"{str(text)!r} is not a number") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{x} is not a finite number")
+    if positive and not x > 0.0:
+        raise ValueError(f"must be > 0, got {x:g}")
+    if x < 0.0:
+        raise ValueError(f"must be ≥ 0, got {x:g}")
+    if x > WEIGHT_MAX:
+        raise ValueError(f"must be ≤ {WEIGHT_MAX:g}, got {x:g}")
+    return x
+
+
+def rescale_r(r_diag, vehicle: Vehicle, old: str, new: str) -> tuple[float, ...]:
+    """R in `new` input units giving the same design as r_diag in `old` ones: u = S·ũ with
+    S = diag(m, Ixx, Iyy, Izz), so uᵀ·R·u = ũᵀ·(S·R·S)·ũ."""
+    if old == new:
+        return tuple(r_diag)
+    s = (vehicle.mass_kg, *vehicle.inertia_kgm2)
+    if old == "physical":
+        return tuple(r * si * si for r, si in zip(r_diag, s, strict=True))
+    return tuple(r / (si * si) for r, si in zip(r_diag, s, strict=True))
+
+
+class Panel:
+    """Widgets of one tab (added through `gui`, a `client.gui`) → `Scenario`.
+
+    on_change(): the scenario may have changed (the session reruns). on_reject(field, text): a
+    typed value was refused (the session names it in its error line; nothing changes)."""
+
+    def __init__(self, gui, *, on_change: Callable[[], None], order: float = 10.0,
+                 on_reject: Callable[[str, str], None] | None = None):
         self._gui = gui
         self._on_change = on_change
+        self._on_reject = on_reject or (lambda field, text: None)
         self._mute = 0
         self._mute_lock = threading.Lock()
         self._lock = threading.RLock()  # held while gains are written and while the widgets are read
-        self._q = list(quadsim.LQRGains().q_diag)
-        self._r = list(quadsim.LQRGains().r_diag)
+        self.vehicle = Vehicle()  # the app flies the default vehicle
+        self.limits: dict[str, tuple] = {}  # widget uuid -> (lo, hi), for the input guard
+        report = LQRGains()
+        self._q, self._r = list(report.q_diag), list(report.r_diag)
         self._q_set = [0.0] * 12  # slider values last written by us (to detect user moves)
         self._r_set = [0.0] * 4
-        self._lqr_preset: LQRGains = LQRGains()  # what "reset" returns to
-        self._pd_preset: PDGains = PDGains()
+        self._units = report.input_units
+        self.loaded: dict[str, tuple[str, PDGains | LQRGains]] = {}  # controller -> (file name, gains)
 
         d, c = DiamondHelix(), CircleHelix()
         with gui.add_folder("Trajectory", order=order + 1):
             self.trajectory = gui.add_dropdown("Trajectory", tuple(TRAJECTORIES), initial_value="Diamond helix",
                                                hint="reference trajectory (report §1)")
-            self.duration = gui.add_number("Duration [s]", d.duration_s, min=DURATION_RANGE_S[0],
-                                           max=DURATION_RANGE_S[1], step=0.1,
-                                           hint="time to fly the helix; it then holds its final point")
-            self.radius = gui.add_number("Radius [m]", c.radius_m, min=0.0, max=SIZE_MAX_M, step=0.01,
-                                         visible=False)
-            self.height = gui.add_number("Height [m]", c.height_m, min=-SIZE_MAX_M, max=SIZE_MAX_M, step=0.01,
-                                         visible=False)
-            self.length = gui.add_number("Length x [m]", d.length_m, min=-SIZE_MAX_M, max=SIZE_MAX_M, step=0.01,
-                                         hint="distance flown along x")
-            self.corner = gui.add_number("Corner [m]", d.corner_m, min=0.0, max=SIZE_MAX_M, step=0.01,
-                                         hint="half-diagonal of the diamond in (y, z); report: √2")
+            self.duration = self._number("Duration [s]", d.duration_s, DURATION_RANGE_S, 0.1,
+                                         hint="time to fly the helix; it then holds its final point")
+            size = (-SIZE_MAX_M, SIZE_MAX_M)
+            self.radius = self._number("Radius [m]", c.radius_m, (0.0, SIZE_MAX_M), 0.01, visible=False)
+            self.height = self._number("Height [m]", c.height_m, size, 0.01, visible=False)
+            self.length = self._number("Length x [m]", d.length_m, size, 0.01, hint="distance flown along x")
+            self.corner = self._number("Corner [m]", d.corner_m, (0.0, SIZE_MAX_M), 0.01,
+                                       hint="half-diagonal of the diamond in (y, z); report: √2")
             self.start_stop = gui.add_dropdown("Start / stop", START_STOP, initial_value=START_STOP_OWN,
                                                hint="start point and goal; the report's circle run used "
                                                     "the diamond's (0,0,0) → (1,0,0)")
-            lim = ((-POINT_MAX_M,) * 3, (POINT_MAX_M,) * 3)
-            self.start = gui.add_vector3("Start [m]", REPORT_START, min=lim[0], max=lim[1], step=0.01,
-                                         visible=False)
-            self.stop = gui.add_vector3("Stop [m]", REPORT_STOP, min=lim[0], max=lim[1], step=0.01,
-                                        visible=False)
+            self.start = gui.add_vector3("Start [m]", REPORT_START, step=0.01, visible=False)
+            self.stop = gui.add_vector3("Stop [m]", REPORT_STOP, step=0.01, visible=False)
+            for h in (self.start, self.stop):
+                self.limits[h._impl.uuid] = ((-POINT_MAX_M,) * 3, (POINT_MAX_M,) * 3)
 
         with gui.add_folder("Controller", order=order):
             self.controller = gui.add_dropdown("Controller", tuple(CONTROLLERS), initial_value="PD")
-            self.pd_folder = gui.add_folder("PD gains (report Table 1)")
+            self.pd_folder = gui.add_folder("PD gains: report Table 1")
             with self.pd_folder:
+                self.link = gui.add_checkbox("Link roll & pitch", True,
+                                             hint="roll and pitch attitude gains move together")
                 self.pd_sliders = {}
-                self._pd_max = {}  # the slider's own maximum (a loaded gain may raise it)
                 pd = PDGains()
                 for field, i, label, vmax, step in PD_SLIDERS:
-                    v = getattr(pd, field)[i]
-                    self.pd_sliders[(field, i)] = gui.add_slider(label, 0.0, vmax, step, v)
-                    self._pd_max[(field, i)] = vmax
-                self.pd_reset = gui.add_button("Reset PD to report (Table 1)")
-            self.lqr_folder = gui.add_folder("LQR weights", visible=False)
+                    self.pd_sliders[(field, i)] = gui.add_slider(label, 0.0, vmax, step, getattr(pd, field)[i])
+                self.pd_reset = gui.add_button("Reset to Table 1", hint="the report's Table 1 gains")
+                self.pd_revert = gui.add_button("Revert to loaded file", visible=False)
+            self.lqr_folder = gui.add_folder("LQR weights: report (Table 2)", visible=False)
             with self.lqr_folder:
-                self.lqr_preset = gui.add_button_group("Preset", ("report", "tuned", "reset"),
+                self.lqr_preset = gui.add_button_group("Preset", tuple(LQR_PRESETS),
                                                        hint="report: Table 2; tuned: acceleration units + "
-                                                            "feedforward; reset: undo slider edits since the "
-                                                            "last preset or loaded file")
+                                                            "feedforward")
+                self.lqr_revert = gui.add_button("Revert to loaded file", visible=False)
                 self.input_units = gui.add_dropdown("Input units", INPUT_UNITS, initial_value="physical",
                                                     hint="physical: R weighs N, N·m (report); acceleration: "
-                                                         "R weighs m/s², rad/s²")
+                                                         "R weighs m/s², rad/s². Switching rescales R, so "
+                                                         "the design (K) stays the same")
                 self.feedforward = gui.add_checkbox("Feedforward", False,
                                                     hint="add the trajectory's acceleration to the law")
-                gui.add_markdown("<small>Sliders are log₁₀ of the weight; the label shows the weight.</small>")
-                self.q_sliders = []
+                gui.add_markdown("<small>Type a weight in its box (2000, 1e-5), or drag the log₁₀ "
+                                 "slider below it.</small>")
+                self.q_texts, self.q_sliders = [], []
                 with gui.add_folder("Q (state weights)"):
                     for i, name in enumerate(Q_NAMES):
-                        self.q_sliders.append(gui.add_slider(f"Q {name} = {fmt_weight(self._q[i])}", *Q_LOG_RANGE,
-                                                             LOG_STEP, self._log_slider(self._q[i], Q_LOG_RANGE)))
-                self.r_sliders = []
+                        self.q_texts.append(gui.add_text(f"Q {name}", weight_text(self._q[i])))
+                        self.q_sliders.append(gui.add_slider(f"log₁₀ Q {name}", *Q_LOG_RANGE, LOG_STEP,
+                                                             self._log_slider(self._q[i], Q_LOG_RANGE)))
+                self.r_texts, self.r_sliders = [], []
                 with gui.add_folder("R (input weights)"):
                     for i, name in enumerate(R_NAMES):
-                        self.r_sliders.append(gui.add_slider(f"R {name} = {fmt_weight(self._r[i])}", *R_LOG_RANGE,
-                                                             LOG_STEP, self._log_slider(self._r[i], R_LOG_RANGE)))
+                        self.r_texts.append(gui.add_text(f"R {name}", weight_text(self._r[i])))
+                        self.r_sliders.append(gui.add_slider(f"log₁₀ R {name}", *R_LOG_RANGE, LOG_STEP,
+                                                             self._log_slider(self._r[i], R_LOG_RANGE)))
         self._q_set = [s.value for s in self.q_sliders]
         self._r_set = [s.value for s in self.r_sliders]
 
         # Wiring: every scenario input reruns the simulation.
+        linked = {(f, i) for f, a, b in LINKED for i in (a, b)}
         for h in (self.duration, self.radius, self.height, self.length, self.corner, self.start, self.stop,
-                  self.input_units, self.feedforward, *self.pd_sliders.values()):
+                  self.feedforward, *(h for k, h in self.pd_sliders.items() if k not in linked)):
             h.on_update(lambda _e: self._changed())
+        for field, a, b in LINKED:
+            for i, j in ((a, b), (b, a)):
+                self.pd_sliders[(field, i)].on_update(lambda _e, f=field, i=i, j=j: self._linked_moved(f, i, j))
+        self.link.on_update(self._link_toggled)
         self.trajectory.on_update(self._trajectory_changed)
         self.start_stop.on_update(self._start_stop_changed)
         self.controller.on_update(self._controller_changed)
+        self.input_units.on_update(self._units_changed)
         for s in (*self.q_sliders, *self.r_sliders):
             s.on_update(self._weight_moved)
-        self.pd_reset.on_click(lambda _e: self.set_gains(self._pd_preset))
+        for kind, texts in (("Q", self.q_texts), ("R", self.r_texts)):
+            for i, t in enumerate(texts):
+                t.on_update(lambda _e, k=kind, i=i: self._weight_typed(k, i))
+        self.pd_reset.on_click(lambda _e: self.set_gains(PDGains()))
+        self.pd_revert.on_click(lambda _e: self._revert("pd"))
+        self.lqr_revert.on_click(lambda _e: self._revert("lqr"))
         self.lqr_preset.on_click(self._preset_clicked)
+
+    def _number(self, label: str, value: float, limits: tuple[float, float], step: float, **kw):
+        """A number input without browser min/max; its app limits go to `limits` (the guard's)."""
+        h = self._gui.add_number(label, value, step=step, **kw)
+        self.limits[h._impl.uuid] = limits
+        return h
 
     # ---- reading ---------------------------------------------------------------------------------
 
@@ -212,13 +281,19 @@ class Panel:
     def gains(self) -> PDGains | LQRGains:
         with self._lock:
             if self.controller_name == "pd":
-                vals = {f: [0.0, 0.0, 0.0] for f in ("kp_pos", "kd_pos", "kp_att", "kd_att")}
-                for (field, i), h in self.pd_sliders.items():
-                    vals[field][i] = h.value
-                return PDGains(**vals)
+                return self._pd_gains()
             self._sync_weights()
-            return LQRGains(q_diag=tuple(self._q), r_diag=tuple(self._r), input_units=self.input_units.value,
-                            feedforward=bool(self.feedforward.value))
+            return self._lqr_gains()
+
+    def _pd_gains(self) -> PDGains:
+        vals = {f: [0.0, 0.0, 0.0] for f in ("kp_pos", "kd_pos", "kp_att", "kd_att")}
+        for (field, i), h in self.pd_sliders.items():
+            vals[field][i] = h.value
+        return PDGains(**vals)
+
+    def _lqr_gains(self) -> LQRGains:
+        return LQRGains(q_diag=tuple(self._q), r_diag=tuple(self._r), input_units=self.input_units.value,
+                        feedforward=bool(self.feedforward.value))
 
     def scenario(self) -> Scenario:
         """The Scenario the widgets describe (ValueError naming the bad field otherwise)."""
@@ -235,7 +310,27 @@ class Panel:
                         check_limit(f"{name}[{i}]", x, -POINT_MAX_M, POINT_MAX_M, "m")
             else:
                 start = stop = None
-        return Scenario(trajectory=traj, controller=gains, start_m=start, stop_m=stop)
+        return Scenario(trajectory=traj, controller=gains, vehicle=self.vehicle, start_m=start, stop_m=stop)
+
+    def preset_name(self, controller: str | None = None) -> str:
+        """What the gains of `controller` (default: the selected one) are: a preset's name, the
+        loaded file's, or "modified"."""
+        with self._lock:
+            name = controller or self.controller_name
+            if name == "pd":
+                g = self._pd_gains()
+                known = [("report Table 1", PDGains())]
+            else:
+                self._sync_weights()
+                g = self._lqr_gains()
+                known = [(label, LQRGains.preset(p)) for label, p in LQR_PRESETS.items()]
+            if name in self.loaded:
+                fname, lg = self.loaded[name]
+                known.append((f"loaded {fname}", lg))
+            for label, preset in known:
+                if g == preset:
+                    return label
+            return "modified"
 
     # ---- writing ---------------------------------------------------------------------------------
 
@@ -251,30 +346,22 @@ class Panel:
                 self._mute -= 1
 
     def set_gains(self, gains: PDGains | LQRGains, *, notify: bool = True) -> None:
-        """Show `gains` (switching the controller if needed) and rerun once. A value beyond its
-        slider's range widens the slider (never clamped)."""
+        """Show `gains` (switching the controller if needed) and rerun once. Only a value beyond
+        its slider's range changes the range (widened to the next 1-2-5 step, never clamped);
+        presets fit the default ranges, so a reset changes none."""
         with self._lock, self.muted():
             if isinstance(gains, PDGains):
                 for (field, i), h in self.pd_sliders.items():
                     v = float(getattr(gains, field)[i])
-                    vmax = max(self._pd_max[(field, i)], nice_ceil(v) if v > 0.0 else 0.0)
-                    if h.max != vmax:
-                        h.max = vmax  # before the value: the browser never sees it beyond the range
+                    if v > h.max:  # before the value: the browser never sees it beyond the range
+                        h.max = nice_ceil(v)
                     h.value = v
+                if gains.kp_att[0] != gains.kp_att[1] or gains.kd_att[0] != gains.kd_att[1]:
+                    self.link.value = False  # a file with unequal roll and pitch gains unlinks them
                 self.controller.value = "PD"
             else:
-                self._q, self._r = list(gains.q_diag), list(gains.r_diag)
-                for vals, sets, sliders, names, tag, rng in (
-                        (self._q, self._q_set, self.q_sliders, Q_NAMES, "Q", Q_LOG_RANGE),
-                        (self._r, self._r_set, self.r_sliders, R_NAMES, "R", R_LOG_RANGE)):
-                    for i, s in enumerate(sliders):
-                        lo, hi = self._log_range(vals[i], rng)
-                        if (s.min, s.max) != (lo, hi):
-                            s.min, s.max = lo, hi
-                        # _set first: a reader must never see the new slider value as a user move.
-                        sets[i] = self._log_slider(vals[i], (lo, hi))
-                        s.value = sets[i]
-                        s.label = f"{tag} {names[i]} = {fmt_weight(vals[i])}"
+                self._show_weights(list(gains.q_diag), list(gains.r_diag))
+                self._units = gains.input_units  # first: the units callback must not rescale these weights
                 self.input_units.value = gains.input_units
                 self.feedforward.value = bool(gains.feedforward)
                 self.controller.value = "LQR"
@@ -282,19 +369,82 @@ class Panel:
         if notify:
             self._changed()
 
-    def load_gains(self, gains: PDGains | LQRGains) -> None:
-        """A loaded gains file: shown, rerun, and becomes what "reset" returns to."""
-        if isinstance(gains, LQRGains):
-            self._lqr_preset = gains
-        else:
-            self._pd_preset = gains
+    def load_gains(self, gains: PDGains | LQRGains, name: str = "file") -> None:
+        """A loaded gains file: shown, rerun, and what "Revert to loaded file" returns to."""
+        with self._lock:
+            self.loaded[gains.name] = (name, gains)
+            (self.pd_revert if gains.name == "pd" else self.lqr_revert).visible = True
         self.set_gains(gains)
+
+    def load_scenario(self, sc: Scenario, name: str = "file") -> None:
+        """Show a whole scenario (an exported summary.json): trajectory, its parameters, start/stop
+        and gains, then rerun once. ValueError naming the field if the app cannot show it exactly
+        (it flies the two helices with the default vehicle and configuration)."""
+        label = {v: k for k, v in TRAJECTORIES.items()}.get(sc.trajectory.name)
+        if label is None:
+            raise ValueError(f"scenario.trajectory: the app flies the diamond and circle helices, not "
+                             f"{sc.trajectory.name!r}; fly it with `quadsim run --scenario`")
+        if sc.vehicle != self.vehicle:
+            raise ValueError("scenario.vehicle: the app flies the default Crazyflie; fly this vehicle with "
+                             "`quadsim run --scenario`")
+        if sc.config != quadsim.SimConfig():
+            raise ValueError("scenario.config: the app uses the default rates and limits; fly this configuration "
+                             "with `quadsim run --scenario`")
+        t = sc.trajectory
+        fields = ("radius_m", "height_m") if t.name == "circle" else ("length_m", "corner_m")
+        shown = type(t)(duration_s=t.duration_s, **{f: getattr(t, f) for f in fields})
+        if shown != t:
+            raise ValueError(f"scenario.trajectory: the app shows only duration_s, {', '.join(fields)}; this "
+                             f"file sets others ({t}); fly it with `quadsim run --scenario`")
+        if sc.start_m is None and sc.stop_m is None:
+            mode = START_STOP_OWN
+        elif sc.start == REPORT_START and sc.stop == REPORT_STOP:
+            mode = START_STOP_REPORT
+        else:
+            mode = START_STOP_CUSTOM
+        with self._lock, self.muted():
+            self.trajectory.value = label
+            self.duration.value = t.duration_s
+            for f in fields:
+                getattr(self, f.removesuffix("_m")).value = getattr(t, f)
+            self.start_stop.value = mode
+            if mode == START_STOP_CUSTOM:
+                self.start.value, self.stop.value = tuple(sc.start), tuple(sc.stop)
+            circle = t.name == "circle"
+            self.radius.visible = self.height.visible = circle
+            self.length.visible = self.corner.visible = not circle
+            self.start.visible = self.stop.visible = mode == START_STOP_CUSTOM
+        self.load_gains(sc.controller, name)
+
+    def _show_weights(self, q: list[float], r: list[float]) -> None:
+        """Write exact weights into the boxes and sliders (widening a log range to whole decades to
+        cover a weight beyond it). Call with the lock held and muted."""
+        self._q, self._r = list(q), list(r)
+        for vals, sets, sliders, texts, rng in ((self._q, self._q_set, self.q_sliders, self.q_texts, Q_LOG_RANGE),
+                                               (self._r, self._r_set, self.r_sliders, self.r_texts, R_LOG_RANGE)):
+            for i, s in enumerate(sliders):
+                lo, hi = self._log_range(vals[i], (min(rng[0], s.min), max(rng[1], s.max)))
+                if (s.min, s.max) != (lo, hi):
+                    s.min, s.max = lo, hi
+                # _set first: a reader must never see the new slider value as a user move.
+                sets[i] = self._log_slider(vals[i], (lo, hi))
+                s.value = sets[i]
+                texts[i].value = weight_text(vals[i])
 
     # ---- callbacks -------------------------------------------------------------------------------
 
     def _changed(self) -> None:
         if self._mute == 0:
             self._on_change()
+
+    def refresh_labels(self) -> None:
+        """Folder headings name the preset the gains equal, or say "modified"."""
+        with self._lock:
+            pd, lqr = f"PD gains: {self.preset_name('pd')}", f"LQR weights: {self.preset_name('lqr')}"
+            if self.pd_folder.label != pd:
+                self.pd_folder.label = pd
+            if self.lqr_folder.label != lqr:
+                self.lqr_folder.label = lqr
 
     def _trajectory_changed(self, _e=None) -> None:
         circle = self.trajectory_name == "circle"
@@ -316,6 +466,43 @@ class Panel:
         self._show_controller()
         self._changed()
 
+    def _linked_moved(self, field: str, i: int, j: int) -> None:
+        """Roll ↔ pitch: with the link on, a user move of one sets the other; then one rerun."""
+        if self._mute:
+            return
+        if self.link.value:
+            with self._lock, self.muted():
+                src, dst = self.pd_sliders[(field, i)], self.pd_sliders[(field, j)]
+                if dst.value != src.value:
+                    if src.value > dst.max:
+                        dst.max = src.max
+                    dst.value = src.value
+        self._changed()
+
+    def _link_toggled(self, _e=None) -> None:
+        if not self.link.value:
+            return
+        with self._lock, self.muted():  # linking copies roll onto pitch
+            for field, a, b in LINKED:
+                src, dst = self.pd_sliders[(field, a)], self.pd_sliders[(field, b)]
+                if dst.value != src.value:
+                    if src.value > dst.max:
+                        dst.max = src.max
+                    dst.value = src.value
+        self._changed()
+
+    def _units_changed(self, _e=None) -> None:
+        with self._lock:
+            new = self.input_units.value
+            if new == self._units:
+                return
+            self._sync_weights()
+            r = rescale_r(self._r, self.vehicle, self._units, new)
+            self._units = new
+            with self.muted():
+                self._show_weights(self._q, list(r))
+        self._changed()
+
     def _weight_moved(self, _e=None) -> None:
         with self._lock:
             if self._mute:
@@ -323,24 +510,43 @@ class Panel:
             self._sync_weights()
         self._changed()
 
+    def _weight_typed(self, kind: str, i: int) -> None:
+        if self._mute:
+            return
+        texts, vals = (self.q_texts, self._q) if kind == "Q" else (self.r_texts, self._r)
+        names = Q_NAMES if kind == "Q" else R_NAMES
+        with self._lock:
+            try:
+                x = parse_weight(texts[i].value, positive=kind == "R")
+            except ValueError as exc:
+                self._on_reject(f"{kind} {names[i]}", f"rejected: {exc}; the weight stays {weight_text(vals[i])}")
+                return
+            if x == vals[i]:
+                return
+            self._sync_weights()
+            vals[i] = x
+            with self.muted():
+                self._show_weights(self._q, self._r)
+        self._changed()
+
     def _sync_weights(self) -> None:
         """Adopt slider positions the user (or a test) moved since we last wrote them."""
-        for vals, sets, sliders, names, tag in ((self._q, self._q_set, self.q_sliders, Q_NAMES, "Q"),
-                                                (self._r, self._r_set, self.r_sliders, R_NAMES, "R")):
+        for vals, sets, sliders, texts in ((self._q, self._q_set, self.q_sliders, self.q_texts),
+                                           (self._r, self._r_set, self.r_sliders, self.r_texts)):
             for i, s in enumerate(sliders):
                 v = s.value
                 if v != sets[i]:
                     sets[i] = v
-                    vals[i] = sig3(10.0 ** float(v)) if math.isfinite(v) else v
-                    s.label = f"{tag} {names[i]} = {fmt_weight(vals[i])}"
+                    vals[i] = sig3(10.0 ** float(v))  # the guard keeps v finite and in range
+                    with self.muted():
+                        texts[i].value = weight_text(vals[i])
 
     def _preset_clicked(self, event) -> None:
-        choice = event.target.value
-        if choice == "report":
-            self._lqr_preset = LQRGains.preset("report")
-        elif choice == "tuned":
-            self._lqr_preset = LQRGains.preset("tuned")
-        self.set_gains(self._lqr_preset)
+        self.set_gains(LQRGains.preset(LQR_PRESETS[event.target.value]))
+
+    def _revert(self, controller: str) -> None:
+        if controller in self.loaded:
+            self.set_gains(self.loaded[controller][1])
 
     @staticmethod
     def _log_slider(value: float, rng: tuple[float, float]) -> float:

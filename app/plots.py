@@ -1,8 +1,16 @@
 """Result readout and time-series plots of one tab (uPlot through `gui.add_uplot`; plotly would cost
-~4.8 MB of JavaScript per client). Plots are decimated to at most MAX_POINTS samples per series."""
+~4.8 MB of JavaScript per client). Plots are decimated to at most MAX_POINTS samples per series.
+
+The readout always describes the drawn run, diverged or not. The plots share one uPlot cursor
+sync key (hovering or zooming one moves all) and carry a playback-time cursor: a vertical line at
+the current playback time. uPlot has no vertical markers, so it is a series on its own fixed [0, 1]
+scale that sits at -1 (outside the plot, clipped) except for a spike to 2 at three samples
+inserted at that time (the other series are interpolated there, so they look unchanged; NaN gaps
+would break uPlot's autoscaling of typed arrays)."""
 
 from __future__ import annotations
 
+import html
 import math
 
 import numpy as np
@@ -10,8 +18,15 @@ import numpy as np
 import quadsim
 
 MAX_POINTS = 400
-_C = ("#d62728", "#2ca02c", "#1f77b4", "#9467bd")  # x/roll/rotor1, y/pitch/rotor2, z/yaw/rotor3, rotor4
+HEIGHT_PX = 170
+LARGE_HEIGHT_PX = 300
+ROTOR_LIMIT_WARN = 0.2  # warn when a rotor is at a limit in more than this share of samples
+# x/roll/F, y/pitch, z/yaw; four rotors in clearly distinct hues (red, green, blue, orange).
+_C = ("#d62728", "#2ca02c", "#1f77b4", "#ff7f0e")
+_CURSOR = "#555555"
+CURSOR_OFF, CURSOR_ON = -1.0, 2.0  # the cursor series on its [0, 1] scale: hidden below, spike above
 _X_SCALE = {"x": {"time": False, "auto": True}}
+_CURSOR_SYNC = {"sync": {"key": "quadsim-time"}}
 
 
 def fmt_mse(x: float) -> str:
@@ -19,42 +34,65 @@ def fmt_mse(x: float) -> str:
     return f"{x:.4g}" if math.isfinite(x) else str(x)
 
 
-def _status_line(result: quadsim.Result) -> str:
-    return f"**{result.reason}**"  # "reached goal after …", "timeout at …", "diverged at t = …"
+def _pt(p) -> str:
+    return "(" + ", ".join(f"{c:g}" for c in p) + ")"
 
 
-def readout_markdown(shown: quadsim.Result | None, previous: quadsim.Result | None,
-                     latest: quadsim.Result | None = None) -> str:
-    """Markdown of the metrics of `shown` (the last good run), the previous run's MSE beside it, and
-    — when the newest run diverged — that run's reason on top."""
+def same_course(a: quadsim.Result, b: quadsim.Result) -> bool:
+    """True when two runs fly the same trajectory (so one may be drawn as the other's ghost)."""
+    return a.scenario.trajectory == b.scenario.trajectory
+
+
+def warnings_of(result: quadsim.Result) -> list[str]:
+    """Why a run may look broken, in words."""
+    out = []
+    m, sc = result.metrics, result.scenario
+    if m.rotor_limit_fraction > ROTOR_LIMIT_WARN:
+        out.append(f"Rotors at a limit in {100.0 * m.rotor_limit_fraction:.0f} % of the samples: the gains ask "
+                   "for more thrust or moment than the rotors can give, so the loop acts as a relay.")
+    end = np.asarray(sc.trajectory.end_m, dtype=float)
+    stop = np.asarray(sc.stop, dtype=float)
+    if np.linalg.norm(stop - end) >= sc.config.goal_pos_tol_m:
+        out.append(f"The goal {_pt(sc.stop)} is not where the trajectory ends {_pt(sc.trajectory.end_m)}: "
+                   "the vehicle holds the trajectory's end, so the run times out by construction.")
+    return out
+
+
+def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | None = None) -> str:
+    """Markdown describing the drawn run `result` (diverged ones marked, with their partial
+    metrics), with the previous run's MSE beside it (labelled when it flew another trajectory)."""
+    if result is None:
+        return "*simulating…*"
+    m, sc = result.metrics, result.scenario
+    diverged = result.status == "diverged"
     lines = []
-    if latest is not None and latest is not shown:
-        lines += [f"**DIVERGED** — {latest.reason}. Showing the last good run:", ""]
-    if shown is None:
-        lines.append("*simulating…*")
-        return "\n".join(lines)
-    m = shown.metrics
-    sc = shown.scenario
+    if diverged:
+        lines += [f'<span style="color:#c62828"><b>DIVERGED</b>: {html.escape(result.reason)}</span>', "",
+                  "<small>Drawn up to the divergence; grey: the last run that did not diverge.</small>", ""]
+    else:
+        lines += [f"**{result.reason}**", ""]
+    prev = ""
+    if previous is not None:
+        other = "" if same_course(previous, result) else f" ({previous.scenario.trajectory.name} helix, not drawn)"
+        prev = f" · previous{other} **{fmt_mse(previous.metrics.mse_m2)}**"
+    part = " up to the divergence" if diverged else ""
     ax = ", ".join(f"{a} {fmt_mse(v)}" for a, v in zip("xyz", m.mse_axis_m2, strict=True))
-    prev = f" · previous **{fmt_mse(previous.metrics.mse_m2)}**" if previous is not None else ""
     lines += [
-        _status_line(shown),
-        "",
-        f"**MSE {fmt_mse(m.mse_m2)} m²**{prev}",
+        f"**MSE {fmt_mse(m.mse_m2)} m²**{part}{prev}",
         "",
         f"per axis: {ax} m²",
         "",
+        f"RMSE **{m.rmse_m:.4g} m** · max error **{m.max_error_m:.4g} m** · "
+        f"control effort **{m.control_effort_N2s:.3g} N²·s**",
+        "",
         f"iterations **{m.iterations}** · flight time **{m.flight_time_s:.2f} s** · "
         f"rotor at limit **{100.0 * m.rotor_limit_fraction:.1f} %** of samples",
-        "",
-        f"<small>{sc.controller.name.upper()} on the {sc.trajectory.name} helix, "
-        f"start {_pt(sc.start)} → goal {_pt(sc.stop)}</small>",
     ]
+    for w in warnings_of(result):
+        lines += ["", f'<span style="color:#b26a00">⚠ {html.escape(w)}</span>']
+    lines += ["", f"<small>{sc.controller.name.upper()} on the {sc.trajectory.name} helix, "
+                  f"start {_pt(sc.start)} → goal {_pt(sc.stop)}</small>"]
     return "\n".join(lines)
-
-
-def _pt(p) -> str:
-    return "(" + ", ".join(f"{c:g}" for c in p) + ")"
 
 
 def _decimate(n: int) -> np.ndarray:
@@ -72,44 +110,112 @@ def _series(label: str, color: str, *, dash: bool = False, width: float = 1.5) -
     return s
 
 
-def _axes(y_label: str) -> tuple:
-    return ({"label": "t [s]"}, {"label": y_label, "size": 56})
+def _clean(y: np.ndarray, decimals: int) -> np.ndarray:
+    """Rounded for the legend (no "-0": rounding gives -0.0, adding 0.0 makes it +0.0)."""
+    return np.round(np.asarray(y, dtype=float), decimals) + 0.0
+
+
+class _Plot:
+    """One uPlot: its series data, and the time-cursor insertion."""
+
+    def __init__(self, gui, title: str, unit: str, series: list[dict], *, decimals: int, height: int, order):
+        self.n = len(series)
+        self.decimals = decimals
+        t = {"label": "t [s]"}
+        cursor = _series("playback", _CURSOR, width=1.0)
+        cursor["points"] = {"show": False}
+        cursor["scale"] = "cursor"
+        empty = (np.zeros(2),) * (self.n + 2)
+        scales = {**_X_SCALE, "cursor": {"auto": False, "range": [0.0, 1.0]}}
+        self.handle = gui.add_uplot(empty, (t, *series, cursor), title=title, scales=scales,
+                                    axes=({"label": "t [s]"}, {"label": unit, "size": 56}), height=height,
+                                    cursor=_CURSOR_SYNC, order=order)
+        self._t = np.zeros(0)
+        self._ys: list[np.ndarray] = []
+
+    @property
+    def series_data(self) -> tuple[np.ndarray, ...]:
+        """(t, *series) as plotted, without the time cursor's two inserted samples."""
+        return (self._t, *self._ys)
+
+    def set(self, t: np.ndarray, ys: list[np.ndarray], t_cursor: float | None) -> None:
+        self._t, self._ys = t, [_clean(y, self.decimals) for y in ys]
+        self.cursor(t_cursor)
+
+    def cursor(self, t_cursor: float | None) -> None:
+        t, ys = self._t, self._ys
+        if not len(t):
+            return
+        if t_cursor is None or not math.isfinite(t_cursor):
+            self.handle.data = (t, *ys, np.full(len(t), CURSOR_OFF))
+            return
+        tc = min(max(float(t_cursor), float(t[0])), float(t[-1]))
+        k = int(np.searchsorted(t, tc))
+        x = np.concatenate([t[:k], [tc, tc, tc], t[k:]])
+        out = [np.concatenate([y[:k], np.full(3, np.interp(tc, t, y)), y[k:]]) for y in ys]
+        line = np.full(len(x), CURSOR_OFF)
+        line[k + 1] = CURSOR_ON
+        self.handle.data = (x, *out, line)
 
 
 class Plots:
-    """Four uPlots: position error, desired vs actual position, attitude, rotor thrusts vs limits."""
+    """Seven uPlots: position error, actual vs desired position, velocity, attitude, collective
+    thrust, body moments, rotor thrusts vs their limits."""
 
-    def __init__(self, gui, *, order: float | None = None, height: int = 170):
-        empty = (np.zeros(2), np.zeros(2))
-        t = {"label": "t [s]"}
-        self.error = gui.add_uplot(
-            empty + (np.zeros(2),) * 2, (t, *(_series(f"e{a}", _C[i]) for i, a in enumerate("xyz"))),
-            title="Position error p − p_des [m]", scales=_X_SCALE, axes=_axes("m"), height=height, order=order)
-        pos_series = []
+    def __init__(self, gui, *, order: float | None = None, height: int = HEIGHT_PX):
+        pos, vel = [], []
         for i, a in enumerate("xyz"):
-            pos_series += [_series(a, _C[i]), _series(f"{a} des", _C[i], dash=True, width=1.0)]
-        self.position = gui.add_uplot(
-            empty + (np.zeros(2),) * 5, (t, *pos_series), title="Position: actual (solid) vs desired (dashed) [m]",
-            scales=_X_SCALE, axes=_axes("m"), height=height, order=order)
-        self.attitude = gui.add_uplot(
-            empty + (np.zeros(2),) * 2,
-            (t, *(_series(n, _C[i]) for i, n in enumerate(("roll φ", "pitch θ", "yaw ψ")))),
-            title="Attitude (Z-X-Y Euler) [deg]", scales=_X_SCALE, axes=_axes("deg"), height=height, order=order)
-        self.thrust = gui.add_uplot(
-            empty + (np.zeros(2),) * 5,
-            (t, *(_series(f"f{i + 1}", _C[i], width=1.0) for i in range(4)),
-             _series("min", "#777777", dash=True, width=1.0), _series("max", "#777777", dash=True, width=1.0)),
-            title="Rotor thrusts vs limits [N]", scales=_X_SCALE, axes=_axes("N"), height=height, order=order)
+            pos += [_series(a, _C[i]), _series(f"{a} des", _C[i], dash=True, width=1.0)]
+            vel += [_series(f"v{a}", _C[i]), _series(f"v{a} des", _C[i], dash=True, width=1.0)]
 
-    def update(self, result: quadsim.Result) -> None:
+        def plot(title, unit, series, decimals):
+            return _Plot(gui, title, unit, series, decimals=decimals, height=height, order=order)
+
+        self.error = plot("Position error p − p_des [mm]", "mm",
+                          [_series(f"e{a}", _C[i]) for i, a in enumerate("xyz")], 2)
+        self.position = plot("Position: actual (solid) vs desired (dashed) [m]", "m", pos, 4)
+        self.velocity = plot("Velocity: actual (solid) vs desired (dashed) [m/s]", "m/s", vel, 4)
+        self.attitude = plot("Attitude (Z-X-Y Euler) [deg]", "deg",
+                             [_series(n, _C[i]) for i, n in enumerate(("roll φ", "pitch θ", "yaw ψ"))], 3)
+        self.thrust_total = plot("Collective thrust F [N] (dashed: m·g)", "N",
+                                 [_series("F", _C[0]), _series("m·g", "#777777", dash=True, width=1.0)], 5)
+        self.moments = plot("Body moments M [mN·m]", "mN·m",
+                            [_series(n, _C[i]) for i, n in enumerate(("M1 roll", "M2 pitch", "M3 yaw"))], 4)
+        self.thrust = plot("Rotor thrusts vs limits [N]", "N",
+                           [*(_series(f"f{i + 1}", _C[i], width=1.2, dash=i % 2 == 1) for i in range(4)),
+                            _series("min", "#777777", dash=True, width=1.0),
+                            _series("max", "#777777", dash=True, width=1.0)], 5)
+        self.all = (self.error, self.position, self.velocity, self.attitude, self.thrust_total, self.moments,
+                    self.thrust)
+
+    def update(self, result: quadsim.Result, t_cursor: float | None = None) -> None:
         idx = _decimate(len(result.t_s))
         t = result.t_s[idx]
-        e = result.error_m[idx]
-        self.error.data = (t, e[:, 0], e[:, 1], e[:, 2])
+        e = 1e3 * result.error_m[idx]
+        self.error.set(t, [e[:, 0], e[:, 1], e[:, 2]], t_cursor)
         p, pd = result.pos_m[idx], result.ref.pos_m[idx]
-        self.position.data = (t, p[:, 0], pd[:, 0], p[:, 1], pd[:, 1], p[:, 2], pd[:, 2])
+        self.position.set(t, [p[:, 0], pd[:, 0], p[:, 1], pd[:, 1], p[:, 2], pd[:, 2]], t_cursor)
+        v, vd = result.vel_mps[idx], result.ref.vel_mps[idx]
+        self.velocity.set(t, [v[:, 0], vd[:, 0], v[:, 1], vd[:, 1], v[:, 2], vd[:, 2]], t_cursor)
         a = np.degrees(result.euler_rad[idx])
-        self.attitude.data = (t, a[:, 0], a[:, 1], a[:, 2])
+        self.attitude.set(t, [a[:, 0], a[:, 1], a[:, 2]], t_cursor)
+        w = result.wrench[idx]
+        veh = result.scenario.vehicle
+        self.thrust_total.set(t, [w[:, 0], np.full(len(t), veh.hover_thrust_N)], t_cursor)
+        self.moments.set(t, [1e3 * w[:, 1], 1e3 * w[:, 2], 1e3 * w[:, 3]], t_cursor)
         f = result.rotor_thrust_N[idx]
-        lo, hi = result.scenario.vehicle.rotor_thrust_limits_N
-        self.thrust.data = (t, f[:, 0], f[:, 1], f[:, 2], f[:, 3], np.full(len(t), lo), np.full(len(t), hi))
+        lo, hi = veh.rotor_thrust_limits_N
+        self.thrust.set(t, [f[:, 0], f[:, 1], f[:, 2], f[:, 3], np.full(len(t), lo), np.full(len(t), hi)], t_cursor)
+
+    def clear(self) -> None:
+        """No run to show (the controls describe none)."""
+        for p in self.all:
+            p.set(np.zeros(2), [np.zeros(2)] * p.n, None)
+
+    def set_cursor(self, t_s: float | None) -> None:
+        for p in self.all:
+            p.cursor(t_s)
+
+    def set_height(self, height: int) -> None:
+        for p in self.all:
+            p.handle.height = height

@@ -98,6 +98,21 @@ def _segments(points: np.ndarray) -> np.ndarray:
     return np.stack([p[:-1], p[1:]], axis=1)
 
 
+def framing_points(reference_m: np.ndarray, flown_m: np.ndarray | None = None, *,
+                   margin_m: float = 2.0) -> np.ndarray:
+    """Points a camera should frame: the reference, plus the flown path where it stays within
+    margin_m of the reference's bounding box (a run that flew far off must not shrink the
+    reference to a thumbnail)."""
+    ref = np.asarray(reference_m, dtype=float)
+    ref = ref[np.isfinite(ref).all(axis=1)]
+    if flown_m is None or not len(flown_m) or not len(ref):
+        return ref
+    lo, hi = ref.min(axis=0) - margin_m, ref.max(axis=0) + margin_m
+    p = np.asarray(flown_m, dtype=float)
+    p = p[np.isfinite(p).all(axis=1)]
+    return np.vstack([ref, np.clip(p, lo, hi)])
+
+
 def bbox_camera(points: np.ndarray, fov_rad: float = math.radians(50)) -> tuple[np.ndarray, np.ndarray]:
     """(camera position, look-at point) framing the bounding box of points (N, 3) [m]: looking along
     the box's thinnest direction (so a planar helix is seen face-on), from slightly above."""
@@ -142,6 +157,10 @@ class SceneView:
         self.goal_marker = scene.add_icosphere("/goal", radius=0.035, color=(220, 40, 40))
         self.start_label = scene.add_label("/start/label", "start", position=(0.0, 0.0, 0.06))
         self.goal_label = scene.add_label("/goal/label", "goal", position=(0.0, 0.0, 0.06))
+        # The reference at the playback time, and where a diverged run was stopped.
+        self.ref_marker = scene.add_icosphere("/reference_now", radius=0.025, color=(40, 90, 220))
+        self.diverge_marker = scene.add_icosphere("/diverged", radius=0.05, color=(200, 0, 0), visible=False)
+        self.diverge_label = scene.add_label("/diverged/label", "diverged", position=(0.0, 0.0, 0.08))
 
         # Vehicle: /quad (pose) → body mesh, /quad/rotor_i (hub, spin) → propeller mesh.
         self.quad = scene.add_frame("/quad", show_axes=False)
@@ -168,7 +187,8 @@ class SceneView:
     # ---- results ---------------------------------------------------------------------------------
 
     def show_result(self, result: quadsim.Result, previous: quadsim.Result | None) -> None:
-        """Target line, error-coloured flown path, ghost of `previous`, start/goal markers."""
+        """Target line, error-coloured flown path (a diverged run's up to the divergence, with a
+        red marker there), ghost of `previous` (None: no ghost), start/goal markers."""
         sc = result.scenario
         t_end = max(sc.trajectory.duration_s, float(result.t_s[-1]) if len(result.t_s) else 0.0)
         t_end = min(t_end, TARGET_MAX_T_S) if math.isfinite(t_end) else TARGET_MAX_T_S
@@ -183,14 +203,32 @@ class SceneView:
         self.path.points = seg
         self.path.colors = np.repeat(col[:, None, :], 2, axis=1)[: len(seg)]
         self.path.visible = True
-        if previous is not None:
-            self.ghost.points = _segments(previous.pos_m[::PATH_STRIDE])
-            self.ghost.visible = True
+        self._show_ghost(previous)
+        diverged = result.status == "diverged" and len(pos) > 0 and bool(np.all(np.isfinite(pos[-1])))
+        if diverged:  # the last recorded sample: the one that failed the check is not recorded
+            self.diverge_marker.position = pos[-1]
+            self.diverge_label.text = f"diverged, t = {result.metrics.flight_time_s:.2f} s"
+        self.diverge_marker.visible = diverged
+        self.ref_marker.visible = True
         self.start_marker.position = np.asarray(sc.start, dtype=float)
         self.goal_marker.position = np.asarray(sc.stop, dtype=float)
         xy = np.abs(np.vstack([pos, self.target.points.reshape(-1, 3)])[:, :2])
         size = min(max(2.0 * float(np.ceil(np.nanmax(xy) + 0.5)), 4.0), 40.0)
         self.grid.width = self.grid.height = size
+
+    def _show_ghost(self, previous: quadsim.Result | None) -> None:
+        if previous is not None and len(previous.t_s):
+            self.ghost.points = _segments(previous.pos_m[::PATH_STRIDE])
+            self.ghost.visible = True
+        else:
+            self.ghost.visible = False
+
+    def show_no_run(self, last: quadsim.Result | None) -> None:
+        """The controls describe no valid run: no coloured path; the last run only as the ghost."""
+        self.path.visible = False
+        self.diverge_marker.visible = False
+        self.ref_marker.visible = False
+        self._show_ghost(last)
 
     def set_vehicle_scale(self, scale: float) -> None:
         s = float(scale)
@@ -223,6 +261,9 @@ class SceneView:
         if np.all(np.isfinite(pos)):
             self.quad.position = pos
         self.quad.wxyz = q
+        ref = (1.0 - a) * result.ref.pos_m[i] + a * result.ref.pos_m[j]
+        if np.all(np.isfinite(ref)):
+            self.ref_marker.position = ref
         if spin_dt_s:
             rpm = np.nan_to_num(result.rotor_speed_rpm[i])
             self._rotor_angle = (self._rotor_angle + self.assets.spin_directions * rpm * (2 * math.pi / 60.0)

@@ -104,7 +104,7 @@ def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | 
     # framing the default trajectory (each session re-aims at its own).
     server.scene.configure_environment_map(None)
     server.scene.configure_default_lights(True, cast_shadow=False)
-    server.gui.configure_theme(show_share_button=False, control_width="medium")
+    server.gui.configure_theme(show_share_button=False, control_width="large")
     default = quadsim.DiamondHelix()
     position, look_at = bbox_camera(default.evaluate(np.linspace(0.0, default.duration_s, 200)).pos_m)
     server.initial_camera.position = tuple(position)

@@ -5,12 +5,17 @@ is added through `client.gui` / `client.scene`, so two tabs never share (or figh
 
 Data flow of a change: a widget callback reads the panel into a Scenario (`Panel.scenario`) and
 hands it to the runner; the runner's worker simulates and calls `_apply`, which updates scene,
-plots and readout inside `client.atomic()` and flushes. A run that fails (ValueError text shown) or
-diverges (its reason shown) leaves the last good result on screen.
+plots and readout inside `client.atomic()` and flushes.
 
-The previous run (ghost path, "previous" MSE) is the last result that stayed on screen for at least
-`ghost_settle_s`: while a slider is dragged, the ghost keeps showing the run from before the drag
-rather than the one from 50 ms ago.
+What is drawn is always the run the controls describe. A diverged run is drawn up to the
+divergence, marked, with the last good run as the ghost. Controls that describe no valid run (a
+ValueError) draw no run: the error is named, the last run stays only as the grey ghost and the
+plots are cleared. A value the input guard refuses never reaches the controls, so the run on screen
+still matches them.
+
+The ghost ("previous") is the last non-diverged run that stayed on screen for at least
+`ghost_settle_s` (while a slider is dragged it keeps showing the run from before the drag), drawn
+only when it flew the same trajectory; otherwise the readout names its trajectory.
 """
 
 from __future__ import annotations
@@ -25,21 +30,40 @@ from pathlib import Path
 import quadsim
 from app.export import ExportResult, export_run, new_export_dir, png_bytes
 from app.guard import install_guard
+from app.keys import KEYBOARD_FIX_HTML
 from app.panel import Panel
-from app.plots import Plots, readout_markdown
+from app.plots import HEIGHT_PX, LARGE_HEIGHT_PX, Plots, readout_markdown, same_course
 from app.runner import Job, Runner
-from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, load_assets
-from quadsim.io import gains_from_toml, gains_to_toml
+from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
+from quadsim.io import gains_from_toml, gains_to_toml, scenario_from_json
 
 log = logging.getLogger(__name__)
 
 PLAYBACK_FPS = 30.0
 END_HOLD_S = 1.0  # playback pauses this long (simulated time) on the last frame before looping
+CURSOR_EVERY = 8  # playback frames per plot time-cursor update (≈ 4 Hz: each one resends the plot data)
+EXPORT_SIZE_PX = (1920, 1080)  # scene.png (width, height), whatever the browser's canvas size
+LEGEND_MD = ("<small><b>3D view:</b> <span style='color:#285adc'>■</span> target · path colour = tracking "
+             "error, <span style='color:#2ca02c'>green</span> 0 → <span style='color:#d62728'>red</span> "
+             "≥ 20 cm · <span style='color:#999'>■</span> grey: previous run (same trajectory) · "
+             "<span style='color:#285adc'>●</span> the reference now · <span style='color:#c80000'>●</span> "
+             "where a run diverged. Plots: drag to zoom (all follow), double-click to reset.</small>")
 
 
 def _error_markdown(text: str, note: str = "") -> str:
-    note = f"<br/><small>{note}</small>" if note else ""
-    return f'<span style="color:#c62828"><b>Error:</b> {html.escape(text)}</span>{note}'
+    """The error line: text (several lines become a list) and an optional note."""
+    note = f"<br/><small>{html.escape(note)}</small>" if note else ""
+    body = "<br/>".join(html.escape(line) for line in str(text).splitlines())
+    return f'<span style="color:#c62828"><b>Error:</b> {body}</span>{note}'
+
+
+def _no_run_markdown(last: quadsim.Result | None) -> str:
+    grey = ""
+    if last is not None:
+        sc = last.scenario
+        grey = (f" Grey in the 3D view: the last run ({sc.controller.name.upper()} on the "
+                f"{sc.trajectory.name} helix), for comparison.")
+    return f"**No run**: the controls describe no valid flight (see the error below).{grey}"
 
 
 class Session:
@@ -52,9 +76,10 @@ class Session:
         self.render_timeout_s = render_timeout_s
         self._lock = threading.RLock()  # serialises scene/GUI writes (runner vs playback vs callbacks)
         self._closed = threading.Event()
-        self.shown: quadsim.Result | None = None  # last good result (on screen)
-        self.previous: quadsim.Result | None = None  # ghost
-        self.latest: quadsim.Result | None = None  # newest simulated result (may have diverged)
+        self.shown: quadsim.Result | None = None  # the drawn run (the controls' run; may have diverged)
+        self.previous: quadsim.Result | None = None  # ghost: the last good run that settled on screen
+        self.last_good: quadsim.Result | None = None  # the newest run that did not diverge
+        self.latest: quadsim.Result | None = None  # newest simulated result
         self.error: str | None = None
         self.last_job: Job | None = None
         self.last_export: ExportResult | None = None
@@ -70,7 +95,8 @@ class Session:
         self.runner = Runner(self._apply, simulate=simulate, name=f"quadsim-runner-{client.client_id}")
         self.rejected = 0  # GUI values refused by the input guard (app/guard.py)
         try:
-            self.guarded = install_guard(client, self._rejected)
+            self._limits: dict[str, tuple] = {}  # the panel's app limits, read by the guard per message
+            self.guarded = install_guard(client, self._rejected, self._limits)
             self._build(client, vehicle_scale=vehicle_scale, playback=playback, plots_panel=plots_panel)
         except BaseException:
             self.close()
@@ -82,6 +108,7 @@ class Session:
         with client.atomic():
             gui.set_panel_label("quadsim · gain tuning")
             gui.main_panel.dock_right()
+            gui.add_html(KEYBOARD_FIX_HTML)
             with gui.add_folder("Result", order=0):
                 self.readout = gui.add_markdown(readout_markdown(None, None))
                 self.error_md = gui.add_markdown("", visible=False)
@@ -93,11 +120,16 @@ class Session:
                                                     hint="the 12 cm vehicle is drawn enlarged to be visible")
                 self.view_note = gui.add_markdown(self._view_note(vehicle_scale))
                 self.reset_view = gui.add_button("Reset camera view")
-            self.panel = Panel(gui, on_change=self.request_run, order=10)
+            self.panel = Panel(gui, on_change=self.request_run, order=10, on_reject=self._rejected)
+            self._limits.update(self.panel.limits)
             with gui.add_folder("Gains file (TOML)", order=20):
                 self.save_button = gui.add_button("Save gains", hint="download the gains as the TOML file "
                                                   "`quadsim run --gains` reads")
-                self.load_button = gui.add_upload_button("Load gains", mime_type=".toml,text/plain,application/toml")
+                self.load_button = gui.add_upload_button(
+                    "Load gains or run", mime_type=".toml,.json,text/plain,application/toml,application/json",
+                    hint="a gains TOML file, or an exported summary.json (the whole run: trajectory, "
+                         "start/stop, gains)")
+                self.file_md = gui.add_markdown("", visible=False)
             with gui.add_folder("Export", order=30):
                 self.export_button = gui.add_button("Export run", hint="3D view PNG, plot PNGs, JSON summary, "
                                                     "CSV samples and gains → exports folder + zip download")
@@ -105,16 +137,17 @@ class Session:
             if plots_panel:
                 self.plots_panel = gui.add_panel()
                 with self.plots_panel.add_tab("Plots"):
-                    self.plots = Plots(gui)
+                    self._plot_controls(gui)
                 self.plots_panel.dock_left()
                 wide = getattr(client.camera, "image_width", 0) >= 1500
                 self.plots_panel.set_width(380 if wide else 330)
             else:
                 self.plots_panel = None
                 with gui.add_folder("Plots", order=5):
-                    self.plots = Plots(gui)
+                    self._plot_controls(gui)
             self.scene = SceneView(scene, assets=load_assets(), vehicle_scale=vehicle_scale)
 
+        self.large_plots.on_update(self._plots_resized)
         self.play_button.on_click(self._toggle_play)
         self.time_slider.on_update(self._scrubbed)
         self.vehicle_scale.on_update(self._rescaled)
@@ -130,6 +163,18 @@ class Session:
             self._player = threading.Thread(target=self._play_loop, name=f"quadsim-playback-{client.client_id}",
                                             daemon=True)
             self._player.start()
+
+    def _plot_controls(self, gui) -> None:
+        self.legend_md = gui.add_markdown(LEGEND_MD)
+        self.large_plots = gui.add_checkbox("Large plots", False, hint="taller plots and a wider plot panel")
+        self.plots = Plots(gui)
+
+    def _plots_resized(self, _e=None) -> None:
+        large = bool(self.large_plots.value)
+        with self._lock:
+            self.plots.set_height(LARGE_HEIGHT_PX if large else HEIGHT_PX)
+            if self.plots_panel is not None:
+                self.plots_panel.set_width(620 if large else 380)
 
     # ---- lifecycle -------------------------------------------------------------------------------
 
@@ -160,6 +205,7 @@ class Session:
         """Read the panel and hand the scenario (or the reason it is invalid) to the runner."""
         t_event = time.time()
         try:
+            self.panel.refresh_labels()
             scenario = self.panel.scenario()
         except ValueError as exc:
             return self.runner.submit(error=str(exc), t_event=t_event)
@@ -174,32 +220,49 @@ class Session:
                 return
             with self.client.atomic():
                 if error is not None:
-                    self.error = error
-                    self.error_md.content = _error_markdown(error, "The last good result stays on screen.")
-                    self.error_md.visible = True
+                    self._apply_no_run(error)
                 else:
-                    self.error = None
-                    self.error_md.visible = False
-                    self.latest = result
-                    if result.status == "diverged":
-                        self.readout.content = readout_markdown(self.shown, self.previous, latest=result)
-                    else:
-                        now = time.monotonic()
-                        if self.shown is not None and (self.previous is None
-                                                       or now - self._shown_since >= self.ghost_settle_s):
-                            self.previous = self.shown
-                        self.shown, self._shown_since = result, now
-                        self.scene.show_result(result, self.previous)
-                        self.plots.update(result)
-                        self.readout.content = readout_markdown(result, self.previous)
-                        t_end = float(result.t_s[-1]) if len(result.t_s) else 0.0
-                        self._t = min(self._t, t_end)
-                        self.time_slider.max = max(t_end, 0.01)
-                        self.time_slider.value = round(self._t, 2)
-                        self.scene.set_pose(result, self._t)
+                    self._apply_run(result)
             self.client.flush()
             self.last_job = job
             self.latencies_s.append(time.time() - job.t_event)
+
+    def _apply_no_run(self, error: str) -> None:
+        """The controls describe no valid run: say why, draw none (the last one only as the ghost)."""
+        self.error = error
+        last = self.shown or self.last_good
+        self.error_md.content = _error_markdown(error, "Fix the field to fly again.")
+        self.error_md.visible = True
+        self.readout.content = _no_run_markdown(last)
+        self.scene.show_no_run(last)
+        self.plots.clear()
+        if self.shown is not None:
+            self.previous = self.shown if self.shown.status != "diverged" else self.previous
+        self.shown = None
+
+    def _apply_run(self, result: quadsim.Result) -> None:
+        """Draw `result`, the run of the current controls, diverged or not."""
+        self.error = None
+        self.error_md.visible = False
+        self.latest = result
+        now = time.monotonic()
+        if (self.shown is not None and self.shown.status != "diverged"
+                and (self.previous is None or now - self._shown_since >= self.ghost_settle_s)):
+            self.previous = self.shown
+        diverged = result.status == "diverged"
+        ghost = self.last_good if diverged else self.previous
+        self.shown, self._shown_since = result, now
+        if not diverged:
+            self.last_good = result
+        drawn_ghost = ghost if ghost is not None and same_course(ghost, result) else None
+        self.scene.show_result(result, drawn_ghost)
+        t_end = float(result.t_s[-1]) if len(result.t_s) else 0.0
+        self._t = min(self._t, t_end)
+        self.plots.update(result, self._t)
+        self.readout.content = readout_markdown(result, ghost)
+        self.time_slider.max = max(t_end, 0.01)
+        self.time_slider.value = round(self._t, 2)
+        self.scene.set_pose(result, self._t)
 
     # ---- playback --------------------------------------------------------------------------------
 
@@ -234,6 +297,8 @@ class Session:
                 self.scene.set_pose(r, t, spin_dt_s=dt if self._t <= t_end else 0.0)
                 if self._frame % 3 == 0:
                     self.time_slider.value = round(t, 2)
+                if self._frame % CURSOR_EVERY == 0:
+                    self.plots.set_cursor(t)
 
     def _toggle_play(self, _e=None) -> None:
         with self._lock:
@@ -252,6 +317,7 @@ class Session:
             self._t = float(self.time_slider.value)
             if self.shown is not None:
                 self.scene.set_pose(self.shown, self._t)
+                self.plots.set_cursor(self._t)
 
     def _rescaled(self, _e) -> None:
         with self._lock:
@@ -263,11 +329,11 @@ class Session:
     def _view_note(scale: float) -> str:
         arm_cm = 100.0 * quadsim.Vehicle().arm_length_m
         return (f"<small>Vehicle drawn {scale:g}× life size (real arm {arm_cm:.3g} cm). Propellers spin at "
-                f"1/{round(1 / SPIN_VISUAL_SCALE)} of the rotor speed. Path colour = tracking error: "
-                f"green 0 → red ≥ 20 cm; grey = previous run; blue = target.</small>")
+                f"1/{round(1 / SPIN_VISUAL_SCALE)} of the rotor speed.</small>")
 
     def aim_camera(self) -> None:
-        """Point the camera at the bounding box of the current trajectory (and start/stop points)."""
+        """Point the camera at the current trajectory, its start/stop points and the drawn run's
+        path where it stays near them (a run that flew far off does not shrink the view)."""
         try:
             traj = self.panel.trajectory_obj()
             import numpy as np
@@ -278,7 +344,10 @@ class Session:
                 pts = np.vstack([pts, sc.start, sc.stop])
             except ValueError:
                 pass
-            position, look_at = bbox_camera(pts)
+            with self._lock:
+                shown = self.shown
+            flown = shown.pos_m if shown is not None and shown.scenario.trajectory == traj else None
+            position, look_at = bbox_camera(framing_points(pts, flown))
         except ValueError:
             return
         cam = self.client.camera
@@ -301,8 +370,8 @@ class Session:
             self.rejected += 1
             if self.closed:
                 return
-        self._show_error(f"{field}: {text}", "The widget keeps its last valid value; the result on screen is "
-                                              "unchanged.")
+        self._show_error(f"{field}: {text}", "The control keeps its last valid value; the run on screen is "
+                                              "still the one the controls describe.")
 
     def _save_gains(self, _e=None) -> None:
         try:
@@ -311,26 +380,44 @@ class Session:
         except ValueError as exc:
             self._show_error(f"cannot save gains: {exc}")
             return
-        self.client.send_file_download(f"quadsim_{gains.name}_gains.toml", text.encode("utf-8"))
+        self.client.send_file_download(f"quadsim_{gains.name}_gains.toml", text.encode("utf-8"),
+                                       save_immediately=True)
+
+    def _file_note(self, text: str) -> None:
+        self.file_md.content = f'<small style="color:#2e7d32">{html.escape(text)}</small>'
+        self.file_md.visible = True
 
     def _load_gains(self, event) -> None:
+        """A gains TOML file or an exported run (summary.json): every error in it is listed."""
         f = event.target.value
+        name = f.name or "file"
         try:
             try:
                 text = f.content.decode("utf-8")
             except UnicodeDecodeError:
-                raise ValueError("gains: file is not UTF-8 text") from None
-            gains = gains_from_toml(text)
+                raise ValueError("file: not UTF-8 text") from None
+            if name.lower().endswith(".json") or text.lstrip().startswith("{"):
+                scenario = scenario_from_json(text, source=name)
+                self.panel.load_scenario(scenario, name)
+                what = (f"the run: {scenario.controller.name.upper()} on the {scenario.trajectory.name} helix, "
+                        f"start {tuple(scenario.start)} → goal {tuple(scenario.stop)}")
+            else:
+                gains = gains_from_toml(text)
+                self.panel.load_gains(gains, name)
+                what = f"{gains.name.upper()} gains"
         except ValueError as exc:
-            self._show_error(f"could not load {f.name or 'file'}: {exc}")
+            errors = getattr(exc, "errors", None) or [str(exc)]
+            head = f"could not load {name}: " + (f"{len(errors)} errors" if len(errors) > 1 else errors[0])
+            self._show_error("\n".join([head, *(f"• {e}" for e in errors)] if len(errors) > 1 else [head]))
+            self.file_md.visible = False
             return
-        self.panel.load_gains(gains)
+        self._file_note(f"Loaded {what} from {name}.")
 
     def _export(self, _e=None) -> ExportResult | None:
         with self._lock:
             result, previous = self.shown, self.previous
         if result is None:
-            self.export_md.content = "Nothing to export yet."
+            self.export_md.content = "Nothing to export: the controls describe no valid run yet."
             return None
         self.export_button.disabled = True
         self.export_md.content = "Exporting…"
@@ -338,9 +425,7 @@ class Session:
             warnings = []
             png = None
             try:
-                cam = self.client.camera
-                h = int(min(max(cam.image_height, 64), 1440))
-                w = int(min(max(cam.image_width, 64), 2560))
+                w, h = EXPORT_SIZE_PX
                 png = png_bytes(self.client.get_render(h, w, transport_format="png", timeout=self.render_timeout_s))
             except Exception as exc:
                 warnings.append(f"3D view not captured ({type(exc).__name__}: {exc})")
@@ -351,7 +436,8 @@ class Session:
                 self.export_md.content = f"Export failed: {exc}"
                 return None
             res.warnings[:0] = warnings
-            self.client.send_file_download(f"quadsim_export_{folder.name}.zip", res.zip_bytes())
+            self.client.send_file_download(f"quadsim_export_{folder.name}.zip", res.zip_bytes(),
+                                           save_immediately=True)
             names = ", ".join(p.name for p in res.files)
             warn = "".join(f"\n\nWarning: {w}" for w in res.warnings)
             self.export_md.content = f"Saved to `{folder}`: {names}. Zip download offered.{warn}"

@@ -12,7 +12,7 @@ from quadsim._jit import JIT_ENABLED
 from quadsim.dynamics import N_STATE, initial_state
 from quadsim.kernel import N_ACC, run_batch
 from quadsim.metrics import Metrics
-from quadsim.simulate import Scenario, kernel_args
+from quadsim.simulate import Scenario, check_start, kernel_args
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,11 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     args = kernel_args(first)
     psi0 = first.trajectory.initial_yaw_rad
     gains_rows = np.array([g.packed(base.vehicle, design_yaw_rad=psi0) for g in gains_list])
-    x0s = np.array([initial_state(base.vehicle, p) for p in _points("starts", starts, n, base.start)])
+    start_rows = _points("starts", starts, n, base.start)
+    if starts is not None:  # as Scenario.start_m: a start beyond the divergence bound would end at once
+        for i, p in enumerate(start_rows):
+            check_start(f"starts[{i}]", p, base.trajectory, base.config)
+    x0s = np.array([initial_state(base.vehicle, p) for p in start_rows])
     stop_rows = _points("stops", stops, n, base.stop)
     x_final = np.empty((n, N_STATE))
     accs = np.empty((n, N_ACC))

@@ -43,26 +43,38 @@ def _add_scenario_args(run) -> None:
     from quadsim.controllers import CONTROLLERS
     from quadsim.trajectories import TRAJECTORIES
 
+    run.add_argument("--scenario", metavar="FILE",
+                     help="fly the scenario of a JSON file (a scenario file, `run --json` output, run.json or the "
+                          "app's summary.json); the options below then may not be given")
     run.add_argument("--controller", choices=list(CONTROLLERS), default=None,
                      help="controller (default: the gains file's, else pd)")
-    run.add_argument("--trajectory", choices=list(TRAJECTORIES), default="diamond")
+    run.add_argument("--trajectory", choices=list(TRAJECTORIES), default=None, help="default: diamond")
     run.add_argument("--traj-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
                      help="trajectory parameter, e.g. radius_m=1.5 (repeatable)")
     run.add_argument("--gains", metavar="FILE", help="gains TOML (see `quadsim gains`)")
-    run.add_argument("--preset", choices=["report", "tuned"], default="report",
-                     help="gains preset when no --gains file is given")
+    run.add_argument("--preset", choices=["report", "tuned"], default=None,
+                     help="gains preset when no --gains file is given (default: report)")
     run.add_argument("--start", type=_point, metavar="X,Y,Z", help="start point [m] (default: trajectory start)")
     run.add_argument("--stop", type=_point, metavar="X,Y,Z", help="goal point [m] (default: trajectory end)")
-    run.add_argument("--physics-rate", type=float, default=1000.0, metavar="HZ")
+    run.add_argument("--physics-rate", type=float, default=None, metavar="HZ", help="RK4 rate (default: 1000)")
     run.add_argument("--outer-rate", type=float, default=None, metavar="HZ",
                      help="position-loop rate (default: physics rate)")
     run.add_argument("--inner-rate", type=float, default=None, metavar="HZ",
                      help="attitude-loop rate (default: physics rate)")
-    run.add_argument("--max-time", type=float, default=30.0, metavar="S")
+    run.add_argument("--max-time", type=float, default=None, metavar="S", help="timeout [s] (default: 30)")
     run.add_argument("--motor-lag", type=float, default=None, metavar="K",
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
+
+
+# options that define a scenario, which a --scenario file defines already (attribute, option)
+_SCENARIO_OPTIONS = (
+    ("controller", "--controller"), ("trajectory", "--trajectory"), ("traj_param", "--traj-param"),
+    ("gains", "--gains"), ("preset", "--preset"), ("start", "--start"), ("stop", "--stop"),
+    ("physics_rate", "--physics-rate"), ("outer_rate", "--outer-rate"), ("inner_rate", "--inner-rate"),
+    ("max_time", "--max-time"), ("motor_lag", "--motor-lag"), ("course_yaw", "--course-yaw"),
+)
 
 
 def _build_parser() -> _Parser:
@@ -100,15 +112,21 @@ def _scenario(ns):
     from quadsim.simulate import Scenario
     from quadsim.trajectories import make_trajectory
 
+    if ns.scenario:
+        given = [opt for attr, opt in _SCENARIO_OPTIONS if getattr(ns, attr) not in (None, False, [])]
+        if given:
+            raise _UsageError(f"--scenario: cannot be combined with {', '.join(given)} "
+                              "(the file defines the whole scenario)")
+        return io.load_scenario(ns.scenario)
     if ns.gains:
         gains = io.load_gains(ns.gains, controller=ns.controller)
     else:
-        gains = default_gains(ns.controller or "pd", ns.preset)
-    rate = ns.physics_rate
+        gains = default_gains(ns.controller or "pd", ns.preset or "report")
+    rate = 1000.0 if ns.physics_rate is None else ns.physics_rate
     cfg = SimConfig(physics_rate_hz=rate, outer_rate_hz=ns.outer_rate or rate,
-                    inner_rate_hz=ns.inner_rate or rate, max_time_s=ns.max_time)
+                    inner_rate_hz=ns.inner_rate or rate, max_time_s=30.0 if ns.max_time is None else ns.max_time)
     vehicle = Vehicle(motor_lag_per_s=ns.motor_lag, yaw_through_rotors=not ns.course_yaw)
-    traj = make_trajectory(ns.trajectory, **dict(ns.traj_param))
+    traj = make_trajectory(ns.trajectory or "diamond", **dict(ns.traj_param))
     return Scenario(trajectory=traj, controller=gains, vehicle=vehicle, config=cfg,
                     start_m=ns.start, stop_m=ns.stop)
 

@@ -1,11 +1,24 @@
 """Files: gains as human-editable TOML (the format the app saves and loads, and `--gains` reads),
-and a run's samples as CSV.
+whole scenarios as JSON (`quadsim run --scenario`), and a run's samples as CSV.
 
 Gains file:
     controller = "pd"            # or "lqr"
     [pd]
     kp_pos = [6.19, 9.0, 18.5]   # x, y, z [1/s²]
     ...
+
+Scenario file (`scenario_to_dict`; floats written with repr, so they read back exactly):
+    {"quadsim_version": "0.1.0", "trajectory": {"name": "diamond", "length_m": 1.0, ...},
+     "controller": {"name": "pd", "kp_pos": [...], ...}, "vehicle": {...every Vehicle field},
+     "config": {...every SimConfig field}, "start_m": [x, y, z] or null, "stop_m": [x, y, z] or null}
+
+Reading either kind reports every problem at once (`FileErrors`). How: each value is first checked
+for its JSON/TOML type against the field's default (number, list of numbers, true/false, string,
+or null where the default is None); then the record is built, and while it raises, the error
+(which names its field, or one element `field[i]`) is kept and that field (element) is set back to
+its default before building again. So every bad value is reported once, in the context of the
+other fields' values (rules relating two fields included), and the rules themselves live only in
+the records (`quadsim/_validate.py`).
 """
 
 from __future__ import annotations
@@ -13,11 +26,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import tomllib
+from dataclasses import MISSING, fields
 from pathlib import Path
 
 import numpy as np
 
+from quadsim import _validate as v
 from quadsim.controllers import CONTROLLERS, LQRGains, PDGains
 
 _UNITS = {
@@ -27,6 +43,134 @@ _UNITS = {
     "r_diag": "F, M1, M2, M3 in input_units", "input_units": "physical | acceleration",
     "feedforward": "add the trajectory acceleration to the law",
 }
+
+
+class FileErrors(ValueError):
+    """Every problem found in a gains or scenario file. errors: list[str], each naming its field
+    (e.g. "gains.pd.kp_pos[1]: must be >= 0, got -2.0"); str(): one line, the error itself if there
+    is one, else "N errors: " and the errors joined by "; "."""
+
+    def __init__(self, errors: list[str]):
+        self.errors = [str(e) for e in errors]
+        text = self.errors[0] if len(self.errors) == 1 else f"{len(self.errors)} errors: " + "; ".join(self.errors)
+        super().__init__(text)
+
+
+def _show(x) -> str:
+    """A value as the file would spell it (true, null, "text", [1, 2])."""
+    try:
+        return json.dumps(x)
+    except (TypeError, ValueError):
+        return repr(x)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _init_defaults(cls) -> dict:
+    """{field: default} of a record class's constructor fields."""
+    return {f.name: (f.default if f.default is not MISSING else f.default_factory())
+            for f in fields(cls) if f.init}
+
+
+def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str]) -> dict:
+    """The entries of `values` whose JSON/TOML type fits the field's default (number, list of
+    numbers, true/false, string; null where the default is None); an error for each other one."""
+    ok = {}
+    for key, val in values.items():
+        d = defaults[key]
+        name = f"{prefix}{key}"
+        if isinstance(d, bool):
+            good = isinstance(val, bool)
+            if not good:
+                errors.append(f"{name}: expected true or false, got {_show(val)}")
+        elif isinstance(d, str):
+            good = isinstance(val, str)
+            if not good:
+                errors.append(f"{name}: expected a string, got {_show(val)}")
+        elif isinstance(d, tuple | list):
+            good = isinstance(val, list | tuple)
+            if not good:
+                errors.append(f"{name}: expected a list of {len(d)} numbers, got {_show(val)}")
+            else:
+                bad = [i for i, x in enumerate(val) if not _is_number(x)]
+                for i in bad:
+                    errors.append(f"{name}[{i}]: expected a number, got {_show(val[i])}")
+                if bad and len(val) == len(d):  # check the other elements' values too
+                    val = [d[i] if i in bad else x for i, x in enumerate(val)]
+                good = not bad or len(val) == len(d)
+        else:  # a number, or (default None) a number or null
+            good = _is_number(val) or (d is None and val is None)
+            if not good:
+                errors.append(f"{name}: expected a number{' or null' if d is None else ''}, got {_show(val)}")
+        if good:
+            ok[key] = val
+    return ok
+
+
+def _rename(msg: str, record_prefix: str, file_prefix: str) -> str:
+    """A record's message with its field names spelled as in the file."""
+    if record_prefix == file_prefix:
+        return msg
+    return re.sub(r"(?<![\w.])" + re.escape(record_prefix), file_prefix, msg)
+
+
+def _blame(msg: str, record_prefix: str) -> tuple[str | None, int | None]:
+    """(field, element index or None) that a record's message names."""
+    head = msg.split(":", 1)[0]
+    if not head.startswith(record_prefix):
+        return None, None
+    m = re.fullmatch(r"(\w+)(?:\[(\d+)\])?", head[len(record_prefix):])
+    if m is None:
+        return None, None
+    return m.group(1), (int(m.group(2)) if m.group(2) is not None else None)
+
+
+def _build(cls, values: dict, record_prefix: str, file_prefix: str, errors: list[str]):
+    """cls(**values) with every value error collected (see the module docstring); None if any."""
+    defaults = _init_defaults(cls)
+    vals = dict(values)
+    blamed: set = set()
+    n_errors = len(errors)
+    while True:
+        try:
+            rec = cls(**vals)
+        except ValueError as exc:
+            msg = str(exc)
+            errors.append(_rename(msg, record_prefix, file_prefix))
+            field, index = _blame(msg, record_prefix)
+            if field not in vals or (field, index) in blamed:
+                return None  # cannot set the blamed value back to its default: stop here
+            blamed.add((field, index))
+            val, dflt = vals[field], defaults[field]
+            if (index is not None and isinstance(val, list | tuple) and isinstance(dflt, tuple)
+                    and len(val) == len(dflt) and index < len(val)):
+                vals[field] = [*val[:index], dflt[index], *val[index + 1:]]
+            else:
+                del vals[field]
+            continue
+        return rec if len(errors) == n_errors else None
+
+
+def _record(cls, section, record_prefix: str, file_prefix: str, errors: list[str], *, skip=()):
+    """A record from a file's table `section`: unknown keys, types and values all checked."""
+    if not isinstance(section, dict):
+        errors.append(f"{file_prefix.rstrip('.')}: expected a table, got {_show(section)}")
+        return None
+    defaults = _init_defaults(cls)
+    values = {}
+    for key, val in section.items():
+        if key in skip:
+            continue
+        if key not in defaults:
+            errors.append(f"{file_prefix}{key}: unknown field; expected {', '.join(defaults)}")
+        else:
+            values[key] = val
+    n_errors = len(errors)
+    values = _check_types(values, defaults, file_prefix, errors)
+    rec = _build(cls, values, record_prefix, file_prefix, errors)
+    return rec if len(errors) == n_errors else None
 
 
 def _toml_value(x) -> str:
@@ -52,30 +196,32 @@ def gains_to_toml(gains: PDGains | LQRGains) -> str:
 
 
 def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQRGains:
-    """Gains record from TOML text. `controller` (if given) must match the file's."""
+    """Gains record from TOML text. `controller` (if given) must match the file's. Every section
+    present is checked, not only the one used; FileErrors lists every problem found."""
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"gains: malformed TOML ({exc})") from None
+        raise FileErrors([f"gains: malformed TOML ({exc})"]) from None
+    errors: list[str] = []
     name = doc.get("controller")
     sections = [k for k in doc if k in CONTROLLERS]
     if name is None:
         if len(sections) != 1:
-            raise ValueError("gains.controller: missing; say controller = \"pd\" or \"lqr\"")
-        name = sections[0]
-    if name not in CONTROLLERS:
-        raise ValueError(f"gains.controller: unknown {name!r}; choose from {', '.join(CONTROLLERS)}")
-    if controller is not None and controller != name:
-        raise ValueError(f"gains.controller: file is for {name!r} but {controller!r} was asked for")
-    unknown = [k for k in doc if k not in CONTROLLERS and k != "controller"]
-    if unknown:
-        raise ValueError(f"gains.{unknown[0]}: unknown key")
+            errors.append("gains.controller: missing; say controller = \"pd\" or \"lqr\"")
+        else:
+            name = sections[0]
+    elif not isinstance(name, str) or name not in CONTROLLERS:
+        errors.append(f"gains.controller: unknown {name!r}; choose from {', '.join(CONTROLLERS)}")
+        name = None
+    if name is not None and controller is not None and controller != name:
+        errors.append(f"gains.controller: file is for {name!r} but {controller!r} was asked for")
+    errors += [f"gains.{k}: unknown key" for k in doc if k not in CONTROLLERS and k != "controller"]
     parsed = {}
-    for key in {name, *sections}:  # every section present must be valid, not only the one used
-        section = doc.get(key, {})
-        if not isinstance(section, dict):
-            raise ValueError(f"gains.{key}: expected a table")
-        parsed[key] = CONTROLLERS[key].from_dict(section)
+    for key in sections + ([name] if name is not None and name not in sections else []):
+        prefix = f"gains.{key}."
+        parsed[key] = _record(CONTROLLERS[key], doc.get(key, {}), prefix, prefix, errors)
+    if errors:
+        raise FileErrors(errors)
     return parsed[name]
 
 
@@ -93,6 +239,149 @@ def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | 
     except UnicodeDecodeError:
         raise ValueError(f"gains: {path} is not UTF-8 text") from None
     return gains_from_toml(text, controller=controller)
+
+
+def quadsim_version() -> str:
+    """quadsim.__version__, else the installed package's version, else "unknown"."""
+    import sys
+
+    ver = getattr(sys.modules.get("quadsim"), "__version__", None)
+    if ver:
+        return str(ver)
+    try:
+        from importlib.metadata import PackageNotFoundError, version
+
+        return version("quadsim")
+    except (ImportError, PackageNotFoundError):
+        return "unknown"
+
+
+SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m")
+
+
+def _fields_dict(rec) -> dict:
+    """Every constructor field of a record, tuples as lists."""
+    return {f.name: (list(val) if isinstance(val := getattr(rec, f.name), tuple) else val)
+            for f in fields(rec) if f.init}
+
+
+def scenario_to_dict(sc) -> dict:
+    """Everything a Scenario holds, as a JSON-ready dict (SCENARIO_KEYS; see the module docstring);
+    `scenario_from_dict` of it gives an equal Scenario."""
+    return {
+        "quadsim_version": quadsim_version(),
+        "trajectory": {"name": sc.trajectory.name, **_fields_dict(sc.trajectory)},
+        "controller": {"name": sc.controller.name, **sc.controller.to_dict()},
+        "vehicle": _fields_dict(sc.vehicle),
+        "config": _fields_dict(sc.config),
+        "start_m": None if sc.start_m is None else list(sc.start_m),
+        "stop_m": None if sc.stop_m is None else list(sc.stop_m),
+    }
+
+
+def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[str], default):
+    """The trajectory or controller of a scenario dict: a table with "name" (one of `classes`)
+    and that record's fields; `default` if the key is absent."""
+    if key not in d:
+        return default()
+    section = d[key]
+    where = f"scenario.{key}"
+    if not isinstance(section, dict):
+        errors.append(f"{where}: expected a table with a name, got {_show(section)}")
+        return None
+    name = section.get("name")
+    if name is None:
+        errors.append(f"{where}.name: missing; choose from {', '.join(classes)}")
+        return None
+    if not isinstance(name, str) or name not in classes:
+        errors.append(f"{where}.name: unknown {_show(name)}; choose from {', '.join(classes)}")
+        return None
+    return _record(classes[name], section, record_prefix(name), f"{where}.", errors, skip=("name",))
+
+
+def _point(d: dict, key: str, errors: list[str]):
+    """start_m / stop_m of a scenario dict: null or 3 finite numbers."""
+    val = d.get(key)
+    if val is None:
+        return None
+    n_errors = len(errors)
+    ok = _check_types({key: val}, {key: (0.0, 0.0, 0.0)}, "scenario.", errors)
+    if len(errors) > n_errors:
+        return None
+    try:
+        return v.vector(f"scenario.{key}", ok[key], 3)
+    except ValueError as exc:
+        errors.append(str(exc))
+        return None
+
+
+def scenario_from_dict(d: dict):
+    """The Scenario a dict of `scenario_to_dict` describes. A missing key or field takes its
+    default (so a hand-written file may name only what differs); an unknown one is an error.
+    Raises FileErrors listing every problem found, each naming its field
+    (e.g. "scenario.vehicle.foo: unknown field; expected mass_kg, ...")."""
+    from quadsim.params import SimConfig, Vehicle
+    from quadsim.simulate import Scenario, check_start
+    from quadsim.trajectories import TRAJECTORIES, DiamondHelix
+
+    if not isinstance(d, dict):
+        raise FileErrors([f"scenario: expected a table (JSON object), got {_show(d)}"])
+    errors: list[str] = []
+    errors += [f"scenario.{k}: unknown field; expected {', '.join(SCENARIO_KEYS)}" for k in d if k not in SCENARIO_KEYS]
+    version = d.get("quadsim_version")
+    if version is not None and not isinstance(version, str):
+        errors.append(f"scenario.quadsim_version: expected a string, got {_show(version)}")
+    traj = _named_record(d, "trajectory", TRAJECTORIES, lambda name: "trajectory.", errors, DiamondHelix)
+    ctrl = _named_record(d, "controller", CONTROLLERS, lambda name: f"gains.{name}.", errors, PDGains)
+    parts = {}
+    for key, cls in (("vehicle", Vehicle), ("config", SimConfig)):
+        parts[key] = _record(cls, d.get(key, {}), f"{key}.", f"scenario.{key}.", errors)
+    start, stop = _point(d, "start_m", errors), _point(d, "stop_m", errors)
+    if start is not None and traj is not None and parts["config"] is not None:
+        try:
+            check_start("scenario.start_m", start, traj, parts["config"])
+        except ValueError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise FileErrors(errors)
+    try:
+        return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
+                        start_m=start, stop_m=stop)
+    except ValueError as exc:  # pragma: no cover - every rule is checked above
+        raise FileErrors([f"scenario: {exc}"]) from None
+
+
+def save_scenario(path: str | Path, sc) -> Path:
+    """Write a Scenario as a JSON scenario file (`scenario_to_dict`, strict JSON, exact floats)."""
+    path = Path(path)
+    try:
+        path.write_text(dumps_json(scenario_to_dict(sc), indent=1) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"scenario: cannot write {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def load_scenario(path: str | Path):
+    """The Scenario of a JSON file: a bare scenario dict, or any object with a "scenario" key (a
+    Result.summary(): `quadsim run --json` output, `quadsim export`'s run.json, the app's summary.json)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"scenario: cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"scenario: {path} is not UTF-8 text") from None
+    return scenario_from_json(text, source=str(path))
+
+
+def scenario_from_json(text: str, *, source: str = "the text"):
+    """The Scenario of JSON text (what `load_scenario` reads from a file)."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FileErrors([f"scenario: {source} is not valid JSON ({exc})"]) from None
+    if isinstance(doc, dict) and "scenario" in doc:
+        doc = doc["scenario"]
+    return scenario_from_dict(doc)
 
 
 def json_safe(obj):

@@ -18,11 +18,22 @@ from quadsim.kernel import (
     N_ACC,
     run_one,
 )
-from quadsim.metrics import Metrics
+from quadsim.metrics import Failure, Metrics, classify_failure
 from quadsim.params import SimConfig, Vehicle
 from quadsim.trajectories import DiamondHelix, FlatOutputs, Trajectory
 
 Gains = PDGains | LQRGains
+
+
+def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -> None:
+    """ValueError naming `name` if the start point start_m (3,) [m] is config.diverge_error_m or more
+    from the trajectory's position at t = 0: such a run would stop as diverged at its first sample."""
+    p = np.asarray(start_m, dtype=float)
+    d = float(np.linalg.norm(p - np.asarray(trajectory.start_m)))
+    if d >= config.diverge_error_m:
+        pt = ", ".join(f"{c:g}" for c in p)
+        raise ValueError(f"{name}: ({pt}) is {d:.4g} m from the reference at t = 0, beyond "
+                         f"config.diverge_error_m = {config.diverge_error_m:g} m (the run would end at once)")
 
 
 @dataclass(frozen=True)
@@ -50,6 +61,8 @@ class Scenario:
             val = getattr(self, name)
             if val is not None:
                 object.__setattr__(self, name, v.vector(name.removesuffix("_m"), val, 3))
+        if self.start_m is not None:
+            check_start("start_m", self.start_m, self.trajectory, self.config)
 
     @property
     def start(self) -> tuple[float, float, float]:
@@ -70,7 +83,9 @@ class Result:
     pos_m, vel_mps (N, 3) in W; quat_wb (N, 4) (w, x, y, z); euler_rad (N, 3) (φ, θ, ψ), Z-X-Y;
     omega_b (N, 3) [rad/s]; ref: the reference at t_s; wrench (N, 4) applied (F [N], M [N·m]);
     rotor_thrust_N (N, 4); rotor_speed_rpm (N, 4); rotor_saturated (N,) bool.
-    final_state (N_STATE,) at t_end. reason: why the run stopped, in words."""
+    final_state (N_STATE,) at t_end. reason: why the run stopped, in words. failure: None unless
+    the run diverged, then how: 'non-finite', 'saturated', 'oscillation' or 'drift'
+    (`metrics.classify_failure`, docs/architecture.md §2.4)."""
 
     scenario: Scenario
     metrics: Metrics
@@ -87,6 +102,7 @@ class Result:
     rotor_saturated: np.ndarray
     final_state: np.ndarray
     reason: str
+    failure: str | None = None
 
     @property
     def status(self) -> str:
@@ -98,11 +114,16 @@ class Result:
         return self.pos_m - self.ref.pos_m
 
     def summary(self) -> dict:
-        """Metrics plus identity of the run, JSON-ready."""
+        """Metrics plus identity of the run, JSON-ready; "scenario" (`io.scenario_to_dict`) is the
+        whole scenario, so `io.load_scenario` of this summary flies the same run again."""
+        from quadsim import io
+
         sc = self.scenario
         d = {"controller": sc.controller.name, "trajectory": sc.trajectory.name,
-             "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason}
+             "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason, "failure": self.failure}
         d.update(self.metrics.to_dict())
+        d["quadsim_version"] = io.quadsim_version()
+        d["scenario"] = io.scenario_to_dict(sc)
         return d
 
 
@@ -131,13 +152,27 @@ def kernel_args(scenario: Scenario) -> dict:
     )
 
 
-def _reason(metrics: Metrics, code: int, scenario: Scenario) -> str:
+def _reason(metrics: Metrics, failure: Failure | None, scenario: Scenario) -> str:
     cfg = scenario.config
-    t = metrics.n_samples * cfg.sample_s
-    if code == DIVERGED_NONFINITE:
-        return f"diverged at t = {t:.2f} s: state became non-finite"
-    if code == DIVERGED_ERROR:
-        return f"diverged at t = {t:.2f} s: tracking error exceeded {cfg.diverge_error_m:g} m"
+    if failure is not None:
+        t = metrics.n_samples * cfg.sample_s
+        head = f"diverged at t = {t:.2f} s: "
+        bound = f"the tracking error then passed the {cfg.diverge_error_m:g} m bound"
+        if failure.kind == "non-finite":
+            return head + "non-finite state (numerical blow-up)"
+        if failure.kind == "saturated":
+            n = failure.window_samples
+            of = "the last second's samples" if n * cfg.sample_s >= 1.0 - 1e-9 else f"all {n} samples"
+            return (head + f"rotors saturated (at a limit in {100 * failure.saturated_share:.0f} % of {of}): "
+                    f"the gains ask for more than the rotors can give; {bound}")
+        osc = failure.oscillation
+        if osc is not None:
+            sat = (f", rotors at a limit in {100 * failure.saturated_share:.0f} % of the last second's samples"
+                   if failure.saturated_share >= 0.5 else "")
+            return (head + f"growing oscillation ({osc.signal} peaks {osc.first_peak:.3g} → "
+                    f"{osc.last_peak:.3g} {osc.unit}, period ≈ {osc.period_s:.2g} s){sat}; {bound}")
+        return head + (f"left the {cfg.diverge_error_m:g} m bound around the reference "
+                       "(no oscillation, rotors within limits)")
     if metrics.status == "reached_goal":
         return f"reached goal after {metrics.iterations} iterations ({metrics.flight_time_s:.2f} s)"
     return f"timeout at {metrics.flight_time_s:.2f} s ({metrics.iterations} iterations)"
@@ -163,10 +198,17 @@ def simulate(scenario: Scenario | None = None) -> Result:
     metrics = Metrics.from_accumulators(acc, final_pos_m=x[0:3], stop_m=args["stop"])
     n = metrics.n_samples
     t = np.arange(n) * cfg.sample_s
+    ref = sc.trajectory.evaluate(t)
+    pos, euler, sat = out_x[:n, 0:3].copy(), out_s[:n, 6:9].copy(), out_sat[:n].copy()
+    code = int(acc[A_STATUS])
+    failure = None
+    if code in (DIVERGED_NONFINITE, DIVERGED_ERROR):
+        failure = classify_failure(code == DIVERGED_NONFINITE, t_s=t, error_m=pos - ref.pos_m, euler_rad=euler,
+                                   rotor_saturated=sat, sample_s=cfg.sample_s, diverge_error_m=cfg.diverge_error_m)
     return Result(
-        scenario=sc, metrics=metrics, t_s=t, pos_m=out_x[:n, 0:3].copy(), vel_mps=out_x[:n, 3:6].copy(),
-        quat_wb=out_x[:n, 6:10].copy(), euler_rad=out_s[:n, 6:9].copy(), omega_b=out_x[:n, 10:13].copy(),
-        ref=sc.trajectory.evaluate(t), wrench=out_w[:n].copy(), rotor_thrust_N=out_f[:n].copy(),
-        rotor_speed_rpm=out_x[:n, 13:17].copy(), rotor_saturated=out_sat[:n].copy(), final_state=x,
-        reason=_reason(metrics, int(acc[A_STATUS]), sc),
+        scenario=sc, metrics=metrics, t_s=t, pos_m=pos, vel_mps=out_x[:n, 3:6].copy(),
+        quat_wb=out_x[:n, 6:10].copy(), euler_rad=euler, omega_b=out_x[:n, 10:13].copy(),
+        ref=ref, wrench=out_w[:n].copy(), rotor_thrust_N=out_f[:n].copy(),
+        rotor_speed_rpm=out_x[:n, 13:17].copy(), rotor_saturated=sat, final_state=x,
+        reason=_reason(metrics, failure, sc), failure=None if failure is None else failure.kind,
     )

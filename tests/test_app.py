@@ -20,7 +20,6 @@ import pytest
 
 import quadsim
 from app.export import export_run
-from app.panel import fmt_weight
 from app.plots import MAX_POINTS, fmt_mse
 from app.server import create_app
 from app.testing import REPO, HeadlessClient, app_env, start_app_process
@@ -101,12 +100,19 @@ def test_slider_change_updates_result_plots_and_ghost(tab):
     assert f"previous **{fmt_mse(first.metrics.mse_m2)}**" in s.readout.content
     assert s.scene.ghost.visible and s.scene.path.visible
     # plots carry the new run (decimated)
-    t, ex = s.plots.error.data[0], s.plots.error.data[1]
+    t, ex = s.plots.error.series_data[0], s.plots.error.series_data[1]
     assert len(t) <= MAX_POINTS + 1 and t[-1] == pytest.approx(ref.t_s[-1])
     k = np.searchsorted(ref.t_s, t[len(t) // 2])
-    assert ex[len(t) // 2] == pytest.approx(ref.error_m[k, 0])
+    assert ex[len(t) // 2] == pytest.approx(1e3 * ref.error_m[k, 0], abs=0.006)  # mm, 2 decimals
     lo, hi = ref.scenario.vehicle.rotor_thrust_limits_N
-    assert s.plots.thrust.data[-1][0] == pytest.approx(hi) and s.plots.thrust.data[-2][0] == pytest.approx(lo)
+    thrust = s.plots.thrust.series_data
+    assert thrust[-1][0] == pytest.approx(hi, abs=1e-5) and thrust[-2][0] == pytest.approx(lo, abs=1e-5)
+    # the time cursor: three samples inserted at the playback time, a spike of the cursor series
+    data = s.plots.error.handle.data
+    assert len(data[0]) == len(t) + 3 and len(data) == 5
+    (k,) = np.flatnonzero(data[-1] > 1.0)
+    assert data[0][k - 1] == data[0][k] == data[0][k + 1] and t[0] <= data[0][k] <= t[-1]
+    assert np.all(np.delete(data[-1], k) < 0.0) and np.all(np.diff(data[0]) >= 0.0)
     # flown path: one segment per drawn sample pair, coloured per segment
     assert s.scene.path.points.shape[1:] == (2, 3)
     assert s.scene.path.colors.shape == s.scene.path.points.shape
@@ -130,7 +136,7 @@ def test_burst_latest_wins(tab):
     assert ran < 20, f"{ran} simulations for a burst of 20 changes"
 
 
-def test_diverging_gains_show_reason_and_keep_last_good(app, tab):
+def test_a_diverged_run_is_drawn_up_to_the_divergence_with_the_last_good_as_ghost(app, tab):
     _, s = tab
     good = s.shown
     with s.panel.muted():
@@ -138,35 +144,45 @@ def test_diverging_gains_show_reason_and_keep_last_good(app, tab):
             s.panel.pd_sliders[("kd_att", i)].value = 0.0
     s.request_run()
     settle(s)
-    assert s.latest.status == "diverged"
-    assert "diverged" in s.readout.content and "diverged at t =" in s.readout.content
-    assert s.shown is good  # the last good result stays on screen
-    assert shown_mse_text(s) == fmt_mse(good.metrics.mse_m2)
+    sc = s.panel.scenario()
+    r = s.shown
+    assert r.status == "diverged" and r.scenario == sc  # the drawn run is the controls' run
+    assert r.metrics.mse_m2 == quadsim.simulate(sc).metrics.mse_m2
+    assert "DIVERGED" in s.readout.content and "up to the divergence" in s.readout.content
+    assert shown_mse_text(s) == fmt_mse(r.metrics.mse_m2)
+    assert r.reason.split(":")[0] in s.readout.content  # "diverged at t = …"
+    assert s.previous is good and s.scene.ghost.visible  # the last good run is the ghost
+    assert s.scene.diverge_marker.visible and np.allclose(s.scene.diverge_marker.position, r.pos_m[-1])
+    t = s.plots.error.series_data[0]
+    assert t[-1] == pytest.approx(r.t_s[-1]) and t[-1] < 9.0  # plots end at the divergence
     assert http_ok(app)
     s.panel.set_gains(quadsim.PDGains())
     settle(s)
     assert s.shown.status == "reached_goal" and "DIVERGED" not in s.readout.content
+    assert not s.scene.diverge_marker.visible
 
 
-def test_bad_values_show_error_and_keep_last_good(app, tab):
+def test_controls_without_a_valid_run_draw_no_run(app, tab):
     _, s = tab
     good = s.shown
-    s.panel.duration.value = float("nan")
+    s.panel.duration.value = float("nan")  # from Python: past the guard, into the panel's checks
     settle(s)
     assert s.error and "trajectory.duration_s" in s.error
     assert s.error_md.visible and "trajectory.duration_s" in s.error_md.content
-    assert s.shown is good
+    assert s.shown is None and "No run" in s.readout.content  # nothing claims to be these controls' run
+    assert not s.scene.path.visible and s.scene.ghost.visible  # the last run only as the grey ghost
+    assert len(s.plots.error.series_data[0]) == 2 and not np.any(s.plots.error.series_data[1])
+    assert s.previous is good
     s.panel.duration.value = 8.0
     settle(s)
-    assert s.error is None and not s.error_md.visible
+    assert s.error is None and not s.error_md.visible and s.shown.scenario == s.panel.scenario()
     # circle helix with a negative radius
     s.panel.trajectory.value = "Circle helix"
     settle(s)
     assert s.shown.scenario.trajectory == quadsim.CircleHelix()
-    circle = s.shown
     s.panel.radius.value = -1.0
     settle(s)
-    assert "trajectory.radius_m" in s.error and s.shown is circle
+    assert "trajectory.radius_m" in s.error and s.shown is None
     s.panel.radius.value = 1.0
     s.panel.trajectory.value = "Diamond helix"
     settle(s)
@@ -176,17 +192,20 @@ def test_bad_values_show_error_and_keep_last_good(app, tab):
 def test_app_limits_on_number_inputs(app, tab):
     _, s = tab
     p = s.panel
-    assert (p.duration.min, p.duration.max) == (0.5, 120.0)
+    # No browser min/max (the browser would clamp a typed value silently on blur): the limits are
+    # the guard's, and scenario() checks them again.
+    assert (p.duration.min, p.duration.max) == (None, None) and p.start.min is None
+    assert p.limits[p.duration._impl.uuid] == (0.5, 120.0)
     for h in (p.radius, p.height, p.length, p.corner):
-        assert h.max == 20.0 and h.min in (0.0, -20.0)
-    assert tuple(p.start.min) == (-50.0,) * 3 and tuple(p.stop.max) == (50.0,) * 3
-    good = s.shown
+        lo, hi = p.limits[h._impl.uuid]
+        assert hi == 20.0 and lo in (0.0, -20.0)
+    assert p.limits[p.start._impl.uuid] == ((-50.0,) * 3, (50.0,) * 3)
     n_sim = s.runner.n_simulated
     p.duration.value = 1e6  # once took 8.3 GB and a 1.1 GB target line
     settle(s)
     assert s.error == "trajectory.duration_s: must be ≤ 120 s in the app, got 1e+06"
     assert s.error_md.visible and "trajectory.duration_s" in s.error_md.content
-    assert s.shown is good and s.runner.n_simulated == n_sim  # refused before simulating
+    assert s.shown is None and s.runner.n_simulated == n_sim  # refused before simulating
     assert p.duration.value == 1e6  # shown as typed, not clamped
     assert http_ok(app)
     p.duration.value = 0.1
@@ -207,6 +226,10 @@ def test_app_limits_on_number_inputs(app, tab):
     p.start.value = (0.0, 60.0, 0.0)
     settle(s)
     assert s.error.startswith("start_m[1]: must be within ±50 m in the app")
+    # within the app's limits but beyond the divergence bound: said as such, not "diverged"
+    p.start.value = (20.0, 0.0, 0.0)
+    settle(s)
+    assert s.error.startswith("start_m:") and "20 m from the reference" in s.error and s.shown is None
     p.start.value = (0.0, 0.0, 0.0)
     p.start_stop.value = p.start_stop.options[0]
     settle(s)
@@ -233,9 +256,10 @@ def test_loaded_gains_beyond_slider_range_widen_the_slider(tab):
     assert p.r_sliders[0].min <= -9.0 and p.r_sliders[0].value == pytest.approx(-9.0)
     assert p.q_sliders[1].max == 6.0  # in range: unchanged
     assert p.scenario().controller.q_diag[0] == 1e7  # a later read does not adopt a rounded slider value
-    p.set_gains(quadsim.PDGains())
+    p.pd_reset.value = True  # "Reset to Table 1": Table 1, and no slider range changes
     settle(s)
-    assert p.pd_sliders[("kp_att", 0)].max == 5000.0 and s.shown.scenario.controller == quadsim.PDGains()
+    assert s.shown.scenario.controller == quadsim.PDGains()
+    assert p.pd_sliders[("kp_att", 0)].max == 10000.0 and p.pd_sliders[("kp_att", 2)].max == 5000.0
 
 
 def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
@@ -290,34 +314,67 @@ def test_start_stop_modes(tab):
     assert np.allclose(s.scene.goal_marker.position, (1.0, 0.0, 0.0))
 
 
-def test_lqr_folder_presets_and_log_sliders(tab):
+def test_lqr_weights_are_entered_as_weights(tab):
     _, s = tab
     p = s.panel
     p.controller.value = "LQR"
     settle(s)
     assert p.lqr_folder.visible and not p.pd_folder.visible
     assert s.shown.scenario.controller == quadsim.LQRGains()  # report Table 2
+    assert p.lqr_folder.label == "LQR weights: report (Table 2)"
+    assert p.q_texts[0].value == "500" and p.r_texts[0].value == "1e-05"  # the weight itself
     p.lqr_preset.value = "tuned"
     settle(s)
     tuned = quadsim.LQRGains.preset("tuned")
-    assert s.shown.scenario.controller == tuned
+    assert s.shown.scenario.controller == tuned and p.lqr_folder.label == "LQR weights: tuned"
     assert shown_mse_text(s) == fmt_mse(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
-    assert p.q_sliders[0].label == f"Q x = {fmt_weight(tuned.q_diag[0])}"
-    assert p.r_sliders[1].label == f"R M1 = {fmt_weight(tuned.r_diag[1])}"
-    p.q_sliders[0].value = 3.0  # log10 slider -> weight 1000
+    assert p.q_texts[0].value == "2000" and p.r_texts[1].value == "0.0001"
+    # typing the weight: runs with exactly it, moves the log slider
+    p.q_texts[0].value = "500"
     settle(s)
-    assert s.shown.scenario.controller.q_diag[0] == 1000.0
-    assert p.q_sliders[0].label == "Q x = 1000"
-    p.r_sliders[0].value = -4.5  # -> 10^-4.5, kept to 3 significant digits
+    assert s.shown.scenario.controller.q_diag[0] == 500.0 and p.q_sliders[0].value == pytest.approx(math.log10(500))
+    assert p.lqr_folder.label == "LQR weights: modified"
+    p.r_texts[0].value = "2.5e-3"
     settle(s)
-    assert s.shown.scenario.controller.r_diag[0] == 3.16e-5
-    assert p.r_sliders[0].label == "R F = 3.16e-5"
-    p.lqr_preset.value = "reset"  # back to the last preset
+    assert s.shown.scenario.controller.r_diag[0] == 2.5e-3
+    # dragging the log slider: 3 significant digits, shown in the box
+    p.q_sliders[0].value = 3.0
     settle(s)
-    assert s.shown.scenario.controller == tuned
+    assert s.shown.scenario.controller.q_diag[0] == 1000.0 and p.q_texts[0].value == "1000"
+    p.r_sliders[0].value = -4.5
+    settle(s)
+    assert s.shown.scenario.controller.r_diag[0] == 3.16e-5 and p.r_texts[0].value == "3.16e-05"
+    # a box holding no weight: refused with the field named, nothing reruns
+    n = s.runner.n_submitted
+    for bad in ("abc", "-1", "0", "inf", "1e"):
+        p.r_texts[1].value = bad
+        assert s.error is not None and s.error.startswith("R M1: rejected"), s.error
+    assert s.runner.n_submitted == n and s.panel.scenario().controller.r_diag[1] == 1e-4
+    p.lqr_preset.value = "report (Table 2)"
+    settle(s)
+    assert s.shown.scenario.controller == quadsim.LQRGains()
     p.controller.value = "PD"
     settle(s)
     assert p.pd_folder.visible and not p.lqr_folder.visible
+
+
+def test_switching_input_units_keeps_the_design(tab):
+    _, s = tab
+    p = s.panel
+    p.controller.value = "LQR"
+    settle(s)
+    veh = quadsim.Vehicle()
+    before = s.shown.scenario.controller
+    k_before = before.design(veh, 0.0).K
+    p.input_units.value = "acceleration"
+    settle(s)
+    after = s.shown.scenario.controller
+    assert after.input_units == "acceleration" and after.r_diag[0] == pytest.approx(before.r_diag[0] * veh.mass_kg**2)
+    np.testing.assert_allclose(after.design(veh, 0.0).K, k_before, rtol=1e-6, atol=1e-9 * np.abs(k_before).max())
+    assert s.shown.metrics.mse_m2 == pytest.approx(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
+    p.input_units.value = "physical"
+    settle(s)
+    np.testing.assert_allclose(s.shown.scenario.controller.r_diag, before.r_diag, rtol=1e-12)
 
 
 def wait_for(cond, timeout: float = 10.0) -> None:
@@ -366,8 +423,12 @@ def test_export_writes_files_without_a_browser(tab):
 
 
 def test_export_summary_is_strict_json_for_a_run_diverged_at_once(tmp_path):
-    r = quadsim.simulate(quadsim.Scenario(start_m=(20.0, 0.0, 0.0)))  # 20 m off the target: diverged at t = 0
-    assert r.status == "diverged" and math.isnan(r.metrics.mse_m2)
+    import dataclasses
+
+    r = quadsim.simulate(quadsim.Scenario())
+    nan = float("nan")  # what a run that diverges at its first sample has (no samples)
+    r = dataclasses.replace(r, metrics=dataclasses.replace(r.metrics, mse_m2=nan, mse_axis_m2=(nan,) * 3,
+                                                            final_error_m=20.0, status="diverged"))
     res = export_run(r, tmp_path / "x")
 
     def no_constants(name):
@@ -444,3 +505,178 @@ def test_cli_serves_page_and_stops_on_ctrl_c(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+# ---- presets, resets, labels (issue: the app tells the truth) --------------------------------------
+
+
+def test_table1_is_always_table1_and_a_loaded_file_has_its_own_revert(tab):
+    client, s = tab
+    p = s.panel
+    assert p.pd_folder.label == "PD gains: report Table 1" and not p.pd_revert.visible
+    kd_z = p.pd_sliders[("kd_pos", 2)]
+    ranges = {k: (h.min, h.max) for k, h in p.pd_sliders.items()}
+    p.pd_sliders[("kp_pos", 0)].value = 8.0
+    settle(s)
+    assert p.pd_folder.label == "PD gains: modified"
+    mine = quadsim.PDGains(kp_pos=(7.0, 9.0, 18.5), kd_pos=(6.9, 7.0, 33.0))
+    client.upload(s.load_button, "mine.toml", gains_to_toml(mine).encode())
+    wait_for(lambda: s.shown is not None and s.shown.scenario.controller == mine)
+    assert p.pd_folder.label == "PD gains: loaded mine.toml" and p.pd_revert.visible
+    assert "Loaded PD gains from mine.toml" in s.file_md.content and s.file_md.visible
+    p.pd_reset.value = True  # "Reset to Table 1" after a load: Table 1, not the file
+    settle(s)
+    assert s.shown.scenario.controller == quadsim.PDGains() and p.pd_folder.label == "PD gains: report Table 1"
+    assert {k: (h.min, h.max) for k, h in p.pd_sliders.items()} == ranges  # no range changed (Kd z stays 40)
+    assert kd_z.max == 40.0
+    p.pd_revert.value = True
+    settle(s)
+    assert s.shown.scenario.controller == mine and p.pd_folder.label == "PD gains: loaded mine.toml"
+
+
+def test_link_roll_and_pitch(tab):
+    _, s = tab
+    p = s.panel
+    assert p.link.value
+    p.pd_sliders[("kp_att", 0)].value = 1500.0
+    settle(s)
+    assert s.shown.scenario.controller.kp_att[:2] == (1500.0, 1500.0)
+    p.pd_sliders[("kd_att", 1)].value = 90.0
+    settle(s)
+    assert s.shown.scenario.controller.kd_att[:2] == (90.0, 90.0)
+    p.link.value = False
+    p.pd_sliders[("kp_att", 1)].value = 1200.0
+    settle(s)
+    assert s.shown.scenario.controller.kp_att[:2] == (1500.0, 1200.0)
+    p.link.value = True  # linking copies roll onto pitch
+    settle(s)
+    assert s.shown.scenario.controller.kp_att[:2] == (1500.0, 1500.0)
+
+
+def test_slider_steps_are_about_one_two_hundredth_of_the_range(tab):
+    _, s = tab
+    for h in (*s.panel.pd_sliders.values(), *s.panel.q_sliders, *s.panel.r_sliders):
+        assert 1 / 250 <= h.step / (h.max - h.min) <= 1 / 150, (h.label, h.step, h.min, h.max)
+
+
+# ---- saying why a run looks broken ----------------------------------------------------------------
+
+
+def test_rotor_limit_warning_and_a_goal_off_the_trajectory_are_said(tab):
+    _, s = tab
+    p = s.panel
+    assert "⚠" not in s.readout.content
+    p.controller.value = "LQR"  # the report's Table 2: a relay, rotors at a limit all the time
+    settle(s)
+    assert s.shown.metrics.rotor_limit_fraction > 0.9
+    assert "Rotors at a limit in 100 % of the samples" in s.readout.content
+    p.controller.value = "PD"
+    p.trajectory.value = "Circle helix"
+    p.start_stop.value = p.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0) on the circle
+    settle(s)
+    assert s.shown.status == "timeout"
+    assert "is not where the trajectory ends" in s.readout.content and "times out by construction" in s.readout.content
+    p.start_stop.value = p.start_stop.options[0]
+    settle(s)
+    assert "⚠" not in s.readout.content
+
+
+def test_the_ghost_is_drawn_only_for_the_same_trajectory(tab):
+    _, s = tab
+    diamond = s.shown
+    s.panel.trajectory.value = "Circle helix"
+    settle(s)
+    assert s.previous is diamond
+    assert not s.scene.ghost.visible  # a diamond over a circle would mix unlike runs
+    assert "previous (diamond helix, not drawn)" in s.readout.content
+    s.panel.pd_sliders[("kp_pos", 0)].value = 7.0
+    settle(s)
+    assert s.previous.scenario.trajectory == quadsim.CircleHelix() and s.scene.ghost.visible
+    assert "not drawn" not in s.readout.content
+
+
+def test_result_box_shows_rmse_max_error_and_effort(tab):
+    _, s = tab
+    m = s.shown.metrics
+    text = s.readout.content
+    assert f"RMSE **{m.rmse_m:.4g} m**" in text and f"max error **{m.max_error_m:.4g} m**" in text
+    assert f"control effort **{m.control_effort_N2s:.3g} N²·s**" in text
+
+
+def test_save_gains_is_a_one_click_download(tab):
+    _, s = tab
+    sent = []
+    s.client.send_file_download = lambda name, content, **kw: sent.append((name, kw))
+    s.save_button.value = True
+    ((name, kw),) = sent
+    assert name.endswith(".toml") and kw.get("save_immediately") is True
+
+
+def test_camera_reset_frames_the_reference_when_a_run_flew_far_off(tab):
+    from app.scene import framing_points
+
+    ref = quadsim.DiamondHelix().evaluate(np.linspace(0, 8, 100)).pos_m
+    far = np.vstack([ref, [[9.0, -9.0, 9.0]]])
+    pts = framing_points(ref, far)
+    lo, hi = ref.min(axis=0), ref.max(axis=0)
+    assert np.all(pts.min(axis=0) >= lo - 2.0 - 1e-12) and np.all(pts.max(axis=0) <= hi + 2.0 + 1e-12)
+    assert framing_points(ref, None).shape == ref.shape
+
+
+# ---- files that reproduce ---------------------------------------------------------------------------
+
+
+def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tmp_path):
+    client, s = tab
+    p = s.panel
+    p.trajectory.value = "Circle helix"
+    p.radius.value = 1.5
+    p.start_stop.value = "custom"
+    p.start.value = (1.2, 0.1, 0.0)
+    p.stop.value = (1.5, 0.0, 0.5)
+    p.set_gains(quadsim.LQRGains.preset("tuned"))
+    settle(s)
+    p.q_texts[2].value = "1234.5"
+    settle(s)
+    r = s.shown
+    assert r.scenario.controller.q_diag[2] == 1234.5 and r.scenario.trajectory.radius_m == 1.5
+    res = s._export()
+    summary = res.folder / "summary.json"
+    doc = json.loads(summary.read_text())
+    assert doc["scenario"]["trajectory"] == {"name": "circle", **{k: getattr(r.scenario.trajectory, k) for k in (
+        "radius_m", "height_m", "duration_s", "turns", "yaw_rad")}}
+    assert doc["quadsim_version"] and doc["scenario"]["start_m"] == [1.2, 0.1, 0.0]
+    # the library and the CLI fly exactly that run
+    assert quadsim.io.load_scenario(summary) == r.scenario
+    out = subprocess.run([sys.executable, "-m", "quadsim", "run", "--scenario", str(summary), "--json"],
+                         capture_output=True, text=True, timeout=120, cwd=REPO, env=app_env())
+    assert out.returncode == 0, out.stderr
+    cli = json.loads(out.stdout)
+    for key in ("mse_m2", "max_error_m", "iterations", "flight_time_s", "status", "control_effort_N2s"):
+        assert cli[key] == doc[key], key
+    # and so does the app: a fresh tab loads the summary
+    fresh = HeadlessClient(app.port)
+    try:
+        s2 = app.wait_for_sessions(2)[-1]
+        settle(s2)
+        fresh.upload(s2.load_button, "summary.json", summary.read_bytes())
+        wait_for(lambda: s2.shown is not None and s2.shown.scenario == r.scenario, 30)
+        settle(s2)
+        assert s2.shown.metrics == r.metrics
+        assert s2.panel.start_stop.value == "custom" and s2.panel.radius.value == 1.5
+        assert "Loaded the run" in s2.file_md.content
+    finally:
+        fresh.close()
+
+
+def test_loading_a_file_lists_every_error(tab):
+    client, s = tab
+    good = s.shown
+    text = "controller = 'pd'\n[pd]\nkp_pos = [1, -2]\nkd_pos = [1, 2, -3]\nkp_att = 'stiff'\nwobble = 1\n"
+    client.upload(s.load_button, "bad.toml", text.encode())
+    wait_for(lambda: s.error is not None)
+    assert s.error.startswith("could not load bad.toml: 4 errors")
+    for field in ("gains.pd.kp_pos", "gains.pd.kd_pos[2]", "gains.pd.kp_att", "gains.pd.wobble"):
+        assert field in s.error, (field, s.error)
+    assert s.error_md.content.count("•") == 4
+    assert s.shown is good  # nothing loaded, nothing changed

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 import quadsim
-from app.panel import fmt_weight
 from app.plots import fmt_mse
 from app.server import create_app
 
@@ -147,21 +146,27 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
     assert expected != before
 
 
-def test_switching_to_lqr_shows_q_and_r_sliders(tab):
+def test_switching_to_lqr_shows_weights_typed_as_weights(tab):
     page, session = tab
     assert page.get_by_text("Kp x", exact=True).is_visible()
-    report = quadsim.LQRGains()  # Table 2
-    q_label, r_label = f"Q x = {fmt_weight(report.q_diag[0])}", f"R F = {fmt_weight(report.r_diag[0])}"
-    assert not page.get_by_text(q_label).is_visible()
+    assert not page.get_by_text("log₁₀ Q x", exact=True).is_visible()
     page.locator(f'[id="{session.panel.controller._impl.uuid}"]').click()
     page.get_by_role("option", name="LQR", exact=True).click()
-    page.get_by_text(q_label).wait_for(state="visible", timeout=30000)
-    assert page.get_by_text(r_label).is_visible()
+    page.get_by_text("log₁₀ Q x", exact=True).wait_for(state="visible", timeout=30000)
     page.get_by_text("Kp x", exact=True).wait_for(state="hidden", timeout=30000)
     wait_for(lambda: session.runner.wait_idle(1) and isinstance(session.shown.scenario.controller,
                                                                 quadsim.LQRGains), 30.0, "an LQR result")
+    # viser's text input has no id: the <input> in the row of its label
+    box = page.locator("xpath=//*[normalize-space(text())='Q x']/ancestor::*[.//input][1]//input").first
+    assert box.input_value() == "500"  # the weight itself, not its log10
+    box.fill("2000")  # typed as a weight
+    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+             and session.shown.scenario.controller.q_diag[0] == 2000.0, 30.0, "Q x = 2000 on the server")
+    slider = page.locator(f'[id="{session.panel.q_sliders[0]._impl.uuid}"]').locator('[role="slider"]')
+    wait_for(lambda: abs(float(slider.get_attribute("aria-valuenow")) - 3.30103) < 0.01, 10.0, "the log slider")
     expected = f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
     wait_for(lambda: mse_text(page) == expected, 30.0, "the LQR MSE in the readout")
+    page.get_by_text("LQR weights: modified").wait_for(timeout=10000)
 
 
 def test_export_saves_a_png_of_the_scene(tab):
@@ -178,7 +183,51 @@ def test_export_saves_a_png_of_the_scene(tab):
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(data) > 10_000
     img = np.asarray(Image.open(png).convert("RGB"))
-    assert img.shape[0] > 200 and img.shape[1] > 200
+    assert img.shape[:2] == (1080, 1920)  # the stated size, not the browser's canvas size
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # not a single colour
     assert {"summary.json", "samples.csv"} <= {p.name for p in res.files}
     page.get_by_text("Saved to").wait_for(timeout=30000)
+
+
+def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_panel(tab):
+    page, session = tab
+    p = session.panel
+    for key in (("kd_att", 0), ("kd_att", 2)):  # Kd roll (pitch follows: linked) and Kd yaw to 0
+        box = page.locator(f'[id="{p.pd_sliders[key]._impl.uuid}"]').locator("xpath=..").locator("input[type=text]")
+        box.fill("0")
+        box.press("Tab")
+    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+             and session.shown.scenario.controller.kd_att == (0.0, 0.0, 0.0), 30.0, "the diverging gains")
+    r = session.shown
+    assert r.status == "diverged" and r.scenario == p.scenario()  # the drawn run is the panel's
+    page.get_by_text(re.compile("DIVERGED")).first.wait_for(timeout=30000)
+    expected = f"MSE {fmt_mse(r.metrics.mse_m2)} m²"
+    wait_for(lambda: mse_text(page) == expected, 30.0, f"the readout to show {expected}")
+    assert page.get_by_text("PD gains: modified").is_visible()
+    t = session.plots.error.series_data[0]
+    assert t[-1] == r.t_s[-1] < 9.0 and session.scene.diverge_marker.visible
+    page.get_by_role("button", name="Reset to Table 1").click()
+    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+             and session.shown.scenario.controller == quadsim.PDGains(), 30.0, "Table 1 again")
+    page.get_by_text("PD gains: report Table 1").wait_for(timeout=10000)
+    page.get_by_text(re.compile("DIVERGED")).first.wait_for(state="hidden", timeout=30000)
+
+
+def test_arrow_keys_on_a_focused_slider_leave_the_camera_still(tab):
+    page, session = tab
+    slider = session.panel.pd_sliders[("kp_pos", 1)]  # Kp y
+    thumb = page.locator(f'[id="{slider._impl.uuid}"]').locator('[role="slider"]')
+    thumb.scroll_into_view_if_needed()
+    time.sleep(1.0)
+    cam = session.client.camera
+    before = (tuple(np.round(cam.position, 6)), tuple(np.round(cam.wxyz, 6)))
+    v0 = slider.value
+    thumb.focus()
+    for key in ("ArrowRight", "ArrowRight", "ArrowUp", "ArrowLeft", "ArrowRight"):
+        page.keyboard.down(key)
+        time.sleep(0.15)  # held: the camera would turn ~7° per press
+        page.keyboard.up(key)
+    wait_for(lambda: slider.value == v0 + 3 * slider.step, 30.0, "the slider to move 3 steps")
+    time.sleep(1.0)  # any camera message the keys caused has arrived by now
+    after = (tuple(np.round(cam.position, 6)), tuple(np.round(cam.wxyz, 6)))
+    assert after == before

@@ -87,16 +87,132 @@ def test_bad_gains_files(tmp_path, capsys, text, message):
     assert message in err and err.count("\n") == 1
 
 
-def test_json_is_strict_when_a_run_diverges_at_once(capsys):
-    assert main(["run", "--start", "20,0,0", "--json"]) == 0
+def test_json_is_strict_when_a_run_diverges(capsys):
+    """The report's LQR with the course's unclamped yaw blows up at once: its non-finite metrics are null."""
+    assert main(["run", "--controller", "lqr", "--course-yaw", "--json"]) == 0
     d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
-    assert d["status"] == "diverged" and d["mse_m2"] is None and d["iterations"] == 0
+    assert d["status"] == "diverged" and d["failure"] == "non-finite" and d["iterations"] == 0
+    assert d["goal_distance_m"] is None and d["final_error_m"] is None
+    assert d["reason"] == "diverged at t = 0.01 s: non-finite state (numerical blow-up)"
+
+
+def test_a_start_beyond_the_divergence_bound_exits_2(capsys):
+    assert main(["run", "--start", "20,0,0", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("quadsim: error: start_m: (20, 0, 0) is 20 m from the reference at t = 0, beyond "
+                   "config.diverge_error_m = 10 m (the run would end at once)\n")
 
 
 def test_gains_file_sections_are_all_checked():
     text = io.gains_to_toml(q.PDGains()) + "\n[lqr]\nq_diag = [1.0]\n"
     with pytest.raises(ValueError, match=r"gains\.lqr\.q_diag: expected 12 numbers"):
         io.gains_from_toml(text)
+
+
+MANY_ERRORS = """controller = "pd"
+extra = 1
+[pd]
+kp_pos = [1.0, -2.0, -3.0]
+kd_pos = [1.0, "fast", 2.0]
+kd_att = [80.0, 80.0]
+kp = 3
+[lqr]
+r_diag = [1.0, 0.0, 1.0, true]
+input_units = "si"
+feedforward = "yes"
+"""
+
+
+def test_a_gains_file_reports_every_error_at_once(tmp_path, capsys):
+    with pytest.raises(io.FileErrors) as exc:
+        io.gains_from_toml(MANY_ERRORS)
+    expected = [
+        "gains.extra: unknown key",
+        "gains.pd.kp: unknown field; expected kp_pos, kd_pos, kp_att, kd_att",
+        'gains.pd.kd_pos[1]: expected a number, got "fast"',
+        "gains.pd.kp_pos[1]: must be >= 0, got -2.0",
+        "gains.pd.kp_pos[2]: must be >= 0, got -3.0",
+        "gains.pd.kd_att: expected 3 numbers, got 2",
+        "gains.lqr.r_diag[3]: expected a number, got true",
+        'gains.lqr.feedforward: expected true or false, got "yes"',
+        "gains.lqr.r_diag[1]: must be > 0, got 0.0",
+        "gains.lqr.input_units: 'si' is not one of physical, acceleration",
+    ]
+    assert sorted(exc.value.errors) == sorted(expected)
+    assert str(exc.value) == f"{len(expected)} errors: " + "; ".join(exc.value.errors)
+    assert isinstance(exc.value, ValueError) and q.FileErrors is io.FileErrors
+    # one error: the message alone, as before
+    with pytest.raises(io.FileErrors) as one:
+        io.gains_from_toml("[pd]\nkp_pos = [1, -2, 3]\n")
+    assert one.value.errors == ["gains.pd.kp_pos[1]: must be >= 0, got -2.0"] and str(one.value) == one.value.errors[0]
+    path = tmp_path / "bad.toml"
+    path.write_text(MANY_ERRORS)
+    assert main(["run", "--gains", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"quadsim: error: {len(expected)} errors: gains.")
+    assert all(e in err for e in expected)
+
+
+def _run_json(args, capsys) -> str:
+    capsys.readouterr()
+    assert main(["run", *args, "--json"]) == 0
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args", [
+    ["--controller", "pd", "--trajectory", "diamond", "--traj-param", "corner_m=1.2", "--traj-param",
+     "duration_s=7.5", "--max-time", "20", "--outer-rate", "500"],
+    ["--controller", "lqr", "--preset", "tuned", "--trajectory", "circle", "--start", "0.1,-0.2,0.05",
+     "--stop", "1,0,0.5", "--motor-lag", "900"],
+], ids=["pd-diamond-corner", "lqr-tuned-circle-start-stop"])
+def test_run_scenario_reproduces_its_own_json_output(tmp_path, capsys, args):
+    first = _run_json(args, capsys)
+    d = json.loads(first)
+    path = tmp_path / "out.json"
+    path.write_text(first)
+    again = _run_json(["--scenario", str(path)], capsys)
+    assert again == first  # the whole output, every metric bit for bit
+    d2 = json.loads(again)
+    assert (d2["mse_m2"], d2["iterations"], d2["mse_axis_m2"]) == (d["mse_m2"], d["iterations"], d["mse_axis_m2"])
+    # and the file's scenario is the one the options describe
+    sc = io.load_scenario(path)
+    if "pd" in args:
+        assert sc.trajectory == q.DiamondHelix(corner_m=1.2, duration_s=7.5)
+        assert sc.config == q.SimConfig(outer_rate_hz=500.0, max_time_s=20.0) and sc.start_m is None
+    else:
+        assert sc.controller == q.LQRGains.preset("tuned") and sc.vehicle == q.Vehicle(motor_lag_per_s=900.0)
+        assert (sc.start_m, sc.stop_m) == ((0.1, -0.2, 0.05), (1.0, 0.0, 0.5))
+    assert d["scenario"] == io.scenario_to_dict(sc)
+
+
+@pytest.mark.parametrize("extra,names", [
+    (["--controller", "lqr"], "--controller"), (["--trajectory", "circle"], "--trajectory"),
+    (["--traj-param", "radius_m=2"], "--traj-param"), (["--preset", "tuned"], "--preset"),
+    (["--start", "0,0,0", "--stop", "1,0,0"], "--start, --stop"), (["--physics-rate", "500"], "--physics-rate"),
+    (["--max-time", "5", "--course-yaw"], "--max-time, --course-yaw"), (["--motor-lag", "50"], "--motor-lag"),
+    (["--gains", "g.toml"], "--gains"), (["--inner-rate", "500", "--outer-rate", "500"], "--outer-rate, --inner-rate"),
+])
+def test_scenario_conflicts_with_options_that_define_a_scenario(tmp_path, capsys, extra, names):
+    path = io.save_scenario(tmp_path / "s.json", q.Scenario())
+    assert main(["run", "--scenario", str(path), *extra]) == 2
+    assert capsys.readouterr().err == (f"quadsim: error: --scenario: cannot be combined with {names} "
+                                       "(the file defines the whole scenario)\n")
+
+
+def test_bad_scenario_files_exit_2_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"trajectory": {"name": "circle", "radius_m": -1.0}, "vehicle": {"foo": 1}}))
+    assert main(["run", "--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err == ("quadsim: error: 2 errors: scenario.trajectory.radius_m: must be > 0, got -1.0; "
+                   "scenario.vehicle.foo: unknown field; expected mass_kg, gravity_mps2, inertia_kgm2, arm_length_m, "
+                   "k_f, k_m, thrust_min_frac, thrust_max_frac, drag_Nspm, motor_lag_per_s, yaw_through_rotors\n")
+    bad.write_text("{not json")
+    assert main(["run", "--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"quadsim: error: scenario: {bad} is not valid JSON") and err.count("\n") == 1
+    assert main(["run", "--scenario", str(tmp_path / "missing.json")]) == 2
+    assert "scenario: cannot read" in capsys.readouterr().err
 
 
 def test_subprocess_bad_input_has_no_traceback():
@@ -119,3 +235,14 @@ def test_export_writes_figures_json_and_csv(tmp_path, capsys):
     for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
     assert json.loads((out / "run.json").read_text())["iterations"] == 157
+
+
+def test_export_scenario_flies_the_file(tmp_path, capsys):
+    sc = q.Scenario(trajectory=q.CircleHelix(radius_m=0.8), controller=q.LQRGains.preset("tuned"),
+                    start_m=(0.5, 0.0, 0.0))
+    path = io.save_scenario(tmp_path / "s.json", sc)
+    out = tmp_path / "exp"
+    assert main(["export", "--scenario", str(path), "--out", str(out), "--dpi", "40"]) == 0
+    d = json.loads((out / "run.json").read_text())
+    assert d["scenario"] == io.scenario_to_dict(sc) and io.load_scenario(out / "run.json") == sc
+    assert d["mse_m2"] == q.simulate(sc).metrics.mse_m2

@@ -4,6 +4,7 @@ equality, and the distance to a tight continuous-control solve_ivp run."""
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -61,7 +62,9 @@ def test_report_lqr_diverges_with_the_course_yaw_shortcut():
     """Why yaw goes through the rotors by default: the unclamped yaw moment of Table 2's gains."""
     r = run("lqr", "report", "diamond", vehicle=q.Vehicle(yaw_through_rotors=False))
     assert r.status == "diverged" and r.metrics.flight_time_s < 0.1
-    assert "non-finite" in r.reason
+    assert not np.all(np.isfinite(r.final_state))  # the state itself blew up
+    assert r.failure == "non-finite"
+    assert r.reason == "diverged at t = 0.01 s: non-finite state (numerical blow-up)"
 
 
 def test_course_yaw_shortcut_leaves_the_pd_runs_unchanged(pd_diamond):
@@ -106,13 +109,102 @@ def test_metrics_agree_with_the_time_series(pd_diamond):
     assert result_table(r).shape == (900, len(CSV_COLUMNS))
 
 
+def _extrema(s):
+    """Indices where the slope of s changes sign (a plain local-extremum test, no hysteresis)."""
+    d = np.diff(s)
+    return np.where(np.sign(d[1:]) * np.sign(d[:-1]) < 0)[0] + 1
+
+
 def test_divergence_is_detected_and_keeps_the_partial_result():
     gains = q.PDGains(kp_pos=(60.0, 60.0, 18.5), kd_pos=(0.0, 0.0, 22.0))  # undamped, fast: unstable
     r = q.simulate(q.Scenario(controller=gains, config=q.SimConfig(diverge_error_m=0.5)))
     assert r.status == "diverged"
-    assert "tracking error exceeded 0.5 m" in r.reason
     assert 0 < len(r.t_s) < 900 and np.linalg.norm(r.error_m, axis=1).max() <= 0.5
     assert r.metrics.flight_time_s < 9.0
+    # how: a growing oscillation of the y error (the undamped lateral loop), rotors mostly within limits
+    assert r.failure == "oscillation"
+    m = re.fullmatch(r"diverged at t = (\S+) s: growing oscillation \(y error peaks (\S+) → (\S+) m, "
+                     r"period ≈ (\S+) s\); the tracking error then passed the 0.5 m bound", r.reason)
+    assert m, r.reason
+    assert float(m.group(1)) == pytest.approx(r.metrics.n_samples * 0.01)
+    assert np.mean(r.rotor_saturated[-100:]) < 0.5
+    # independent check on the samples: the last lateral swings grow, at the stated period
+    ey = r.error_m[:, 1]
+    ext = _extrema(ey)
+    ext = ext[np.abs(ey[ext]) > 0.01]  # the real swings, not sample wiggles
+    swings = np.abs(np.diff(ey[ext]))[-3:]
+    assert np.all(swings[1:] >= 1.2 * swings[:-1])
+    assert float(m.group(3)) > 3 * float(m.group(2))
+    zero = np.where(np.sign(ey[1:]) != np.sign(ey[:-1]))[0]
+    tz = r.t_s[zero[zero > 100]]  # zero crossings after the first second: two per period
+    assert float(m.group(4)) == pytest.approx(2 * np.mean(np.diff(tz)), rel=0.2)
+
+
+def test_a_relay_lqr_on_a_9_m_step_diverges_saturated():
+    """Table 2's LQR asks for ~7e3 N/m: a 9 m step drives every rotor to a limit, and it overshoots."""
+    r = q.simulate(q.Scenario(trajectory=q.Step(to_m=(9.0, 0.0, 0.0), step_time_s=1.0), controller=q.LQRGains()))
+    assert r.status == "diverged" and r.failure == "saturated"
+    m = re.fullmatch(r"diverged at t = (\S+) s: rotors saturated \(at a limit in (\d+) % of the last second's "
+                     r"samples\): the gains ask for more than the rotors can give; the tracking error then passed "
+                     r"the 10 m bound", r.reason)
+    assert m, r.reason
+    # independent of the kernel's flag: samples with a rotor thrust at its bound in the last second
+    lo, hi = r.scenario.vehicle.rotor_thrust_limits_N
+    f = r.rotor_thrust_N[-100:]
+    at_limit = np.any((np.abs(f - lo) < 1e-12) | (np.abs(f - hi) < 1e-12), axis=1)
+    assert int(m.group(2)) == round(100 * np.mean(at_limit)) and np.mean(at_limit) >= 0.5
+    assert np.linalg.norm(r.error_m[-1]) > 9.0  # it did leave through the bound, not through NaN
+
+
+def test_no_position_feedback_on_x_drifts_out_of_the_bound():
+    """x gains 0: the feedforward alone flies a 20 m diamond, drag holds the vehicle back, the x error
+    grows steadily (no oscillation, rotors within limits) until it passes 10 m."""
+    gains = q.PDGains(kp_pos=(0.0, 9.0, 18.5), kd_pos=(0.0, 7.0, 22.0))
+    r = q.simulate(q.Scenario(trajectory=q.DiamondHelix(length_m=20.0), controller=gains))
+    assert r.status == "diverged" and r.failure == "drift"
+    t = r.metrics.n_samples * 0.01
+    assert r.reason == (f"diverged at t = {t:.2f} s: left the 10 m bound around the reference "
+                        "(no oscillation, rotors within limits)")
+    ex = r.error_m[:, 0]
+    assert np.all(np.diff(np.abs(ex[-100:])) > 0)  # monotone growth over the last second
+    assert abs(ex[-1]) > 9.0 and not r.rotor_saturated.any()
+
+
+def test_growing_oscillation_criterion_on_known_signals():
+    """metrics.growing_oscillation: found in a growing sine (with seeded noise) at its period, never in
+    a decaying or steady sine, a ramp or noise alone."""
+    from quadsim.metrics import growing_oscillation
+
+    t = np.arange(0.0, 6.0, 0.01)
+    rng = np.random.default_rng(7)
+    noise = 2e-4 * rng.standard_normal(t.size)
+    growing = 0.01 * np.exp(0.6 * t) * np.sin(2 * np.pi * t / 0.8) + noise
+    osc = growing_oscillation(t, growing, min_swing=0.1)
+    assert osc is not None and osc.period_s == pytest.approx(0.8, rel=0.03)
+    assert osc.swings >= 6 and osc.last_peak == pytest.approx(0.01 * np.exp(0.6 * 5.8), rel=0.15)
+    assert growing_oscillation(t, growing, min_swing=10.0) is None  # never reaches a 10 m swing
+    for s in (np.exp(-0.6 * t) * np.sin(2 * np.pi * t / 0.8), np.sin(2 * np.pi * t / 0.8) + noise,
+              0.5 * t**2, np.exp(t), noise):
+        assert growing_oscillation(t, s, min_swing=1e-3) is None
+
+
+def test_a_start_beyond_the_divergence_bound_is_refused():
+    with pytest.raises(ValueError) as exc:
+        q.Scenario(start_m=(999.0, 0.0, 0.0))
+    assert str(exc.value) == ("start_m: (999, 0, 0) is 999 m from the reference at t = 0, beyond "
+                              "config.diverge_error_m = 10 m (the run would end at once)")
+    # the distance is to the reference at t = 0 (the circle starts at (1, 0, 0)), bound included
+    with pytest.raises(ValueError, match=r"start_m: \(11, 0, 0\) is 10 m from"):
+        q.Scenario(trajectory=q.CircleHelix(), start_m=(11.0, 0.0, 0.0))
+    assert q.Scenario(trajectory=q.CircleHelix(), start_m=(10.9, 0.0, 0.0)).start == (10.9, 0.0, 0.0)
+    with pytest.raises(ValueError, match=r"beyond config.diverge_error_m = 0.5 m"):
+        q.Scenario(start_m=(0.3, 0.4, 0.0), config=q.SimConfig(diverge_error_m=0.5))
+    # a start within the bound flies, its first sample recorded
+    r = q.simulate(q.Scenario(start_m=(0.3, 0.3, 0.0), config=q.SimConfig(diverge_error_m=0.5, max_time_s=1.0)))
+    assert r.metrics.n_samples >= 1
+    base = case_scenario("pd", "report", "diamond", None, None)
+    with pytest.raises(ValueError, match=r"^starts\[1\]: \(0, 0, 20\) is 20 m from the reference at t = 0"):
+        simulate_batch(base, starts=[(0.0, 0.0, 0.0), (0.0, 0.0, 20.0)])
 
 
 def test_separate_loop_rates_and_motor_lag():

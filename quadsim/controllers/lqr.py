@@ -86,7 +86,8 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
 @dataclass(frozen=True)
 class LQRDesign:
     """Result of an LQR design: K (4, 12) in physical units (u = K·(q_des - q)), Riccati solution
-    S (12, 12) of the scaled problem, closed-loop eigenvalues (12,), the model A, B, yaw."""
+    S (12, 12) of the scaled problem (of the physical one if only that could be solved),
+    closed-loop eigenvalues (12,), the model A, B, yaw."""
 
     K: np.ndarray
     S: np.ndarray
@@ -100,8 +101,16 @@ class LQRDesign:
 def _design(gains: LQRGains, vehicle: Vehicle, yaw_rad: float) -> LQRDesign:
     A, B = hover_linearization(vehicle, yaw_rad)
     S_u = gains.input_scale(vehicle)
-    K_scaled, S, E = lqr_gain(A, B * S_u, np.diag(gains.q_diag), np.diag(gains.r_diag))
-    K = S_u[:, None] * K_scaled
+    try:
+        K_scaled, S, E = lqr_gain(A, B * S_u, np.diag(gains.q_diag), np.diag(gains.r_diag))
+        K = S_u[:, None] * K_scaled
+    except ValueError:
+        if np.all(S_u == 1.0):
+            raise
+        # The same problem in physical units (uᵀ·S⁻¹R̃S⁻¹·u = ũᵀR̃ũ): the Riccati solver may handle
+        # it when the scaled one is too ill-conditioned (a physical R of 1e-5 is 2e-15 in
+        # acceleration units). Only tried when the scaled solve fails, so working designs are unchanged.
+        K, S, E = lqr_gain(A, B, np.diag(gains.q_diag), np.diag(np.asarray(gains.r_diag) / S_u**2))
     for arr in (K, S, E, A, B):
         arr.setflags(write=False)
     return LQRDesign(K=K, S=S, eigenvalues=E, A=A, B=B, yaw_rad=yaw_rad)
