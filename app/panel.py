@@ -471,25 +471,24 @@ class Panel:
         if self._mute:
             return
         if self.link.value:
-            with self._lock, self.muted():
-                src, dst = self.pd_sliders[(field, i)], self.pd_sliders[(field, j)]
-                if dst.value != src.value:
-                    if src.value > dst.max:
-                        dst.max = src.max
-                    dst.value = src.value
+            self._copy_gain(field, i, j)
         self._changed()
 
     def _link_toggled(self, _e=None) -> None:
         if not self.link.value:
             return
-        with self._lock, self.muted():  # linking copies roll onto pitch
-            for field, a, b in LINKED:
-                src, dst = self.pd_sliders[(field, a)], self.pd_sliders[(field, b)]
-                if dst.value != src.value:
-                    if src.value > dst.max:
-                        dst.max = src.max
-                    dst.value = src.value
+        for field, a, b in LINKED:  # linking copies roll onto pitch
+            self._copy_gain(field, a, b)
         self._changed()
+
+    def _copy_gain(self, field: str, i: int, j: int) -> None:
+        """Slider (field, j) takes the value of (field, i) (its range widened if needed), muted."""
+        with self._lock, self.muted():
+            src, dst = self.pd_sliders[(field, i)], self.pd_sliders[(field, j)]
+            if dst.value != src.value:
+                if src.value > dst.max:
+                    dst.max = src.max
+                dst.value = src.value
 
     def _units_changed(self, _e=None) -> None:
         with self._lock:

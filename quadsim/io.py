@@ -231,14 +231,18 @@ def save_gains(gains: PDGains | LQRGains, path: str | Path) -> Path:
     return path
 
 
-def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | LQRGains:
+def _read_text(path: str | Path, what: str) -> str:
+    """A UTF-8 text file; ValueError naming `what` if it cannot be read."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except OSError as exc:
-        raise ValueError(f"gains: cannot read {path}: {exc.strerror or exc}") from None
+        raise ValueError(f"{what}: cannot read {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
-        raise ValueError(f"gains: {path} is not UTF-8 text") from None
-    return gains_from_toml(text, controller=controller)
+        raise ValueError(f"{what}: {path} is not UTF-8 text") from None
+
+
+def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | LQRGains:
+    return gains_from_toml(_read_text(path, "gains"), controller=controller)
 
 
 def quadsim_version() -> str:
@@ -364,13 +368,7 @@ def save_scenario(path: str | Path, sc) -> Path:
 def load_scenario(path: str | Path):
     """The Scenario of a JSON file: a bare scenario dict, or any object with a "scenario" key (a
     Result.summary(): `quadsim run --json` output, `quadsim export`'s run.json, the app's summary.json)."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ValueError(f"scenario: cannot read {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"scenario: {path} is not UTF-8 text") from None
-    return scenario_from_json(text, source=str(path))
+    return scenario_from_json(_read_text(path, "scenario"), source=str(path))
 
 
 def scenario_from_json(text: str, *, source: str = "the text"):

@@ -680,3 +680,10 @@ def test_loading_a_file_lists_every_error(tab):
         assert field in s.error, (field, s.error)
     assert s.error_md.content.count("•") == 4
     assert s.shown is good  # nothing loaded, nothing changed
+
+
+def test_plot_legend_values_never_show_negative_zero():
+    from app.plots import _clean
+
+    y = _clean(np.array([-1e-12, -0.004, 0.004, -0.006]), 2)
+    assert not np.any(np.signbit(y[:3])) and y[3] == -0.01
