@@ -10,7 +10,7 @@ import numpy as np
 
 from quadsim._jit import JIT_ENABLED
 from quadsim.dynamics import N_STATE, initial_state
-from quadsim.kernel import N_ACC, run_batch
+from quadsim.kernel import N_ACC, no_recorder, run_batch
 from quadsim.metrics import Metrics
 from quadsim.simulate import Scenario, check_start, kernel_args
 
@@ -82,7 +82,7 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
         numba.set_num_threads(max(1, min(threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
     try:
         del args["gains"], args["stop"]
-        run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, x_final=x_final, accs=accs)
+        run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, rec=no_recorder(), x_final=x_final, accs=accs)
     finally:
         if JIT_ENABLED:
             numba.set_num_threads(prev)

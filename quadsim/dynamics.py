@@ -38,7 +38,6 @@ from quadsim.params import (
     P_IYY,
     P_IZZ,
     P_KF,
-    P_KM,
     P_L,
     P_MOTOR_K,
     P_YAW_ROTORS,
@@ -60,10 +59,9 @@ def mix(u_cmd, veh):
     passed through. With the yaw flag set, M3 is allocated too (M3 = γ(F1 - F2 + F3 - F4),
     γ = kM/kF) and recomputed from the clamped thrusts. A NaN command gives minimum thrust.
     """
-    L, inv_2l = veh[P_L], veh[P_INV_2L]
+    inv_2l = veh[P_INV_2L]
     fmin, fmax = veh[P_FMIN], veh[P_FMAX]
     yaw = veh[P_YAW_ROTORS] > 0.5
-    gamma = veh[P_GAMMA]
     F, M1, M2, M3 = u_cmd[0], u_cmd[1], u_cmd[2], u_cmd[3]
     y = M3 * veh[P_INV_4GAMMA] if yaw else 0.0
     a = 0.25 * F - M2 * inv_2l + y
@@ -75,8 +73,18 @@ def mix(u_cmd, veh):
     f3 = min(max(c, fmin), fmax) if c == c else fmin
     f4 = min(max(d, fmin), fmax) if d == d else fmin
     hit = f1 != a or f2 != b or f3 != c or f4 != d
-    m3 = gamma * (f1 - f2 + f3 - f4) if yaw else M3
-    return (f1, f2, f3, f4), (f1 + f2 + f3 + f4, L * (f2 - f4), L * (f3 - f1), m3), hit
+    f = (f1, f2, f3, f4)
+    return f, rotor_wrench(f, M3, veh), hit
+
+
+@jit(inline=True)
+def rotor_wrench(f, m3_passed, veh):
+    """The one rotor → wrench map: rotor thrusts f (f1..f4) [N] give F = Σf_i, M1 = L(f2 − f4),
+    M2 = L(f3 − f1) and, with the yaw through the rotors, M3 = γ(f1 − f2 + f3 − f4), γ = kM/kF
+    (report eq. 2); else M3 = m3_passed (the course simulator's unclamped yaw moment)."""
+    L = veh[P_L]
+    m3 = veh[P_GAMMA] * (f[0] - f[1] + f[2] - f[3]) if veh[P_YAW_ROTORS] > 0.5 else m3_passed
+    return (f[0] + f[1] + f[2] + f[3], L * (f[1] - f[3]), L * (f[2] - f[0]), m3)
 
 
 @jit(inline=True)
@@ -227,10 +235,10 @@ def state_dot(x, wrench, omega_des, veh):
     wrench acts directly."""
     k_motor = veh[P_MOTOR_K]
     if k_motor > 0.0:
-        kf, L = veh[P_KF], veh[P_L]
-        f1, f2, f3, f4 = kf * x[13] * x[13], kf * x[14] * x[14], kf * x[15] * x[15], kf * x[16] * x[16]
-        m3 = veh[P_KM] / kf * (f1 - f2 + f3 - f4) if veh[P_YAW_ROTORS] > 0.5 else wrench[3]
-        d = rigid_body_dot(x, f1 + f2 + f3 + f4, L * (f2 - f4), L * (f3 - f1), m3, veh)
+        kf = veh[P_KF]
+        w = rotor_wrench((kf * x[13] * x[13], kf * x[14] * x[14], kf * x[15] * x[15], kf * x[16] * x[16]),
+                         wrench[3], veh)
+        d = rigid_body_dot(x, w[0], w[1], w[2], w[3], veh)
         return d + (
             k_motor * (omega_des[0] - x[13]),
             k_motor * (omega_des[1] - x[14]),

@@ -12,13 +12,14 @@ beyond diverge_m) is checked at every sample and stops the run at once.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from quadsim._jit import jit, prange
 from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, as_tuple, mix, rk4, rk4_rigid, rotor_speed
-from quadsim.params import P_G, P_GAMMA, P_KF, P_L, P_MASS, P_MOTOR_K, P_YAW_ROTORS
+from quadsim.dynamics import N_STATE, as_tuple, mix, rk4, rk4_rigid, rotor_speed, rotor_wrench
+from quadsim.params import P_G, P_KF, P_MASS, P_MOTOR_K
 from quadsim.rotation import euler_zxy_from_quat
 
 RUNNING, REACHED_GOAL, TIMEOUT, DIVERGED_NONFINITE, DIVERGED_ERROR = 0, 1, 2, 3, 4
@@ -30,6 +31,53 @@ A_SSE, A_MAX_ERR, A_N_SAT, A_EFFORT, A_FINAL_ERR, A_T_END, A_N_SAMPLES, A_ITER, 
 N_ACC = 11
 
 
+class Loop(NamedTuple):
+    """A run's timing and termination settings (`simulate.loop_of` builds it from SimConfig and the
+    trajectory): physics steps per 0.01 s sample, samples per 0.05 s iteration, physics steps per
+    outer (position) and inner (attitude) controller update, the iteration limit, the first
+    iteration after which the goal test runs, the physics step dt [s], the goal tolerances
+    [m, m/s] and the divergence bound [m]."""
+
+    steps_per_sample: int
+    samples_per_iter: int
+    steps_per_outer: int
+    steps_per_inner: int
+    max_iter: int
+    goal_from_iter: int
+    dt: float
+    pos_tol: float
+    vel_tol: float
+    diverge_m: float
+
+
+class Recorder(NamedTuple):
+    """Where a run writes its samples (store=False: nowhere; the arrays are then 1-row dummies):
+    x (N, N_STATE) state, s (N, 12) controller view, wrench (N, 4) applied (F, M), thrust (N, 4)
+    rotor thrusts [N], sat (N,) a rotor at a limit."""
+
+    store: bool
+    x: np.ndarray
+    s: np.ndarray
+    wrench: np.ndarray
+    thrust: np.ndarray
+    sat: np.ndarray
+
+
+def no_recorder() -> Recorder:
+    """A Recorder that stores nothing (metrics-only runs)."""
+    d2 = np.zeros((1, 1))
+    return Recorder(False, d2, d2, d2, d2, np.zeros(1, dtype=np.bool_))
+
+
+@jit(inline=True)
+def goal_reached(x, stop, pos_tol, vel_tol) -> bool:
+    """The goal test (after an iteration): ‖p − stop‖ < pos_tol [m] and ‖v‖ < vel_tol [m/s], for a
+    state x (array or tuple). Shared by the kernel and quadsim.reference."""
+    dx, dy, dz = x[0] - stop[0], x[1] - stop[1], x[2] - stop[2]
+    speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+    return math.sqrt(dx * dx + dy * dy + dz * dz) < pos_tol and speed < vel_tol
+
+
 @jit(inline=True)
 def controller_view(x):
     """The controllers' 12-state (p, v, (φ, θ, ψ), ω_b) as a tuple, of the full state x (array or tuple)."""
@@ -38,23 +86,21 @@ def controller_view(x):
 
 
 @jit
-def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_iter, steps_per_outer,
-            steps_per_inner, max_iter, goal_from_iter, dt, pos_tol, vel_tol, diverge_m, store,
-            out_x, out_s, out_wrench, out_thrust, out_sat, acc) -> None:
+def run_one(x, veh, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,).
 
-    ref (n_steps + 1, REF_COLS): reference at every physics step t_k = k·dt. The goal test runs after
-    each iteration from iteration goal_from_iter on; the run times out after max_iter iterations.
-    With store, the sample series go to out_x (N, N_STATE), out_s (N, 12) [controller view],
-    out_wrench (N, 4) [applied F, M], out_thrust (N, 4) [N], out_sat (N,) [rotor at a limit].
+    ref (n_steps + 1, REF_COLS): reference at every physics step t_k = k·dt. loop (Loop): rates and
+    termination; the goal test runs after each iteration from iteration loop.goal_from_iter on, the
+    run times out after loop.max_iter iterations. rec (Recorder): where the samples go, if stored.
     """
+    steps_per_sample, samples_per_iter = loop.steps_per_sample, loop.samples_per_iter
+    steps_per_outer, steps_per_inner = loop.steps_per_outer, loop.steps_per_inner
+    max_iter, goal_from_iter, dt, diverge_m = loop.max_iter, loop.goal_from_iter, loop.dt, loop.diverge_m
+    store = rec.store
     for i in range(N_ACC):
         acc[i] = 0.0
     f_hover = veh[P_MASS] * veh[P_G] / 4.0
     kf = veh[P_KF]
-    arm = veh[P_L]
-    gamma = veh[P_GAMMA]
-    yaw_rotors = veh[P_YAW_ROTORS] > 0.5
     lag = veh[P_MOTOR_K] > 0.0
     sample_dt = dt * steps_per_sample
     y = as_tuple(x)  # the state, as a tuple in the hot loop
@@ -111,8 +157,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                         acc[A_MAX_ERR] = err
                     if lag:  # thrust and wrench of the rotor states (the command lags behind)
                         f = (kf * y[13] * y[13], kf * y[14] * y[14], kf * y[15] * y[15], kf * y[16] * y[16])
-                        m3 = gamma * (f[0] - f[1] + f[2] - f[3]) if yaw_rotors else wrench[3]
-                        w_applied = (f[0] + f[1] + f[2] + f[3], arm * (f[1] - f[3]), arm * (f[2] - f[0]), m3)
+                        w_applied = rotor_wrench(f, wrench[3], veh)
                     else:
                         f = thrust
                         w_applied = wrench
@@ -122,14 +167,14 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
                         acc[A_N_SAT] += 1.0
                     if store:
                         for i in range(N_STATE):
-                            out_x[n_samples, i] = y[i]
+                            rec.x[n_samples, i] = y[i]
                         sv = controller_view(y)
                         for i in range(12):
-                            out_s[n_samples, i] = sv[i]
+                            rec.s[n_samples, i] = sv[i]
                         for i in range(4):
-                            out_wrench[n_samples, i] = w_applied[i]
-                            out_thrust[n_samples, i] = f[i]
-                        out_sat[n_samples] = sat
+                            rec.wrench[n_samples, i] = w_applied[i]
+                            rec.thrust[n_samples, i] = f[i]
+                        rec.sat[n_samples] = sat
                     n_samples += 1
                 if lag:
                     y = rk4(y, wrench, omega_des, veh, dt)
@@ -142,11 +187,9 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
         if status != RUNNING:
             break
         it += 1
-        dx, dy, dz = y[0] - stop[0], y[1] - stop[1], y[2] - stop[2]
-        speed = math.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
-        if not math.isfinite(speed):
+        if not math.isfinite(y[3] * y[3] + y[4] * y[4] + y[5] * y[5]):
             status = DIVERGED_NONFINITE
-        elif it >= goal_from_iter and math.sqrt(dx * dx + dy * dy + dz * dz) < pos_tol and speed < vel_tol:
+        elif it >= goal_from_iter and goal_reached(y, stop, loop.pos_tol, loop.vel_tol):
             status = REACHED_GOAL
         elif it >= max_iter:
             status = TIMEOUT
@@ -161,18 +204,13 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, steps_per_sample, samples_per_ite
 
 
 @jit(parallel=True)
-def run_batch(x0s, veh, ctrl_id, gains_rows, ref, stops, steps_per_sample, samples_per_iter,
-              steps_per_outer, steps_per_inner, max_iter, goal_from_iter, dt, pos_tol, vel_tol, diverge_m,
-              x_final, accs) -> None:
+def run_batch(x0s, veh, ctrl_id, gains_rows, ref, stops, loop, rec, x_final, accs) -> None:
     """run_one for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), in
-    parallel (numba prange), metrics only: accumulators into accs (B, N_ACC), end states x_final."""
-    dummy2 = np.zeros((1, 1))
-    dummy1 = np.zeros(1, dtype=np.bool_)
+    parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
+    (B, N_ACC), end states x_final."""
     for b in prange(x0s.shape[0]):
         x = x0s[b].copy()
         acc = np.zeros(N_ACC)
-        run_one(x, veh, ctrl_id, gains_rows[b], ref, stops[b], steps_per_sample, samples_per_iter,
-                steps_per_outer, steps_per_inner, max_iter, goal_from_iter, dt, pos_tol, vel_tol, diverge_m, False,
-                dummy2, dummy2, dummy2, dummy2, dummy1, acc)
+        run_one(x, veh, ctrl_id, gains_rows[b], ref, stops[b], loop, rec, acc)
         accs[b] = acc
         x_final[b] = x

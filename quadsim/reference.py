@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 
 from quadsim.controllers.base import controller_inner, controller_outer
 from quadsim.dynamics import N_STATE, derivative, initial_state, mix, rotor_speed
-from quadsim.kernel import controller_view
+from quadsim.kernel import controller_view, goal_reached
 from quadsim.simulate import Scenario
 
 
@@ -80,8 +80,7 @@ def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float =
         t_all.append(sol.t[:-1])
         p_all.append(sol.y[0:3, :-1].T)
         x = sol.y[:, -1].copy()
-        reached = (np.linalg.norm(x[0:3] - stop) < cfg.goal_pos_tol_m
-                   and np.linalg.norm(x[3:6]) < cfg.goal_vel_tol_mps)
+        reached = goal_reached(x, stop, cfg.goal_pos_tol_m, cfg.goal_vel_tol_mps)
         if reached and it * cfg.iteration_s >= goal_from_s - 1e-9:
             status = "reached_goal"
             break

@@ -16,6 +16,8 @@ from quadsim.kernel import (
     DIVERGED_ERROR,
     DIVERGED_NONFINITE,
     N_ACC,
+    Loop,
+    Recorder,
     run_one,
 )
 from quadsim.metrics import Failure, Metrics, classify_failure
@@ -136,19 +138,26 @@ def reference_table(trajectory: Trajectory, config: SimConfig) -> np.ndarray:
     return table
 
 
+def loop_of(scenario: Scenario) -> Loop:
+    """The kernel's Loop record (rates, limits, termination) of a scenario."""
+    cfg = scenario.config
+    return Loop(
+        steps_per_sample=cfg.steps_per_sample, samples_per_iter=cfg.samples_per_iteration,
+        steps_per_outer=cfg.steps_per_outer, steps_per_inner=cfg.steps_per_inner, max_iter=cfg.max_iterations,
+        goal_from_iter=int(math.ceil(scenario.trajectory.goal_check_from_s / cfg.iteration_s - 1e-9)),
+        dt=cfg.dt_s, pos_tol=cfg.goal_pos_tol_m, vel_tol=cfg.goal_vel_tol_mps, diverge_m=cfg.diverge_error_m,
+    )
+
+
 def kernel_args(scenario: Scenario) -> dict:
-    """The compiled loop's keyword arguments for a scenario (shared by simulate and the batch API)."""
-    sc, cfg = scenario, scenario.config
+    """The compiled loop's arguments for a scenario but the state, recorder and accumulators
+    (shared by simulate and the batch API)."""
+    sc = scenario
     psi0 = sc.trajectory.initial_yaw_rad
     return dict(
         veh=sc.vehicle.packed(), ctrl_id=sc.controller.ctrl_id,
         gains=sc.controller.packed(sc.vehicle, design_yaw_rad=psi0),
-        ref=reference_table(sc.trajectory, cfg), stop=np.asarray(sc.stop, dtype=float),
-        steps_per_sample=cfg.steps_per_sample, samples_per_iter=cfg.samples_per_iteration,
-        steps_per_outer=cfg.steps_per_outer, steps_per_inner=cfg.steps_per_inner,
-        max_iter=cfg.max_iterations,
-        goal_from_iter=int(math.ceil(sc.trajectory.goal_check_from_s / cfg.iteration_s - 1e-9)),
-        dt=cfg.dt_s, pos_tol=cfg.goal_pos_tol_m, vel_tol=cfg.goal_vel_tol_mps, diverge_m=cfg.diverge_error_m,
+        ref=reference_table(sc.trajectory, sc.config), stop=np.asarray(sc.stop, dtype=float), loop=loop_of(sc),
     )
 
 
@@ -186,15 +195,12 @@ def simulate(scenario: Scenario | None = None) -> Result:
     cfg = sc.config
     args = kernel_args(sc)
     n_max = cfg.max_iterations * cfg.samples_per_iteration
-    out_x = np.empty((n_max, N_STATE))
-    out_s = np.empty((n_max, 12))
-    out_w = np.empty((n_max, 4))
-    out_f = np.empty((n_max, 4))
-    out_sat = np.zeros(n_max, dtype=np.bool_)
+    rec = Recorder(True, np.empty((n_max, N_STATE)), np.empty((n_max, 12)), np.empty((n_max, 4)),
+                   np.empty((n_max, 4)), np.zeros(n_max, dtype=np.bool_))
+    out_x, out_s, out_w, out_f, out_sat = rec.x, rec.s, rec.wrench, rec.thrust, rec.sat
     acc = np.zeros(N_ACC)
     x = initial_state(sc.vehicle, sc.start)
-    run_one(x, **args, store=True, out_x=out_x, out_s=out_s, out_wrench=out_w, out_thrust=out_f, out_sat=out_sat,
-            acc=acc)
+    run_one(x, **args, rec=rec, acc=acc)
     metrics = Metrics.from_accumulators(acc, final_pos_m=x[0:3], stop_m=args["stop"])
     n = metrics.n_samples
     t = np.arange(n) * cfg.sample_s
