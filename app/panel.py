@@ -384,7 +384,7 @@ class Panel:
         if label is None:
             raise ValueError(f"scenario.trajectory: the app flies the diamond and circle helices, not "
                              f"{sc.trajectory.name!r}; fly it with `quadsim run --scenario`")
-        if sc.vehicle != self.vehicle:
+        if sc.vehicle != self.vehicle or sc.model is not None:
             raise ValueError("scenario.vehicle: the app flies the default Crazyflie; fly this vehicle with "
                              "`quadsim run --scenario`")
         if sc.config != quadsim.SimConfig():

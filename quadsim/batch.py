@@ -66,7 +66,7 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     first = base.with_(controller=gains_list[0])
     args = kernel_args(first)
     psi0 = first.trajectory.initial_yaw_rad
-    gains_rows = np.array([g.packed(base.vehicle, design_yaw_rad=psi0) for g in gains_list])
+    gains_rows = np.array([g.packed(base.controller_vehicle, design_yaw_rad=psi0) for g in gains_list])
     start_rows = _points("starts", starts, n, base.start)
     if starts is not None:  # as Scenario.start_m: a start beyond the divergence bound would end at once
         for i, p in enumerate(start_rows):

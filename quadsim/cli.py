@@ -66,6 +66,10 @@ def _add_scenario_args(run) -> None:
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
+    for opt, what in (("--mass-error", "mass"), ("--inertia-error", "inertia (all three axes)"),
+                      ("--kf-error", "rotor thrust coefficient kF (kM with it)"), ("--arm-error", "arm length")):
+        run.add_argument(opt, type=float, default=None, metavar="PCT",
+                         help=f"the plant's {what} is (1 + PCT/100) × the model's (the controller's)")
 
 
 # options that define a scenario, which a --scenario file defines already (attribute, option)
@@ -74,6 +78,8 @@ _SCENARIO_OPTIONS = (
     ("gains", "--gains"), ("preset", "--preset"), ("start", "--start"), ("stop", "--stop"),
     ("physics_rate", "--physics-rate"), ("outer_rate", "--outer-rate"), ("inner_rate", "--inner-rate"),
     ("max_time", "--max-time"), ("motor_lag", "--motor-lag"), ("course_yaw", "--course-yaw"),
+    ("mass_error", "--mass-error"), ("inertia_error", "--inertia-error"), ("kf_error", "--kf-error"),
+    ("arm_error", "--arm-error"),
 )
 
 
@@ -126,9 +132,14 @@ def _scenario(ns):
     cfg = SimConfig(physics_rate_hz=rate, outer_rate_hz=ns.outer_rate or rate,
                     inner_rate_hz=ns.inner_rate or rate, max_time_s=30.0 if ns.max_time is None else ns.max_time)
     vehicle = Vehicle(motor_lag_per_s=ns.motor_lag, yaw_through_rotors=not ns.course_yaw)
+    errors = {"mass_pct": ns.mass_error, "inertia_pct": ns.inertia_error, "k_f_pct": ns.kf_error,
+              "arm_pct": ns.arm_error}
+    model = None
+    if any(e is not None for e in errors.values()):  # the model is the nominal vehicle, the plant differs
+        model, vehicle = vehicle, vehicle.with_errors(**{k: e or 0.0 for k, e in errors.items()})
     traj = make_trajectory(ns.trajectory or "diamond", **dict(ns.traj_param))
     return Scenario(trajectory=traj, controller=gains, vehicle=vehicle, config=cfg,
-                    start_m=ns.start, stop_m=ns.stop)
+                    start_m=ns.start, stop_m=ns.stop, model=model)
 
 
 def _cmd_run(ns) -> int:

@@ -88,6 +88,31 @@ def rotor_wrench(f, m3_passed, veh):
 
 
 @jit(inline=True)
+def actuate(u_cmd, veh, veh_model, same):
+    """The controller's commanded wrench u_cmd through the rotors: (rotor thrusts [N], applied
+    wrench (F, M1, M2, M3), a rotor at a limit). The mixer is the controller's: the model vehicle
+    veh_model's allocation and limits give the commanded rotor thrusts, hence the commanded rotor
+    speeds ω = √(f/kF_model). The plant veh turns those speeds into thrust kF_plant·ω² and, with
+    its own arm length and kM/kF, into the wrench. same: plant and model are the same vehicle
+    (then this is `mix` exactly)."""
+    thrust, wrench, sat = mix(u_cmd, veh_model)
+    if not same:
+        r = veh[P_KF] / veh_model[P_KF]
+        thrust = (thrust[0] * r, thrust[1] * r, thrust[2] * r, thrust[3] * r)
+        wrench = rotor_wrench(thrust, u_cmd[3], veh)
+    return thrust, wrench, sat
+
+
+@jit(inline=True)
+def same_vehicle(veh, veh_model) -> bool:
+    """True when two packed vehicles are equal entry by entry."""
+    for i in range(veh.shape[0]):
+        if veh[i] != veh_model[i]:
+            return False
+    return True
+
+
+@jit(inline=True)
 def rotor_speed(thrust, veh):
     """(ω1..ω4) [rpm] = sqrt(F_i / kF) for rotor thrusts (f1..f4) [N]."""
     kf = veh[P_KF]

@@ -260,7 +260,7 @@ def quadsim_version() -> str:
         return "unknown"
 
 
-SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m")
+SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model")
 
 
 def _fields_dict(rec) -> dict:
@@ -280,6 +280,7 @@ def scenario_to_dict(sc) -> dict:
         "config": _fields_dict(sc.config),
         "start_m": None if sc.start_m is None else list(sc.start_m),
         "stop_m": None if sc.stop_m is None else list(sc.stop_m),
+        "model": None if sc.model is None else _fields_dict(sc.model),
     }
 
 
@@ -340,6 +341,9 @@ def scenario_from_dict(d: dict):
     parts = {}
     for key, cls in (("vehicle", Vehicle), ("config", SimConfig)):
         parts[key] = _record(cls, d.get(key, {}), f"{key}.", f"scenario.{key}.", errors)
+    model = None
+    if d.get("model") is not None:
+        model = _record(Vehicle, d["model"], "vehicle.", "scenario.model.", errors)
     start, stop = _point(d, "start_m", errors), _point(d, "stop_m", errors)
     if start is not None and traj is not None and parts["config"] is not None:
         try:
@@ -350,7 +354,7 @@ def scenario_from_dict(d: dict):
         raise FileErrors(errors)
     try:
         return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
-                        start_m=start, stop_m=stop)
+                        start_m=start, stop_m=stop, model=model)
     except ValueError as exc:  # pragma: no cover - every rule is checked above
         raise FileErrors([f"scenario: {exc}"]) from None
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from quadsim._jit import jit, prange
 from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, as_tuple, mix, rk4, rk4_rigid, rotor_speed, rotor_wrench
+from quadsim.dynamics import N_STATE, actuate, as_tuple, rk4, rk4_rigid, rotor_speed, rotor_wrench, same_vehicle
 from quadsim.params import P_G, P_KF, P_MASS, P_MOTOR_K
 from quadsim.rotation import euler_zxy_from_quat
 
@@ -86,8 +86,11 @@ def controller_view(x):
 
 
 @jit
-def run_one(x, veh, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
+def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,).
+
+    veh: the plant (packed Vehicle: the physics); veh_model: the vehicle the controller believes in
+    (its laws, mixer allocation and limits; the same array, or an equal one, for a perfect model).
 
     ref (n_steps + 1, REF_COLS): reference at every physics step t_k = k·dt. loop (Loop): rates and
     termination; the goal test runs after each iteration from iteration loop.goal_from_iter on, the
@@ -102,6 +105,7 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
     f_hover = veh[P_MASS] * veh[P_G] / 4.0
     kf = veh[P_KF]
     lag = veh[P_MOTOR_K] > 0.0
+    same = same_vehicle(veh, veh_model)
     sample_dt = dt * steps_per_sample
     y = as_tuple(x)  # the state, as a tuple in the hot loop
     s = controller_view(y)
@@ -125,10 +129,10 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
                     s = controller_view(y)
                     if to_outer == 0:
                         to_outer = inner_per_outer
-                        cmd = controller_outer(ctrl_id, ref, k, s, gains, veh, cmd)
+                        cmd = controller_outer(ctrl_id, ref, k, s, gains, veh_model, cmd)
                     to_outer -= 1
-                    wrench_cmd = controller_inner(ctrl_id, ref, k, cmd, s, gains, veh)
-                    thrust, wrench, sat = mix(wrench_cmd, veh)
+                    wrench_cmd = controller_inner(ctrl_id, ref, k, cmd, s, gains, veh_model)
+                    thrust, wrench, sat = actuate(wrench_cmd, veh, veh_model, same)
                     if lag:
                         omega_des = rotor_speed(thrust, veh)
                 if sub == 0:
@@ -204,13 +208,13 @@ def run_one(x, veh, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
 
 
 @jit(parallel=True)
-def run_batch(x0s, veh, ctrl_id, gains_rows, ref, stops, loop, rec, x_final, accs) -> None:
+def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, rec, x_final, accs) -> None:
     """run_one for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), in
     parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
     (B, N_ACC), end states x_final."""
     for b in prange(x0s.shape[0]):
         x = x0s[b].copy()
         acc = np.zeros(N_ACC)
-        run_one(x, veh, ctrl_id, gains_rows[b], ref, stops[b], loop, rec, acc)
+        run_one(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, rec, acc)
         accs[b] = acc
         x_final[b] = x

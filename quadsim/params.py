@@ -69,6 +69,25 @@ class Vehicle:
             set_(self, "motor_lag_per_s", v.positive("vehicle.motor_lag_per_s", self.motor_lag_per_s))
         set_(self, "yaw_through_rotors", bool(self.yaw_through_rotors))
 
+    def with_errors(self, *, mass_pct: float = 0.0, inertia_pct: float = 0.0, k_f_pct: float = 0.0,
+                    arm_pct: float = 0.0) -> Vehicle:
+        """This vehicle with relative parameter errors [%]: mass (1 + mass_pct/100)·m, and likewise
+        each inertia, kF (kM scales with it: the rotors' kM/kF stays) and the arm length. Used as
+        the plant of a scenario whose model is this vehicle (`--mass-error PCT`, ...)."""
+        from dataclasses import replace
+
+        scale = {}
+        for name, pct in (("mass_pct", mass_pct), ("inertia_pct", inertia_pct), ("k_f_pct", k_f_pct),
+                          ("arm_pct", arm_pct)):
+            f = 1.0 + v.finite(f"errors.{name}", pct) / 100.0
+            if not f > 0.0:
+                raise ValueError(f"errors.{name}: must be > -100 %, got {pct:g}")
+            scale[name] = f
+        return replace(self, mass_kg=self.mass_kg * scale["mass_pct"],
+                       inertia_kgm2=tuple(i * scale["inertia_pct"] for i in self.inertia_kgm2),
+                       k_f=self.k_f * scale["k_f_pct"], k_m=self.k_m * scale["k_f_pct"],
+                       arm_length_m=self.arm_length_m * scale["arm_pct"])
+
     @property
     def hover_thrust_N(self) -> float:
         """Total thrust m·g [N] that holds hover."""

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, derivative, initial_state, mix, rotor_speed
+from quadsim.dynamics import N_STATE, actuate, derivative, initial_state, rotor_speed
 from quadsim.kernel import controller_view, goal_reached
 from quadsim.simulate import Scenario
 
@@ -38,8 +38,10 @@ class ReferenceRun:
 def continuous_rhs(scenario: Scenario):
     """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
     veh = scenario.vehicle.packed()
+    veh_model = scenario.controller_vehicle.packed()
+    same = scenario.model is None or scenario.model == scenario.vehicle
     psi0 = scenario.trajectory.initial_yaw_rad
-    gains = scenario.controller.packed(scenario.vehicle, design_yaw_rad=psi0)
+    gains = scenario.controller.packed(scenario.controller_vehicle, design_yaw_rad=psi0)
     ctrl = scenario.controller.ctrl_id
     traj = scenario.trajectory
     lag = scenario.vehicle.motor_lag_per_s is not None
@@ -49,9 +51,9 @@ def continuous_rhs(scenario: Scenario):
     def f(t, x):
         ref = traj.evaluate(t).packed()
         s = controller_view(x)
-        cmd = controller_outer(ctrl, ref, 0, s, gains, veh, cmd0)
-        wrench_cmd = controller_inner(ctrl, ref, 0, cmd, s, gains, veh)
-        thrust, wrench, _ = mix(wrench_cmd, veh)
+        cmd = controller_outer(ctrl, ref, 0, s, gains, veh_model, cmd0)
+        wrench_cmd = controller_inner(ctrl, ref, 0, cmd, s, gains, veh_model)
+        thrust, wrench, _ = actuate(wrench_cmd, veh, veh_model, same)
         omega_des = np.asarray(rotor_speed(thrust, veh)) if lag else np.zeros(4)
         derivative(x, np.asarray(wrench), omega_des, veh, out)
         return out.copy()

@@ -40,8 +40,10 @@ def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -
 
 @dataclass(frozen=True)
 class Scenario:
-    """One flight: trajectory, controller gains, vehicle, config, and start/stop points [m] (3,)
-    in W (None = the trajectory's own start / end point). Immutable and hashable."""
+    """One flight: trajectory, controller gains, vehicle (the plant: the physics), config,
+    start/stop points [m] (3,) in W (None = the trajectory's own start / end point) and model: the
+    vehicle the controller believes in (None = the plant; see `controller_vehicle`). Immutable
+    and hashable."""
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
     controller: Gains = field(default_factory=PDGains)
@@ -49,6 +51,7 @@ class Scenario:
     config: SimConfig = field(default_factory=SimConfig)
     start_m: tuple[float, float, float] | None = None
     stop_m: tuple[float, float, float] | None = None
+    model: Vehicle | None = None
 
     def __post_init__(self):
         if not isinstance(self.trajectory, Trajectory):
@@ -57,6 +60,8 @@ class Scenario:
             raise ValueError(f"controller: expected PDGains or LQRGains, got {type(self.controller).__name__}")
         if not isinstance(self.vehicle, Vehicle):
             raise ValueError(f"vehicle: expected a Vehicle, got {type(self.vehicle).__name__}")
+        if self.model is not None and not isinstance(self.model, Vehicle):
+            raise ValueError(f"model: expected a Vehicle or None, got {type(self.model).__name__}")
         if not isinstance(self.config, SimConfig):
             raise ValueError(f"config: expected a SimConfig, got {type(self.config).__name__}")
         for name in ("start_m", "stop_m"):
@@ -65,6 +70,13 @@ class Scenario:
                 object.__setattr__(self, name, v.vector(name.removesuffix("_m"), val, 3))
         if self.start_m is not None:
             check_start("start_m", self.start_m, self.trajectory, self.config)
+
+    @property
+    def controller_vehicle(self) -> Vehicle:
+        """The vehicle the controller believes in (`model`; None: the plant `vehicle` itself). The
+        control laws, the mixer's allocation and limits and the LQR design use it; the physics
+        uses `vehicle`."""
+        return self.vehicle if self.model is None else self.model
 
     @property
     def start(self) -> tuple[float, float, float]:
@@ -154,9 +166,10 @@ def kernel_args(scenario: Scenario) -> dict:
     (shared by simulate and the batch API)."""
     sc = scenario
     psi0 = sc.trajectory.initial_yaw_rad
+    veh = sc.vehicle.packed()
     return dict(
-        veh=sc.vehicle.packed(), ctrl_id=sc.controller.ctrl_id,
-        gains=sc.controller.packed(sc.vehicle, design_yaw_rad=psi0),
+        veh=veh, veh_model=veh if sc.model is None else sc.model.packed(), ctrl_id=sc.controller.ctrl_id,
+        gains=sc.controller.packed(sc.controller_vehicle, design_yaw_rad=psi0),
         ref=reference_table(sc.trajectory, sc.config), stop=np.asarray(sc.stop, dtype=float), loop=loop_of(sc),
     )
 

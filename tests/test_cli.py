@@ -246,3 +246,17 @@ def test_export_scenario_flies_the_file(tmp_path, capsys):
     d = json.loads((out / "run.json").read_text())
     assert d["scenario"] == io.scenario_to_dict(sc) and io.load_scenario(out / "run.json") == sc
     assert d["mse_m2"] == q.simulate(sc).metrics.mse_m2
+
+
+def test_parameter_errors_fly_a_plant_unlike_the_model():
+    out = subprocess.run([sys.executable, "-m", "quadsim", "run", "--trajectory", "hover", "--traj-param",
+                          "duration_s=20", "--max-time", "20", "--mass-error", "10", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert d["final_error_m"] == pytest.approx(0.1 * 9.81 / 18.5, rel=0.02)  # closed form, see test_realism
+    assert d["scenario"]["vehicle"]["mass_kg"] == pytest.approx(0.033) and d["scenario"]["model"]["mass_kg"] == 0.03
+    bad = subprocess.run([sys.executable, "-m", "quadsim", "run", "--inertia-error", "-150"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        "quadsim: error: errors.inertia_pct: must be > -100 %, got -150"]
