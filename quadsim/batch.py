@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim._jit import JIT_ENABLED
+from quadsim.disturbance import rng_stream
 from quadsim.dynamics import N_STATE, initial_state
 from quadsim.kernel import N_ACC, no_recorder, run_batch
 from quadsim.metrics import Metrics
@@ -50,11 +51,12 @@ def _points(name: str, pts, n: int, default) -> np.ndarray:
 
 
 def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None, stops=None,
-                   threads: int | None = None) -> BatchResult:
+                   run_indices: Sequence[int] | None = None, threads: int | None = None) -> BatchResult:
     """Fly base with each of `gains` (sequence of gains records of one controller type) and/or
-    each start/stop point (B, 3) [m]; sequences given must agree in length B.
+    each start/stop point (B, 3) [m] and/or each run index (the random stream of a disturbed
+    scenario; default 0, 1, …, B−1); sequences given must agree in length B.
     threads: numba worker threads (default: all cores)."""
-    lengths = {len(x) for x in (gains, starts, stops) if x is not None}
+    lengths = {len(x) for x in (gains, starts, stops, run_indices) if x is not None}
     if len(lengths) > 1:
         raise ValueError(f"batch: gains, starts and stops must have one length, got {sorted(lengths)}")
     n = lengths.pop() if lengths else 1
@@ -73,6 +75,10 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
             check_start(f"starts[{i}]", p, base.trajectory, base.config)
     x0s = np.array([initial_state(base.vehicle, p) for p in start_rows])
     stop_rows = _points("stops", stops, n, base.stop)
+    idx = range(n) if run_indices is None else [int(i) for i in run_indices]
+    if len(idx) != n:
+        raise ValueError(f"run_indices: expected {n}, got {len(idx)}")
+    streams = np.array([rng_stream(base.disturbance.seed, i) for i in idx], dtype=np.int64).reshape(n, 2)
     x_final = np.empty((n, N_STATE))
     accs = np.empty((n, N_ACC))
     if JIT_ENABLED:
@@ -81,8 +87,9 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
         prev = numba.get_num_threads()
         numba.set_num_threads(max(1, min(threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
     try:
-        del args["gains"], args["stop"]
-        run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, rec=no_recorder(), x_final=x_final, accs=accs)
+        del args["gains"], args["stop"], args["stream"]
+        run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, streams=streams, rec=no_recorder(),
+                  x_final=x_final, accs=accs)
     finally:
         if JIT_ENABLED:
             numba.set_num_threads(prev)

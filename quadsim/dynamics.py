@@ -212,23 +212,24 @@ def _combine17(x, h6, k1, k2, k3, k4):
 
 
 @jit(inline=True)
-def rigid_body_dot(x, F, M1, M2, M3, veh):
+def rigid_body_dot(x, F, M1, M2, M3, veh, wind):
     """ẋ[0:13] as a 13-tuple for state x (tuple or array; entries 0..12 read) under thrust F [N]
-    along b3 and body moments (M1, M2, M3) [N·m]:
+    along b3 and body moments (M1, M2, M3) [N·m], in the wind `wind` (3-tuple, W) [m/s]:
 
-    m·v̇_w = -m·g·e3 + R_wb·(0, 0, F) - R_wb·D·R_wbᵀ·v_w              (report eq. 3 plus drag)
+    m·v̇_w = -m·g·e3 + R_wb·(0, 0, F) - R_wb·D·R_wbᵀ·(v_w − wind)     (report eq. 3 plus drag)
     I·ω̇_b = M - ω_b × (I·ω_b)                                        (report eq. 4)
     q̇ = ½·q ⊗ (0, ω_b) + K(1 - |q|²)·q
     """
     ixx, iyy, izz = veh[P_IXX], veh[P_IYY], veh[P_IZZ]
     vx, vy, vz = x[3], x[4], x[5]
+    ax, ay, az = vx - wind[0], vy - wind[1], vz - wind[2]  # velocity relative to the air
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     p, q, r = x[10], x[11], x[12]
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_rot_tuple(qw, qx, qy, qz)
-    # drag: v_b = R_wbᵀ v_w, f_b = -D v_b (+ thrust along b3), f_w = R_wb f_b
-    vbx = r00 * vx + r10 * vy + r20 * vz
-    vby = r01 * vx + r11 * vy + r21 * vz
-    vbz = r02 * vx + r12 * vy + r22 * vz
+    # drag: v_b = R_wbᵀ (v_w − wind), f_b = -D v_b (+ thrust along b3), f_w = R_wb f_b
+    vbx = r00 * ax + r10 * ay + r20 * az
+    vby = r01 * ax + r11 * ay + r21 * az
+    vbz = r02 * ax + r12 * ay + r22 * az
     fbx = -veh[P_DX] * vbx
     fby = -veh[P_DY] * vby
     fbz = -veh[P_DZ] * vbz + F
@@ -252,7 +253,7 @@ def rigid_body_dot(x, F, M1, M2, M3, veh):
 
 
 @jit(inline=True)
-def state_dot(x, wrench, omega_des, veh):
+def state_dot(x, wrench, omega_des, veh, wind):
     """ẋ as a 17-tuple for state x (17-tuple or array), applied wrench (F [N], M1, M2, M3 [N·m])
     and rotor speed command omega_des (4,) [rpm] (both arrays or 4-tuples).
     With motor lag (veh motor gain k > 0): ω̇_i = k(ω_des,i - ω_i), and F, M1, M2 (and M3 when the
@@ -263,52 +264,52 @@ def state_dot(x, wrench, omega_des, veh):
         kf = veh[P_KF]
         w = rotor_wrench((kf * x[13] * x[13], kf * x[14] * x[14], kf * x[15] * x[15], kf * x[16] * x[16]),
                          wrench[3], veh)
-        d = rigid_body_dot(x, w[0], w[1], w[2], w[3], veh)
+        d = rigid_body_dot(x, w[0], w[1], w[2], w[3], veh, wind)
         return d + (
             k_motor * (omega_des[0] - x[13]),
             k_motor * (omega_des[1] - x[14]),
             k_motor * (omega_des[2] - x[15]),
             k_motor * (omega_des[3] - x[16]),
         )
-    d = rigid_body_dot(x, wrench[0], wrench[1], wrench[2], wrench[3], veh)
+    d = rigid_body_dot(x, wrench[0], wrench[1], wrench[2], wrench[3], veh, wind)
     return d + (0.0, 0.0, 0.0, 0.0)
 
 
 @jit
-def derivative(x, wrench, omega_des, veh, out) -> None:
-    """Array form of state_dot: ẋ (N_STATE,) into out for x (N_STATE,)."""
-    d = state_dot(as_tuple(x), wrench, omega_des, veh)
+def derivative(x, wrench, omega_des, veh, wind, out) -> None:
+    """Array form of state_dot: ẋ (N_STATE,) into out for x (N_STATE,), wind (3,) [m/s]."""
+    d = state_dot(as_tuple(x), wrench, omega_des, veh, (wind[0], wind[1], wind[2]))
     for i in range(N_STATE):
         out[i] = d[i]
 
 
 @jit(inline=True)
-def rk4_rigid(x, wrench, veh, dt):
+def rk4_rigid(x, wrench, veh, dt, wind):
     """One classical RK4 step of length dt [s] of the rigid-body state x[:13] (tuple) under a
     wrench held over the step (zero-order hold, ideal motors); returns the new 13-tuple."""
     F, M1, M2, M3 = wrench[0], wrench[1], wrench[2], wrench[3]
-    k1 = rigid_body_dot(x, F, M1, M2, M3, veh)
-    k2 = rigid_body_dot(_axpy13(x, 0.5 * dt, k1), F, M1, M2, M3, veh)
-    k3 = rigid_body_dot(_axpy13(x, 0.5 * dt, k2), F, M1, M2, M3, veh)
-    k4 = rigid_body_dot(_axpy13(x, dt, k3), F, M1, M2, M3, veh)
+    k1 = rigid_body_dot(x, F, M1, M2, M3, veh, wind)
+    k2 = rigid_body_dot(_axpy13(x, 0.5 * dt, k1), F, M1, M2, M3, veh, wind)
+    k3 = rigid_body_dot(_axpy13(x, 0.5 * dt, k2), F, M1, M2, M3, veh, wind)
+    k4 = rigid_body_dot(_axpy13(x, dt, k3), F, M1, M2, M3, veh, wind)
     return _combine13(x, dt / 6.0, k1, k2, k3, k4)
 
 
 @jit(inline=True)
-def rk4(x, wrench, omega_des, veh, dt):
+def rk4(x, wrench, omega_des, veh, dt, wind):
     """One classical RK4 step of length dt [s] of the full 17-tuple x (rotor states included),
     inputs held over the step; returns the new 17-tuple."""
-    k1 = state_dot(x, wrench, omega_des, veh)
-    k2 = state_dot(_axpy17(x, 0.5 * dt, k1), wrench, omega_des, veh)
-    k3 = state_dot(_axpy17(x, 0.5 * dt, k2), wrench, omega_des, veh)
-    k4 = state_dot(_axpy17(x, dt, k3), wrench, omega_des, veh)
+    k1 = state_dot(x, wrench, omega_des, veh, wind)
+    k2 = state_dot(_axpy17(x, 0.5 * dt, k1), wrench, omega_des, veh, wind)
+    k3 = state_dot(_axpy17(x, 0.5 * dt, k2), wrench, omega_des, veh, wind)
+    k4 = state_dot(_axpy17(x, dt, k3), wrench, omega_des, veh, wind)
     return _combine17(x, dt / 6.0, k1, k2, k3, k4)
 
 
 @jit
 def rk4_step(x, wrench, omega_des, veh, dt) -> None:
     """Array form of rk4: one step in place on x (N_STATE,)."""
-    y = rk4(as_tuple(x), wrench, omega_des, veh, dt)
+    y = rk4(as_tuple(x), wrench, omega_des, veh, dt, (0.0, 0.0, 0.0))
     for i in range(N_STATE):
         x[i] = y[i]
 
@@ -333,11 +334,13 @@ def initial_state(
 
 
 def state_derivative(
-    x: np.ndarray, wrench: np.ndarray, vehicle: Vehicle, *, omega_des_rpm: np.ndarray | None = None
+    x: np.ndarray, wrench: np.ndarray, vehicle: Vehicle, *, omega_des_rpm: np.ndarray | None = None,
+    wind_mps=(0.0, 0.0, 0.0),
 ) -> np.ndarray:
-    """ẋ (N_STATE,) of state x (N_STATE,) under an applied wrench (4,) = (F [N], M [N·m]) —
-    no rotor limits applied here (see `mix`)."""
+    """ẋ (N_STATE,) of state x (N_STATE,) under an applied wrench (4,) = (F [N], M [N·m]) in the
+    wind wind_mps (3,) [m/s] — no rotor limits applied here (see `mix`)."""
     out = np.empty(N_STATE)
     od = np.zeros(4) if omega_des_rpm is None else np.asarray(omega_des_rpm, dtype=float)
-    derivative(np.asarray(x, dtype=float), np.asarray(wrench, dtype=float), od, vehicle.packed(), out)
+    derivative(np.asarray(x, dtype=float), np.asarray(wrench, dtype=float), od, vehicle.packed(),
+               np.asarray(wind_mps, dtype=float), out)
     return out

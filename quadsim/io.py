@@ -74,7 +74,7 @@ def _init_defaults(cls) -> dict:
             for f in fields(cls) if f.init}
 
 
-def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str]) -> dict:
+def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str], list_fields=()) -> dict:
     """The entries of `values` whose JSON/TOML type fits the field's default (number, list of
     numbers, true/false, string; null where the default is None); an error for each other one."""
     ok = {}
@@ -100,8 +100,9 @@ def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str]) -
                 if bad and len(val) == len(d):  # check the other elements' values too
                     val = [d[i] if i in bad else x for i, x in enumerate(val)]
                 good = not bad or len(val) == len(d)
-        else:  # a number, or (default None) a number or null
-            good = _is_number(val) or (d is None and val is None)
+        else:  # a number, or (default None) a number or null; a list of numbers where list_fields allows
+            good = _is_number(val) or (d is None and (val is None or (
+                key in list_fields and isinstance(val, list | tuple) and all(_is_number(x) for x in val))))
             if not good:
                 errors.append(f"{name}: expected a number{' or null' if d is None else ''}, got {_show(val)}")
         if good:
@@ -153,7 +154,7 @@ def _build(cls, values: dict, record_prefix: str, file_prefix: str, errors: list
         return rec if len(errors) == n_errors else None
 
 
-def _record(cls, section, record_prefix: str, file_prefix: str, errors: list[str], *, skip=()):
+def _record(cls, section, record_prefix: str, file_prefix: str, errors: list[str], *, skip=(), list_fields=()):
     """A record from a file's table `section`: unknown keys, types and values all checked."""
     if not isinstance(section, dict):
         errors.append(f"{file_prefix.rstrip('.')}: expected a table, got {_show(section)}")
@@ -168,7 +169,7 @@ def _record(cls, section, record_prefix: str, file_prefix: str, errors: list[str
         else:
             values[key] = val
     n_errors = len(errors)
-    values = _check_types(values, defaults, file_prefix, errors)
+    values = _check_types(values, defaults, file_prefix, errors, list_fields)
     rec = _build(cls, values, record_prefix, file_prefix, errors)
     return rec if len(errors) == n_errors else None
 
@@ -260,7 +261,8 @@ def quadsim_version() -> str:
         return "unknown"
 
 
-SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model")
+SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model",
+                 "disturbance")
 
 
 def _fields_dict(rec) -> dict:
@@ -281,7 +283,35 @@ def scenario_to_dict(sc) -> dict:
         "start_m": None if sc.start_m is None else list(sc.start_m),
         "stop_m": None if sc.stop_m is None else list(sc.stop_m),
         "model": None if sc.model is None else _fields_dict(sc.model),
+        "disturbance": disturbance_to_dict(sc.disturbance),
     }
+
+
+def disturbance_to_dict(d) -> dict:
+    """A Disturbance as a JSON/TOML-ready dict (gust and turbulence as nested tables or null)."""
+    out = _fields_dict(d)
+    out["gust"] = None if d.gust is None else _fields_dict(d.gust)
+    out["turbulence"] = None if d.turbulence is None else _fields_dict(d.turbulence)
+    return out
+
+
+def disturbance_from_dict(section, file_prefix: str, errors: list[str]):
+    """The Disturbance of a table (missing keys: defaults); problems appended to `errors`."""
+    from quadsim.disturbance import Disturbance, Gust, Turbulence
+
+    if not isinstance(section, dict):
+        errors.append(f"{file_prefix.rstrip('.')}: expected a table, got {_show(section)}")
+        return None
+    n = len(errors)
+    parts = {}
+    for key, cls in (("gust", Gust), ("turbulence", Turbulence)):
+        sub = section.get(key)
+        parts[key] = None if sub is None else _record(cls, sub, f"disturbance.{key}.", f"{file_prefix}{key}.", errors,
+                                                      list_fields=("sigma_mps", "length_m"))
+    rec = _record(Disturbance, section, "disturbance.", file_prefix, errors, skip=("gust", "turbulence"))
+    if rec is None or len(errors) != n:
+        return None
+    return rec.with_(**parts)
 
 
 def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[str], default):
@@ -344,6 +374,7 @@ def scenario_from_dict(d: dict):
     model = None
     if d.get("model") is not None:
         model = _record(Vehicle, d["model"], "vehicle.", "scenario.model.", errors)
+    disturbance = disturbance_from_dict(d.get("disturbance", {}), "scenario.disturbance.", errors)
     start, stop = _point(d, "start_m", errors), _point(d, "stop_m", errors)
     if start is not None and traj is not None and parts["config"] is not None:
         try:
@@ -354,7 +385,7 @@ def scenario_from_dict(d: dict):
         raise FileErrors(errors)
     try:
         return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
-                        start_m=start, stop_m=stop, model=model)
+                        start_m=start, stop_m=stop, model=model, disturbance=disturbance)
     except ValueError as exc:  # pragma: no cover - every rule is checked above
         raise FileErrors([f"scenario: {exc}"]) from None
 

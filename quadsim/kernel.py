@@ -20,6 +20,7 @@ from quadsim._jit import jit, prange
 from quadsim.controllers.base import controller_inner, controller_outer
 from quadsim.dynamics import N_STATE, actuate, as_tuple, rk4, rk4_rigid, rotor_speed, rotor_wrench, same_vehicle
 from quadsim.params import P_G, P_KF, P_MASS, P_MOTOR_K
+from quadsim.rng import normal_pair
 from quadsim.rotation import euler_zxy_from_quat
 
 RUNNING, REACHED_GOAL, TIMEOUT, DIVERGED_NONFINITE, DIVERGED_ERROR = 0, 1, 2, 3, 4
@@ -52,8 +53,9 @@ class Loop(NamedTuple):
 
 class Recorder(NamedTuple):
     """Where a run writes its samples (store=False: nowhere; the arrays are then 1-row dummies):
-    x (N, N_STATE) state, s (N, 12) controller view, wrench (N, 4) applied (F, M), thrust (N, 4)
-    rotor thrusts [N], sat (N,) a rotor at a limit."""
+    x (N, N_STATE) state, s (N, 12) true controller view, wrench (N, 4) applied (F, M), thrust
+    (N, 4) rotor thrusts [N], sat (N,) a rotor at a limit, wind (N, 3) the wind [m/s], meas (N, 12)
+    what the controller last measured (noise and latency included)."""
 
     store: bool
     x: np.ndarray
@@ -61,12 +63,80 @@ class Recorder(NamedTuple):
     wrench: np.ndarray
     thrust: np.ndarray
     sat: np.ndarray
+    wind: np.ndarray
+    meas: np.ndarray
 
 
 def no_recorder() -> Recorder:
     """A Recorder that stores nothing (metrics-only runs)."""
     d2 = np.zeros((1, 1))
-    return Recorder(False, d2, d2, d2, d2, np.zeros(1, dtype=np.bool_))
+    return Recorder(False, d2, d2, d2, d2, np.zeros(1, dtype=np.bool_), d2, d2)
+
+
+class World(NamedTuple):
+    """The disturbances as the kernel reads them (`simulate.world_of` builds it from a
+    quadsim.Disturbance): wind (3,) constant [m/s]; gust (5,) amplitude x, y, z [m/s], start [s],
+    length [s] (length 0: none); turbulence: on, physics steps per update, the exact discrete
+    filter z ← ad·z + ld·n, wind = c·z (5 states) and p_chol, the Cholesky factor of its stationary
+    covariance (the filter starts there); noise (4,) σ of position [m], velocity [m/s], attitude
+    [rad], rates [rad/s]; latency in physics steps."""
+
+    wind: np.ndarray
+    gust: np.ndarray
+    turb_on: bool
+    turb_every: int
+    turb_ad: np.ndarray
+    turb_ld: np.ndarray
+    turb_c: np.ndarray
+    turb_p_chol: np.ndarray
+    noise: np.ndarray
+    latency_steps: int
+
+
+def calm_world() -> World:
+    z5 = np.zeros((5, 5))
+    return World(np.zeros(3), np.zeros(5), False, 1, z5, z5, np.zeros((3, 5)), z5, np.zeros(4), 0)
+
+
+@jit(inline=True)
+def _turbulence_step(z, world, state, inc):
+    """z ← ad·z + ld·n in place (n: 5 standard normals of the stream); returns the stream state."""
+    state, n0, n1 = normal_pair(state, inc)
+    state, n2, n3 = normal_pair(state, inc)
+    state, n4, _ = normal_pair(state, inc)
+    n = (n0, n1, n2, n3, n4)
+    z0 = (z[0], z[1], z[2], z[3], z[4])
+    for i in range(5):
+        acc_i = 0.0
+        for j in range(5):
+            acc_i += world.turb_ad[i, j] * z0[j] + world.turb_ld[i, j] * n[j]
+        z[i] = acc_i
+    return state
+
+
+@jit(inline=True)
+def _gust(world, t):
+    """The 1−cos gust's wind (3-tuple) at time t [s]."""
+    length = world.gust[4]
+    t0 = world.gust[3]
+    if length <= 0.0 or t < t0 or t > t0 + length:
+        return 0.0, 0.0, 0.0
+    a = 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / length))
+    return a * world.gust[0], a * world.gust[1], a * world.gust[2]
+
+
+@jit(inline=True)
+def _noisy(s, noise, state, inc):
+    """The view s (12-tuple) with Gaussian noise of σ noise (pos, vel, att, rate); new stream state."""
+    state, a0, a1 = normal_pair(state, inc)
+    state, a2, a3 = normal_pair(state, inc)
+    state, a4, a5 = normal_pair(state, inc)
+    state, b0, b1 = normal_pair(state, inc)
+    state, b2, b3 = normal_pair(state, inc)
+    state, b4, b5 = normal_pair(state, inc)
+    sp, sv, sa, sr = noise[0], noise[1], noise[2], noise[3]
+    return state, (s[0] + sp * a0, s[1] + sp * a1, s[2] + sp * a2, s[3] + sv * a3, s[4] + sv * a4, s[5] + sv * a5,
+                   s[6] + sa * b0, s[7] + sa * b1, s[8] + sa * b2, s[9] + sr * b3, s[10] + sr * b4, s[11] + sr * b5)
 
 
 @jit(inline=True)
@@ -86,16 +156,19 @@ def controller_view(x):
 
 
 @jit
-def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, rec, acc) -> None:
+def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, rec, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,).
 
     veh: the plant (packed Vehicle: the physics); veh_model: the vehicle the controller believes in
     (its laws, mixer allocation and limits; the same array, or an equal one, for a perfect model).
+    world (World): wind, gust, turbulence, sensor noise, latency; stream (2,) int64: the run's
+    PCG32 (state, increment).
 
     ref (n_steps + 1, REF_COLS): reference at every physics step t_k = k·dt. loop (Loop): rates and
     termination; the goal test runs after each iteration from iteration loop.goal_from_iter on, the
     run times out after loop.max_iter iterations. rec (Recorder): where the samples go, if stored.
     """
+    state, inc = stream[0], stream[1]
     steps_per_sample, samples_per_iter = loop.steps_per_sample, loop.samples_per_iter
     steps_per_outer, steps_per_inner = loop.steps_per_outer, loop.steps_per_inner
     max_iter, goal_from_iter, dt, diverge_m = loop.max_iter, loop.goal_from_iter, loop.dt, loop.diverge_m
@@ -108,7 +181,31 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, rec, acc) -> Non
     same = same_vehicle(veh, veh_model)
     sample_dt = dt * steps_per_sample
     y = as_tuple(x)  # the state, as a tuple in the hot loop
+    # --- the world: wind (constant + gust + turbulence, held over each physics step), noise, latency
+    w0, w1, w2 = world.wind[0], world.wind[1], world.wind[2]
+    gusty = world.gust[4] > 0.0
+    turb = world.turb_on
+    windy = gusty or turb or w0 != 0.0 or w1 != 0.0 or w2 != 0.0
+    wind = (w0, w1, w2)
+    z = np.zeros(5)  # turbulence filter state, drawn from its stationary distribution
+    tw = (0.0, 0.0, 0.0)
+    if turb:
+        state, n0, n1 = normal_pair(state, inc)
+        state, n2, n3 = normal_pair(state, inc)
+        state, n4, _ = normal_pair(state, inc)
+        n = (n0, n1, n2, n3, n4)
+        for i in range(5):
+            for j in range(5):
+                z[i] += world.turb_p_chol[i, j] * n[j]
+    to_turb = 0
+    noisy = world.noise[0] > 0.0 or world.noise[1] > 0.0 or world.noise[2] > 0.0 or world.noise[3] > 0.0
+    delay = world.latency_steps
+    hist = np.empty((delay + 1, 13))  # ring buffer of the last delay + 1 rigid-body states
+    for j in range(delay + 1):
+        for i in range(13):
+            hist[j, i] = y[i]
     s = controller_view(y)
+    meas = s
     cmd = (0.0, 0.0, 0.0, 0.0, 0.0)
     thrust = (0.0, 0.0, 0.0, 0.0)
     wrench = (0.0, 0.0, 0.0, 0.0)
@@ -124,9 +221,31 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, rec, acc) -> Non
     while status == RUNNING:
         for _ in range(samples_per_iter):
             for sub in range(steps_per_sample):
+                if windy:
+                    if turb:
+                        if to_turb == 0:
+                            to_turb = world.turb_every
+                            state = _turbulence_step(z, world, state, inc)
+                            tw = (world.turb_c[0, 0] * z[0],
+                                  world.turb_c[1, 1] * z[1] + world.turb_c[1, 2] * z[2],
+                                  world.turb_c[2, 3] * z[3] + world.turb_c[2, 4] * z[4])
+                        to_turb -= 1
+                    g = _gust(world, k * dt) if gusty else (0.0, 0.0, 0.0)
+                    wind = (w0 + g[0] + tw[0], w1 + g[1] + tw[1], w2 + g[2] + tw[2])
+                if delay > 0:
+                    slot = k % (delay + 1)
+                    for i in range(13):
+                        hist[slot, i] = y[i]
                 if to_inner == 0:
                     to_inner = steps_per_inner
-                    s = controller_view(y)
+                    if delay > 0:
+                        old = (k - delay) % (delay + 1)
+                        s = controller_view(hist[old])
+                    else:
+                        s = controller_view(y)
+                    if noisy:
+                        state, s = _noisy(s, world.noise, state, inc)
+                    meas = s
                     if to_outer == 0:
                         to_outer = inner_per_outer
                         cmd = controller_outer(ctrl_id, ref, k, s, gains, veh_model, cmd)
@@ -179,11 +298,15 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, rec, acc) -> Non
                             rec.wrench[n_samples, i] = w_applied[i]
                             rec.thrust[n_samples, i] = f[i]
                         rec.sat[n_samples] = sat
+                        for i in range(3):
+                            rec.wind[n_samples, i] = wind[i]
+                        for i in range(12):
+                            rec.meas[n_samples, i] = meas[i]
                     n_samples += 1
                 if lag:
-                    y = rk4(y, wrench, omega_des, veh, dt)
+                    y = rk4(y, wrench, omega_des, veh, dt, wind)
                 else:
-                    y = rk4_rigid(y, wrench, veh, dt) + (y[13], y[14], y[15], y[16])
+                    y = rk4_rigid(y, wrench, veh, dt, wind) + (y[13], y[14], y[15], y[16])
                 k += 1
                 to_inner -= 1
             if status != RUNNING:
@@ -208,13 +331,14 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, rec, acc) -> Non
 
 
 @jit(parallel=True)
-def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, rec, x_final, accs) -> None:
-    """run_one for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), in
-    parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
-    (B, N_ACC), end states x_final."""
+def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
+              accs) -> None:
+    """run_one for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
+    (B, 2) in parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
+    (B, N_ACC), end states x_final. A run's result depends on its own rows only."""
     for b in prange(x0s.shape[0]):
         x = x0s[b].copy()
         acc = np.zeros(N_ACC)
-        run_one(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, rec, acc)
+        run_one(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
         accs[b] = acc
         x_final[b] = x

@@ -46,6 +46,7 @@ def continuous_rhs(scenario: Scenario):
     traj = scenario.trajectory
     lag = scenario.vehicle.motor_lag_per_s is not None
     out = np.empty(N_STATE)
+    no_wind = np.zeros(3)  # the reference integrator flies calm scenarios
     cmd0 = (0.0,) * 5
 
     def f(t, x):
@@ -55,7 +56,7 @@ def continuous_rhs(scenario: Scenario):
         wrench_cmd = controller_inner(ctrl, ref, 0, cmd, s, gains, veh_model)
         thrust, wrench, _ = actuate(wrench_cmd, veh, veh_model, same)
         omega_des = np.asarray(rotor_speed(thrust, veh)) if lag else np.zeros(4)
-        derivative(x, np.asarray(wrench), omega_des, veh, out)
+        derivative(x, np.asarray(wrench), omega_des, veh, no_wind, out)
         return out.copy()
 
     return f

@@ -10,6 +10,7 @@ import numpy as np
 
 from quadsim import _validate as v
 from quadsim.controllers import LQRGains, PDGains
+from quadsim.disturbance import Disturbance, dryden_filters, frozen_airspeed, rng_stream
 from quadsim.dynamics import N_STATE, initial_state
 from quadsim.kernel import (
     A_STATUS,
@@ -18,6 +19,8 @@ from quadsim.kernel import (
     N_ACC,
     Loop,
     Recorder,
+    World,
+    calm_world,
     run_one,
 )
 from quadsim.metrics import Failure, Metrics, classify_failure
@@ -42,8 +45,9 @@ def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -
 class Scenario:
     """One flight: trajectory, controller gains, vehicle (the plant: the physics), config,
     start/stop points [m] (3,) in W (None = the trajectory's own start / end point) and model: the
-    vehicle the controller believes in (None = the plant; see `controller_vehicle`). Immutable
-    and hashable."""
+    vehicle the controller believes in (None = the plant; see `controller_vehicle`), and the
+    disturbance: wind, turbulence, sensor noise, latency (quadsim.disturbance). Immutable and
+    hashable."""
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
     controller: Gains = field(default_factory=PDGains)
@@ -52,6 +56,7 @@ class Scenario:
     start_m: tuple[float, float, float] | None = None
     stop_m: tuple[float, float, float] | None = None
     model: Vehicle | None = None
+    disturbance: Disturbance = field(default_factory=Disturbance)
 
     def __post_init__(self):
         if not isinstance(self.trajectory, Trajectory):
@@ -62,6 +67,18 @@ class Scenario:
             raise ValueError(f"vehicle: expected a Vehicle, got {type(self.vehicle).__name__}")
         if self.model is not None and not isinstance(self.model, Vehicle):
             raise ValueError(f"model: expected a Vehicle or None, got {type(self.model).__name__}")
+        if not isinstance(self.disturbance, Disturbance):
+            raise ValueError(f"disturbance: expected a Disturbance, got {type(self.disturbance).__name__}")
+        lat = self.disturbance.latency_s / self.config.dt_s
+        if abs(lat - round(lat)) > 1e-6:
+            raise ValueError(f"disturbance.latency_s: must be a whole number of physics steps of "
+                             f"{self.config.dt_s:g} s, got {self.disturbance.latency_s:g}")
+        t = self.disturbance.turbulence
+        if t is not None:
+            n = t.update_s / self.config.dt_s
+            if abs(n - round(n)) > 1e-6 or round(n) < 1:
+                raise ValueError(f"disturbance.turbulence.update_s: must be a whole number (≥ 1) of physics steps "
+                                 f"of {self.config.dt_s:g} s, got {t.update_s:g}")
         if not isinstance(self.config, SimConfig):
             raise ValueError(f"config: expected a SimConfig, got {type(self.config).__name__}")
         for name in ("start_m", "stop_m"):
@@ -97,6 +114,8 @@ class Result:
     pos_m, vel_mps (N, 3) in W; quat_wb (N, 4) (w, x, y, z); euler_rad (N, 3) (φ, θ, ψ), Z-X-Y;
     omega_b (N, 3) [rad/s]; ref: the reference at t_s; wrench (N, 4) applied (F [N], M [N·m]);
     rotor_thrust_N (N, 4); rotor_speed_rpm (N, 4); rotor_saturated (N,) bool.
+    wind_mps (N, 3) the wind [m/s]; measured (N, 12) what the controller last measured (p, v,
+    Z-X-Y angles, rates; noise and latency included). run_index: the random stream's index.
     final_state (N_STATE,) at t_end. reason: why the run stopped, in words. failure: None unless
     the run diverged, then how: 'non-finite', 'saturated', 'oscillation' or 'drift'
     (`metrics.classify_failure`, docs/architecture.md §2.4)."""
@@ -117,6 +136,9 @@ class Result:
     final_state: np.ndarray
     reason: str
     failure: str | None = None
+    wind_mps: np.ndarray | None = None
+    measured: np.ndarray | None = None
+    run_index: int = 0
 
     @property
     def status(self) -> str:
@@ -161,9 +183,31 @@ def loop_of(scenario: Scenario) -> Loop:
     )
 
 
-def kernel_args(scenario: Scenario) -> dict:
+@functools.lru_cache(maxsize=64)
+def world_of(scenario: Scenario) -> World:
+    """The kernel's World record of a scenario's disturbance (turbulence filters designed here)."""
+    d, cfg = scenario.disturbance, scenario.config
+    if d.calm:
+        return calm_world()
+    gust = np.zeros(5)
+    if d.gust is not None:
+        gust[:] = (*d.gust.amplitude_mps, d.gust.start_s, d.gust.length_s)
+    z5 = np.zeros((5, 5))
+    ad, ld, c, pc, every = z5, z5, np.zeros((3, 5)), z5, 1
+    if d.turbulence is not None:
+        t = d.turbulence
+        sigma, length = t.spec(scenario.start[2])
+        ad, ld, c, p = dryden_filters(sigma, length, frozen_airspeed(d, scenario.trajectory), t.update_s)
+        pc = np.linalg.cholesky(p + 1e-300 * np.eye(5)) if np.any(p) else z5
+        every = int(round(t.update_s / cfg.dt_s))
+    noise = np.array([d.noise_pos_m, d.noise_vel_mps, d.noise_att_rad, d.noise_rate_rps])
+    return World(np.asarray(d.wind_mps, dtype=float), gust, d.turbulence is not None, every, ad, ld, c, pc, noise,
+                 int(round(d.latency_s / cfg.dt_s)))
+
+
+def kernel_args(scenario: Scenario, run_index: int = 0) -> dict:
     """The compiled loop's arguments for a scenario but the state, recorder and accumulators
-    (shared by simulate and the batch API)."""
+    (shared by simulate and the batch API); run_index picks the random stream."""
     sc = scenario
     psi0 = sc.trajectory.initial_yaw_rad
     veh = sc.vehicle.packed()
@@ -171,6 +215,7 @@ def kernel_args(scenario: Scenario) -> dict:
         veh=veh, veh_model=veh if sc.model is None else sc.model.packed(), ctrl_id=sc.controller.ctrl_id,
         gains=sc.controller.packed(sc.controller_vehicle, design_yaw_rad=psi0),
         ref=reference_table(sc.trajectory, sc.config), stop=np.asarray(sc.stop, dtype=float), loop=loop_of(sc),
+        world=world_of(sc), stream=np.array(rng_stream(sc.disturbance.seed, run_index), dtype=np.int64),
     )
 
 
@@ -200,16 +245,19 @@ def _reason(metrics: Metrics, failure: Failure | None, scenario: Scenario) -> st
     return f"timeout at {metrics.flight_time_s:.2f} s ({metrics.iterations} iterations)"
 
 
-def simulate(scenario: Scenario | None = None) -> Result:
-    """Fly `scenario` (default: PD on the diamond helix) and return the Result."""
+def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
+    """Fly `scenario` (default: PD on the diamond helix) and return the Result. run_index selects
+    the random stream (with the disturbance's seed): run i of `montecarlo` is simulate(sc, run_index=i)."""
     sc = Scenario() if scenario is None else scenario
     if not isinstance(sc, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(sc).__name__}")
+    if isinstance(run_index, bool) or not isinstance(run_index, int | np.integer) or run_index < 0:
+        raise ValueError(f"run_index: expected an integer ≥ 0, got {run_index!r}")
     cfg = sc.config
-    args = kernel_args(sc)
+    args = kernel_args(sc, int(run_index))
     n_max = cfg.max_iterations * cfg.samples_per_iteration
     rec = Recorder(True, np.empty((n_max, N_STATE)), np.empty((n_max, 12)), np.empty((n_max, 4)),
-                   np.empty((n_max, 4)), np.zeros(n_max, dtype=np.bool_))
+                   np.empty((n_max, 4)), np.zeros(n_max, dtype=np.bool_), np.zeros((n_max, 3)), np.zeros((n_max, 12)))
     out_x, out_s, out_w, out_f, out_sat = rec.x, rec.s, rec.wrench, rec.thrust, rec.sat
     acc = np.zeros(N_ACC)
     x = initial_state(sc.vehicle, sc.start)
@@ -230,4 +278,5 @@ def simulate(scenario: Scenario | None = None) -> Result:
         ref=ref, wrench=out_w[:n].copy(), rotor_thrust_N=out_f[:n].copy(),
         rotor_speed_rpm=out_x[:n, 13:17].copy(), rotor_saturated=sat, final_state=x,
         reason=_reason(metrics, failure, sc), failure=None if failure is None else failure.kind,
+        wind_mps=rec.wind[:n].copy(), measured=rec.meas[:n].copy(), run_index=int(run_index),
     )

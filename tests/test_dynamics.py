@@ -110,7 +110,7 @@ def test_rk4_agrees_with_tight_solve_ivp_open_loop():
         rk4_step(x, wr, np.zeros(4), veh, dt)
 
         def f(_t, y, wr=wr):
-            derivative(y, wr, np.zeros(4), veh, out)
+            derivative(y, wr, np.zeros(4), veh, np.zeros(3), out)
             return out.copy()
 
         x_ref = solve_ivp(f, (t, t + dt), x_ref, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]

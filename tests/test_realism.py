@@ -73,3 +73,156 @@ def test_relative_errors_are_checked(field):
         q.Vehicle().with_errors(**{field: -100.0})
     with pytest.raises(ValueError, match=f"errors.{field}"):
         q.Vehicle().with_errors(**{field: float("nan")})
+
+
+# ---- wind, turbulence, noise, latency ---------------------------------------------------------------
+
+from quadsim.disturbance import (  # noqa: E402
+    Disturbance,
+    Gust,
+    Turbulence,
+    analytic_autocorrelation,
+    dryden_filters,
+    frozen_airspeed,
+    rng_stream,
+)
+
+
+def test_calm_world_reproduces_the_perfect_world_exactly():
+    base = q.simulate(q.Scenario())
+    calm = q.simulate(q.Scenario(disturbance=Disturbance(seed=123)))
+    np.testing.assert_array_equal(calm.pos_m, base.pos_m)
+    assert np.all(calm.wind_mps == 0.0)
+
+
+def test_constant_wind_offsets_the_hover_by_the_drag_closed_form():
+    """Report-PD hover in a constant 0.5 m/s wind along +x, drag D = 0.05 N·s/m on the velocity
+    relative to the air: at rest, D·w = m·kp_x·x, so x = D·w/(m·kp_x) ≈ +0.135 m downwind."""
+    veh = q.Vehicle()
+    r = hover(disturbance=Disturbance(wind_mps=(0.5, 0.0, 0.0)))
+    expected = veh.drag_Nspm[0] * 0.5 / (veh.mass_kg * q.PDGains().kp_pos[0])
+    assert expected == pytest.approx(0.1346, abs=1e-4)
+    assert r.pos_m[-1, 0] == pytest.approx(expected, rel=0.03)
+    assert np.allclose(r.wind_mps, (0.5, 0.0, 0.0))
+
+
+def test_gust_is_the_one_minus_cosine_bump():
+    g = Gust(amplitude_mps=(0.0, 2.0, 0.0), start_s=1.0, length_s=0.5)
+    r = q.simulate(q.Scenario(trajectory=HOVER, config=q.SimConfig(max_time_s=3.0), disturbance=Disturbance(gust=g)))
+    t = r.t_s
+    inside = (t >= 1.0) & (t <= 1.5)
+    expected = np.where(inside, 2.0 * 0.5 * (1.0 - np.cos(2 * np.pi * (t - 1.0) / 0.5)), 0.0)
+    np.testing.assert_allclose(r.wind_mps[:, 1], expected, atol=1e-12)
+    assert r.wind_mps[:, 1].max() == pytest.approx(2.0, abs=1e-9)
+    assert r.pos_m[150, 1] > 0.005  # the vehicle is blown along +y
+
+
+def test_latency_delays_what_the_controller_sees_exactly():
+    lat = q.simulate(q.Scenario(disturbance=Disturbance(latency_s=0.02)))
+    from quadsim.rotation import euler_zxy_from_quat
+
+    # with no noise, the measured view at sample n is the true state two samples (20 ms) earlier
+    view = np.column_stack([lat.pos_m, lat.vel_mps, np.array([euler_zxy_from_quat(*qq) for qq in lat.quat_wb]),
+                            lat.omega_b])
+    np.testing.assert_allclose(lat.measured[2:], view[:-2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lat.measured[:2, :3], np.tile(lat.pos_m[0], (2, 1)), atol=1e-12)
+    # 20 ms is too much for Table 1's stiff attitude loop (kp 1000/s²): it ends in a saturating limit cycle
+    assert lat.metrics.rotor_limit_fraction > 0.3 and q.simulate(q.Scenario()).metrics.rotor_limit_fraction == 0.0
+
+
+def test_sensor_noise_has_the_given_sigma_and_is_seeded():
+    d = Disturbance(noise_pos_m=0.01, noise_att_rad=0.002, seed=7)
+    sc = q.Scenario(trajectory=HOVER, config=q.SimConfig(max_time_s=20.0), disturbance=d)
+    r = q.simulate(sc)
+    from quadsim.rotation import euler_zxy_from_quat
+
+    # the controller updates at every physics step, so each sample's measurement is a fresh draw
+    e_pos = r.measured[:, 0:3] - r.pos_m
+    e_att = r.measured[:, 6:9] - np.array([euler_zxy_from_quat(*qq) for qq in r.quat_wb])
+    assert np.std(e_pos) == pytest.approx(0.01, rel=0.05) and abs(np.mean(e_pos)) < 0.001
+    assert np.std(e_att) == pytest.approx(0.002, rel=0.05)
+    np.testing.assert_array_equal(r.measured[:, 3:6], r.vel_mps)  # σ = 0: no noise there
+    again = q.simulate(sc)
+    np.testing.assert_array_equal(again.pos_m, r.pos_m)  # same seed, same run: identical
+    other = q.simulate(sc, run_index=1)
+    assert not np.array_equal(other.pos_m, r.pos_m)
+    reseeded = q.simulate(sc.with_(disturbance=d.with_(seed=8)))
+    assert not np.array_equal(reseeded.pos_m, r.pos_m)
+
+
+def test_rng_streams_differ_per_seed_and_run():
+    streams = {rng_stream(s, i) for s in range(20) for i in range(50)}
+    assert len(streams) == 1000 and all(inc % 2 == 1 for _, inc in streams)
+    from quadsim.rng import normals
+
+    z = normals(rng_stream(0, 0), 200_000)
+    assert abs(z.mean()) < 0.01 and z.std() == pytest.approx(1.0, abs=0.01)
+    assert np.mean(z**4) == pytest.approx(3.0, abs=0.05)  # Gaussian kurtosis
+
+
+def _long_turbulence(rate_hz: float, severity: str = "moderate", airspeed: float = 30.0):
+    """A 3600 s hover in Dryden turbulence at physics rate rate_hz: the recorded wind samples."""
+    t = Turbulence(severity, airspeed_mps=airspeed)
+    cfg = q.SimConfig(physics_rate_hz=rate_hz, outer_rate_hz=rate_hz, inner_rate_hz=rate_hz, max_time_s=3600.0)
+    sc = q.Scenario(trajectory=q.Hover(position_m=(0, 0, 1), duration_s=3600.0), config=cfg,
+                    disturbance=Disturbance(turbulence=t, seed=11))
+    r = q.simulate(sc)
+    assert r.status == "timeout"
+    sigma, length = t.spec(1.0)
+    return r, sigma, length
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rate_hz", [500.0, 2000.0])
+def test_dryden_sigma_matches_the_spec_at_any_physics_rate(rate_hz):
+    r, sigma, length = _long_turbulence(rate_hz)
+    np.testing.assert_allclose(np.std(r.wind_mps, axis=0), sigma, rtol=0.05)
+    assert np.abs(np.mean(r.wind_mps, axis=0)).max() < 0.1 * sigma.max()
+
+
+@pytest.mark.slow
+def test_dryden_autocorrelation_matches_the_analytic_form():
+    r, sigma, length = _long_turbulence(1000.0)
+    w = r.wind_mps - r.wind_mps.mean(axis=0)
+    dt = r.scenario.config.sample_s
+    lags = np.array([0.0, 0.25, 0.5, 1.0, 2.0]) * length[0] / 30.0  # in units of L_u/V
+    for lag in lags:
+        k = int(round(lag / dt))
+        emp = np.mean(w[: len(w) - k] * w[k:], axis=0)
+        ana = analytic_autocorrelation(sigma, length, 30.0, [k * dt])[0]
+        assert np.all(np.abs(emp - ana) <= 0.06 * sigma**2), (lag, emp, ana)
+
+
+def test_dryden_discretisation_is_exact_for_any_step():
+    sigma, length = Turbulence("light").spec(1.0)
+    for step in (0.001, 0.01, 0.1):
+        ad, ld, c, p = dryden_filters(sigma, length, 5.0, step)
+        # the stationary covariance is invariant under the discrete update, and gives σ² at the output
+        np.testing.assert_allclose(ad @ p @ ad.T + ld @ ld.T, p, rtol=1e-9, atol=1e-14)
+        np.testing.assert_allclose(np.diag(c @ p @ c.T), sigma**2, rtol=1e-9)
+
+
+def test_dryden_spec_follows_mil_f_8785c_low_altitude():
+    t = Turbulence("moderate")
+    sigma, length = t.spec(3.048)  # 10 ft: the spec's floor
+    w20 = 30 * 0.514444
+    assert sigma[2] == pytest.approx(0.1 * w20)
+    assert sigma[0] == pytest.approx(0.1 * w20 / (0.177 + 0.000823 * 10) ** 0.4)
+    assert length[2] == pytest.approx(3.048) and length[0] == pytest.approx(10 / (0.177 + 0.00823) ** 1.2 * 0.3048)
+    assert Turbulence("light", sigma_mps=(1, 2, 3), length_m=(4, 5, 6)).spec(1.0)[0].tolist() == [1, 2, 3]
+    assert frozen_airspeed(Disturbance(turbulence=Turbulence(airspeed_mps=0.2)), q.Hover()) == 1.0  # the floor
+
+
+def test_disturbance_fields_are_checked():
+    with pytest.raises(ValueError, match="disturbance.noise_pos_m"):
+        Disturbance(noise_pos_m=-1.0)
+    with pytest.raises(ValueError, match="disturbance.turbulence.severity"):
+        Turbulence("hurricane")
+    with pytest.raises(ValueError, match="disturbance.latency_s: must be a whole number"):
+        q.Scenario(disturbance=Disturbance(latency_s=0.0005))
+    with pytest.raises(ValueError, match="disturbance.seed"):
+        Disturbance(seed=-1)
+    with pytest.raises(ValueError, match="disturbance.gust.length_s"):
+        Gust(length_s=0.0)
+    with pytest.raises(ValueError, match="disturbance: unknown preset"):
+        Disturbance.preset("mars")

@@ -83,7 +83,7 @@ BAD = [
      "inertia_kgm2, arm_length_m, k_f, k_m, thrust_min_frac, thrust_max_frac, drag_Nspm, motor_lag_per_s, "
      "yaw_through_rotors"),
     ({"speed": 3}, "scenario.speed: unknown field; expected quadsim_version, trajectory, controller, vehicle, "
-     "config, start_m, stop_m, model"),
+     "config, start_m, stop_m, model, disturbance"),
     ({"vehicle": {"mass_kg": "0.03"}}, 'scenario.vehicle.mass_kg: expected a number, got "0.03"'),
     ({"vehicle": {"yaw_through_rotors": "no"}},
      'scenario.vehicle.yaw_through_rotors: expected true or false, got "no"'),
@@ -136,7 +136,7 @@ def test_a_file_with_many_errors_lists_them_all(tmp_path, capsys):
     bad["config"] = dict(good["config"], max_time_s=1e9)
     expected = [
         "scenario.extra: unknown field; expected quadsim_version, trajectory, controller, vehicle, config, start_m, "
-        "stop_m, model",
+        "stop_m, model, disturbance",
         "scenario.trajectory.foo: unknown field; expected length_m, corner_m, duration_s, yaw_rad",
         'scenario.trajectory.duration_s: expected a number, got "8"',
         "scenario.trajectory.corner_m: must be > 0, got -1.0",

@@ -1,0 +1,243 @@
+"""The world the vehicle flies in: wind (constant, a discrete 1−cos gust, Dryden turbulence), sensor
+noise on what the controller measures, and measurement latency (docs/architecture.md §1.7).
+
+Everything random depends only on (seed, run index): each run draws from its own PCG32 stream
+(`rng_stream`), in the compiled kernel, so a run gives identical numbers whatever the thread
+count, the batch composition or the order, and the plain-Python path gives the same numbers.
+
+Dryden turbulence follows MIL-F-8785C, low-altitude form (h < 1000 ft): with h in ft (at least
+10 ft) and W20 the wind speed at 20 ft (15 / 30 / 45 kt for light / moderate / severe),
+    σ_w = 0.1·W20,  σ_u = σ_v = σ_w / (0.177 + 0.000823·h)^0.4,
+    L_w = h,        L_u = L_v = h / (0.177 + 0.000823·h)^1.2,
+and the spectra of the forms H_u ∝ 1/(1 + (L_u/V)s), H_v,w ∝ (1 + √3(L/V)s)/(1 + (L/V)s)², whose
+autocorrelations are R_u(τ) = σ_u²·e^(−Vτ/L_u) and R_v,w(τ) = σ²·(1 − Vτ/(2L))·e^(−Vτ/L). V is
+the frozen-turbulence speed: max(airspeed, airspeed_floor_mps), the airspeed taken as the constant
+wind's speed plus the trajectory's mean ground speed unless given. Each filter is discretised
+exactly (zero-order-hold white noise through the matrix exponential, Van Loan's method) at the
+turbulence update step and scaled to the spec's σ from its stationary covariance, so the output σ
+and autocorrelation are the spec's whatever the step: the step only sets how often the wind
+changes (held in between; default every 0.01 s sample). The filter starts in its stationary
+distribution. Components: u along world x, v along y, w along z (a hovering vehicle has no
+meaningful flight direction).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from quadsim import _validate as v
+
+FT = 0.3048  # m
+KT = 0.514444  # m/s
+W20_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
+N_TURB = 5  # filter states: u (1), v (2), w (2)
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A discrete 1−cos gust: wind amplitude_mps·½(1 − cos(2π(t − start_s)/length_s)) for
+    start_s ≤ t ≤ start_s + length_s (peak amplitude at mid-gust), zero otherwise."""
+
+    amplitude_mps: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    start_s: float = 1.0
+    length_s: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "amplitude_mps", v.vector("disturbance.gust.amplitude_mps", self.amplitude_mps, 3))
+        object.__setattr__(self, "start_s", v.nonnegative("disturbance.gust.start_s", self.start_s))
+        object.__setattr__(self, "length_s", v.positive("disturbance.gust.length_s", self.length_s))
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    """Dryden turbulence (module docstring). severity sets W20; w20_mps, sigma_mps (u, v, w) and
+    length_m (L_u, L_v, L_w) override the spec's values; altitude_m None = the trajectory's start
+    altitude; airspeed_mps None = constant wind speed + the trajectory's mean ground speed."""
+
+    severity: str = "light"
+    w20_mps: float | None = None
+    sigma_mps: tuple[float, float, float] | None = None
+    length_m: tuple[float, float, float] | None = None
+    altitude_m: float | None = None
+    airspeed_mps: float | None = None
+    airspeed_floor_mps: float = 1.0
+    update_s: float = 0.01
+
+    def __post_init__(self):
+        if self.severity not in W20_KT:
+            raise ValueError(f"disturbance.turbulence.severity: {self.severity!r} is not one of "
+                             f"{', '.join(W20_KT)}")
+        for name in ("w20_mps", "altitude_m", "airspeed_mps"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, v.nonnegative(f"disturbance.turbulence.{name}", getattr(self, name)))
+        for name in ("sigma_mps", "length_m"):
+            if getattr(self, name) is not None:
+                sign = "nonnegative" if name == "sigma_mps" else "positive"
+                object.__setattr__(self, name, v.vector(f"disturbance.turbulence.{name}", getattr(self, name), 3,
+                                                        sign=sign))
+        object.__setattr__(self, "airspeed_floor_mps",
+                           v.positive("disturbance.turbulence.airspeed_floor_mps", self.airspeed_floor_mps))
+        object.__setattr__(self, "update_s", v.positive("disturbance.turbulence.update_s", self.update_s))
+
+    def spec(self, altitude_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(σ (3,) [m/s], L (3,) [m]) of u, v, w at altitude_m (MIL-F-8785C low altitude)."""
+        h = max((self.altitude_m if self.altitude_m is not None else altitude_m) / FT, 10.0)
+        w20 = self.w20_mps if self.w20_mps is not None else W20_KT[self.severity] * KT
+        sw = 0.1 * w20
+        su = sw / (0.177 + 0.000823 * h) ** 0.4
+        lw = h * FT
+        lu = h / (0.177 + 0.000823 * h) ** 1.2 * FT
+        sigma = np.array(self.sigma_mps if self.sigma_mps is not None else (su, su, sw), dtype=float)
+        length = np.array(self.length_m if self.length_m is not None else (lu, lu, lw), dtype=float)
+        return sigma, length
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """What the world does to a flight. wind_mps (3,): constant wind in W [m/s]; gust, turbulence
+    (None: none); noise_*: σ of the Gaussian noise added to what the controller measures, at every
+    controller update: position [m], velocity [m/s], attitude (each Z-X-Y angle) [rad], body rates
+    [rad/s]; latency_s: the controller sees the state this long ago (a whole number of physics
+    steps); seed: with the run index, all the randomness. Drag acts on the velocity relative to
+    the air. Motor lag is a property of the plant (`Vehicle.motor_lag_per_s`)."""
+
+    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust: Gust | None = None
+    turbulence: Turbulence | None = None
+    noise_pos_m: float = 0.0
+    noise_vel_mps: float = 0.0
+    noise_att_rad: float = 0.0
+    noise_rate_rps: float = 0.0
+    latency_s: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "wind_mps", v.vector("disturbance.wind_mps", self.wind_mps, 3))
+        if self.gust is not None and not isinstance(self.gust, Gust):
+            raise ValueError(f"disturbance.gust: expected a Gust or None, got {type(self.gust).__name__}")
+        if self.turbulence is not None and not isinstance(self.turbulence, Turbulence):
+            raise ValueError(f"disturbance.turbulence: expected a Turbulence or None, got "
+                             f"{type(self.turbulence).__name__}")
+        for name in ("noise_pos_m", "noise_vel_mps", "noise_att_rad", "noise_rate_rps", "latency_s"):
+            object.__setattr__(self, name, v.nonnegative(f"disturbance.{name}", getattr(self, name)))
+        if self.latency_s > 1.0:
+            raise ValueError(f"disturbance.latency_s: must be ≤ 1 s, got {self.latency_s:g}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or not 0 <= self.seed < 2**63:
+            raise ValueError(f"disturbance.seed: expected an integer ≥ 0, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+
+    @property
+    def calm(self) -> bool:
+        """True when nothing disturbs the flight (the run is the perfect-world run)."""
+        return (not any(self.wind_mps) and self.gust is None and self.turbulence is None
+                and not (self.noise_pos_m or self.noise_vel_mps or self.noise_att_rad or self.noise_rate_rps)
+                and self.latency_s == 0.0)
+
+    @property
+    def random(self) -> bool:
+        """True when runs with different run indices differ (turbulence or noise)."""
+        return self.turbulence is not None or bool(self.noise_pos_m or self.noise_vel_mps or self.noise_att_rad
+                                                   or self.noise_rate_rps)
+
+    def with_(self, **changes) -> Disturbance:
+        return replace(self, **changes)
+
+    @staticmethod
+    def preset(name: str) -> Disturbance:
+        """A named world (PRESETS; each value's source is in the README)."""
+        if name not in PRESETS:
+            raise ValueError(f"disturbance: unknown preset {name!r}; choose {', '.join(PRESETS)}")
+        return PRESETS[name]
+
+
+# Sensor figures (README "Disturbance presets" gives the sources):
+#   indoor: a motion-capture estimate (sub-millimetre markers, ~100-250 Hz, a few ms of latency)
+#   fused with the Crazyflie's BMI088 gyro (noise density 0.014 °/s/√Hz: ~0.3 °/s over 500 Hz).
+#   outdoor: an RTK-GNSS + IMU estimate (2 cm, 5 cm/s, 0.6°), 20 ms of latency.
+_GYRO_RPS = math.radians(0.014 * math.sqrt(500.0))
+PRESETS: dict[str, Disturbance] = {
+    "calm": Disturbance(),
+    "indoor": Disturbance(noise_pos_m=0.0005, noise_vel_mps=0.005, noise_att_rad=math.radians(0.2),
+                          noise_rate_rps=_GYRO_RPS, latency_s=0.005),
+    "outdoor-light": Disturbance(turbulence=Turbulence("light"), noise_pos_m=0.02, noise_vel_mps=0.05,
+                                 noise_att_rad=math.radians(0.6), noise_rate_rps=_GYRO_RPS, latency_s=0.02),
+    "outdoor-moderate": Disturbance(turbulence=Turbulence("moderate"), noise_pos_m=0.02, noise_vel_mps=0.05,
+                                    noise_att_rad=math.radians(0.6), noise_rate_rps=_GYRO_RPS, latency_s=0.02),
+}
+
+
+def rng_stream(seed: int, run_index: int) -> tuple[int, int]:
+    """(state, increment) of run `run_index`'s PCG32 stream under `seed`: a SHA-256 of both, so
+    streams of different runs or seeds are unrelated; the increment (odd) selects the stream."""
+    h = hashlib.sha256(f"quadsim/{int(seed)}/{int(run_index)}".encode()).digest()
+    state = int.from_bytes(h[0:4], "little")
+    inc = int.from_bytes(h[4:8], "little") | 1
+    return state, inc
+
+
+def _discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Qd) of dx = A x dt + B dW over a step h (Van Loan): x_{k+1} = Ad x_k + N(0, Qd)."""
+    from scipy.linalg import expm
+
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A
+    M[:n, n:] = B @ B.T
+    M[n:, n:] = A.T
+    E = expm(M * h)
+    Ad = E[n:, n:].T
+    Qd = Ad @ E[:n, n:]
+    return Ad, 0.5 * (Qd + Qd.T)
+
+
+def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_s: float):
+    """(Ad (5, 5), Ld (5, 5), C (3, 5), P (5, 5)) of the three Dryden filters, block-diagonal:
+    z ← Ad·z + Ld·n (n ~ N(0, I₅)) every step_s, wind (u, v, w) = C·z, stationary covariance P (the
+    output variances are σ² exactly)."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    Ad = np.zeros((N_TURB, N_TURB))
+    Qd = np.zeros((N_TURB, N_TURB))
+    C = np.zeros((3, N_TURB))
+    P = np.zeros((N_TURB, N_TURB))
+    blocks = ((0, 1), (1, 2), (3, 2))  # (first state, order) of u, v, w
+    for axis, (i0, order) in enumerate(blocks):
+        tau = length[axis] / airspeed
+        if order == 1:  # 1/(1 + τs): ẋ = -x/τ + w/τ, y = x
+            A = np.array([[-1.0 / tau]])
+            B = np.array([[1.0 / tau]])
+            c = np.array([1.0])
+        else:  # (1 + √3τs)/(1 + τs)² in controllable form
+            A = np.array([[0.0, 1.0], [-1.0 / tau**2, -2.0 / tau]])
+            B = np.array([[0.0], [1.0 / tau**2]])
+            c = np.array([1.0, math.sqrt(3.0) * tau])
+        Pc = solve_continuous_lyapunov(A, -B @ B.T)
+        gain = sigma[axis] / math.sqrt(float(c @ Pc @ c)) if sigma[axis] > 0.0 else 0.0
+        a, q = _discretise(A, B * gain, step_s)
+        sl = slice(i0, i0 + order)
+        Ad[sl, sl], Qd[sl, sl], P[sl, sl] = a, q, Pc * gain * gain
+        C[axis, sl] = c
+    Ld = np.linalg.cholesky(Qd + 1e-300 * np.eye(N_TURB)) if np.any(Qd) else np.zeros_like(Qd)
+    return Ad, Ld, C, P
+
+
+def analytic_autocorrelation(sigma: np.ndarray, length: np.ndarray, airspeed: float, lag_s) -> np.ndarray:
+    """(len(lag_s), 3) Dryden autocorrelations of u, v, w at time lags lag_s [s] (module docstring)."""
+    x = np.abs(np.asarray(lag_s, dtype=float))[:, None] * airspeed / np.asarray(length)[None, :]
+    r = np.exp(-x)
+    r[:, 1:] *= 1.0 - 0.5 * x[:, 1:]
+    return r * np.asarray(sigma)[None, :] ** 2
+
+
+def frozen_airspeed(dist: Disturbance, trajectory) -> float:
+    """V of the Dryden filters (module docstring)."""
+    t = dist.turbulence
+    if t.airspeed_mps is not None:
+        return max(t.airspeed_mps, t.airspeed_floor_mps)
+    ts = np.linspace(0.0, trajectory.duration_s, 400)
+    ground = float(np.mean(np.linalg.norm(trajectory.evaluate(ts).vel_mps, axis=1)))
+    return max(float(np.linalg.norm(dist.wind_mps)) + ground, t.airspeed_floor_mps)
