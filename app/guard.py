@@ -178,8 +178,8 @@ def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[st
                 asyncio.get_running_loop().call_later(TYPING_PAUSE_S, write_back, handle, uuid, seq[uuid])
             else:
                 write_back(handle, uuid, seq[uuid])
-        # The session takes its lock (held around client.flush(), which waits for this event loop):
-        # report from a worker thread, never block the loop.
+        # The session takes its lock (held while a run is applied): report from a worker thread, so
+        # the event loop never waits on it.
         _REPORTER.submit(report, client_id, field, f"rejected {shown}: {problem}")
 
     conn.register_handler(_messages.GuiUpdateMessage, guarded)

@@ -27,13 +27,17 @@ are read (`gains()`, `scenario()`), so a read on another callback thread never s
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 from collections.abc import Callable
 
 import quadsim
+from app.guard import TYPING_PAUSE_S, short
 from quadsim import CircleHelix, DiamondHelix, LQRGains, PDGains, Scenario, Vehicle
 from quadsim.controllers.lqr import INPUT_UNITS
+
+log = logging.getLogger(__name__)
 
 TRAJECTORIES = {"Diamond helix": "diamond", "Circle helix": "circle"}
 CONTROLLERS = {"PD": "pd", "LQR": "lqr"}
@@ -56,7 +60,8 @@ R_NAMES = ("F", "M1", "M2", "M3")
 Q_LOG_RANGE = (-3.0, 6.0)
 R_LOG_RANGE = (-8.0, 3.0)
 LOG_STEP = 0.05  # 1/180 to 1/220 of the log ranges
-WEIGHT_MAX = 1e12
+WEIGHT_MAX = 1e12  # LQR weights in (1e-12, 1e12): Q ≥ 0, R ≥ 1e-12 (a smaller R is numerically singular)
+GAIN_MAX = 1e6  # PD gains: typed or loaded values beyond are refused
 
 LQR_PRESETS = {"report (Table 2)": "report", "tuned": "tuned"}
 
@@ -121,8 +126,8 @@ def parse_weight(text, *, positive: bool) -> float:
         raise ValueError(f"{str(text)!r} is not a number") from None
     if not math.isfinite(x):
         raise ValueError(f"{x} is not a finite number")
-    if positive and not x > 0.0:
-        raise ValueError(f"must be > 0, got {x:g}")
+    if positive and not x >= 1.0 / WEIGHT_MAX:
+        raise ValueError(f"must be ≥ {1.0 / WEIGHT_MAX:g}, got {x:g}")
     if x < 0.0:
         raise ValueError(f"must be ≥ 0, got {x:g}")
     if x > WEIGHT_MAX:
@@ -141,6 +146,21 @@ def rescale_r(r_diag, vehicle: Vehicle, old: str, new: str) -> tuple[float, ...]
     return tuple(r / (si * si) for r, si in zip(r_diag, s, strict=True))
 
 
+def check_gains(gains: PDGains | LQRGains) -> None:
+    """ValueError naming the field if gains lie beyond the app's limits (GAIN_MAX, WEIGHT_MAX)."""
+    if isinstance(gains, PDGains):
+        for field in ("kp_pos", "kd_pos", "kp_att", "kd_att"):
+            for i, x in enumerate(getattr(gains, field)):
+                if x > GAIN_MAX:
+                    raise ValueError(f"gains.pd.{field}[{i}]: must be ≤ {GAIN_MAX:g} in the app, got {x:g}")
+        return
+    for kind, vals, lo in (("q_diag", gains.q_diag, 0.0), ("r_diag", gains.r_diag, 1.0 / WEIGHT_MAX)):
+        for i, x in enumerate(vals):
+            if not lo <= x <= WEIGHT_MAX:
+                raise ValueError(f"gains.lqr.{kind}[{i}]: must be within [{lo:g}, {WEIGHT_MAX:g}] in the app, "
+                                 f"got {x:g}")
+
+
 class Panel:
     """Widgets of one tab (added through `gui`, a `client.gui`) → `Scenario`.
 
@@ -152,8 +172,8 @@ class Panel:
         self._gui = gui
         self._on_change = on_change
         self._on_reject = on_reject or (lambda field, text: None)
-        self._mute = 0
-        self._mute_lock = threading.Lock()
+        self._local = threading.local()  # per thread: the mute counter (see `muted`)
+        self._text_seq: dict[tuple[str, int], int] = {}  # weight box → edits seen (for the write-back)
         self._lock = threading.RLock()  # held while gains are written and while the widgets are read
         self.vehicle = Vehicle()  # the app flies the default vehicle
         self.limits: dict[str, tuple] = {}  # widget uuid -> (lo, hi), for the input guard
@@ -162,6 +182,7 @@ class Panel:
         self._q_set = [0.0] * 12  # slider values last written by us (to detect user moves)
         self._r_set = [0.0] * 4
         self._units = report.input_units
+        self._unit_memo: tuple | None = None  # the last units switch: (from units, R before, R after)
         self.loaded: dict[str, tuple[str, PDGains | LQRGains]] = {}  # controller -> (file name, gains)
 
         d, c = DiamondHelix(), CircleHelix()
@@ -224,6 +245,15 @@ class Panel:
                                                              self._log_slider(self._r[i], R_LOG_RANGE)))
         self._q_set = [s.value for s in self.q_sliders]
         self._r_set = [s.value for s in self.r_sliders]
+        # A slider's number box takes any value up to the app limit: one typed beyond the slider's
+        # range widens the range (the browser would otherwise clamp it to the end on blur).
+        for h in self.pd_sliders.values():
+            self.limits[h._impl.uuid] = (0.0, GAIN_MAX)
+            h.on_update(lambda _e, h=h: self._widen(h))
+        lg = math.log10(WEIGHT_MAX)
+        for h in (*self.q_sliders, *self.r_sliders):
+            self.limits[h._impl.uuid] = (-lg, lg)
+            h.on_update(lambda _e, h=h: self._widen(h))
 
         # Wiring: every scenario input reruns the simulation.
         linked = {(f, i) for f, a, b in LINKED for i in (a, b)}
@@ -334,21 +364,27 @@ class Panel:
 
     # ---- writing ---------------------------------------------------------------------------------
 
+    @property
+    def _mute(self) -> int:
+        return getattr(self._local, "mute", 0)
+
     @contextlib.contextmanager
     def muted(self):
-        """Widget writes inside do not call on_change (the caller calls it once afterwards)."""
-        with self._mute_lock:
-            self._mute += 1
+        """Widget writes inside, on this thread, do not call on_change (the caller calls it once
+        afterwards). viser runs the callbacks of a server-side write synchronously on the writing
+        thread, so the mute is per thread: a user's change arriving on another callback thread
+        meanwhile is never swallowed."""
+        self._local.mute = self._mute + 1
         try:
             yield
         finally:
-            with self._mute_lock:
-                self._mute -= 1
+            self._local.mute -= 1
 
     def set_gains(self, gains: PDGains | LQRGains, *, notify: bool = True) -> None:
         """Show `gains` (switching the controller if needed) and rerun once. Only a value beyond
         its slider's range changes the range (widened to the next 1-2-5 step, never clamped);
         presets fit the default ranges, so a reset changes none."""
+        check_gains(gains)
         with self._lock, self.muted():
             if isinstance(gains, PDGains):
                 for (field, i), h in self.pd_sliders.items():
@@ -396,12 +432,22 @@ class Panel:
         if shown != t:
             raise ValueError(f"scenario.trajectory: the app shows only duration_s, {', '.join(fields)}; this "
                              f"file sets others ({t}); fly it with `quadsim run --scenario`")
+        check_limit("scenario.trajectory.duration_s", t.duration_s, *DURATION_RANGE_S, "s")
+        for f in fields:
+            check_limit(f"scenario.trajectory.{f}", getattr(t, f), -SIZE_MAX_M, SIZE_MAX_M, "m")
+        check_gains(sc.controller)
+        if sc.disturbance != quadsim.Disturbance():
+            raise ValueError("scenario.disturbance: the app flies the calm world; fly this one with "
+                             "`quadsim run --scenario`")
         if sc.start_m is None and sc.stop_m is None:
             mode = START_STOP_OWN
         elif sc.start == REPORT_START and sc.stop == REPORT_STOP:
             mode = START_STOP_REPORT
         else:
             mode = START_STOP_CUSTOM
+            for name, point in (("scenario.start_m", sc.start), ("scenario.stop_m", sc.stop)):
+                for i, x in enumerate(point):
+                    check_limit(f"{name}[{i}]", x, -POINT_MAX_M, POINT_MAX_M, "m")
         with self._lock, self.muted():
             self.trajectory.value = label
             self.duration.value = t.duration_s
@@ -432,6 +478,15 @@ class Panel:
                 texts[i].value = weight_text(vals[i])
 
     # ---- callbacks -------------------------------------------------------------------------------
+
+    def _widen(self, h) -> None:
+        """Widen slider h to cover its value (1-2-5 steps for gains, whole decades for weights)."""
+        v = float(h.value)
+        with self._lock:
+            if v > h.max:
+                h.max = nice_ceil(v) if h in self.pd_sliders.values() else float(math.ceil(v))
+            elif v < h.min:
+                h.min = float(math.floor(v))
 
     def _changed(self) -> None:
         if self._mute == 0:
@@ -496,7 +551,12 @@ class Panel:
             if new == self._units:
                 return
             self._sync_weights()
-            r = rescale_r(self._r, self.vehicle, self._units, new)
+            back = self._unit_memo
+            if back is not None and back[0] == new and back[2] == tuple(self._r):
+                r = back[1]  # switched back with no edit in between: the exact weights from before
+            else:
+                r = rescale_r(self._r, self.vehicle, self._units, new)
+            self._unit_memo = (self._units, tuple(self._r), tuple(r))  # (old units, old R, new R)
             self._units = new
             with self.muted():
                 self._show_weights(self._q, list(r))
@@ -515,11 +575,22 @@ class Panel:
         texts, vals = (self.q_texts, self._q) if kind == "Q" else (self.r_texts, self._r)
         names = Q_NAMES if kind == "Q" else R_NAMES
         with self._lock:
+            seq = self._text_seq[(kind, i)] = self._text_seq.get((kind, i), 0) + 1
             try:
                 x = parse_weight(texts[i].value, positive=kind == "R")
             except ValueError as exc:
-                self._on_reject(f"{kind} {names[i]}", f"rejected: {exc}; the weight stays {weight_text(vals[i])}")
-                return
+                problem, kept = str(exc), weight_text(vals[i])
+                x = None
+        if x is None:
+            field = f"{kind} {names[i]}"
+            log.warning("rejected %s = %s: %s", field, short(texts[i].value), problem)
+            self._on_reject(field, f"rejected: {problem}; the weight stays {kept}")
+            # Once the typing pauses, the box shows the weight the run uses again.
+            timer = threading.Timer(TYPING_PAUSE_S, self._restore_text, (kind, i, seq))
+            timer.daemon = True
+            timer.start()
+            return
+        with self._lock:
             if x == vals[i]:
                 return
             self._sync_weights()
@@ -527,6 +598,18 @@ class Panel:
             with self.muted():
                 self._show_weights(self._q, self._r)
         self._changed()
+
+    def _restore_text(self, kind: str, i: int, seq: int) -> None:
+        """Write the weight back into box i of kind if nothing was typed there since `seq`."""
+        with self._lock:
+            if self._text_seq.get((kind, i)) != seq:
+                return
+            texts, vals = (self.q_texts, self._q) if kind == "Q" else (self.r_texts, self._r)
+            try:
+                with self.muted():
+                    texts[i].value = weight_text(vals[i])
+            except Exception as exc:  # the tab may be gone
+                log.warning("could not restore %s %d: %s", kind, i, exc)
 
     def _sync_weights(self) -> None:
         """Adopt slider positions the user (or a test) moved since we last wrote them."""

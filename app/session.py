@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 
 PLAYBACK_FPS = 30.0
 END_HOLD_S = 1.0  # playback pauses this long (simulated time) on the last frame before looping
-CURSOR_EVERY = 8  # playback frames per plot time-cursor update (≈ 4 Hz: each one resends the plot data)
+CURSOR_EVERY = 15  # playback frames per plot time-cursor update (2 Hz: each one resends the plot data)
 EXPORT_SIZE_PX = (1920, 1080)  # scene.png (width, height), whatever the browser's canvas size
 LEGEND_MD = ("<small><b>3D view:</b> <span style='color:#285adc'>■</span> target · path colour = tracking "
              "error, <span style='color:#2ca02c'>green</span> 0 → <span style='color:#d62728'>red</span> "
@@ -75,9 +75,11 @@ class Session:
         self.ghost_settle_s = ghost_settle_s
         self.render_timeout_s = render_timeout_s
         self._lock = threading.RLock()  # serialises scene/GUI writes (runner vs playback vs callbacks)
+        self._submit_lock = threading.Lock()  # one panel read + submit at a time (request_run)
         self._closed = threading.Event()
         self.shown: quadsim.Result | None = None  # the drawn run (the controls' run; may have diverged)
         self.previous: quadsim.Result | None = None  # ghost: the last good run that settled on screen
+        self.drawn_ghost: quadsim.Result | None = None  # the ghost actually drawn (same trajectory), exported
         self.last_good: quadsim.Result | None = None  # the newest run that did not diverge
         self.latest: quadsim.Result | None = None  # newest simulated result
         self.error: str | None = None
@@ -202,17 +204,20 @@ class Session:
     # ---- simulation ------------------------------------------------------------------------------
 
     def request_run(self) -> int:
-        """Read the panel and hand the scenario (or the reason it is invalid) to the runner."""
+        """Read the panel and hand the scenario (or the reason it is invalid) to the runner. Reading
+        and submitting happen under one lock: callbacks on viser's thread pool can overlap, and a
+        read that was overtaken must not be submitted last (latest-wins would keep a stale run)."""
         t_event = time.time()
-        try:
-            self.panel.refresh_labels()
-            scenario = self.panel.scenario()
-        except ValueError as exc:
-            return self.runner.submit(error=str(exc), t_event=t_event)
-        except Exception as exc:  # a bug in the panel must not take the tab down
-            log.exception("reading the panel failed")
-            return self.runner.submit(error=f"internal error: {type(exc).__name__}: {exc}", t_event=t_event)
-        return self.runner.submit(scenario, t_event=t_event)
+        with self._submit_lock:
+            try:
+                self.panel.refresh_labels()
+                scenario = self.panel.scenario()
+            except ValueError as exc:
+                return self.runner.submit(error=str(exc), t_event=t_event)
+            except Exception as exc:  # a bug in the panel must not take the tab down
+                log.exception("reading the panel failed")
+                return self.runner.submit(error=f"internal error: {type(exc).__name__}: {exc}", t_event=t_event)
+            return self.runner.submit(scenario, t_event=t_event)
 
     def _apply(self, job: Job, result: quadsim.Result | None, error: str | None) -> None:
         with self._lock:
@@ -235,6 +240,7 @@ class Session:
         self.error_md.visible = True
         self.readout.content = _no_run_markdown(last)
         self.scene.show_no_run(last)
+        self.drawn_ghost = last
         self.plots.clear()
         if self.shown is not None:
             self.previous = self.shown if self.shown.status != "diverged" else self.previous
@@ -255,6 +261,7 @@ class Session:
         if not diverged:
             self.last_good = result
         drawn_ghost = ghost if ghost is not None and same_course(ghost, result) else None
+        self.drawn_ghost = drawn_ghost
         self.scene.show_result(result, drawn_ghost)
         t_end = float(result.t_s[-1]) if len(result.t_s) else 0.0
         self._t = min(self._t, t_end)
@@ -405,8 +412,11 @@ class Session:
                 gains = gains_from_toml(text)
                 self.panel.load_gains(gains, name)
                 what = f"{gains.name.upper()} gains"
-        except ValueError as exc:
-            errors = getattr(exc, "errors", None) or [str(exc)]
+        except Exception as exc:  # ValueError naming the fields; anything else must not go unseen either
+            if not isinstance(exc, ValueError):
+                log.warning("loading %s failed: %s: %s", name, type(exc).__name__, exc)
+            errors = getattr(exc, "errors", None) or [str(exc) if isinstance(exc, ValueError)
+                                                       else f"{type(exc).__name__}: {exc}"]
             head = f"could not load {name}: " + (f"{len(errors)} errors" if len(errors) > 1 else errors[0])
             self._show_error("\n".join([head, *(f"• {e}" for e in errors)] if len(errors) > 1 else [head]))
             self.file_md.visible = False
@@ -415,7 +425,7 @@ class Session:
 
     def _export(self, _e=None) -> ExportResult | None:
         with self._lock:
-            result, previous = self.shown, self.previous
+            result, previous = self.shown, self.drawn_ghost
         if result is None:
             self.export_md.content = "Nothing to export: the controls describe no valid run yet."
             return None
@@ -429,6 +439,9 @@ class Session:
                 png = png_bytes(self.client.get_render(h, w, transport_format="png", timeout=self.render_timeout_s))
             except Exception as exc:
                 warnings.append(f"3D view not captured ({type(exc).__name__}: {exc})")
+            if png is not None and self.shown is not result:
+                warnings.append("a newer run was drawn while the 3D view rendered: scene.png may show it, the "
+                                "other files are the run that was on screen when Export was clicked")
             try:
                 folder = new_export_dir(self.exports_root)
                 res = export_run(result, folder, scene_png=png, previous=previous)

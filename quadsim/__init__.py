@@ -13,6 +13,7 @@ import os as _os
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from quadsim.controllers import LQRGains, PDGains, default_gains  # noqa: E402
+from quadsim.disturbance import Disturbance, Gust, Turbulence  # noqa: E402
 from quadsim.io import FileErrors  # noqa: E402
 from quadsim.metrics import Metrics  # noqa: E402
 from quadsim.params import SimConfig, Vehicle, crazyflie  # noqa: E402
@@ -27,7 +28,8 @@ from quadsim.trajectories import (  # noqa: E402
 )
 
 __all__ = [
-    "CircleHelix", "DiamondHelix", "FileErrors", "FlatOutputs", "Hover", "LQRGains", "Metrics", "PDGains", "Result",
-    "Scenario", "SimConfig", "Step", "Vehicle", "crazyflie", "default_gains", "make_trajectory", "simulate",
+    "CircleHelix", "DiamondHelix", "Disturbance", "FileErrors", "FlatOutputs", "Gust", "Hover", "LQRGains",
+    "Metrics", "PDGains", "Result", "Scenario", "SimConfig", "Step", "Turbulence", "Vehicle", "crazyflie",
+    "default_gains", "make_trajectory", "simulate",
 ]
 __version__ = "0.1.0"

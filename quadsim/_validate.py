@@ -8,11 +8,18 @@ from collections.abc import Sequence
 import numpy as np
 
 
+def _short(value, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
 def finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+        raise ValueError(f"{name}: expected a number, got {_short(value)}") from None
+    except OverflowError:  # an integer beyond the float range (10**400)
+        raise ValueError(f"{name}: must be finite, got an integer of {len(str(abs(value)))} digits") from None
     if not math.isfinite(v):
         raise ValueError(f"{name}: must be finite, got {v}")
     return v
@@ -37,7 +44,9 @@ def vector(name: str, value: Sequence[float], n: int, *, sign: str = "any") -> t
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected {n} numbers, got {value!r}") from None
+        raise ValueError(f"{name}: expected {n} numbers, got {_short(value)}") from None
+    except OverflowError:
+        raise ValueError(f"{name}: must be finite numbers, got an integer beyond the float range") from None
     if arr.size != n:
         raise ValueError(f"{name}: expected {n} numbers, got {arr.size}")
     check = {"any": finite, "nonnegative": nonnegative, "positive": positive}[sign]

@@ -201,8 +201,8 @@ def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQ
     present is checked, not only the one used; FileErrors lists every problem found."""
     try:
         doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise FileErrors([f"gains: malformed TOML ({exc})"]) from None
+    except (ValueError, RecursionError) as exc:  # TOMLDecodeError is a ValueError
+        raise FileErrors([f"gains: malformed TOML ({str(exc)[:160]})"]) from None
     errors: list[str] = []
     name = doc.get("controller")
     sections = [k for k in doc if k in CONTROLLERS]
@@ -410,8 +410,8 @@ def scenario_from_json(text: str, *, source: str = "the text"):
     """The Scenario of JSON text (what `load_scenario` reads from a file)."""
     try:
         doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FileErrors([f"scenario: {source} is not valid JSON ({exc})"]) from None
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, the int-digit limit, deep nesting
+        raise FileErrors([f"scenario: {source} is not valid JSON ({type(exc).__name__}: {str(exc)[:120]})"]) from None
     if isinstance(doc, dict) and "scenario" in doc:
         doc = doc["scenario"]
     return scenario_from_dict(doc)

@@ -232,14 +232,17 @@ def _reason(metrics: Metrics, failure: Failure | None, scenario: Scenario) -> st
             of = "the last second's samples" if n * cfg.sample_s >= 1.0 - 1e-9 else f"all {n} samples"
             return (head + f"rotors saturated (at a limit in {100 * failure.saturated_share:.0f} % of {of}): "
                     f"the gains ask for more than the rotors can give; {bound}")
+        n = failure.window_samples
+        window = "the last second's samples" if n * cfg.sample_s >= 1.0 - 1e-9 else f"all {n} samples"
+        share = f"rotors at a limit in {100 * failure.saturated_share:.0f} % of {window}"
         osc = failure.oscillation
         if osc is not None:
-            sat = (f", rotors at a limit in {100 * failure.saturated_share:.0f} % of the last second's samples"
-                   if failure.saturated_share >= 0.5 else "")
+            sat = f", {share}" if failure.saturated_share >= 0.5 else ""
             return (head + f"growing oscillation ({osc.signal} peaks {osc.first_peak:.3g} → "
                     f"{osc.last_peak:.3g} {osc.unit}, period ≈ {osc.period_s:.2g} s){sat}; {bound}")
-        return head + (f"left the {cfg.diverge_error_m:g} m bound around the reference "
-                       "(no oscillation, rotors within limits)")
+        rotors = share if failure.saturated_share > 0.0 else "rotors within their limits"
+        return head + (f"left the {cfg.diverge_error_m:g} m bound around the reference (no growing oscillation; "
+                       f"{rotors})")
     if metrics.status == "reached_goal":
         return f"reached goal after {metrics.iterations} iterations ({metrics.flight_time_s:.2f} s)"
     return f"timeout at {metrics.flight_time_s:.2f} s ({metrics.iterations} iterations)"

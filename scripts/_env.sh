@@ -15,7 +15,12 @@ quadsim_die() { echo "scripts: error: $*" >&2; exit 1; }
 quadsim_base_python() {
   # The interpreter .venv is created from: $QUADSIM_PYTHON, else the first Python >= 3.11 on PATH.
   local c
-  for c in ${QUADSIM_PYTHON:-} python3 python3.13 python3.12 python3.11 python; do
+  if [ -n "${QUADSIM_PYTHON:-}" ]; then
+    "$QUADSIM_PYTHON" -c 'import sys; raise SystemExit(sys.version_info < (3, 11))' >/dev/null 2>&1 ||
+      quadsim_die "QUADSIM_PYTHON=$QUADSIM_PYTHON is not a Python >= 3.11"
+    printf '%s\n' "$QUADSIM_PYTHON"; return 0
+  fi
+  for c in python3 python3.13 python3.12 python3.11 python; do
     if command -v "$c" >/dev/null 2>&1 &&
        "$c" -c 'import sys; raise SystemExit(sys.version_info < (3, 11))' >/dev/null 2>&1; then
       command -v "$c"; return 0
@@ -29,7 +34,7 @@ quadsim_make_venv() {
   if err=$("$base" -m venv "$venv" 2>&1); then return 0; fi
   rm -rf "$venv"
   # Debian/Ubuntu ship venv's pip bootstrap (ensurepip) separately: python3.X-venv.
-  if command -v apt-get >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1 && printf '%s' "$err" | grep -qi 'ensurepip\|venv'; then
     local ver pkg SUDO=""
     ver=$("$base" -c 'import sys; print(f"{sys.version_info[0]}.{sys.version_info[1]}")')
     pkg="python${ver}-venv"
@@ -72,12 +77,22 @@ quadsim_env() {
   # One stamp per checkout and extras set; any current stamp will do for the app (no extras).
   stamps="$prefix/.quadsim-install-$(printf %s "$root" | cksum | cut -d' ' -f1)"
   want="$(cksum < pyproject.toml)"
-  if "$PY" -c 'import quadsim, app' >/dev/null 2>&1; then
-    for stamp in "$stamps-${extras:-base}" $([ -z "$extras" ] && echo "$stamps"-*); do
+  # Installed means: importable from a neutral folder, and from this checkout (an environment holds
+  # one editable quadsim; another checkout's install does not count).
+  if (cd / && "$PY" -c 'import os, sys, quadsim, app.assets
+r = os.path.realpath(sys.argv[1]) + os.sep
+sys.exit(0 if all(os.path.realpath(m.__file__).startswith(r) for m in (quadsim, app.assets)) else 1)' "$root") \
+      >/dev/null 2>&1; then
+    local candidates=("$stamps-${extras:-base}")
+    [ -z "$extras" ] && candidates+=("$stamps"-*)
+    for stamp in "${candidates[@]}"; do
       [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && return 0
     done
   fi
   echo "scripts: installing quadsim${extras:+ [$extras]} (editable) into $prefix" >&2
+  if ! "$PY" -m pip --version >/dev/null 2>&1; then  # e.g. a venv made --without-pip (uv's default)
+    "$PY" -m ensurepip --upgrade >/dev/null 2>&1 || quadsim_die "$PY has no pip and ensurepip failed"
+  fi
   "$PY" -m pip install -q --disable-pip-version-check -e "$spec" || quadsim_die "pip install -e $spec failed"
   printf %s "$want" > "$stamps-${extras:-base}"
 }

@@ -50,6 +50,18 @@ def tab(app):
     client.close()
 
 
+def new_session(app, before: set):
+    """The session of a tab connected after `before` (a set of session ids), with its first result."""
+    deadline = time.monotonic() + 30
+    while not (set(app.sessions) - before):
+        assert time.monotonic() < deadline, "session was not created"
+        time.sleep(0.01)
+    (cid,) = set(app.sessions) - before
+    s = app.sessions[cid]
+    assert s.runner.wait_idle(180)
+    return s
+
+
 def settle(session, timeout: float = 20.0) -> None:
     assert session.runner.wait_idle(timeout), "runner did not become idle"
 
@@ -374,7 +386,8 @@ def test_switching_input_units_keeps_the_design(tab):
     assert s.shown.metrics.mse_m2 == pytest.approx(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
     p.input_units.value = "physical"
     settle(s)
-    np.testing.assert_allclose(s.shown.scenario.controller.r_diag, before.r_diag, rtol=1e-12)
+    assert s.shown.scenario.controller == before  # switched back without an edit: exactly the weights from before
+    assert p.lqr_folder.label == "LQR weights: report (Table 2)"
 
 
 def wait_for(cond, timeout: float = 10.0) -> None:
@@ -655,10 +668,10 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
     for key in ("mse_m2", "max_error_m", "iterations", "flight_time_s", "status", "control_effort_N2s"):
         assert cli[key] == doc[key], key
     # and so does the app: a fresh tab loads the summary
+    before = set(app.sessions)
     fresh = HeadlessClient(app.port)
     try:
-        s2 = app.wait_for_sessions(2)[-1]
-        settle(s2)
+        s2 = new_session(app, before)
         fresh.upload(s2.load_button, "summary.json", summary.read_bytes())
         wait_for(lambda: s2.shown is not None and s2.shown.scenario == r.scenario, 30)
         settle(s2)
@@ -687,3 +700,42 @@ def test_plot_legend_values_never_show_negative_zero():
 
     y = _clean(np.array([-1e-12, -0.004, 0.004, -0.006]), 2)
     assert not np.any(np.signbit(y[:3])) and y[3] == -0.01
+
+
+def test_interleaved_changes_from_the_browser_end_on_the_controls_run(app):
+    """Two sliders changed in quick alternation over the websocket: viser runs their callbacks on
+    a thread pool, where they overlap; the run left on screen must be the one of the final values."""
+    before = set(app.sessions)
+    client = HeadlessClient(app.port, record=True)
+    try:
+        s = new_session(app, before)
+        kp_x, kd_y = s.panel.pd_sliders[("kp_pos", 0)], s.panel.pd_sliders[("kd_pos", 1)]
+        for i in range(60):
+            client.set_value(kp_x._impl.uuid, 5.0 + 0.25 * (i % 20))
+            client.set_value(kd_y._impl.uuid, 6.0 + 0.2 * (i % 15))
+        client.set_value(kp_x._impl.uuid, 7.75)
+        client.set_value(kd_y._impl.uuid, 8.2)
+        wait_for(lambda: kp_x.value == 7.75 and kd_y.value == 8.2, 30)
+        time.sleep(0.3)
+        settle(s, 30)
+        assert s.shown.scenario == s.panel.scenario()
+        assert s.shown.scenario.controller.kp_pos[0] == 7.75 and s.shown.scenario.controller.kd_pos[1] == 8.2
+    finally:
+        client.close()
+
+
+def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
+    before = set(app.sessions)
+    c = HeadlessClient(app.port, record=True)
+    try:
+        s = new_session(app, before)
+        kp_x = s.panel.pd_sliders[("kp_pos", 0)]
+        c.set_value(kp_x._impl.uuid, 100.0)  # what the number box beside the slider sends for a typed 100
+        wait_for(lambda: kp_x.value == 100.0 and kp_x.max == 100.0, 20)
+        settle(s)
+        assert s.shown.scenario.controller.kp_pos[0] == 100.0  # flown as typed, never clamped
+        c.set_value(kp_x._impl.uuid, 2e6)  # beyond the app's limit: refused, named
+        wait_for(lambda: s.error is not None and "Kp x" in s.error, 20)
+        assert kp_x.value == 100.0
+    finally:
+        c.close()

@@ -54,7 +54,7 @@ def error_line(client: HeadlessClient) -> str | None:
 
 def inputs(client: HeadlessClient) -> dict[str, dict]:
     """Every widget a browser can send a value for (buttons included; markdown and folders not)."""
-    kinds = ("Slider", "Number", "Dropdown", "Vector3", "Checkbox", "Button", "ButtonGroup", "UploadButton")
+    kinds = ("Slider", "Number", "Dropdown", "Vector3", "Checkbox", "Button", "ButtonGroup", "UploadButton", "Text")
     return {u: w for u, w in list(client.widgets.items())
             if w["type"] in {f"Gui{k}Message" for k in kinds}}
 

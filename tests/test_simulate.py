@@ -164,7 +164,7 @@ def test_no_position_feedback_on_x_drifts_out_of_the_bound():
     assert r.status == "diverged" and r.failure == "drift"
     t = r.metrics.n_samples * 0.01
     assert r.reason == (f"diverged at t = {t:.2f} s: left the 10 m bound around the reference "
-                        "(no oscillation, rotors within limits)")
+                        "(no growing oscillation; rotors within their limits)")
     ex = r.error_m[:, 0]
     assert np.all(np.diff(np.abs(ex[-100:])) > 0)  # monotone growth over the last second
     assert abs(ex[-1]) > 9.0 and not r.rotor_saturated.any()

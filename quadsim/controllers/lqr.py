@@ -79,7 +79,8 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
     try:
         K, S, E = control.lqr(A, B, Q, R)
     except Exception as exc:  # slycot/scipy raise assorted types for unstabilisable designs
-        raise ValueError(f"Q: LQR design failed ({exc})") from None
+        raise ValueError(f"gains.lqr: no LQR design for these Q and R ({exc}); check for weights near 0 or "
+                         f"very far apart") from None
     return np.asarray(K), np.asarray(S), np.asarray(E)
 
 
