@@ -27,6 +27,7 @@ from quadsim.report import case_scenario  # noqa: E402
 
 CIRCLE = case_scenario("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 30 s, timeout
 DIAMOND = case_scenario("pd", "report", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 9 s
+MODERATE_INDOOR = q.Disturbance.preset("indoor").with_(turbulence=q.Turbulence("moderate"), seed=1)
 
 
 def cpu_ms(sc: q.Scenario, n: int = 31) -> tuple[float, float, int]:
@@ -126,6 +127,19 @@ def main() -> None:
     out["diamond_1khz_cpu_ms"], out["diamond_1khz_cpu_ms_min"], _ = cpu_ms(DIAMOND)
     out["lqr_circle_1khz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(controller=q.LQRGains.preset("tuned")))
     out["ns_per_step"] = out["circle_1khz_cpu_ms"] * 1e6 / circle_steps
+    # the same 30 s circle under moderate Dryden turbulence plus indoor sensor noise and latency
+    disturbed_ms, _, _ = cpu_ms(CIRCLE.with_(disturbance=MODERATE_INDOOR))
+    out["disturbed_ns_per_step"] = disturbed_ms * 1e6 / circle_steps
+    out["disturbed_vs_nominal"] = out["disturbed_ns_per_step"] / out["ns_per_step"]
+    mc_sc = DIAMOND.with_(disturbance=MODERATE_INDOOR)
+    q.montecarlo(mc_sc, runs=8, threads=2)  # compiled batch loaded
+    mcs = [q.montecarlo(mc_sc, runs=1000, threads=2) for _ in range(3)]
+    out["mc_1000_diamond_moderate_s"] = statistics.median(m.wall_s for m in mcs)
+    summary = mcs[0].summary()
+    out["mc_1000_mean_flight_s"] = float(np.mean([m.flight_time_s for m in mcs[0].metrics]))
+    out["mc_1000_success_rate"] = summary["success_rate"]
+    out["mc_1000_ns_per_step_2cores"] = (1e9 * out["mc_1000_diamond_moderate_s"]
+                                         / sum(round(m.flight_time_s * 1000) for m in mcs[0].metrics))
     out["batch_runs_per_s_1core"] = batch_rate(1)
     out["batch_runs_per_s_2cores"] = batch_rate(2)
     out["batch_speedup_2cores"] = out["batch_runs_per_s_2cores"] / out["batch_runs_per_s_1core"]

@@ -16,6 +16,7 @@ from quadsim.controllers import LQRGains, PDGains, default_gains  # noqa: E402
 from quadsim.disturbance import Disturbance, Gust, Turbulence  # noqa: E402
 from quadsim.io import FileErrors  # noqa: E402
 from quadsim.metrics import Metrics  # noqa: E402
+from quadsim.montecarlo import MonteCarloResult, montecarlo  # noqa: E402
 from quadsim.params import SimConfig, Vehicle, crazyflie  # noqa: E402
 from quadsim.simulate import Result, Scenario, simulate  # noqa: E402
 from quadsim.trajectories import (  # noqa: E402
@@ -29,7 +30,7 @@ from quadsim.trajectories import (  # noqa: E402
 
 __all__ = [
     "CircleHelix", "DiamondHelix", "Disturbance", "FileErrors", "FlatOutputs", "Gust", "Hover", "LQRGains",
-    "Metrics", "PDGains", "Result", "Scenario", "SimConfig", "Step", "Turbulence", "Vehicle", "crazyflie",
-    "default_gains", "make_trajectory", "simulate",
+    "Metrics", "MonteCarloResult", "PDGains", "Result", "Scenario", "SimConfig", "Step", "Turbulence", "Vehicle",
+    "crazyflie", "default_gains", "make_trajectory", "montecarlo", "simulate",
 ]
 __version__ = "0.1.0"

@@ -66,6 +66,22 @@ def _add_scenario_args(run) -> None:
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
+    from quadsim.disturbance import PRESETS, W20_KT
+
+    d = run.add_argument_group("disturbances (default: calm; options override the preset and the gains file's "
+                               "[disturbance] table)")
+    d.add_argument("--disturbance", choices=list(PRESETS), default=None, metavar="PRESET",
+                   help=f"a named world: {', '.join(PRESETS)}")
+    d.add_argument("--seed", type=_nonneg_int, default=None, help="seed of the random streams (default 0)")
+    d.add_argument("--wind", type=_point, metavar="X,Y,Z", help="constant wind in W [m/s]")
+    d.add_argument("--gust", type=_gust, metavar="AX,AY,AZ,START,LENGTH",
+                   help="a 1−cos gust: amplitude [m/s], start [s], length [s]")
+    d.add_argument("--turbulence", choices=list(W20_KT), default=None, help="Dryden turbulence (MIL-F-8785C)")
+    for opt, unit, what in (("--noise-pos", "M", "position"), ("--noise-vel", "M/S", "velocity"),
+                            ("--noise-att", "RAD", "attitude (each Z-X-Y angle)"),
+                            ("--noise-rate", "RAD/S", "body rates")):
+        d.add_argument(opt, type=float, default=None, metavar=unit, help=f"σ of the noise on the measured {what}")
+    d.add_argument("--latency-ms", type=float, default=None, metavar="MS", help="measurement latency [ms]")
     for opt, what in (("--mass-error", "mass"), ("--inertia-error", "inertia (all three axes)"),
                       ("--kf-error", "rotor thrust coefficient kF (kM with it)"), ("--arm-error", "arm length")):
         run.add_argument(opt, type=float, default=None, metavar="PCT",
@@ -79,8 +95,54 @@ _SCENARIO_OPTIONS = (
     ("physics_rate", "--physics-rate"), ("outer_rate", "--outer-rate"), ("inner_rate", "--inner-rate"),
     ("max_time", "--max-time"), ("motor_lag", "--motor-lag"), ("course_yaw", "--course-yaw"),
     ("mass_error", "--mass-error"), ("inertia_error", "--inertia-error"), ("kf_error", "--kf-error"),
-    ("arm_error", "--arm-error"),
+    ("arm_error", "--arm-error"), ("disturbance", "--disturbance"), ("seed", "--seed"), ("wind", "--wind"),
+    ("gust", "--gust"), ("turbulence", "--turbulence"), ("noise_pos", "--noise-pos"), ("noise_vel", "--noise-vel"),
+    ("noise_att", "--noise-att"), ("noise_rate", "--noise-rate"), ("latency_ms", "--latency-ms"),
 )
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer ≥ 0, got {v}")
+    return v
+
+
+def _gust(text: str):
+    parts = text.split(",")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 5:
+        raise argparse.ArgumentTypeError(f"expected AX,AY,AZ,START,LENGTH (five numbers), got {text!r}")
+    return vals
+
+
+def _disturbance(ns, base):
+    """The Disturbance of the options over `base` (the gains file's table, or calm)."""
+    from quadsim.disturbance import Disturbance, Gust, Turbulence
+
+    d = Disturbance.preset(ns.disturbance) if ns.disturbance else base
+    changes = {}
+    if ns.seed is not None:
+        changes["seed"] = ns.seed
+    if ns.wind is not None:
+        changes["wind_mps"] = ns.wind
+    if ns.gust is not None:
+        changes["gust"] = Gust(amplitude_mps=tuple(ns.gust[:3]), start_s=ns.gust[3], length_s=ns.gust[4])
+    if ns.turbulence is not None:
+        changes["turbulence"] = Turbulence(ns.turbulence)
+    for attr, field in (("noise_pos", "noise_pos_m"), ("noise_vel", "noise_vel_mps"), ("noise_att", "noise_att_rad"),
+                        ("noise_rate", "noise_rate_rps")):
+        if getattr(ns, attr) is not None:
+            changes[field] = getattr(ns, attr)
+    if ns.latency_ms is not None:
+        changes["latency_s"] = ns.latency_ms / 1000.0
+    return d.with_(**changes) if changes else d
 
 
 def _build_parser() -> _Parser:
@@ -104,6 +166,12 @@ def _build_parser() -> _Parser:
     g.add_argument("--preset", choices=["report", "tuned"], default="report")
     g.add_argument("-o", "--output", metavar="FILE", help="file to write (default: stdout)")
 
+    mc = sub.add_parser("montecarlo", help="fly one scenario N times under random turbulence and noise")
+    _add_scenario_args(mc)
+    mc.add_argument("--runs", type=_nonneg_int, default=100, help="number of runs (default 100)")
+    mc.add_argument("--threads", type=_nonneg_int, default=None, help="worker threads (default: all cores)")
+    mc.add_argument("--json", action="store_true", help="print one JSON object")
+
     t = sub.add_parser("table", help="reproduce the report's table (PD, LQR; both helices; both starts)")
     t.add_argument("--json", action="store_true")
 
@@ -124,8 +192,10 @@ def _scenario(ns):
             raise _UsageError(f"--scenario: cannot be combined with {', '.join(given)} "
                               "(the file defines the whole scenario)")
         return io.load_scenario(ns.scenario)
+    base_disturbance = None
     if ns.gains:
         gains = io.load_gains(ns.gains, controller=ns.controller)
+        base_disturbance = io.load_disturbance(ns.gains)
     else:
         gains = default_gains(ns.controller or "pd", ns.preset or "report")
     rate = 1000.0 if ns.physics_rate is None else ns.physics_rate
@@ -138,8 +208,11 @@ def _scenario(ns):
     if any(e is not None for e in errors.values()):  # the model is the nominal vehicle, the plant differs
         model, vehicle = vehicle, vehicle.with_errors(**{k: e or 0.0 for k, e in errors.items()})
     traj = make_trajectory(ns.trajectory or "diamond", **dict(ns.traj_param))
+    from quadsim.disturbance import Disturbance
+
+    dist = _disturbance(ns, base_disturbance or Disturbance())
     return Scenario(trajectory=traj, controller=gains, vehicle=vehicle, config=cfg,
-                    start_m=ns.start, stop_m=ns.stop, model=model)
+                    start_m=ns.start, stop_m=ns.stop, model=model, disturbance=dist)
 
 
 def _cmd_run(ns) -> int:
@@ -159,6 +232,26 @@ def _cmd_run(ns) -> int:
               f"z {m.mse_axis_m2[2]:.5f}), RMSE {m.rmse_m:.4f} m, max error {m.max_error_m:.4f} m")
         print(f"  iterations {m.iterations}, flight time {m.flight_time_s:.2f} s, "
               f"rotor at a limit {100 * m.rotor_limit_fraction:.1f} % of samples")
+    return 0
+
+
+def _cmd_montecarlo(ns) -> int:
+    from quadsim import io
+    from quadsim.montecarlo import montecarlo
+
+    if ns.runs < 1:
+        raise ValueError(f"runs: must be ≥ 1, got {ns.runs}")
+    if ns.threads is not None and ns.threads < 1:
+        raise ValueError(f"threads: must be ≥ 1, got {ns.threads}")
+    mc = montecarlo(_scenario(ns), runs=ns.runs, threads=ns.threads)
+    s = mc.summary()
+    if ns.json:
+        print(io.dumps_json(s))
+    else:
+        print(f"{s['runs']} runs, seed {s['seed']}: MSE mean {s['mse_m2_mean']:.5f}, median {s['mse_m2_median']:.5f}, "
+              f"p95 {s['mse_m2_p95']:.5f}, max {s['mse_m2_max']:.5f} m²")
+        print(f"  reached goal {100 * s['success_rate']:.1f} %, diverged {s['n_diverged']}, timeout {s['n_timeout']}, "
+              f"largest error {s['max_error_m']:.3f} m, {s['wall_s']:.2f} s")
     return 0
 
 
@@ -219,8 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
     try:
         ns = parser.parse_args(argv)
-        commands = {"run": _cmd_run, "export": _cmd_export, "gains": _cmd_gains, "table": _cmd_table,
-                    "warmup": _cmd_warmup}
+        commands = {"run": _cmd_run, "export": _cmd_export, "montecarlo": _cmd_montecarlo, "gains": _cmd_gains,
+                    "table": _cmd_table, "warmup": _cmd_warmup}
         return commands[ns.command](ns)
     except _UsageError as exc:
         print(f"quadsim: error: {exc}", file=sys.stderr)

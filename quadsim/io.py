@@ -216,7 +216,10 @@ def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQ
         name = None
     if name is not None and controller is not None and controller != name:
         errors.append(f"gains.controller: file is for {name!r} but {controller!r} was asked for")
-    errors += [f"gains.{k}: unknown key" for k in doc if k not in CONTROLLERS and k != "controller"]
+    known = ("controller", "disturbance")
+    errors += [f"gains.{k}: unknown key" for k in doc if k not in CONTROLLERS and k not in known]
+    if "disturbance" in doc:  # checked here too, so one load reports every error of the file
+        disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
     parsed = {}
     for key in sections + ([name] if name is not None and name not in sections else []):
         prefix = f"gains.{key}."
@@ -244,6 +247,26 @@ def _read_text(path: str | Path, what: str) -> str:
 
 def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | LQRGains:
     return gains_from_toml(_read_text(path, "gains"), controller=controller)
+
+
+def disturbance_from_toml(text: str):
+    """The `[disturbance]` table of a gains/scenario TOML file (with optional `[disturbance.gust]`
+    and `[disturbance.turbulence]`), or None when the file has none. FileErrors names each problem."""
+    try:
+        doc = tomllib.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise FileErrors([f"disturbance: malformed TOML ({str(exc)[:160]})"]) from None
+    if "disturbance" not in doc:
+        return None
+    errors: list[str] = []
+    d = disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
+    if errors:
+        raise FileErrors(errors)
+    return d
+
+
+def load_disturbance(path: str | Path):
+    return disturbance_from_toml(_read_text(path, "disturbance"))
 
 
 def quadsim_version() -> str:
@@ -435,14 +458,15 @@ def dumps_json(obj, **kw) -> str:
 
 
 CSV_COLUMNS = ("t,x,y,z,x_des,y_des,z_des,vx,vy,vz,vx_des,vy_des,vz_des,phi,theta,psi,p,q,r,"
-               "F,M1,M2,M3,f1,f2,f3,f4,rotor_saturated").split(",")
+               "F,M1,M2,M3,f1,f2,f3,f4,wind_x,wind_y,wind_z,rotor_saturated").split(",")
 
 
 def result_table(result) -> np.ndarray:
     """(N, len(CSV_COLUMNS)) array of a Result's samples, in CSV_COLUMNS order (SI units, rad)."""
     r = result
+    wind = r.wind_mps if r.wind_mps is not None else np.zeros((len(r.t_s), 3))
     return np.column_stack([r.t_s, r.pos_m, r.ref.pos_m, r.vel_mps, r.ref.vel_mps, r.euler_rad, r.omega_b,
-                            r.wrench, r.rotor_thrust_N, r.rotor_saturated.astype(float)])
+                            r.wrench, r.rotor_thrust_N, wind, r.rotor_saturated.astype(float)])
 
 
 def write_csv(result, path: str | Path) -> Path:

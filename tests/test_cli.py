@@ -260,3 +260,48 @@ def test_parameter_errors_fly_a_plant_unlike_the_model():
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
         "quadsim: error: errors.inertia_pct: must be > -100 %, got -150"]
+
+
+def test_montecarlo_json_and_disturbance_options(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "quadsim", "montecarlo", "--runs", "20", "--seed", "3",
+                          "--disturbance", "indoor", "--turbulence", "light", "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    for key in ("runs", "seed", "mse_m2_mean", "mse_m2_median", "mse_m2_p95", "success_rate", "n_diverged", "wall_s"):
+        assert key in d, key
+    assert d["runs"] == 20 and d["seed"] == 3
+    sc = q.Scenario(disturbance=q.Disturbance.preset("indoor").with_(turbulence=q.Turbulence("light"), seed=3))
+    assert d["mse_m2_mean"] == pytest.approx(float(q.montecarlo(sc, runs=20).mse_m2.mean()), rel=1e-12)
+    for bad, words in ((["--gust", "1,2"], "--gust"), (["--noise-vel", "-1"], "disturbance.noise_vel_mps"),
+                       (["--turbulence", "storm"], "--turbulence"), (["--runs", "-3"], "--runs")):
+        p = subprocess.run([sys.executable, "-m", "quadsim", "montecarlo", *bad], capture_output=True, text=True,
+                           timeout=60)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and words in p.stderr, (bad, p.stderr)
+
+
+def test_run_csv_has_the_wind_and_a_gains_file_carries_a_disturbance_table(tmp_path):
+    gains = tmp_path / "g.toml"
+    gains.write_text('controller = "pd"\n[pd]\nkp_pos = [6.19, 9.0, 18.5]\n[disturbance]\nwind_mps = [0.5, 0, 0]\n'
+                     'seed = 4\n[disturbance.gust]\namplitude_mps = [0, 1, 0]\nstart_s = 2.0\nlength_s = 1.0\n')
+    csv_path = tmp_path / "run.csv"
+    p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--gains", str(gains), "--csv", str(csv_path),
+                        "--json"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)["scenario"]["disturbance"]
+    assert d["wind_mps"] == [0.5, 0.0, 0.0] and d["seed"] == 4 and d["gust"]["start_s"] == 2.0
+    rows = list(csv.reader(csv_path.open()))
+    head = rows[0]
+    assert head[-4:] == ["wind_x", "wind_y", "wind_z", "rotor_saturated"]
+    wy = np.array([float(r[head.index("wind_y")]) for r in rows[1:]])
+    t = np.array([float(r[0]) for r in rows[1:]])
+    assert np.all(np.array([float(r[head.index("wind_x")]) for r in rows[1:]]) == 0.5)
+    assert wy[np.argmin(abs(t - 2.5))] == pytest.approx(1.0) and np.all(wy[t < 2.0] == 0.0)
+    # an option overrides the file's table
+    p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--gains", str(gains), "--wind", "0,0,0", "--json"],
+                       capture_output=True, text=True, timeout=120)
+    assert json.loads(p.stdout)["scenario"]["disturbance"]["wind_mps"] == [0.0, 0.0, 0.0]
+    gains.write_text('controller = "pd"\n[pd]\n[disturbance]\nnoise_pos_m = -1\nfoo = 2\n')
+    p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--gains", str(gains)], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and "disturbance.noise_pos_m" in p.stderr and "disturbance.foo" in p.stderr

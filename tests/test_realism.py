@@ -226,3 +226,49 @@ def test_disturbance_fields_are_checked():
         Gust(length_s=0.0)
     with pytest.raises(ValueError, match="disturbance: unknown preset"):
         Disturbance.preset("mars")
+
+
+# ---- Monte-Carlo ------------------------------------------------------------------------------------
+
+WINDY = Disturbance.preset("indoor").with_(turbulence=Turbulence("light"), seed=5)
+
+
+def test_montecarlo_runs_are_the_seeded_single_runs_whatever_the_threads_and_batch():
+    sc = q.Scenario(disturbance=WINDY)
+    one = q.montecarlo(sc, runs=12, threads=1)
+    two = q.montecarlo(sc, runs=12, threads=2)
+    np.testing.assert_array_equal(one.mse_m2, two.mse_m2)
+    assert len(set(one.mse_m2)) == 12  # every run its own stream
+    from quadsim.batch import simulate_batch
+
+    subset = simulate_batch(sc, run_indices=[9, 3])  # another batch composition and order
+    assert subset.mse_m2.tolist() == [one.mse_m2[9], one.mse_m2[3]]
+    assert q.simulate(sc, run_index=3).metrics == one.metrics[3]
+    reseeded = q.montecarlo(sc, runs=12, seed=6)
+    assert not np.any(reseeded.mse_m2 == one.mse_m2) and reseeded.seed == 6
+
+
+def test_montecarlo_summary_and_kept_paths():
+    sc = q.Scenario(disturbance=WINDY)
+    mc = q.montecarlo(sc, runs=30, keep=2)
+    s = mc.summary()
+    mse = mc.mse_m2
+    assert s["runs"] == 30 and s["seed"] == 5
+    assert s["mse_m2_mean"] == pytest.approx(mse.mean()) and s["mse_m2_median"] == pytest.approx(np.median(mse))
+    assert s["mse_m2_p95"] == pytest.approx(np.percentile(mse, 95)) and s["mse_m2_max"] == mse.max()
+    assert s["success_rate"] == np.mean(mc.status == "reached_goal")
+    assert s["n_reached_goal"] + s["n_diverged"] + s["n_timeout"] == 30
+    assert sorted(mc.paths) == [0, 1] and mc.paths[1].metrics == mc.metrics[1]
+    assert mc.mse_m2.min() > q.simulate(q.Scenario()).metrics.mse_m2  # the world costs tracking accuracy
+
+
+def test_a_calm_montecarlo_is_the_perfect_run_every_time():
+    mc = q.montecarlo(q.Scenario(), runs=4)
+    assert np.all(mc.mse_m2 == q.simulate(q.Scenario()).metrics.mse_m2) and mc.success_rate == 1.0
+
+
+def test_montecarlo_arguments_are_checked():
+    with pytest.raises(ValueError, match="runs: expected an integer"):
+        q.montecarlo(q.Scenario(), runs=0)
+    with pytest.raises(ValueError, match="keep: at most runs"):
+        q.montecarlo(q.Scenario(), runs=2, keep=3)

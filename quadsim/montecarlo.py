@@ -1,0 +1,101 @@
+"""Monte-Carlo robustness: one scenario flown N times, each run with its own random stream (seed,
+run index) of turbulence and sensor noise, on the compiled batch path over all cores.
+
+    mc = quadsim.montecarlo(scenario, runs=1000, seed=1, keep=5)
+    mc.summary()["mse_m2_p95"], mc.success_rate, mc.paths[0].pos_m
+
+Run i is exactly `simulate(scenario with that seed, run_index=i)`: the kept paths are re-flown
+that way, and a result never depends on the thread count or on which other runs share the batch."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadsim.batch import simulate_batch
+from quadsim.metrics import Metrics
+from quadsim.simulate import Result, Scenario, simulate
+
+MAX_RUNS = 1_000_000
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """Per-run metrics (run order), the scenario (with the seed used), and a few runs' full paths
+    (`paths`: run index → Result). wall_s: wall-clock time of the batch [s]."""
+
+    scenario: Scenario
+    metrics: tuple[Metrics, ...]
+    paths: dict[int, Result] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    @property
+    def runs(self) -> int:
+        return len(self.metrics)
+
+    @property
+    def seed(self) -> int:
+        return self.scenario.disturbance.seed
+
+    @property
+    def mse_m2(self) -> np.ndarray:
+        return np.array([m.mse_m2 for m in self.metrics])
+
+    @property
+    def max_error_m(self) -> np.ndarray:
+        return np.array([m.max_error_m for m in self.metrics])
+
+    @property
+    def status(self) -> np.ndarray:
+        return np.array([m.status for m in self.metrics])
+
+    @property
+    def success_rate(self) -> float:
+        """Share of runs that reached the goal (a run that reached it never diverged)."""
+        return float(np.mean(self.status == "reached_goal")) if self.runs else float("nan")
+
+    def summary(self) -> dict:
+        """JSON-ready statistics: MSE mean, median, p95 and max [m²], success rate, divergences,
+        the largest tracking error [m], and the wall time."""
+        mse = self.mse_m2
+        finite = mse[np.isfinite(mse)]
+
+        def stat(f):
+            return float(f(finite)) if len(finite) else float("nan")
+
+        return {
+            "runs": self.runs, "seed": self.seed,
+            "mse_m2_mean": stat(np.mean), "mse_m2_median": stat(np.median),
+            "mse_m2_p95": stat(lambda a: np.percentile(a, 95)), "mse_m2_max": stat(np.max),
+            "success_rate": self.success_rate,
+            "n_reached_goal": int(np.sum(self.status == "reached_goal")),
+            "n_diverged": int(np.sum(self.status == "diverged")),
+            "n_timeout": int(np.sum(self.status == "timeout")),
+            "max_error_m": float(np.max(self.max_error_m)) if self.runs else float("nan"),
+            "wall_s": self.wall_s,
+        }
+
+
+def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, keep: int = 0,
+               threads: int | None = None) -> MonteCarloResult:
+    """Fly `scenario` `runs` times (run indices 0 … runs−1) under the random streams of `seed`
+    (default: the scenario's disturbance seed). keep: how many runs (the first ones) to re-fly with
+    their full paths. threads: worker threads (default: all cores)."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+    for name, value, lo in (("runs", runs, 1), ("keep", keep, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= MAX_RUNS:
+            raise ValueError(f"{name}: expected an integer in [{lo}, {MAX_RUNS}], got {value!r}")
+    if keep > runs:
+        raise ValueError(f"keep: at most runs ({runs}), got {keep}")
+    sc = scenario if seed is None else scenario.with_(disturbance=scenario.disturbance.with_(seed=seed))
+    t0 = time.perf_counter()
+    batch = simulate_batch(sc, run_indices=range(int(runs)), threads=threads)
+    wall = time.perf_counter() - t0
+    paths = {i: simulate(sc, run_index=i) for i in range(int(keep))}
+    return MonteCarloResult(scenario=sc, metrics=batch.metrics, paths=paths, wall_s=wall)
+
+
+__all__ = ["MonteCarloResult", "montecarlo"]
