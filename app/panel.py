@@ -33,6 +33,8 @@ import threading
 from collections.abc import Callable
 
 import quadsim
+from app.disturbances import CUSTOM as CUSTOM_WORLD
+from app.disturbances import DisturbancePanel
 from app.guard import TYPING_PAUSE_S, short
 from quadsim import CircleHelix, DiamondHelix, LQRGains, PDGains, Scenario, Vehicle
 from quadsim.controllers.lqr import INPUT_UNITS
@@ -205,6 +207,9 @@ class Panel:
             for h in (self.start, self.stop):
                 self.limits[h._impl.uuid] = ((-POINT_MAX_M,) * 3, (POINT_MAX_M,) * 3)
 
+        self.world = DisturbancePanel(gui, on_change=self._changed, muted=self.muted, order=order + 2)
+        self.limits.update(self.world.limits)
+
         with gui.add_folder("Controller", order=order):
             self.controller = gui.add_dropdown("Controller", tuple(CONTROLLERS), initial_value="PD")
             self.pd_folder = gui.add_folder("PD gains: report Table 1")
@@ -340,7 +345,10 @@ class Panel:
                         check_limit(f"{name}[{i}]", x, -POINT_MAX_M, POINT_MAX_M, "m")
             else:
                 start = stop = None
-        return Scenario(trajectory=traj, controller=gains, vehicle=self.vehicle, start_m=start, stop_m=stop)
+            disturbance = self.world.disturbance()
+            plant, model = self.world.vehicles(self.vehicle)
+        return Scenario(trajectory=traj, controller=gains, vehicle=plant, model=model, start_m=start, stop_m=stop,
+                        disturbance=disturbance)
 
     def preset_name(self, controller: str | None = None) -> str:
         """What the gains of `controller` (default: the selected one) are: a preset's name, the
@@ -420,9 +428,14 @@ class Panel:
         if label is None:
             raise ValueError(f"scenario.trajectory: the app flies the diamond and circle helices, not "
                              f"{sc.trajectory.name!r}; fly it with `quadsim run --scenario`")
-        if sc.vehicle != self.vehicle or sc.model is not None:
-            raise ValueError("scenario.vehicle: the app flies the default Crazyflie; fly this vehicle with "
-                             "`quadsim run --scenario`")
+        errors = {"mass_pct": 0.0, "inertia_pct": 0.0}
+        if sc.model is not None:
+            errors = {"mass_pct": round(100.0 * (sc.vehicle.mass_kg / sc.model.mass_kg - 1.0), 9),
+                      "inertia_pct": round(100.0 * (sc.vehicle.inertia_kgm2[0] / sc.model.inertia_kgm2[0] - 1.0), 9)}
+        nominal = sc.model if sc.model is not None else sc.vehicle
+        if nominal != self.vehicle or (sc.model is not None and sc.vehicle != nominal.with_errors(**errors)):
+            raise ValueError("scenario.vehicle: the app flies the default Crazyflie (with mass and inertia errors at "
+                             "most); fly this vehicle with `quadsim run --scenario`")
         if sc.config != quadsim.SimConfig():
             raise ValueError("scenario.config: the app uses the default rates and limits; fly this configuration "
                              "with `quadsim run --scenario`")
@@ -436,8 +449,9 @@ class Panel:
         for f in fields:
             check_limit(f"scenario.trajectory.{f}", getattr(t, f), -SIZE_MAX_M, SIZE_MAX_M, "m")
         check_gains(sc.controller)
-        if sc.disturbance != quadsim.Disturbance():
-            raise ValueError("scenario.disturbance: the app flies the calm world; fly this one with "
+        d = sc.disturbance
+        if d.turbulence is not None and d.turbulence != quadsim.Turbulence(d.turbulence.severity):
+            raise ValueError("scenario.disturbance.turbulence: the app sets only the severity; fly this one with "
                              "`quadsim run --scenario`")
         if sc.start_m is None and sc.stop_m is None:
             mode = START_STOP_OWN
@@ -460,6 +474,11 @@ class Panel:
             self.radius.visible = self.height.visible = circle
             self.length.visible = self.corner.visible = not circle
             self.start.visible = self.stop.visible = mode == START_STOP_CUSTOM
+            self.world.show(d)
+            self.world.mass_error.value = errors["mass_pct"]
+            self.world.inertia_error.value = errors["inertia_pct"]
+            self.world.preset.value = CUSTOM_WORLD
+            self.world.refresh_label()
         self.load_gains(sc.controller, name)
 
     def _show_weights(self, q: list[float], r: list[float]) -> None:

@@ -124,7 +124,6 @@ class _Plot:
         t = {"label": "t [s]"}
         cursor = _series("playback", _CURSOR, width=1.0)
         cursor["points"] = {"show": False}
-        cursor["value"] = "│"  # a fixed legend text (a uPlot value string is a date template: no tokens)
         cursor["scale"] = "cursor"
         empty = (np.zeros(2),) * (self.n + 2)
         scales = {**_X_SCALE, "cursor": {"auto": False, "range": [0.0, 1.0]}}

@@ -149,6 +149,8 @@ class SceneView:
                                               thickness_units="screen")
         self.ghost = scene.add_line_segments("/ghost", seg, (190, 190, 190), thickness=2.0,
                                              thickness_units="screen", visible=False)
+        self.bundle = scene.add_line_segments("/bundle", seg, (150, 170, 225), thickness=1.0,
+                                              thickness_units="screen", visible=False)
         # Per-vertex colours from the start: three.js does not recompile a line material that
         # switches from a uniform colour to vertex colours (the path would stay white).
         self.path = scene.add_line_segments("/path", seg, np.full(seg.shape, 255, np.uint8), thickness=4.0,
@@ -223,11 +225,24 @@ class SceneView:
         else:
             self.ghost.visible = False
 
+    def show_bundle(self, results) -> None:
+        """The Monte-Carlo runs' paths as one faint line set (None or empty: hidden)."""
+        if not results:
+            self.bundle.visible = False
+            return
+        segs = [_segments(r.pos_m[:: 2 * PATH_STRIDE]) for r in results if len(r.t_s) > 1]
+        if not segs:
+            self.bundle.visible = False
+            return
+        self.bundle.points = np.concatenate(segs)
+        self.bundle.visible = True
+
     def show_no_run(self, last: quadsim.Result | None) -> None:
         """The controls describe no valid run: no coloured path; the last run only as the ghost."""
         self.path.visible = False
         self.diverge_marker.visible = False
         self.ref_marker.visible = False
+        self.bundle.visible = False
         self._show_ghost(last)
 
     def set_vehicle_scale(self, scale: float) -> None:

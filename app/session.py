@@ -27,12 +27,24 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 import quadsim
 from app.export import ExportResult, export_run, new_export_dir, png_bytes
 from app.guard import install_guard
 from app.keys import KEYBOARD_FIX_HTML
 from app.panel import Panel
 from app.plots import HEIGHT_PX, LARGE_HEIGHT_PX, Plots, readout_markdown, same_course
+from app.robustness import (
+    BIG_RUNS,
+    DEFAULT_RUNS,
+    MAX_RUNS,
+    BigRun,
+    Bundle,
+    fly_bundle,
+    histogram_series,
+    summary_markdown,
+)
 from app.runner import Job, Runner
 from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
 from quadsim.io import gains_from_toml, gains_to_toml, scenario_from_json
@@ -95,6 +107,12 @@ class Session:
         # Runner first: a widget callback may fire as soon as the widget exists. If building the
         # tab fails after that, the runner (and a playback thread) must not outlive the session.
         self.runner = Runner(self._apply, simulate=simulate, name=f"quadsim-runner-{client.client_id}")
+        # Monte-Carlo bundles: a second latest-wins worker, fed after each nominal result
+        self.mc_runner = Runner(self._apply_mc, simulate=lambda req: fly_bundle(*req),
+                                name=f"quadsim-mc-{client.client_id}")
+        self.bundle: Bundle | None = None  # the Monte-Carlo runs on screen (of the drawn scenario)
+        self.big_run: BigRun | None = None
+        self.big_result: tuple | None = None  # (scenario, metrics) of the last finished 1000-run job
         self.rejected = 0  # GUI values refused by the input guard (app/guard.py)
         try:
             self._limits: dict[str, tuple] = {}  # the panel's app limits, read by the guard per message
@@ -113,7 +131,25 @@ class Session:
             gui.add_html(KEYBOARD_FIX_HTML)
             with gui.add_folder("Result", order=0):
                 self.readout = gui.add_markdown(readout_markdown(None, None))
+                self.mc_md = gui.add_markdown("", visible=False)  # the Monte-Carlo summary, beside the MSE
                 self.error_md = gui.add_markdown("", visible=False)
+            with gui.add_folder("Robustness", order=13, expand_by_default=False):
+                self.mc_on = gui.add_checkbox("Monte-Carlo runs", True,
+                                              hint="fly the scenario N more times under its random disturbance "
+                                                   "(turbulence, noise) after each change")
+                self.mc_runs = gui.add_number("Runs N", DEFAULT_RUNS, step=1,
+                                              hint=f"2 … {MAX_RUNS}; each run its own random stream")
+                self._mc_limits = {self.mc_runs._impl.uuid: (2, MAX_RUNS)}
+                self.big_button = gui.add_button(f"Run {BIG_RUNS}", hint=f"{BIG_RUNS} runs, metrics only: "
+                                                 "histogram and statistics")
+                self.big_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+                self.big_cancel = gui.add_button("Cancel", visible=False, color="red")
+                self.big_md = gui.add_markdown("", visible=False)
+                self.mc_hist = gui.add_uplot(
+                    (np.zeros(2), np.zeros(2)), ({"label": "MSE [m²]"}, {"label": "runs", "stroke": "#1f77b4",
+                                                                         "fill": "rgba(31,119,180,0.25)"}),
+                    title="MSE histogram of the Monte-Carlo runs", scales={"x": {"time": False, "auto": True}},
+                    height=150, visible=False)
             with gui.add_folder("Playback", order=15):
                 self.play_button = gui.add_button("Pause", icon="player-pause")
                 self.time_slider = gui.add_slider("Time [s]", 0.0, 1.0, 0.01, 0.0)
@@ -124,6 +160,7 @@ class Session:
                 self.reset_view = gui.add_button("Reset camera view")
             self.panel = Panel(gui, on_change=self.request_run, order=10, on_reject=self._rejected)
             self._limits.update(self.panel.limits)
+            self._limits.update(self._mc_limits)
             with gui.add_folder("Gains file (TOML)", order=20):
                 self.save_button = gui.add_button("Save gains", hint="download the gains as the TOML file "
                                                   "`quadsim run --gains` reads")
@@ -150,6 +187,10 @@ class Session:
             self.scene = SceneView(scene, assets=load_assets(), vehicle_scale=vehicle_scale)
 
         self.large_plots.on_update(self._plots_resized)
+        self.mc_on.on_update(lambda _e: self._mc_settings_changed())
+        self.mc_runs.on_update(lambda _e: self._mc_settings_changed())
+        self.big_button.on_click(lambda _e: self._start_big_run())
+        self.big_cancel.on_click(lambda _e: self._cancel_big_run())
         self.play_button.on_click(self._toggle_play)
         self.time_slider.on_update(self._scrubbed)
         self.vehicle_scale.on_update(self._rescaled)
@@ -169,6 +210,16 @@ class Session:
     def _plot_controls(self, gui) -> None:
         self.legend_md = gui.add_markdown(LEGEND_MD)
         self.large_plots = gui.add_checkbox("Large plots", False, hint="taller plots and a wider plot panel")
+        self.envelope = gui.add_uplot(
+            (np.zeros(2),) * 5,
+            ({"label": "t [s]"}, {"label": "nominal", "stroke": "#d62728", "width": 1.5},
+             {"label": "MC median", "stroke": "#1f77b4", "width": 1.2},
+             {"label": "p5", "stroke": "rgba(31,119,180,0.4)", "width": 0.5},
+             {"label": "p95", "stroke": "rgba(31,119,180,0.4)", "width": 0.5}),
+            bands=({"series": (4, 3), "fill": "rgba(31,119,180,0.15)"},),
+            title="Tracking error ‖p − p_des‖ [mm]: nominal, Monte-Carlo median and p5–p95",
+            scales={"x": {"time": False, "auto": True}}, cursor={"sync": {"key": "quadsim-time"}},
+            axes=({"label": "t [s]"}, {"label": "mm", "size": 56}), height=HEIGHT_PX, visible=False)
         self.plots = Plots(gui)
 
     def _plots_resized(self, _e=None) -> None:
@@ -195,9 +246,12 @@ class Session:
         return gone
 
     def close(self) -> None:
-        """Stop the runner and the playback thread (the client is gone: nothing is removed)."""
+        """Stop the runners and the playback thread (the client is gone: nothing is removed)."""
         self._closed.set()
         self.runner.close()
+        self.mc_runner.close()
+        if self.big_run is not None:
+            self.big_run.cancel()
         if self._player is not None and self._player is not threading.current_thread():
             self._player.join(timeout=2.0)
 
@@ -240,6 +294,8 @@ class Session:
         self.error_md.visible = True
         self.readout.content = _no_run_markdown(last)
         self.scene.show_no_run(last)
+        self._show_mc(None, "")
+        self._cancel_big_run()
         self.drawn_ghost = last
         self.plots.clear()
         if self.shown is not None:
@@ -270,6 +326,110 @@ class Session:
         self.time_slider.max = max(t_end, 0.01)
         self.time_slider.value = round(self._t, 2)
         self.scene.set_pose(result, self._t)
+        self._request_mc(result)
+
+    # ---- Monte-Carlo ----------------------------------------------------------------------------
+
+    def _request_mc(self, result: quadsim.Result) -> None:
+        """After a nominal result (lock held): fly its Monte-Carlo bundle, or say why not."""
+        sc = result.scenario
+        if self.big_run is not None and self.big_run.scenario != sc:
+            self._cancel_big_run()  # it describes another scenario now
+        if self.big_result is not None and self.big_result[0] != sc:
+            self.big_result = None
+            self.big_md.visible = False
+        if not self.mc_on.value:
+            self._show_mc(None, "")
+            return
+        if not sc.disturbance.random:
+            self._show_mc(None, "<small>Monte-Carlo: the world is deterministic (no turbulence or noise), so every "
+                                "run is the nominal one. Pick a disturbance to see the spread.</small>")
+            return
+        n = int(self.mc_runs.value)
+        self.mc_md.content = f"<small>Monte-Carlo: flying {n} runs…</small>"
+        self.mc_md.visible = True
+        self.mc_runner.submit((sc, n))
+
+    def _apply_mc(self, job, bundle: Bundle | None, error: str | None) -> None:
+        with self._lock:
+            if self.closed:
+                return
+            shown = self.shown
+            if shown is None or job.scenario[0] != shown.scenario or not self.mc_on.value:
+                return  # stale: the controls describe another run now
+            with self.client.atomic():
+                if error is not None:
+                    self._show_mc(None, f"<small>Monte-Carlo failed: {html.escape(error)}</small>")
+                else:
+                    self._show_mc(bundle, summary_markdown(bundle.mse_m2, bundle.success_rate, len(bundle.results),
+                                                           bundle.wall_s, shown.metrics.mse_m2))
+            self.client.flush()
+
+    def _show_mc(self, bundle: Bundle | None, text: str) -> None:
+        """Draw a bundle (None: clear it) and the summary line (lock held)."""
+        self.bundle = bundle
+        self.mc_md.content = text
+        self.mc_md.visible = bool(text)
+        self.scene.show_bundle(bundle.results if bundle is not None else None)
+        if bundle is None:
+            self.envelope.visible = False
+            if self.big_result is None:
+                self.mc_hist.visible = False
+            return
+        t, med, p5, p95 = bundle.envelope()
+        nominal = np.linalg.norm(self.shown.error_m, axis=1) if self.shown is not None else np.zeros(1)
+        nom = nominal[np.minimum(np.round(t / bundle.scenario.config.sample_s).astype(int), len(nominal) - 1)]
+        self.envelope.data = (t, 1e3 * nom, 1e3 * med, 1e3 * p5, 1e3 * p95)
+        self.envelope.visible = True
+        if self.big_result is None:
+            self.mc_hist.data = histogram_series(bundle.mse_m2)
+            self.mc_hist.visible = True
+
+    def _mc_settings_changed(self) -> None:
+        with self._lock:
+            if self.shown is not None and not self.closed:
+                self._request_mc(self.shown)
+
+    def _start_big_run(self) -> None:
+        with self._lock:
+            if self.shown is None:
+                self.big_md.content = "Nothing to fly: the controls describe no valid run."
+                self.big_md.visible = True
+                return
+            self._cancel_big_run()
+            self.big_progress.value = 0.0
+            self.big_progress.visible = self.big_cancel.visible = True
+            self.big_button.disabled = True
+            self.big_md.content = f"Flying {BIG_RUNS} runs…"
+            self.big_md.visible = True
+            self.big_run = BigRun(self.shown.scenario, BIG_RUNS, self._big_progress, self._big_done).start()
+
+    def _cancel_big_run(self) -> None:
+        job = self.big_run
+        if job is not None:
+            job.cancel()
+
+    def _big_progress(self, fraction: float) -> None:
+        if not self.closed:
+            self.big_progress.value = round(100.0 * fraction, 1)
+
+    def _big_done(self, job: BigRun, metrics, error: str | None) -> None:
+        with self._lock:
+            if self.closed or job is not self.big_run:
+                return
+            self.big_run = None
+            self.big_progress.visible = self.big_cancel.visible = False
+            self.big_button.disabled = False
+            if error is not None:
+                self.big_md.content = f"{BIG_RUNS}-run job {html.escape(error)}."
+                return
+            mse = np.array([m.mse_m2 for m in metrics])
+            success = float(np.mean([m.status == "reached_goal" for m in metrics]))
+            self.big_result = (job.scenario, metrics)
+            nominal = self.shown.metrics.mse_m2 if self.shown is not None else float("nan")
+            self.big_md.content = summary_markdown(mse, success, len(metrics), job.wall_s, nominal)
+            self.mc_hist.data = histogram_series(mse)
+            self.mc_hist.visible = True
 
     # ---- playback --------------------------------------------------------------------------------
 
@@ -343,8 +503,6 @@ class Session:
         path where it stays near them (a run that flew far off does not shrink the view)."""
         try:
             traj = self.panel.trajectory_obj()
-            import numpy as np
-
             pts = traj.evaluate(np.linspace(0.0, traj.duration_s, 200)).pos_m
             try:
                 sc = self.panel.scenario()

@@ -739,3 +739,74 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
         assert kp_x.value == 100.0
     finally:
         c.close()
+
+
+# ---- disturbances and robustness -------------------------------------------------------------------
+
+
+def settle_mc(session, timeout: float = 60.0) -> None:
+    settle(session)
+    assert session.mc_runner.wait_idle(timeout), "Monte-Carlo runner did not become idle"
+
+
+def test_disturbances_default_to_calm_and_feed_the_scenario(tab):
+    _, s = tab
+    w = s.panel.world
+    assert s.shown.scenario.disturbance == quadsim.Disturbance() and s.shown.scenario.model is None
+    assert w.folder.label == "Disturbances: calm"
+    assert "deterministic" in s.mc_md.content and s.bundle is None  # calm: nothing to sample
+    w.preset.value = "indoor"
+    settle(s)
+    assert s.shown.scenario.disturbance == quadsim.Disturbance.preset("indoor")
+    assert w.folder.label == "Disturbances: indoor"
+    w.turbulence.value = "light"
+    settle(s)
+    assert s.shown.scenario.disturbance.turbulence == quadsim.Turbulence("light")
+    assert w.folder.label == "Disturbances: modified"
+    w.mass_error.value = 10.0
+    settle(s)
+    sc = s.shown.scenario
+    assert sc.model == quadsim.Vehicle() and sc.vehicle == quadsim.Vehicle().with_errors(mass_pct=10.0)
+    assert "plant ≠ model" in w.folder.label
+    w.latency.value = 2.5
+    settle(s)
+    assert s.error is not None and "disturbance.latency_ms" in s.error and s.shown is None
+
+
+def test_monte_carlo_bundle_follows_the_nominal_result(tab):
+    _, s = tab
+    s.mc_runs.value = 12
+    s.panel.world.preset.value = "indoor"
+    settle_mc(s)
+    b = s.bundle
+    assert b is not None and b.scenario == s.shown.scenario and len(b.results) == 12
+    ref = quadsim.montecarlo(s.shown.scenario, runs=12)
+    np.testing.assert_array_equal(b.mse_m2, ref.mse_m2)  # run i is simulate(sc, run_index=i)
+    assert s.scene.bundle.visible and s.envelope.visible and s.mc_hist.visible
+    assert f"MSE mean **{np.mean(ref.mse_m2):.4g}**" in s.mc_md.content and "12 runs" in s.mc_md.content
+    t, med, p5, p95 = b.envelope()
+    assert np.all(p5 <= med) and np.all(med <= p95) and t[0] == 0.0
+    # latest wins: after a change the bundle on screen is the new scenario's, never the old one's
+    s.panel.pd_sliders[("kp_pos", 0)].value = 7.0
+    settle_mc(s)
+    assert s.bundle.scenario == s.shown.scenario and s.bundle.scenario.controller.kp_pos[0] == 7.0
+    s.mc_on.value = False
+    settle_mc(s)
+    assert not s.scene.bundle.visible and not s.mc_md.visible
+
+
+def test_a_thousand_runs_with_progress_and_cancel(tab):
+    _, s = tab
+    s.panel.world.preset.value = "indoor"
+    settle_mc(s)
+    s.big_button.value = True
+    assert s.big_progress.visible and s.big_cancel.visible
+    s.big_cancel.value = True
+    wait_for(lambda: s.big_run is None, 30)
+    assert "cancelled" in s.big_md.content and not s.big_progress.visible
+    s.big_button.value = True
+    wait_for(lambda: s.big_run is None, 120)
+    scenario, metrics = s.big_result
+    assert scenario == s.shown.scenario and len(metrics) == 1000
+    assert "1000 runs" in s.big_md.content and s.mc_hist.visible
+    assert metrics[7] == quadsim.simulate(scenario, run_index=7).metrics

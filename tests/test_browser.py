@@ -72,6 +72,8 @@ def tab(app, context):
     """(page, session): a page showing its first result."""
     before = set(app.sessions)
     page = context.new_page()
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))  # e.g. a uPlot option the client cannot use
     page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
     (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
     session = app.sessions[cid]
@@ -79,6 +81,7 @@ def tab(app, context):
     page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
     yield page, session
     page.close()
+    assert not errors, f"JavaScript errors in the page: {errors[:3]}"
 
 
 def mse_text(page) -> str:
@@ -231,3 +234,20 @@ def test_arrow_keys_on_a_focused_slider_leave_the_camera_still(tab):
     time.sleep(1.0)  # any camera message the keys caused has arrived by now
     after = (tuple(np.round(cam.position, 6)), tuple(np.round(cam.wxyz, 6)))
     assert after == before
+
+
+def test_the_plots_follow_a_change(tab):
+    page, session = tab
+    plot = page.get_by_text("Position error p − p_des [mm]").locator("xpath=ancestor::*[.//canvas][1]")
+    plot.scroll_into_view_if_needed()
+    time.sleep(1.0)
+    box = plot.bounding_box()
+    before = screenshot_rgb(page, box).astype(int)
+    session.panel.pd_sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
+    wait_for(lambda: session.runner.wait_idle(1) and session.shown.scenario.controller.kp_pos[1] == 40.0, 30.0,
+             "the new run")
+
+    def changed():
+        after = screenshot_rgb(page, box).astype(int)
+        return np.abs(after - before).sum(axis=2).astype(bool).mean() > 0.01
+    wait_for(changed, 20.0, "the error plot to redraw")

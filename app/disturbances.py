@@ -1,0 +1,162 @@
+"""The Disturbances folder of a tab: a preset and every value of the world the run flies in (wind,
+gust, Dryden turbulence, sensor noise, latency, seed) and the plant's parameter errors against the
+controller's model, read into a `quadsim.Disturbance` and a (plant, model) pair.
+
+The default is calm with a perfect model, so a tab's first view is still the report's run. Picking
+a preset writes its values; editing any value makes the heading say "modified". Number inputs carry
+no browser min/max (the browser would clamp silently); their app limits go to `limits` for the input
+guard, and `disturbance()` checks them again, naming the field."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import quadsim
+from quadsim.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
+
+TURBULENCE = ("none", *W20_KT)
+WIND_MAX_MPS = 30.0
+NOISE_MAX = {"noise_pos_m": 1.0, "noise_vel_mps": 5.0, "noise_att_rad": 0.5, "noise_rate_rps": 5.0}
+LATENCY_MAX_MS = 200.0
+ERROR_MAX_PCT = 90.0
+CUSTOM = "custom"
+
+
+class DisturbancePanel:
+    """Widgets under `gui` (inside the caller's folder context) → Disturbance and plant/model."""
+
+    def __init__(self, gui, *, on_change: Callable[[], None], muted, order: float = 12.0):
+        self._on_change = on_change
+        self._muted = muted  # the panel's muted() context: bulk writes end in one on_change
+        self.limits: dict[str, tuple] = {}
+        calm = Disturbance()
+        self.folder = gui.add_folder("Disturbances: calm", order=order, expand_by_default=False)
+        with self.folder:
+            self.preset = gui.add_dropdown("Preset", (*PRESETS, CUSTOM), initial_value="calm",
+                                           hint="calm: the report's perfect world; indoor: motion-capture "
+                                                "estimate; outdoor: RTK-GNSS estimate and Dryden turbulence")
+            self.wind = gui.add_vector3("Wind [m/s]", calm.wind_mps, step=0.1, hint="constant wind in the world frame")
+            self.limits[self.wind._impl.uuid] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+            self.turbulence = gui.add_dropdown("Turbulence", TURBULENCE, initial_value="none",
+                                               hint="Dryden, MIL-F-8785C low altitude: W20 = 15 / 30 / 45 kt")
+            self.gust_on = gui.add_checkbox("Gust", False, hint="a discrete 1−cos gust")
+            self.gust_amp = gui.add_vector3("Gust amplitude [m/s]", (1.0, 0.0, 0.0), step=0.1, visible=False)
+            self.limits[self.gust_amp._impl.uuid] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+            self.gust_start = self._number(gui, "Gust start [s]", 1.0, (0.0, 600.0), 0.1, visible=False)
+            self.gust_length = self._number(gui, "Gust length [s]", 1.0, (0.01, 60.0), 0.1, visible=False)
+            self.noise = {
+                "noise_pos_m": self._number(gui, "Noise position σ [m]", 0.0, (0.0, NOISE_MAX["noise_pos_m"]), 0.001),
+                "noise_vel_mps": self._number(gui, "Noise velocity σ [m/s]", 0.0,
+                                              (0.0, NOISE_MAX["noise_vel_mps"]), 0.001),
+                "noise_att_rad": self._number(gui, "Noise attitude σ [rad]", 0.0,
+                                              (0.0, NOISE_MAX["noise_att_rad"]), 0.001),
+                "noise_rate_rps": self._number(gui, "Noise rates σ [rad/s]", 0.0,
+                                               (0.0, NOISE_MAX["noise_rate_rps"]), 0.001),
+            }
+            self.latency = self._number(gui, "Latency [ms]", 0.0, (0.0, LATENCY_MAX_MS), 1.0,
+                                        hint="the controller sees the state this long ago (whole ms)")
+            self.seed = self._number(gui, "Seed", 0, (0, 2**31 - 1), 1, hint="with the run index, all the randomness")
+            self.mass_error = self._number(gui, "Mass error [%]", 0.0, (-ERROR_MAX_PCT, ERROR_MAX_PCT), 1.0,
+                                           hint="the plant's mass is (1 + %/100) × the controller's model's")
+            self.inertia_error = self._number(gui, "Inertia error [%]", 0.0, (-ERROR_MAX_PCT, ERROR_MAX_PCT), 1.0)
+        self.inputs = (self.wind, self.turbulence, self.gust_on, self.gust_amp, self.gust_start, self.gust_length,
+                       *self.noise.values(), self.latency, self.seed, self.mass_error, self.inertia_error)
+        for h in self.inputs:
+            h.on_update(lambda _e: self._edited())
+        self.preset.on_update(lambda _e: self._preset_picked())
+
+    def _number(self, gui, label, value, limits, step, **kw):
+        h = gui.add_number(label, value, step=step, **kw)
+        self.limits[h._impl.uuid] = limits
+        return h
+
+    # ---- reading ---------------------------------------------------------------------------------
+
+    def disturbance(self) -> Disturbance:
+        """The Disturbance the widgets describe (ValueError naming the field otherwise)."""
+        from app.panel import check_limit
+
+        for i, w in enumerate(self.wind.value):
+            check_limit(f"disturbance.wind_mps[{i}]", w, -WIND_MAX_MPS, WIND_MAX_MPS, "m/s")
+        gust = None
+        if self.gust_on.value:
+            for i, w in enumerate(self.gust_amp.value):
+                check_limit(f"disturbance.gust.amplitude_mps[{i}]", w, -WIND_MAX_MPS, WIND_MAX_MPS, "m/s")
+            gust = Gust(amplitude_mps=tuple(self.gust_amp.value), start_s=self.gust_start.value,
+                        length_s=self.gust_length.value)
+        noise = {}
+        for name, h in self.noise.items():
+            check_limit(f"disturbance.{name}", h.value, 0.0, NOISE_MAX[name], "")
+            noise[name] = h.value
+        check_limit("disturbance.latency_ms", self.latency.value, 0.0, LATENCY_MAX_MS, "ms")
+        latency_ms = float(self.latency.value)
+        if latency_ms != round(latency_ms):
+            raise ValueError(f"disturbance.latency_ms: must be a whole number of ms, got {latency_ms:g}")
+        seed = self.seed.value
+        if not float(seed).is_integer() or seed < 0:
+            raise ValueError(f"disturbance.seed: expected an integer ≥ 0, got {seed:g}")
+        turb = self.turbulence.value
+        return Disturbance(wind_mps=tuple(self.wind.value), gust=gust,
+                           turbulence=None if turb == "none" else Turbulence(turb), latency_s=latency_ms / 1000.0,
+                           seed=int(seed), **noise)
+
+    def vehicles(self, nominal: quadsim.Vehicle) -> tuple[quadsim.Vehicle, quadsim.Vehicle | None]:
+        """(plant, model): the plant with the parameter errors, the model the nominal vehicle (None:
+        no errors, a perfect model)."""
+        from app.panel import check_limit
+
+        m, i = self.mass_error.value, self.inertia_error.value
+        check_limit("errors.mass_pct", m, -ERROR_MAX_PCT, ERROR_MAX_PCT, "%")
+        check_limit("errors.inertia_pct", i, -ERROR_MAX_PCT, ERROR_MAX_PCT, "%")
+        if not m and not i:
+            return nominal, None
+        return nominal.with_errors(mass_pct=m, inertia_pct=i), nominal
+
+    # ---- writing ---------------------------------------------------------------------------------
+
+    def show(self, d: Disturbance) -> None:
+        """Write a Disturbance into the widgets (muted by the caller)."""
+        self.wind.value = tuple(d.wind_mps)
+        self.turbulence.value = "none" if d.turbulence is None else d.turbulence.severity
+        self.gust_on.value = d.gust is not None
+        if d.gust is not None:
+            self.gust_amp.value = tuple(d.gust.amplitude_mps)
+            self.gust_start.value, self.gust_length.value = d.gust.start_s, d.gust.length_s
+        for name, h in self.noise.items():
+            h.value = float(getattr(d, name))
+        self.latency.value = round(1000.0 * d.latency_s, 6)
+        self.seed.value = d.seed
+        self._gust_visible()
+
+    def _gust_visible(self) -> None:
+        on = bool(self.gust_on.value)
+        self.gust_amp.visible = self.gust_start.visible = self.gust_length.visible = on
+
+    def _preset_picked(self) -> None:
+        name = self.preset.value
+        if name == CUSTOM:
+            return
+        with self._muted():
+            self.show(Disturbance.preset(name).with_(seed=int(self.seed.value) if math.isfinite(self.seed.value)
+                                                     and self.seed.value >= 0 else 0))
+        self.refresh_label()
+        self._on_change()
+
+    def _edited(self) -> None:
+        self._gust_visible()
+        self.refresh_label()
+        self._on_change()
+
+    def refresh_label(self) -> None:
+        """The heading names the preset the values equal (seed aside), or says "modified"."""
+        try:
+            d = self.disturbance()
+        except ValueError:
+            name = "modified"
+        else:
+            name = next((p for p, v in PRESETS.items() if v == d.with_(seed=0)), "modified")
+        errors = self.mass_error.value or self.inertia_error.value
+        label = f"Disturbances: {name}{' · plant ≠ model' if errors else ''}"
+        if self.folder.label != label:
+            self.folder.label = label
