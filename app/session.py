@@ -98,6 +98,8 @@ class Session:
         self.last_job: Job | None = None
         self.last_export: ExportResult | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)
+        self.mc_latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → bundle drawn
+        self._t_event = time.time()
         self._shown_since = 0.0
         self._t = 0.0
         self._playing = True
@@ -277,6 +279,7 @@ class Session:
         with self._lock:
             if self.closed:
                 return
+            self._t_event = job.t_event  # the Monte-Carlo request inherits it (latency from the same event)
             with self.client.atomic():
                 if error is not None:
                     self._apply_no_run(error)
@@ -348,7 +351,7 @@ class Session:
         n = int(self.mc_runs.value)
         self.mc_md.content = f"<small>Monte-Carlo: flying {n} runs…</small>"
         self.mc_md.visible = True
-        self.mc_runner.submit((sc, n))
+        self.mc_runner.submit((sc, n), t_event=self._t_event)
 
     def _apply_mc(self, job, bundle: Bundle | None, error: str | None) -> None:
         with self._lock:
@@ -364,6 +367,7 @@ class Session:
                     self._show_mc(bundle, summary_markdown(bundle.mse_m2, bundle.success_rate, len(bundle.results),
                                                            bundle.wall_s, shown.metrics.mse_m2))
             self.client.flush()
+            self.mc_latencies_s.append(time.time() - job.t_event)
 
     def _show_mc(self, bundle: Bundle | None, text: str) -> None:
         """Draw a bundle (None: clear it) and the summary line (lock held)."""

@@ -94,6 +94,20 @@ def bench_latency() -> None:
             lat, ran = drag(q, [round(3.0 + 0.01 * i, 2) for i in range(60)], 0.05)
             print(f"latency LQR tuned diamond (re-design + run), 60 events at 20 Hz: median "
                   f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
+            # a disturbed world: the nominal result must not wait for the 50-run Monte-Carlo bundle
+            s.panel.set_gains(quadsim.PDGains())
+            s.panel.world.preset.value = "indoor"
+            s.panel.world.turbulence.value = "light"
+            s.runner.wait_idle(30)
+            s.mc_runner.wait_idle(60)
+            s.mc_latencies_s.clear()
+            lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(40)], 0.5)  # a change every 0.5 s
+            s.mc_runner.wait_idle(60)
+            mc = [1e3 * x for x in s.mc_latencies_s]
+            print(f"latency PD diamond, light turbulence + indoor noise, 40 events at 2 Hz: nominal median "
+                  f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms; 50-run bundle drawn "
+                  f"median {statistics.median(mc):.0f} ms, p95 {_pct(mc, 0.95):.0f} ms after the event "
+                  f"({len(mc)} bundles)")
             client.close()
         finally:
             app.stop()

@@ -39,14 +39,7 @@ def tab(app):
     """A connected tab: (client, session) with its first result applied."""
     before = set(app.sessions)
     client = HeadlessClient(app.port)
-    deadline = time.monotonic() + 30
-    while not (set(app.sessions) - before):
-        assert time.monotonic() < deadline, "session was not created"
-        time.sleep(0.01)
-    (cid,) = set(app.sessions) - before
-    session = app.sessions[cid]
-    assert session.runner.wait_idle(180)  # the first run may wait for a cold numba compile
-    yield client, session
+    yield client, new_session(app, before)
     client.close()
 
 
@@ -58,7 +51,7 @@ def new_session(app, before: set):
         time.sleep(0.01)
     (cid,) = set(app.sessions) - before
     s = app.sessions[cid]
-    assert s.runner.wait_idle(180)
+    assert s.runner.wait_idle(180)  # the first run may wait for a cold numba compile
     return s
 
 
