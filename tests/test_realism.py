@@ -155,9 +155,14 @@ def test_rng_streams_differ_per_seed_and_run():
     assert len(streams) == 1000 and all(inc % 2 == 1 for _, inc in streams)
     from quadsim.rng import normals
 
-    z = normals(rng_stream(0, 0), 200_000)
+    z = normals(rng_stream(0, 0), 400_000)
     assert abs(z.mean()) < 0.01 and z.std() == pytest.approx(1.0, abs=0.01)
     assert np.mean(z**4) == pytest.approx(3.0, abs=0.05)  # Gaussian kurtosis
+    from scipy import stats
+
+    assert stats.kstest(z, "norm").pvalue > 0.01  # the ziggurat's layers, wedges and tail together
+    tail = np.mean(np.abs(z) > 3.442619855899)  # beyond the ziggurat's base: the tail method
+    assert tail == pytest.approx(2 * stats.norm.sf(3.442619855899), rel=0.15)
 
 
 def _long_turbulence(rate_hz: float, severity: str = "moderate", airspeed: float = 30.0):
