@@ -96,18 +96,20 @@ def bench_latency() -> None:
                   f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
             # a disturbed world: the nominal result must not wait for the 50-run Monte-Carlo bundle
             s.panel.set_gains(quadsim.PDGains())
-            s.panel.world.preset.value = "indoor"
-            s.panel.world.turbulence.value = "light"
-            s.runner.wait_idle(30)
-            s.mc_runner.wait_idle(60)
-            s.mc_latencies_s.clear()
-            lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(40)], 0.5)  # a change every 0.5 s
-            s.mc_runner.wait_idle(60)
-            mc = [1e3 * x for x in s.mc_latencies_s]
-            print(f"latency PD diamond, light turbulence + indoor noise, 40 events at 2 Hz: nominal median "
-                  f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms; 50-run bundle drawn "
-                  f"median {statistics.median(mc):.0f} ms, p95 {_pct(mc, 0.95):.0f} ms after the event "
-                  f"({len(mc)} bundles)")
+            for turbulence, what in (("none", "indoor noise (runs reach the goal, ~9 s)"),
+                                     ("light", "light turbulence + indoor noise (runs time out, 30 s)")):
+                s.panel.world.preset.value = "indoor"
+                s.panel.world.turbulence.value = turbulence
+                s.runner.wait_idle(30)
+                s.mc_runner.wait_idle(60)
+                s.mc_latencies_s.clear()
+                lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(20)], 0.5)  # a change every 0.5 s
+                s.mc_runner.wait_idle(60)
+                mc = [1e3 * x for x in s.mc_latencies_s]
+                print(f"latency PD diamond, {what}, 20 events at 2 Hz: nominal median "
+                      f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms; 50-run bundle drawn "
+                      f"median {statistics.median(mc):.0f} ms, p95 {_pct(mc, 0.95):.0f} ms after the event "
+                      f"({len(mc)} bundles)")
             client.close()
         finally:
             app.stop()
