@@ -83,6 +83,12 @@ class Runner:
             self._thread.join(timeout)
 
     @property
+    def last_submitted_seq(self) -> int:
+        """The seq of the newest submitted job (0: none yet)."""
+        with self._cond:
+            return self._seq
+
+    @property
     def closed(self) -> bool:
         return self._closed
 

@@ -99,6 +99,7 @@ class Session:
         self.last_export: ExportResult | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)
         self.mc_latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → bundle drawn
+        self._error_seq = 0  # a shown non-run error stays until a run submitted after it is applied
         self._t_event = time.time()
         self._shown_since = 0.0
         self._t = 0.0
@@ -284,7 +285,7 @@ class Session:
                 if error is not None:
                     self._apply_no_run(error)
                 else:
-                    self._apply_run(result)
+                    self._apply_run(result, job.seq)
             self.client.flush()
             self.last_job = job
             self.latencies_s.append(time.time() - job.t_event)
@@ -305,10 +306,11 @@ class Session:
             self.previous = self.shown if self.shown.status != "diverged" else self.previous
         self.shown = None
 
-    def _apply_run(self, result: quadsim.Result) -> None:
+    def _apply_run(self, result: quadsim.Result, seq: int) -> None:
         """Draw `result`, the run of the current controls, diverged or not."""
-        self.error = None
-        self.error_md.visible = False
+        if seq > self._error_seq:
+            self.error = None
+            self.error_md.visible = False
         self.latest = result
         now = time.monotonic()
         if (self.shown is not None and self.shown.status != "diverged"
@@ -527,10 +529,13 @@ class Session:
     # ---- files -----------------------------------------------------------------------------------
 
     def _show_error(self, text: str, note: str = "") -> None:
+        """An error that is not a run's (a refused value, a file): it stays until a run requested
+        after it is drawn (a run already on its way must not hide it)."""
         with self._lock:
             self.error = text
             self.error_md.content = _error_markdown(text, note)
             self.error_md.visible = True
+            self._error_seq = self.runner.last_submitted_seq
 
     def _rejected(self, field: str, text: str) -> None:
         """A GUI value the guard refused: named in the error line; the widget and the result on
