@@ -350,7 +350,11 @@ class Session:
             self._show_mc(None, "<small>Monte-Carlo: the world is deterministic (no turbulence or noise), so every "
                                 "run is the nominal one. Pick a disturbance to see the spread.</small>")
             return
-        n = int(self.mc_runs.value)
+        n = self.mc_runs.value
+        if not float(n).is_integer():
+            self._show_mc(None, f"<small>Monte-Carlo: Runs N must be a whole number, got {n:g}.</small>")
+            return
+        n = int(n)
         self.mc_md.content = f"<small>Monte-Carlo: flying {n} runs…</small>"
         self.mc_md.visible = True
         self.mc_runner.submit((sc, n), t_event=self._t_event)
