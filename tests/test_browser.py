@@ -251,3 +251,21 @@ def test_the_plots_follow_a_change(tab):
         after = screenshot_rgb(page, box).astype(int)
         return np.abs(after - before).sum(axis=2).astype(bool).mean() > 0.01
     wait_for(changed, 20.0, "the error plot to redraw")
+
+
+def test_a_disturbance_preset_brings_the_monte_carlo_bundle(tab):
+    page, session = tab
+    page.get_by_text("Disturbances: calm").click()  # open the folder
+    dropdown = page.locator(f'[id="{session.panel.world.preset._impl.uuid}"]')
+    dropdown.scroll_into_view_if_needed()
+    dropdown.click()
+    page.get_by_role("option", name="indoor", exact=True).click()
+    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+             and session.shown.scenario.disturbance == quadsim.Disturbance.preset("indoor"), 30.0, "the indoor run")
+    assert session.mc_runner.wait_idle(60)
+    page.get_by_text("Disturbances: indoor").wait_for(timeout=10000)
+    page.get_by_text(re.compile(r"Monte-Carlo, 50 runs")).wait_for(timeout=30000)
+    b = session.bundle
+    assert b is not None and b.scenario == session.shown.scenario and len(b.results) == 50
+    page.get_by_text("Tracking error ‖p − p_des‖ [mm]: nominal, Monte-Carlo median and p5–p95").wait_for(
+        timeout=10000)
