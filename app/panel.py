@@ -254,11 +254,11 @@ class Panel:
         # range widens the range (the browser would otherwise clamp it to the end on blur).
         for h in self.pd_sliders.values():
             self.limits[h._impl.uuid] = (0.0, GAIN_MAX)
-            h.on_update(lambda _e, h=h: self._widen(h))
+            h.on_update(lambda _e, h=h: self._widen(h, float(h.value), nice_ceil))
         lg = math.log10(WEIGHT_MAX)
         for h in (*self.q_sliders, *self.r_sliders):
             self.limits[h._impl.uuid] = (-lg, lg)
-            h.on_update(lambda _e, h=h: self._widen(h))
+            h.on_update(lambda _e, h=h: self._widen(h, float(h.value), math.ceil))
 
         # Wiring: every scenario input reruns the simulation.
         linked = {(f, i) for f, a, b in LINKED for i in (a, b)}
@@ -397,8 +397,7 @@ class Panel:
             if isinstance(gains, PDGains):
                 for (field, i), h in self.pd_sliders.items():
                     v = float(getattr(gains, field)[i])
-                    if v > h.max:  # before the value: the browser never sees it beyond the range
-                        h.max = nice_ceil(v)
+                    self._widen(h, v, nice_ceil)
                     h.value = v
                 if gains.kp_att[0] != gains.kp_att[1] or gains.kd_att[0] != gains.kd_att[1]:
                     self.link.value = False  # a file with unequal roll and pitch gains unlinks them
@@ -498,12 +497,13 @@ class Panel:
 
     # ---- callbacks -------------------------------------------------------------------------------
 
-    def _widen(self, h) -> None:
-        """Widen slider h to cover its value (1-2-5 steps for gains, whole decades for weights)."""
-        v = float(h.value)
+    def _widen(self, h, v: float, up: Callable[[float], float]) -> None:
+        """Widen slider h to cover v: its max to up(v) (nice_ceil for gains, whole decades for log
+        weights), its min down to the decade. Called before a value beyond the range is written, so
+        the browser never sees a value outside its slider, and after one was typed."""
         with self._lock:
             if v > h.max:
-                h.max = nice_ceil(v) if h in self.pd_sliders.values() else float(math.ceil(v))
+                h.max = float(up(v))
             elif v < h.min:
                 h.min = float(math.floor(v))
 

@@ -12,6 +12,7 @@ bar and a cancel button; any change of the controls cancels it (it describes ano
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -33,19 +34,21 @@ _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="quadsim-mc")
 
 @dataclass(frozen=True)
 class Bundle:
-    """Monte-Carlo runs of one scenario: their Results (run order) and the derived statistics."""
+    """Monte-Carlo runs of one scenario: their Results (run order); `mc` holds the statistics."""
 
     scenario: quadsim.Scenario
     results: tuple[quadsim.Result, ...]
     wall_s: float
 
     @property
-    def mse_m2(self) -> np.ndarray:
-        return np.array([r.metrics.mse_m2 for r in self.results])
+    def mc(self) -> quadsim.MonteCarloResult:
+        """The runs as a MonteCarloResult (the statistics of `quadsim.montecarlo`, one source)."""
+        return quadsim.MonteCarloResult(scenario=self.scenario, metrics=tuple(r.metrics for r in self.results),
+                                        wall_s=self.wall_s)
 
     @property
-    def success_rate(self) -> float:
-        return float(np.mean([r.status == "reached_goal" for r in self.results]))
+    def mse_m2(self) -> np.ndarray:
+        return self.mc.mse_m2
 
     def envelope(self, points: int = ENVELOPE_POINTS):
         """(t (K,), median, p5, p95 (K,)) of the tracking error norm [m] over the runs, on the
@@ -82,13 +85,14 @@ def histogram_series(mse_m2: np.ndarray, bins: int = HIST_BINS):
     return np.r_[edges[0], x, edges[-1]], np.r_[0.0, y, 0.0]
 
 
-def summary_markdown(mse: np.ndarray, success: float, runs: int, wall_s: float, nominal_mse: float) -> str:
-    f = mse[np.isfinite(mse)]
-    if not len(f):
-        return f"Monte-Carlo, {runs} runs: no finite MSE."
-    ratio = f"{np.mean(f) / nominal_mse:.2g}× nominal" if nominal_mse > 0 else ""
-    return (f"**Monte-Carlo, {runs} runs** ({wall_s:.2f} s): MSE mean **{np.mean(f):.4g}**, p95 "
-            f"**{np.percentile(f, 95):.4g}** m² ({ratio}) · reached goal **{100 * success:.0f} %**")
+def summary_markdown(mc: quadsim.MonteCarloResult, nominal_mse: float) -> str:
+    """The summary line of Monte-Carlo runs: MSE mean and p95 (against the nominal run), success."""
+    s = mc.summary()
+    if not math.isfinite(s["mse_m2_mean"]):
+        return f"Monte-Carlo, {mc.runs} runs: no finite MSE."
+    ratio = f" ({s['mse_m2_mean'] / nominal_mse:.2g}× nominal)" if nominal_mse > 0 else ""
+    return (f"**Monte-Carlo, {mc.runs} runs** ({mc.wall_s:.2f} s): MSE mean **{s['mse_m2_mean']:.4g}**, p95 "
+            f"**{s['mse_m2_p95']:.4g}** m²{ratio} · reached goal **{100 * s['success_rate']:.0f} %**")
 
 
 class BigRun:
@@ -98,7 +102,6 @@ class BigRun:
         self.scenario = scenario
         self.runs = runs
         self.cancelled = threading.Event()
-        self.wall_s = 0.0
         self._on_progress, self._on_done = on_progress, on_done
         self.thread = threading.Thread(target=self._work, name="quadsim-mc-1000", daemon=True)
 
@@ -122,5 +125,8 @@ class BigRun:
         except Exception as exc:  # never let the job take the server down
             self._on_done(self, None, f"{type(exc).__name__}: {exc}")
             return
-        self.wall_s = time.perf_counter() - t0
-        self._on_done(self, metrics, None if len(metrics) == self.runs else "cancelled")
+        if len(metrics) < self.runs:
+            self._on_done(self, None, "cancelled")
+            return
+        mc = quadsim.MonteCarloResult(scenario=self.scenario, metrics=tuple(metrics), wall_s=time.perf_counter() - t0)
+        self._on_done(self, mc, None)

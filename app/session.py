@@ -93,14 +93,12 @@ class Session:
         self.previous: quadsim.Result | None = None  # ghost: the last good run that settled on screen
         self.drawn_ghost: quadsim.Result | None = None  # the ghost actually drawn (same trajectory), exported
         self.last_good: quadsim.Result | None = None  # the newest run that did not diverge
-        self.latest: quadsim.Result | None = None  # newest simulated result
         self.error: str | None = None
         self.last_job: Job | None = None
         self.last_export: ExportResult | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)
         self.mc_latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → bundle drawn
         self._error_seq = 0  # a shown non-run error stays until a run submitted after it is applied
-        self._t_event = time.time()
         self._shown_since = 0.0
         self._t = 0.0
         self._playing = True
@@ -115,11 +113,10 @@ class Session:
                                 name=f"quadsim-mc-{client.client_id}")
         self.bundle: Bundle | None = None  # the Monte-Carlo runs on screen (of the drawn scenario)
         self.big_run: BigRun | None = None
-        self.big_result: tuple | None = None  # (scenario, metrics) of the last finished 1000-run job
-        self.rejected = 0  # GUI values refused by the input guard (app/guard.py)
+        self.big_result: quadsim.MonteCarloResult | None = None  # the last finished 1000-run job
         try:
             self._limits: dict[str, tuple] = {}  # the panel's app limits, read by the guard per message
-            self.guarded = install_guard(client, self._rejected, self._limits)
+            install_guard(client, self._rejected, self._limits)
             self._build(client, vehicle_scale=vehicle_scale, playback=playback, plots_panel=plots_panel)
         except BaseException:
             self.close()
@@ -280,12 +277,11 @@ class Session:
         with self._lock:
             if self.closed:
                 return
-            self._t_event = job.t_event  # the Monte-Carlo request inherits it (latency from the same event)
             with self.client.atomic():
                 if error is not None:
                     self._apply_no_run(error)
                 else:
-                    self._apply_run(result, job.seq)
+                    self._apply_run(result, job)
             self.client.flush()
             self.last_job = job
             self.latencies_s.append(time.time() - job.t_event)
@@ -306,12 +302,11 @@ class Session:
             self.previous = self.shown if self.shown.status != "diverged" else self.previous
         self.shown = None
 
-    def _apply_run(self, result: quadsim.Result, seq: int) -> None:
+    def _apply_run(self, result: quadsim.Result, job: Job) -> None:
         """Draw `result`, the run of the current controls, diverged or not."""
-        if seq > self._error_seq:
+        if job.seq > self._error_seq:
             self.error = None
             self.error_md.visible = False
-        self.latest = result
         now = time.monotonic()
         if (self.shown is not None and self.shown.status != "diverged"
                 and (self.previous is None or now - self._shown_since >= self.ghost_settle_s)):
@@ -331,16 +326,17 @@ class Session:
         self.time_slider.max = max(t_end, 0.01)
         self.time_slider.value = round(self._t, 2)
         self.scene.set_pose(result, self._t)
-        self._request_mc(result)
+        self._request_mc(result, job.t_event)
 
     # ---- Monte-Carlo ----------------------------------------------------------------------------
 
-    def _request_mc(self, result: quadsim.Result) -> None:
-        """After a nominal result (lock held): fly its Monte-Carlo bundle, or say why not."""
+    def _request_mc(self, result: quadsim.Result, t_event: float) -> None:
+        """After a nominal result (lock held): fly its Monte-Carlo bundle, or say why not. t_event:
+        the GUI event it answers (bundle latency is measured from it)."""
         sc = result.scenario
         if self.big_run is not None and self.big_run.scenario != sc:
             self._cancel_big_run()  # it describes another scenario now
-        if self.big_result is not None and self.big_result[0] != sc:
+        if self.big_result is not None and self.big_result.scenario != sc:
             self.big_result = None
             self.big_md.visible = False
         if not self.mc_on.value:
@@ -357,7 +353,7 @@ class Session:
         n = int(n)
         self.mc_md.content = f"<small>Monte-Carlo: flying {n} runs…</small>"
         self.mc_md.visible = True
-        self.mc_runner.submit((sc, n), t_event=self._t_event)
+        self.mc_runner.submit((sc, n), t_event=t_event)
 
     def _apply_mc(self, job, bundle: Bundle | None, error: str | None) -> None:
         with self._lock:
@@ -370,8 +366,7 @@ class Session:
                 if error is not None:
                     self._show_mc(None, f"<small>Monte-Carlo failed: {html.escape(error)}</small>")
                 else:
-                    self._show_mc(bundle, summary_markdown(bundle.mse_m2, bundle.success_rate, len(bundle.results),
-                                                           bundle.wall_s, shown.metrics.mse_m2))
+                    self._show_mc(bundle, summary_markdown(bundle.mc, shown.metrics.mse_m2))
             self.client.flush()
             self.mc_latencies_s.append(time.time() - job.t_event)
 
@@ -398,7 +393,7 @@ class Session:
     def _mc_settings_changed(self) -> None:
         with self._lock:
             if self.shown is not None and not self.closed:
-                self._request_mc(self.shown)
+                self._request_mc(self.shown, time.time())
 
     def _start_big_run(self) -> None:
         with self._lock:
@@ -423,7 +418,7 @@ class Session:
         if not self.closed:
             self.big_progress.value = round(100.0 * fraction, 1)
 
-    def _big_done(self, job: BigRun, metrics, error: str | None) -> None:
+    def _big_done(self, job: BigRun, mc: quadsim.MonteCarloResult | None, error: str | None) -> None:
         with self._lock:
             if self.closed or job is not self.big_run:
                 return
@@ -433,12 +428,10 @@ class Session:
             if error is not None:
                 self.big_md.content = f"{BIG_RUNS}-run job {html.escape(error)}."
                 return
-            mse = np.array([m.mse_m2 for m in metrics])
-            success = float(np.mean([m.status == "reached_goal" for m in metrics]))
-            self.big_result = (job.scenario, metrics)
+            self.big_result = mc
             nominal = self.shown.metrics.mse_m2 if self.shown is not None else float("nan")
-            self.big_md.content = summary_markdown(mse, success, len(metrics), job.wall_s, nominal)
-            self.mc_hist.data = histogram_series(mse)
+            self.big_md.content = summary_markdown(mc, nominal)
+            self.mc_hist.data = histogram_series(mc.mse_m2)
             self.mc_hist.visible = True
 
     # ---- playback --------------------------------------------------------------------------------
@@ -544,10 +537,8 @@ class Session:
     def _rejected(self, field: str, text: str) -> None:
         """A GUI value the guard refused: named in the error line; the widget and the result on
         screen stay as they were."""
-        with self._lock:
-            self.rejected += 1
-            if self.closed:
-                return
+        if self.closed:
+            return
         self._show_error(f"{field}: {text}", "The control keeps its last valid value; the run on screen is "
                                               "still the one the controls describe.")
 

@@ -183,10 +183,14 @@ def loop_of(scenario: Scenario) -> Loop:
     )
 
 
-@functools.lru_cache(maxsize=64)
 def world_of(scenario: Scenario) -> World:
-    """The kernel's World record of a scenario's disturbance (turbulence filters designed here)."""
-    d, cfg = scenario.disturbance, scenario.config
+    """The kernel's World record of a scenario's disturbance (turbulence filters designed here),
+    cached on what it depends on: a gains change does not redesign the filters."""
+    return _world(scenario.disturbance, scenario.config, scenario.trajectory, scenario.start)
+
+
+@functools.lru_cache(maxsize=64)
+def _world(d: Disturbance, cfg: SimConfig, trajectory: Trajectory, start) -> World:
     if d.calm:
         return calm_world()
     gust = np.zeros(5)
@@ -196,8 +200,8 @@ def world_of(scenario: Scenario) -> World:
     ad, ld, c, pc, every = z5, z5, np.zeros((3, 5)), z5, 1
     if d.turbulence is not None:
         t = d.turbulence
-        sigma, length = t.spec(scenario.start[2])
-        ad, ld, c, p = dryden_filters(sigma, length, frozen_airspeed(d, scenario.trajectory), t.update_s)
+        sigma, length = t.spec(start[2])
+        ad, ld, c, p = dryden_filters(sigma, length, frozen_airspeed(d, trajectory), t.update_s)
         pc = np.linalg.cholesky(p + 1e-300 * np.eye(5)) if np.any(p) else z5
         every = int(round(t.update_s / cfg.dt_s))
     noise = np.array([d.noise_pos_m, d.noise_vel_mps, d.noise_att_rad, d.noise_rate_rps])

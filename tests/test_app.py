@@ -799,7 +799,7 @@ def test_a_thousand_runs_with_progress_and_cancel(tab):
     assert "cancelled" in s.big_md.content and not s.big_progress.visible
     s.big_button.value = True
     wait_for(lambda: s.big_run is None, 120)
-    scenario, metrics = s.big_result
+    scenario, metrics = s.big_result.scenario, s.big_result.metrics
     assert scenario == s.shown.scenario and len(metrics) == 1000
     assert "1000 runs" in s.big_md.content and s.mc_hist.visible
     assert metrics[7] == quadsim.simulate(scenario, run_index=7).metrics
