@@ -58,7 +58,8 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     threads: numba worker threads (default: all cores)."""
     lengths = {len(x) for x in (gains, starts, stops, run_indices) if x is not None}
     if len(lengths) > 1:
-        raise ValueError(f"batch: gains, starts and stops must have one length, got {sorted(lengths)}")
+        raise ValueError(f"batch: gains, starts and stops must have one length, got {sorted(lengths)} "
+                         "(run_indices too)")
     n = lengths.pop() if lengths else 1
     if n == 0:
         raise ValueError("batch: no runs given")
@@ -76,8 +77,6 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     x0s = np.array([initial_state(base.vehicle, p) for p in start_rows])
     stop_rows = _points("stops", stops, n, base.stop)
     idx = range(n) if run_indices is None else [int(i) for i in run_indices]
-    if len(idx) != n:
-        raise ValueError(f"run_indices: expected {n}, got {len(idx)}")
     streams = np.array([rng_stream(base.disturbance.seed, i) for i in idx], dtype=np.int64).reshape(n, 2)
     x_final = np.empty((n, N_STATE))
     accs = np.empty((n, N_ACC))

@@ -270,18 +270,10 @@ def load_disturbance(path: str | Path):
 
 
 def quadsim_version() -> str:
-    """quadsim.__version__, else the installed package's version, else "unknown"."""
-    import sys
+    """quadsim.__version__ (set before any of this module's functions can run)."""
+    from quadsim import __version__
 
-    ver = getattr(sys.modules.get("quadsim"), "__version__", None)
-    if ver:
-        return str(ver)
-    try:
-        from importlib.metadata import PackageNotFoundError, version
-
-        return version("quadsim")
-    except (ImportError, PackageNotFoundError):
-        return "unknown"
+    return __version__
 
 
 SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model",
@@ -379,7 +371,7 @@ def scenario_from_dict(d: dict):
     Raises FileErrors listing every problem found, each naming its field
     (e.g. "scenario.vehicle.foo: unknown field; expected mass_kg, ...")."""
     from quadsim.params import SimConfig, Vehicle
-    from quadsim.simulate import Scenario, check_start
+    from quadsim.simulate import Scenario, scenario_rule_errors
     from quadsim.trajectories import TRAJECTORIES, DiamondHelix
 
     if not isinstance(d, dict):
@@ -399,18 +391,12 @@ def scenario_from_dict(d: dict):
         model = _record(Vehicle, d["model"], "vehicle.", "scenario.model.", errors)
     disturbance = disturbance_from_dict(d.get("disturbance", {}), "scenario.disturbance.", errors)
     start, stop = _point(d, "start_m", errors), _point(d, "stop_m", errors)
-    if start is not None and traj is not None and parts["config"] is not None:
-        try:
-            check_start("scenario.start_m", start, traj, parts["config"])
-        except ValueError as exc:
-            errors.append(str(exc))
+    if traj is not None and parts["config"] is not None and disturbance is not None:
+        errors += [f"scenario.{e}" for e in scenario_rule_errors(traj, parts["config"], disturbance, start)]
     if errors:
         raise FileErrors(errors)
-    try:
-        return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
-                        start_m=start, stop_m=stop, model=model, disturbance=disturbance)
-    except ValueError as exc:  # pragma: no cover - every rule is checked above
-        raise FileErrors([f"scenario: {exc}"]) from None
+    return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
+                    start_m=start, stop_m=stop, model=model, disturbance=disturbance)
 
 
 def save_scenario(path: str | Path, sc) -> Path:

@@ -41,6 +41,29 @@ def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -
                          f"config.diverge_error_m = {config.diverge_error_m:g} m (the run would end at once)")
 
 
+def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance: Disturbance, start_m) -> list[str]:
+    """The rules that tie a scenario's records together, one message per broken rule (each naming
+    its field): a start within the divergence bound, latency and the turbulence update step whole
+    numbers of physics steps. Scenario raises the first; a scenario file lists them all."""
+    out = []
+    if start_m is not None:
+        try:
+            check_start("start_m", start_m, trajectory, config)
+        except ValueError as exc:
+            out.append(str(exc))
+    lat = disturbance.latency_s / config.dt_s
+    if abs(lat - round(lat)) > 1e-6:
+        out.append(f"disturbance.latency_s: must be a whole number of physics steps of {config.dt_s:g} s, got "
+                   f"{disturbance.latency_s:g}")
+    t = disturbance.turbulence
+    if t is not None:
+        n = t.update_s / config.dt_s
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            out.append(f"disturbance.turbulence.update_s: must be a whole number (≥ 1) of physics steps of "
+                       f"{config.dt_s:g} s, got {t.update_s:g}")
+    return out
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One flight: trajectory, controller gains, vehicle (the plant: the physics), config,
@@ -69,24 +92,15 @@ class Scenario:
             raise ValueError(f"model: expected a Vehicle or None, got {type(self.model).__name__}")
         if not isinstance(self.disturbance, Disturbance):
             raise ValueError(f"disturbance: expected a Disturbance, got {type(self.disturbance).__name__}")
-        lat = self.disturbance.latency_s / self.config.dt_s
-        if abs(lat - round(lat)) > 1e-6:
-            raise ValueError(f"disturbance.latency_s: must be a whole number of physics steps of "
-                             f"{self.config.dt_s:g} s, got {self.disturbance.latency_s:g}")
-        t = self.disturbance.turbulence
-        if t is not None:
-            n = t.update_s / self.config.dt_s
-            if abs(n - round(n)) > 1e-6 or round(n) < 1:
-                raise ValueError(f"disturbance.turbulence.update_s: must be a whole number (≥ 1) of physics steps "
-                                 f"of {self.config.dt_s:g} s, got {t.update_s:g}")
         if not isinstance(self.config, SimConfig):
             raise ValueError(f"config: expected a SimConfig, got {type(self.config).__name__}")
         for name in ("start_m", "stop_m"):
             val = getattr(self, name)
             if val is not None:
                 object.__setattr__(self, name, v.vector(name.removesuffix("_m"), val, 3))
-        if self.start_m is not None:
-            check_start("start_m", self.start_m, self.trajectory, self.config)
+        problems = scenario_rule_errors(self.trajectory, self.config, self.disturbance, self.start_m)
+        if problems:
+            raise ValueError(problems[0])
 
     @property
     def controller_vehicle(self) -> Vehicle:

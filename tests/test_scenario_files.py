@@ -161,3 +161,17 @@ def test_a_file_with_many_errors_lists_them_all(tmp_path, capsys):
     with pytest.raises(ValueError) as via_file:
         io.load_scenario(path)
     assert via_file.value.errors == expected
+
+
+def test_the_scenario_wide_rules_are_listed_with_the_other_errors():
+    d = {"disturbance": {"latency_s": 0.0005, "turbulence": {"update_s": 0.0015}}, "start_m": [30, 0, 0],
+         "vehicle": {"foo": 1}}
+    with pytest.raises(io.FileErrors) as e:
+        io.scenario_from_dict(d)
+    errs = e.value.errors
+    assert any(x.startswith("scenario.vehicle.foo: unknown field") for x in errs)
+    assert any(x.startswith("scenario.start_m: (30, 0, 0) is 30 m from the reference") for x in errs)
+    assert any(x.startswith("scenario.disturbance.latency_s: must be a whole number") for x in errs)
+    assert any(x.startswith("scenario.disturbance.turbulence.update_s: must be a whole number") for x in errs)
+    with pytest.raises(ValueError, match="config: expected a SimConfig, got str"):
+        q.Scenario(config="x")

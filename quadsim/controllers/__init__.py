@@ -1,7 +1,8 @@
 """Trajectory-tracking controllers: gains as frozen records, laws as pure compiled functions.
 
 Every controller has an integer id used by the compiled loop, a gains record with `packed()`
-(the kernel's flat gain vector) and `to_dict()` / `from_dict()` (the TOML gains format).
+(the kernel's flat gain vector) and `to_dict()` (the TOML gains format; `quadsim.io` reads it
+back, checking every field).
 """
 
 from quadsim.controllers.base import CTRL_LQR, CTRL_PD, N_GAINS, controller_inner, controller_outer

@@ -31,7 +31,6 @@ REPORT_R = (1e-5, 1e-5, 1e-5, 1e-5)
 TUNED_Q = (2000.0, 2000.0, 2000.0, 60.0, 60.0, 60.0, 20.0, 20.0, 5.0, 1.0, 1.0, 1.0)
 TUNED_R = (1.0, 1.0e-4, 1.0e-4, 1.0e-4)
 INPUT_UNITS = ("physical", "acceleration")
-_FIELDS = ("q_diag", "r_diag", "input_units", "feedforward")
 
 
 def hover_linearization(vehicle: Vehicle, yaw_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -171,10 +170,3 @@ class LQRGains:
     def to_dict(self) -> dict:
         return {"q_diag": list(self.q_diag), "r_diag": list(self.r_diag),
                 "input_units": self.input_units, "feedforward": bool(self.feedforward)}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> LQRGains:
-        unknown = set(d) - set(_FIELDS)
-        if unknown:
-            raise ValueError(f"gains.lqr.{sorted(unknown)[0]}: unknown field; expected {', '.join(_FIELDS)}")
-        return cls(**d)

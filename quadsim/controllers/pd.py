@@ -48,10 +48,3 @@ class PDGains:
 
     def to_dict(self) -> dict:
         return {k: list(val) for k, val in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> PDGains:
-        unknown = set(d) - set(_FIELDS)
-        if unknown:
-            raise ValueError(f"gains.pd.{sorted(unknown)[0]}: unknown field; expected {', '.join(_FIELDS)}")
-        return cls(**d)
