@@ -16,16 +16,18 @@ from quadsim.metrics import Metrics
 from quadsim.simulate import Scenario, check_start, kernel_args
 
 
-@dataclass(frozen=True)
-class BatchResult:
-    """Per-run metrics of B flights, in input order; arrays (B,) for quick filtering."""
+class RunArrays:
+    """Arrays (B,) over the `metrics` (a tuple of Metrics) of many runs, for quick filtering."""
 
     metrics: tuple[Metrics, ...]
-    final_state: np.ndarray  # (B, N_STATE)
 
     @property
     def mse_m2(self) -> np.ndarray:
         return np.array([m.mse_m2 for m in self.metrics])
+
+    @property
+    def max_error_m(self) -> np.ndarray:
+        return np.array([m.max_error_m for m in self.metrics])
 
     @property
     def iterations(self) -> np.ndarray:
@@ -37,6 +39,14 @@ class BatchResult:
 
     def __len__(self) -> int:
         return len(self.metrics)
+
+
+@dataclass(frozen=True)
+class BatchResult(RunArrays):
+    """Per-run metrics of B flights, in input order."""
+
+    metrics: tuple[Metrics, ...]
+    final_state: np.ndarray  # (B, N_STATE)
 
 
 def _points(name: str, pts, n: int, default) -> np.ndarray:

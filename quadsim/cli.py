@@ -194,8 +194,7 @@ def _scenario(ns):
         return io.load_scenario(ns.scenario)
     base_disturbance = None
     if ns.gains:
-        gains = io.load_gains(ns.gains, controller=ns.controller)
-        base_disturbance = io.load_disturbance(ns.gains)
+        gains, base_disturbance = io.load_gains_file(ns.gains, controller=ns.controller)
     else:
         gains = default_gains(ns.controller or "pd", ns.preset or "report")
     rate = 1000.0 if ns.physics_rate is None else ns.physics_rate

@@ -194,6 +194,13 @@ def _discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.
     return Ad, 0.5 * (Qd + Qd.T)
 
 
+def psd_cholesky(m: np.ndarray) -> np.ndarray:
+    """L with L·Lᵀ = m for a positive semi-definite m (zero where m is zero: an axis with σ = 0)."""
+    if not np.any(m):
+        return np.zeros_like(m)
+    return np.linalg.cholesky(m + 1e-300 * np.eye(m.shape[0]))  # the nudge only lifts exact-zero blocks
+
+
 def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_s: float):
     """(Ad (5, 5), Ld (5, 5), C (3, 5), P (5, 5)) of the three Dryden filters, block-diagonal:
     z ← Ad·z + Ld·n (n ~ N(0, I₅)) every step_s, wind (u, v, w) = C·z, stationary covariance P (the
@@ -221,7 +228,7 @@ def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_
         sl = slice(i0, i0 + order)
         Ad[sl, sl], Qd[sl, sl], P[sl, sl] = a, q, Pc * gain * gain
         C[axis, sl] = c
-    Ld = np.linalg.cholesky(Qd + 1e-300 * np.eye(N_TURB)) if np.any(Qd) else np.zeros_like(Qd)
+    Ld = psd_cholesky(Qd)
     return Ad, Ld, C, P
 
 

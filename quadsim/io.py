@@ -199,6 +199,12 @@ def gains_to_toml(gains: PDGains | LQRGains) -> str:
 def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQRGains:
     """Gains record from TOML text. `controller` (if given) must match the file's. Every section
     present is checked, not only the one used; FileErrors lists every problem found."""
+    return gains_file_from_toml(text, controller=controller)[0]
+
+
+def gains_file_from_toml(text: str, *, controller: str | None = None):
+    """(gains, disturbance or None) of a gains TOML file: its gains and its `[disturbance]` table
+    (with optional `[disturbance.gust]` and `[disturbance.turbulence]`), parsed once."""
     try:
         doc = tomllib.loads(text)
     except (ValueError, RecursionError) as exc:  # TOMLDecodeError is a ValueError
@@ -218,15 +224,16 @@ def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQ
         errors.append(f"gains.controller: file is for {name!r} but {controller!r} was asked for")
     known = ("controller", "disturbance")
     errors += [f"gains.{k}: unknown key" for k in doc if k not in CONTROLLERS and k not in known]
-    if "disturbance" in doc:  # checked here too, so one load reports every error of the file
-        disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
+    disturbance = None
+    if "disturbance" in doc:
+        disturbance = disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
     parsed = {}
     for key in sections + ([name] if name is not None and name not in sections else []):
         prefix = f"gains.{key}."
         parsed[key] = _record(CONTROLLERS[key], doc.get(key, {}), prefix, prefix, errors)
     if errors:
         raise FileErrors(errors)
-    return parsed[name]
+    return parsed[name], disturbance
 
 
 def save_gains(gains: PDGains | LQRGains, path: str | Path) -> Path:
@@ -249,24 +256,9 @@ def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | 
     return gains_from_toml(_read_text(path, "gains"), controller=controller)
 
 
-def disturbance_from_toml(text: str):
-    """The `[disturbance]` table of a gains/scenario TOML file (with optional `[disturbance.gust]`
-    and `[disturbance.turbulence]`), or None when the file has none. FileErrors names each problem."""
-    try:
-        doc = tomllib.loads(text)
-    except (ValueError, RecursionError) as exc:
-        raise FileErrors([f"disturbance: malformed TOML ({str(exc)[:160]})"]) from None
-    if "disturbance" not in doc:
-        return None
-    errors: list[str] = []
-    d = disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
-    if errors:
-        raise FileErrors(errors)
-    return d
-
-
-def load_disturbance(path: str | Path):
-    return disturbance_from_toml(_read_text(path, "disturbance"))
+def load_gains_file(path: str | Path, *, controller: str | None = None):
+    """(gains, disturbance or None) of a gains TOML file (`gains_file_from_toml`)."""
+    return gains_file_from_toml(_read_text(path, "gains"), controller=controller)
 
 
 def quadsim_version() -> str:

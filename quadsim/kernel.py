@@ -99,12 +99,18 @@ def calm_world() -> World:
 
 
 @jit(inline=True)
-def _turbulence_step(z, world, state, inc):
-    """z ← ad·z + ld·n in place (n: 5 standard normals of the stream); returns the stream state."""
+def _normals5(state, inc):
+    """(next state, 5 standard normals of the stream): the turbulence filter's noise."""
     state, n0, n1 = normal_pair(state, inc)
     state, n2, n3 = normal_pair(state, inc)
     state, n4, _ = normal_pair(state, inc)
-    n = (n0, n1, n2, n3, n4)
+    return state, (n0, n1, n2, n3, n4)
+
+
+@jit(inline=True)
+def _turbulence_step(z, world, state, inc):
+    """z ← ad·z + ld·n in place (n: 5 standard normals of the stream); returns the stream state."""
+    state, n = _normals5(state, inc)
     z0 = (z[0], z[1], z[2], z[3], z[4])
     for i in range(5):
         acc_i = 0.0
@@ -190,10 +196,7 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
     z = np.zeros(5)  # turbulence filter state, drawn from its stationary distribution
     tw = (0.0, 0.0, 0.0)
     if turb:
-        state, n0, n1 = normal_pair(state, inc)
-        state, n2, n3 = normal_pair(state, inc)
-        state, n4, _ = normal_pair(state, inc)
-        n = (n0, n1, n2, n3, n4)
+        state, n = _normals5(state, inc)
         for i in range(5):
             for j in range(5):
                 z[i] += world.turb_p_chol[i, j] * n[j]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadsim.batch import simulate_batch
+from quadsim.batch import RunArrays, simulate_batch
 from quadsim.metrics import Metrics
 from quadsim.simulate import Result, Scenario, simulate
 
@@ -22,7 +22,7 @@ MAX_RUNS = 1_000_000
 
 
 @dataclass(frozen=True)
-class MonteCarloResult:
+class MonteCarloResult(RunArrays):
     """Per-run metrics (run order), the scenario (with the seed used), and a few runs' full paths
     (`paths`: run index → Result). wall_s: wall-clock time of the batch [s]."""
 
@@ -40,18 +40,6 @@ class MonteCarloResult:
         return self.scenario.disturbance.seed
 
     @property
-    def mse_m2(self) -> np.ndarray:
-        return np.array([m.mse_m2 for m in self.metrics])
-
-    @property
-    def max_error_m(self) -> np.ndarray:
-        return np.array([m.max_error_m for m in self.metrics])
-
-    @property
-    def status(self) -> np.ndarray:
-        return np.array([m.status for m in self.metrics])
-
-    @property
     def success_rate(self) -> float:
         """Share of runs that reached the goal (a run that reached it never diverged)."""
         return float(np.mean(self.status == "reached_goal")) if self.runs else float("nan")
@@ -59,7 +47,7 @@ class MonteCarloResult:
     def summary(self) -> dict:
         """JSON-ready statistics: MSE mean, median, p95 and max [m²], success rate, divergences,
         the largest tracking error [m], and the wall time."""
-        mse = self.mse_m2
+        mse, status = self.mse_m2, self.status
         finite = mse[np.isfinite(mse)]
 
         def stat(f):
@@ -69,10 +57,10 @@ class MonteCarloResult:
             "runs": self.runs, "seed": self.seed,
             "mse_m2_mean": stat(np.mean), "mse_m2_median": stat(np.median),
             "mse_m2_p95": stat(lambda a: np.percentile(a, 95)), "mse_m2_max": stat(np.max),
-            "success_rate": self.success_rate,
-            "n_reached_goal": int(np.sum(self.status == "reached_goal")),
-            "n_diverged": int(np.sum(self.status == "diverged")),
-            "n_timeout": int(np.sum(self.status == "timeout")),
+            "success_rate": float(np.mean(status == "reached_goal")) if self.runs else float("nan"),
+            "n_reached_goal": int(np.sum(status == "reached_goal")),
+            "n_diverged": int(np.sum(status == "diverged")),
+            "n_timeout": int(np.sum(status == "timeout")),
             "max_error_m": float(np.max(self.max_error_m)) if self.runs else float("nan"),
             "wall_s": self.wall_s,
         }

@@ -10,7 +10,7 @@ import numpy as np
 
 from quadsim import _validate as v
 from quadsim.controllers import LQRGains, PDGains
-from quadsim.disturbance import Disturbance, dryden_filters, frozen_airspeed, rng_stream
+from quadsim.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
 from quadsim.dynamics import N_STATE, initial_state
 from quadsim.kernel import (
     A_STATUS,
@@ -23,7 +23,7 @@ from quadsim.kernel import (
     calm_world,
     run_one,
 )
-from quadsim.metrics import Failure, Metrics, classify_failure
+from quadsim.metrics import SATURATED_SHARE, SATURATED_WINDOW_S, Failure, Metrics, classify_failure
 from quadsim.params import SimConfig, Vehicle
 from quadsim.trajectories import DiamondHelix, FlatOutputs, Trajectory
 
@@ -216,7 +216,7 @@ def _world(d: Disturbance, cfg: SimConfig, trajectory: Trajectory, start) -> Wor
         t = d.turbulence
         sigma, length = t.spec(start[2])
         ad, ld, c, p = dryden_filters(sigma, length, frozen_airspeed(d, trajectory), t.update_s)
-        pc = np.linalg.cholesky(p + 1e-300 * np.eye(5)) if np.any(p) else z5
+        pc = psd_cholesky(p)
         every = int(round(t.update_s / cfg.dt_s))
     noise = np.array([d.noise_pos_m, d.noise_vel_mps, d.noise_att_rad, d.noise_rate_rps])
     return World(np.asarray(d.wind_mps, dtype=float), gust, d.turbulence is not None, every, ad, ld, c, pc, noise,
@@ -245,17 +245,15 @@ def _reason(metrics: Metrics, failure: Failure | None, scenario: Scenario) -> st
         bound = f"the tracking error then passed the {cfg.diverge_error_m:g} m bound"
         if failure.kind == "non-finite":
             return head + "non-finite state (numerical blow-up)"
-        if failure.kind == "saturated":
-            n = failure.window_samples
-            of = "the last second's samples" if n * cfg.sample_s >= 1.0 - 1e-9 else f"all {n} samples"
-            return (head + f"rotors saturated (at a limit in {100 * failure.saturated_share:.0f} % of {of}): "
-                    f"the gains ask for more than the rotors can give; {bound}")
         n = failure.window_samples
-        window = "the last second's samples" if n * cfg.sample_s >= 1.0 - 1e-9 else f"all {n} samples"
+        window = "the last second's samples" if n * cfg.sample_s >= SATURATED_WINDOW_S - 1e-9 else f"all {n} samples"
+        if failure.kind == "saturated":
+            return (head + f"rotors saturated (at a limit in {100 * failure.saturated_share:.0f} % of {window}): "
+                    f"the gains ask for more than the rotors can give; {bound}")
         share = f"rotors at a limit in {100 * failure.saturated_share:.0f} % of {window}"
         osc = failure.oscillation
         if osc is not None:
-            sat = f", {share}" if failure.saturated_share >= 0.5 else ""
+            sat = f", {share}" if failure.saturated_share >= SATURATED_SHARE else ""
             return (head + f"growing oscillation ({osc.signal} peaks {osc.first_peak:.3g} → "
                     f"{osc.last_peak:.3g} {osc.unit}, period ≈ {osc.period_s:.2g} s){sat}; {bound}")
         rotors = share if failure.saturated_share > 0.0 else "rotors within their limits"

@@ -93,6 +93,8 @@ def test_calm_world_reproduces_the_perfect_world_exactly():
     calm = q.simulate(q.Scenario(disturbance=Disturbance(seed=123)))
     np.testing.assert_array_equal(calm.pos_m, base.pos_m)
     assert np.all(calm.wind_mps == 0.0)
+    # and the perfect world is the one before the disturbance code: the report's diamond as it was
+    assert base.metrics.iterations == 180 and base.metrics.mse_m2 == pytest.approx(0.012636348962573521, rel=1e-12)
 
 
 def test_constant_wind_offsets_the_hover_by_the_drag_closed_form():
@@ -277,3 +279,26 @@ def test_montecarlo_arguments_are_checked():
         q.montecarlo(q.Scenario(), runs=0)
     with pytest.raises(ValueError, match="keep: at most runs"):
         q.montecarlo(q.Scenario(), runs=2, keep=3)
+
+
+def test_actuate_turns_the_models_commands_into_the_plants_thrust_and_moments():
+    """Hand-computed: the mixer of the model (arm L_m, kM/kF of the model, its limits) gives the
+    commanded rotor thrusts f; the ESCs spin the rotors at ω = √(f/kF_model); the plant makes
+    kF_plant·ω² per rotor and, with its own arm and kM/kF, the moments."""
+    from quadsim.dynamics import actuate, mix
+
+    model = q.Vehicle()
+    plant = model.with_errors(mass_pct=5.0, k_f_pct=-10.0, arm_pct=4.0)
+    u = (0.29, 1e-4, -2e-4, 3e-6)  # F [N], M1, M2, M3 [N·m], inside the rotor limits
+    f_cmd, _, sat = mix(u, model.packed())
+    assert not sat
+    omega2 = np.asarray(f_cmd) / model.k_f
+    f = plant.k_f * omega2
+    L, gamma = plant.arm_length_m, plant.k_m / plant.k_f
+    expected = (f.sum(), L * (f[1] - f[3]), L * (f[2] - f[0]), gamma * (f[0] - f[1] + f[2] - f[3]))
+    thrust, wrench, sat2 = actuate(u, plant.packed(), model.packed(), False)
+    np.testing.assert_allclose(thrust, f, rtol=1e-12)
+    np.testing.assert_allclose(wrench, expected, rtol=1e-12, atol=1e-18)
+    assert not sat2 and wrench[0] == pytest.approx(0.9 * 0.29, rel=1e-12)  # 10 % weaker rotors
+    same = actuate(u, model.packed(), model.packed(), True)
+    assert same[0] == tuple(f_cmd) and same[1] == mix(u, model.packed())[1]
