@@ -238,8 +238,6 @@ def _cmd_montecarlo(ns) -> int:
     from quadsim import io
     from quadsim.montecarlo import montecarlo
 
-    if ns.runs < 1:
-        raise ValueError(f"runs: must be ≥ 1, got {ns.runs}")
     if ns.threads is not None and ns.threads < 1:
         raise ValueError(f"threads: must be ≥ 1, got {ns.threads}")
     mc = montecarlo(_scenario(ns), runs=ns.runs, threads=ns.threads)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, actuate, derivative, initial_state, rotor_speed
+from quadsim.dynamics import N_STATE, actuate, derivative, initial_state, rotor_speed, same_vehicle
 from quadsim.kernel import controller_view, goal_reached
 from quadsim.simulate import Scenario
 
@@ -39,7 +39,7 @@ def continuous_rhs(scenario: Scenario):
     """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
     veh = scenario.vehicle.packed()
     veh_model = scenario.controller_vehicle.packed()
-    same = scenario.model is None or scenario.model == scenario.vehicle
+    same = same_vehicle(veh, veh_model)  # the kernel's test
     psi0 = scenario.trajectory.initial_yaw_rad
     gains = scenario.controller.packed(scenario.controller_vehicle, design_yaw_rad=psi0)
     ctrl = scenario.controller.ctrl_id
