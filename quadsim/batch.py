@@ -10,7 +10,7 @@ import numpy as np
 
 from quadsim._jit import JIT_ENABLED
 from quadsim.disturbance import rng_stream
-from quadsim.dynamics import N_STATE, initial_state
+from quadsim.dynamics import N_STATE
 from quadsim.kernel import N_ACC, no_recorder, run_batch
 from quadsim.metrics import Metrics
 from quadsim.simulate import Scenario, check_start, kernel_args
@@ -84,7 +84,7 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     if starts is not None:  # as Scenario.start_m: a start beyond the divergence bound would end at once
         for i, p in enumerate(start_rows):
             check_start(f"starts[{i}]", p, base.trajectory, base.config)
-    x0s = np.array([initial_state(base.vehicle, p) for p in start_rows])
+    x0s = np.array([base.initial_state(p) for p in start_rows])
     stop_rows = _points("stops", stops, n, base.stop)
     idx = range(n) if run_indices is None else [int(i) for i in run_indices]
     streams = np.array([rng_stream(base.disturbance.seed, i) for i in idx], dtype=np.int64).reshape(n, 2)

@@ -30,17 +30,41 @@ def _point(text: str):
 
 
 def _kv(text: str):
+    """KEY=VALUE: a number, X,Y,Z (three numbers), or a word (yaw_mode=velocity)."""
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
     k, val = text.split("=", 1)
+    k, val = k.strip(), val.strip()
     try:
-        return k.strip(), float(val)
+        return k, float(val)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{k.strip()}: expected a number, got {val!r}") from None
+        pass
+    if "," in val:
+        try:
+            return k, tuple(float(x) for x in val.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{k}: expected numbers separated by commas, got {val!r}") from None
+    if not val.isidentifier():
+        raise argparse.ArgumentTypeError(f"{k}: expected a number, X,Y,Z or a word, got {val!r}")
+    return k, val
+
+
+def _waypoints(text: str):
+    pts = [p for p in text.replace(" ", "").split(";") if p]
+    try:
+        return tuple(_point(p) for p in pts)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f'expected "x,y,z;x,y,z;…" (points of three numbers), got {text!r}') from None
+
+
+def _angles_deg(text: str):
+    import math
+
+    return tuple(math.radians(a) for a in _point(text))
 
 
 def _add_scenario_args(run) -> None:
-    from quadsim.controllers import CONTROLLERS
+    from quadsim.controllers import CONTROLLERS, REGISTRY
     from quadsim.trajectories import TRAJECTORIES
 
     run.add_argument("--scenario", metavar="FILE",
@@ -48,12 +72,21 @@ def _add_scenario_args(run) -> None:
                           "app's summary.json); the options below then may not be given")
     run.add_argument("--controller", choices=list(CONTROLLERS), default=None,
                      help="controller (default: the gains file's, else pd)")
-    run.add_argument("--trajectory", choices=list(TRAJECTORIES), default=None, help="default: diamond")
+    run.add_argument("--trajectory", choices=list(TRAJECTORIES), default=None,
+                     help="default: the gains file's [trajectory], else diamond (minsnap with --waypoints)")
     run.add_argument("--traj-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
-                     help="trajectory parameter, e.g. radius_m=1.5 (repeatable)")
+                     help="trajectory parameter, e.g. radius_m=1.5, duration_s=10, yaw_mode=velocity (repeatable)")
+    run.add_argument("--waypoints", type=_waypoints, default=None, metavar='"X,Y,Z;X,Y,Z;…"',
+                     help="minimum-snap waypoints [m] (implies --trajectory minsnap)")
     run.add_argument("--gains", metavar="FILE", help="gains TOML (see `quadsim gains`)")
-    run.add_argument("--preset", choices=["report", "tuned"], default=None,
-                     help="gains preset when no --gains file is given (default: report)")
+    presets = sorted({p for spec in REGISTRY.values() for p in spec.presets})
+    run.add_argument("--preset", choices=presets, default=None,
+                     help="gains preset when no --gains file is given (default: the controller's first: "
+                          + "; ".join(f"{n}: {', '.join(spec.presets)}" for n, spec in REGISTRY.items()) + ")")
+    run.add_argument("--initial-euler-deg", type=_angles_deg, default=None, metavar="R,P,Y",
+                     help="initial attitude, Z-X-Y Euler angles roll, pitch, yaw [deg] (default: level)")
+    run.add_argument("--initial-velocity", type=_point, default=None, metavar="X,Y,Z",
+                     help="initial velocity in W [m/s] (default: at rest)")
     run.add_argument("--start", type=_point, metavar="X,Y,Z", help="start point [m] (default: trajectory start)")
     run.add_argument("--stop", type=_point, metavar="X,Y,Z", help="goal point [m] (default: trajectory end)")
     run.add_argument("--physics-rate", type=float, default=None, metavar="HZ", help="RK4 rate (default: 1000)")
@@ -91,6 +124,8 @@ def _add_scenario_args(run) -> None:
 # options that define a scenario, which a --scenario file defines already (attribute, option)
 _SCENARIO_OPTIONS = (
     ("controller", "--controller"), ("trajectory", "--trajectory"), ("traj_param", "--traj-param"),
+    ("waypoints", "--waypoints"), ("initial_euler_deg", "--initial-euler-deg"),
+    ("initial_velocity", "--initial-velocity"),
     ("gains", "--gains"), ("preset", "--preset"), ("start", "--start"), ("stop", "--stop"),
     ("physics_rate", "--physics-rate"), ("outer_rate", "--outer-rate"), ("inner_rate", "--inner-rate"),
     ("max_time", "--max-time"), ("motor_lag", "--motor-lag"), ("course_yaw", "--course-yaw"),
@@ -99,6 +134,17 @@ _SCENARIO_OPTIONS = (
     ("gust", "--gust"), ("turbulence", "--turbulence"), ("noise_pos", "--noise-pos"), ("noise_vel", "--noise-vel"),
     ("noise_att", "--noise-att"), ("noise_rate", "--noise-rate"), ("latency_ms", "--latency-ms"),
 )
+
+
+def _names(text: str) -> list[str]:
+    from quadsim.controllers import REGISTRY
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in REGISTRY]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown controller {bad[0] if bad else text!r}; choose from "
+                                         f"{', '.join(REGISTRY)}")
+    return names
 
 
 def _nonneg_int(text: str) -> int:
@@ -148,7 +194,7 @@ def _disturbance(ns, base):
 def _build_parser() -> _Parser:
     from quadsim.controllers import CONTROLLERS
 
-    p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR).")
+    p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR, SE(3)).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="simulate one flight and print its metrics")
@@ -163,7 +209,7 @@ def _build_parser() -> _Parser:
 
     g = sub.add_parser("gains", help="write a controller's gains as TOML")
     g.add_argument("--controller", choices=list(CONTROLLERS), default="pd")
-    g.add_argument("--preset", choices=["report", "tuned"], default="report")
+    g.add_argument("--preset", default=None, help="the controller's preset (default: its first)")
     g.add_argument("-o", "--output", metavar="FILE", help="file to write (default: stdout)")
 
     mc = sub.add_parser("montecarlo", help="fly one scenario N times under random turbulence and noise")
@@ -171,6 +217,21 @@ def _build_parser() -> _Parser:
     mc.add_argument("--runs", type=_nonneg_int, default=100, help="number of runs (default 100)")
     mc.add_argument("--threads", type=_nonneg_int, default=None, help="worker threads (default: all cores)")
     mc.add_argument("--json", action="store_true", help="print one JSON object")
+
+    cmp_ = sub.add_parser("compare", help="fly one scenario with several controllers and compare them")
+    _add_scenario_args(cmp_)
+    cmp_.add_argument("--controllers", type=_names, default=None, metavar="A,B,…",
+                      help=f"controllers to fly (default: all: {','.join(CONTROLLERS)}); each flies the gains "
+                           "file's gains if it is for that controller, else its default preset")
+    cmp_.add_argument("--json", action="store_true", help="print one JSON object")
+    cmp_.add_argument("--out", metavar="DIR", default=None, help="write comparison.png and comparison.json here")
+    cmp_.add_argument("--dpi", type=float, default=120.0)
+
+    an = sub.add_parser("analyze", help="linear analysis at hover: loop margins, LQR gain and poles")
+    _add_scenario_args(an)
+    an.add_argument("--json", action="store_true", help="print one JSON object")
+    an.add_argument("--mc", type=_nonneg_int, default=0, metavar="N",
+                    help="also the margins under N random plant-parameter draws (mass, inertia, kF)")
 
     t = sub.add_parser("table", help="reproduce the report's table (PD, LQR; both helices; both starts)")
     t.add_argument("--json", action="store_true")
@@ -184,7 +245,6 @@ def _scenario(ns):
     from quadsim.controllers import default_gains
     from quadsim.params import SimConfig, Vehicle
     from quadsim.simulate import Scenario
-    from quadsim.trajectories import make_trajectory
 
     if ns.scenario:
         given = [opt for attr, opt in _SCENARIO_OPTIONS if getattr(ns, attr) not in (None, False, [])]
@@ -192,11 +252,11 @@ def _scenario(ns):
             raise _UsageError(f"--scenario: cannot be combined with {', '.join(given)} "
                               "(the file defines the whole scenario)")
         return io.load_scenario(ns.scenario)
-    base_disturbance = None
+    base_disturbance = base_traj = None
     if ns.gains:
-        gains, base_disturbance = io.load_gains_file(ns.gains, controller=ns.controller)
+        gains, base_disturbance, base_traj = io.load_gains_file(ns.gains, controller=ns.controller)
     else:
-        gains = default_gains(ns.controller or "pd", ns.preset or "report")
+        gains = default_gains(ns.controller or "pd", ns.preset)
     rate = 1000.0 if ns.physics_rate is None else ns.physics_rate
     cfg = SimConfig(physics_rate_hz=rate, outer_rate_hz=ns.outer_rate or rate,
                     inner_rate_hz=ns.inner_rate or rate, max_time_s=30.0 if ns.max_time is None else ns.max_time)
@@ -206,12 +266,34 @@ def _scenario(ns):
     model = None
     if any(e is not None for e in errors.values()):  # the model is the nominal vehicle, the plant differs
         model, vehicle = vehicle, vehicle.with_errors(**{k: e or 0.0 for k, e in errors.items()})
-    traj = make_trajectory(ns.trajectory or "diamond", **dict(ns.traj_param))
+    traj = _trajectory(ns, base_traj)
     from quadsim.disturbance import Disturbance
 
     dist = _disturbance(ns, base_disturbance or Disturbance())
     return Scenario(trajectory=traj, controller=gains, vehicle=vehicle, config=cfg,
-                    start_m=ns.start, stop_m=ns.stop, model=model, disturbance=dist)
+                    start_m=ns.start, stop_m=ns.stop, model=model, disturbance=dist,
+                    initial_euler_rad=ns.initial_euler_deg, initial_velocity_mps=ns.initial_velocity)
+
+
+def _trajectory(ns, base):
+    """The trajectory of --trajectory, --waypoints and --traj-param, over the gains file's
+    [trajectory] (`base`, used when --trajectory is not given)."""
+    from quadsim.io import _fields_dict
+    from quadsim.trajectories import make_trajectory
+
+    name = ns.trajectory
+    if ns.waypoints is not None:
+        if name not in (None, "minsnap"):
+            raise _UsageError(f"--waypoints: only for --trajectory minsnap, not {name}")
+        name = "minsnap"
+    params = {}
+    if base is not None and name in (None, base.name):
+        name = base.name
+        params = _fields_dict(base)
+    params.update(dict(ns.traj_param))
+    if ns.waypoints is not None:
+        params["waypoints"] = ns.waypoints
+    return make_trajectory(name or "diamond", **params)
 
 
 def _cmd_run(ns) -> int:
@@ -231,6 +313,11 @@ def _cmd_run(ns) -> int:
               f"z {m.mse_axis_m2[2]:.5f}), RMSE {m.rmse_m:.4f} m, max error {m.max_error_m:.4f} m")
         print(f"  iterations {m.iterations}, flight time {m.flight_time_s:.2f} s, "
               f"rotor at a limit {100 * m.rotor_limit_fraction:.1f} % of samples")
+        st = s.get("step")
+        if st is not None:
+            print(f"  step {st['axis']} {st['size']:g}: rise {st['rise_time_s']:.3f} s, overshoot "
+                  f"{st['overshoot_pct']:.1f} %, settling (2 %) {st['settling_time_s']:.3f} s, "
+                  f"steady-state error {st['steady_state_error']:.2e}")
     return 0
 
 
@@ -267,6 +354,55 @@ def _cmd_export(ns) -> int:
     print(f"{result.reason}; MSE {result.metrics.mse_m2:.5f} m²")
     for p in paths:
         print(f"  wrote {p}")
+    return 0
+
+
+def _cmd_compare(ns) -> int:
+    from pathlib import Path
+
+    from quadsim import io
+    from quadsim.compare import compare
+
+    if ns.controller is not None:
+        raise _UsageError("--controller: compare flies --controllers (a list); give the gains with --gains")
+    c = compare(_scenario(ns), controllers=ns.controllers)
+    doc = c.to_dict()
+    if ns.out:
+        from quadsim.figures import figure_comparison
+
+        out = Path(ns.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            figure_comparison(c).savefig(out / "comparison.png", dpi=ns.dpi, format="png")
+            (out / "comparison.json").write_text(io.dumps_json(doc, indent=1) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise ValueError(f"out: cannot write into {ns.out}: {exc.strerror or exc}") from None
+        doc["files"] = [str(out / "comparison.png"), str(out / "comparison.json")]
+    if ns.json:
+        print(io.dumps_json(doc))
+    else:
+        print(c.markdown())
+        for f in doc.get("files", []):
+            print(f"  wrote {f}")
+    return 0
+
+
+def _cmd_analyze(ns) -> int:
+    from quadsim import io
+    from quadsim.analysis import analyze, margins_under_errors
+
+    sc = _scenario(ns)
+    a = analyze(sc)
+    doc = a.to_dict()
+    em = margins_under_errors(sc, n=ns.mc) if ns.mc else None
+    if em is not None:
+        doc["under_errors"] = em.to_dict()
+    if ns.json:
+        print(io.dumps_json(doc))
+    else:
+        print(a.format_table())
+        if em is not None:
+            print(em.format_table())
     return 0
 
 
@@ -310,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         ns = parser.parse_args(argv)
         commands = {"run": _cmd_run, "export": _cmd_export, "montecarlo": _cmd_montecarlo, "gains": _cmd_gains,
-                    "table": _cmd_table, "warmup": _cmd_warmup}
+                    "table": _cmd_table, "warmup": _cmd_warmup, "compare": _cmd_compare, "analyze": _cmd_analyze}
         return commands[ns.command](ns)
     except _UsageError as exc:
         print(f"quadsim: error: {exc}", file=sys.stderr)

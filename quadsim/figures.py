@@ -25,7 +25,8 @@ from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" proje
 from quadsim.simulate import Result
 
 __all__ = [
-    "FIGURE_NAMES", "figure_attitude", "figure_errors", "figure_path_3d", "figure_rotors", "figure_xyz",
+    "FIGURE_NAMES", "figure_attitude", "figure_comparison", "figure_errors", "figure_path_3d", "figure_rotors",
+    "figure_xyz",
     "save_report_figures",
 ]
 
@@ -295,3 +296,49 @@ def save_report_figures(result: Result, out_dir, *, prefix: str = "", dpi: float
             raise ValueError(f"out_dir: cannot write {str(path)!r}: {exc.strerror or exc}") from None
         paths.append(path)
     return paths
+
+
+def figure_comparison(comparison) -> Figure:
+    """Several controllers on one scenario: the 3D paths over the target (left), the error norm
+    vs time overlaid (top right) and the MSE per controller (bottom right, log scale)."""
+    results = list(comparison.results.items())
+    if not results:
+        raise ValueError("comparison: no results to plot")
+    for name, r in results:
+        _check_result(r, f"comparison.results[{name!r}]")
+    fig = _new_figure(12.0, 6.0)
+    first = results[0][1]
+    sc = first.scenario
+    t_end = max(max(float(r.t_s[-1]) for _, r in results), float(getattr(sc.trajectory, "duration_s", 0.0)))
+    target = _finite(sc.trajectory.evaluate(np.linspace(0.0, t_end, 801)).pos_m)
+    ax3 = fig.add_axes((0.02, 0.12, 0.46, 0.78), projection="3d")
+    ax3.plot(target[:, 0], target[:, 1], target[:, 2], label="target", **TARGET_STYLE)
+    ax_e = fig.add_axes((0.58, 0.56, 0.40, 0.34))
+    ax_m = fig.add_axes((0.58, 0.12, 0.40, 0.30))
+    names, mses = [], []
+    for i, (name, r) in enumerate(results):
+        c = f"C{i}"
+        p = _finite(r.pos_m)
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, linewidth=1.4, label=name.upper())
+        ax_e.plot(r.t_s, np.linalg.norm(_finite(r.pos_m - r.ref.pos_m), axis=1), color=c, linewidth=1.4,
+                  label=name.upper())
+        names.append(name.upper())
+        mses.append(r.metrics.mse_m2 if math.isfinite(r.metrics.mse_m2) and r.metrics.mse_m2 > 0 else np.nan)
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("z [m]")
+    ax_e.set_ylabel("‖p − p_des‖ [m]")
+    ax_e.set_xlabel("t [s]")
+    ax_e.set_ylim(bottom=0.0)
+    ax_e.grid(True, alpha=0.3)
+    ax_m.bar(names, mses, color=[f"C{i}" for i in range(len(names))])
+    ax_m.set_yscale("log")
+    ax_m.set_ylabel("MSE [m²]")
+    ax_m.grid(True, axis="y", alpha=0.3)
+    for i, (_name, r) in enumerate(results):
+        if r.metrics.status == "diverged":
+            ax_m.annotate("diverged", (i, ax_m.get_ylim()[0]), ha="center", va="bottom", fontsize=8, color="tab:red")
+    _bottom_legend(fig, len(results) + 1, handles=ax3.get_lines())
+    _suptitle(fig, f"{sc.trajectory.title or sc.trajectory.name}: " + ", ".join(
+        f"{n} {m:.2e} m²" if math.isfinite(m) else f"{n} n/a" for n, m in zip(names, mses, strict=True)))
+    return fig

@@ -2,10 +2,14 @@
 whole scenarios as JSON (`quadsim run --scenario`), and a run's samples as CSV.
 
 Gains file:
-    controller = "pd"            # or "lqr"
+    controller = "pd"            # or "lqr", "se3" (controllers.REGISTRY)
     [pd]
     kp_pos = [6.19, 9.0, 18.5]   # x, y, z [1/s²]
     ...
+    [trajectory]                 # optional: the path to fly (name and parameters)
+    name = "minsnap"
+    waypoints = [[0.0, 0.0, 0.0], [1.0, 0.5, 0.5]]
+    [disturbance]                # optional: the world (quadsim.disturbance)
 
 Scenario file (`scenario_to_dict`; floats written with repr, so they read back exactly):
     {"quadsim_version": "0.1.0", "trajectory": {"name": "diamond", "length_m": 1.0, ...},
@@ -30,11 +34,12 @@ import re
 import tomllib
 from dataclasses import MISSING, fields
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from quadsim import _validate as v
-from quadsim.controllers import CONTROLLERS, LQRGains, PDGains
+from quadsim.controllers import CONTROLLERS, REGISTRY, gain_fields
 
 _UNITS = {
     "kp_pos": "x, y, z [1/s²]", "kd_pos": "x, y, z [1/s]", "kp_att": "roll, pitch, yaw [1/s²] (times I)",
@@ -43,6 +48,15 @@ _UNITS = {
     "r_diag": "F, M1, M2, M3 in input_units", "input_units": "physical | acceleration",
     "feedforward": "add the trajectory acceleration to the law",
 }
+
+
+class GainsFile(NamedTuple):
+    """What a gains file holds: the gains record, and the Disturbance and Trajectory of its
+    optional [disturbance] and [trajectory] tables (None when absent)."""
+
+    gains: object
+    disturbance: object
+    trajectory: object
 
 
 class FileErrors(ValueError):
@@ -89,6 +103,11 @@ def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str], l
             good = isinstance(val, str)
             if not good:
                 errors.append(f"{name}: expected a string, got {_show(val)}")
+        elif isinstance(d, tuple | list) and d and isinstance(d[0], tuple | list):  # a list of points
+            good = isinstance(val, list | tuple) and all(
+                isinstance(p, list | tuple) and len(p) == len(d[0]) and all(_is_number(x) for x in p) for p in val)
+            if not good:
+                errors.append(f"{name}: expected a list of [x, y, z] points, got {_show(val)}")
         elif isinstance(d, tuple | list):
             good = isinstance(val, list | tuple)
             if not good:
@@ -187,24 +206,41 @@ def _toml_value(x) -> str:
     return repr(f)
 
 
-def gains_to_toml(gains: PDGains | LQRGains) -> str:
-    """TOML text of a gains record (floats written exactly: reading it back gives equal gains)."""
+def _unit_note(gains, key: str) -> str:
+    if key in _UNITS:
+        return _UNITS[key]
+    meta = {f.name: f.metadata for f in gain_fields(gains)}.get(key, {})
+    labels = ", ".join(meta.get("labels", ()))
+    unit = f" [{meta['unit']}]" if meta.get("unit") else ""
+    return (labels + unit).strip()
+
+
+def gains_to_toml(gains, *, trajectory=None) -> str:
+    """TOML text of a gains record, and of a trajectory if given (its [trajectory] table; None
+    parameters are left out, TOML has no null). Floats are written exactly: reading the text back
+    gives equal records."""
     lines = ["# quadsim gains file: edit freely; read by `quadsim run --gains` and the app",
              f"controller = {json.dumps(gains.name)}", "", f"[{gains.name}]"]
     for key, val in gains.to_dict().items():
-        lines.append(f"{key} = {_toml_value(val)}  # {_UNITS.get(key, '')}".rstrip(" #"))
+        lines.append(f"{key} = {_toml_value(val)}  # {_unit_note(gains, key)}".rstrip(" #"))
+    if trajectory is not None:
+        lines += ["", "[trajectory]", f"name = {json.dumps(trajectory.name)}"]
+        for key, val in _fields_dict(trajectory).items():
+            if val is not None:
+                lines.append(f"{key} = {_toml_value(val)}")
     return "\n".join(lines) + "\n"
 
 
-def gains_from_toml(text: str, *, controller: str | None = None) -> PDGains | LQRGains:
+def gains_from_toml(text: str, *, controller: str | None = None):
     """Gains record from TOML text. `controller` (if given) must match the file's. Every section
     present is checked, not only the one used; FileErrors lists every problem found."""
     return gains_file_from_toml(text, controller=controller)[0]
 
 
-def gains_file_from_toml(text: str, *, controller: str | None = None):
-    """(gains, disturbance or None) of a gains TOML file: its gains and its `[disturbance]` table
-    (with optional `[disturbance.gust]` and `[disturbance.turbulence]`), parsed once."""
+def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFile:
+    """GainsFile(gains, disturbance or None, trajectory or None) of a gains TOML file: its gains,
+    its `[disturbance]` table (with optional `[disturbance.gust]` and `[disturbance.turbulence]`)
+    and its `[trajectory]` table, parsed once."""
     try:
         doc = tomllib.loads(text)
     except (ValueError, RecursionError) as exc:  # TOMLDecodeError is a ValueError
@@ -214,7 +250,7 @@ def gains_file_from_toml(text: str, *, controller: str | None = None):
     sections = [k for k in doc if k in CONTROLLERS]
     if name is None:
         if len(sections) != 1:
-            errors.append("gains.controller: missing; say controller = \"pd\" or \"lqr\"")
+            errors.append(f"gains.controller: missing; say controller = one of {', '.join(map(json.dumps, REGISTRY))}")
         else:
             name = sections[0]
     elif not isinstance(name, str) or name not in CONTROLLERS:
@@ -222,23 +258,25 @@ def gains_file_from_toml(text: str, *, controller: str | None = None):
         name = None
     if name is not None and controller is not None and controller != name:
         errors.append(f"gains.controller: file is for {name!r} but {controller!r} was asked for")
-    known = ("controller", "disturbance")
+    known = ("controller", "disturbance", "trajectory")
     errors += [f"gains.{k}: unknown key" for k in doc if k not in CONTROLLERS and k not in known]
-    disturbance = None
+    disturbance = trajectory = None
     if "disturbance" in doc:
         disturbance = disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
+    if "trajectory" in doc:
+        trajectory = trajectory_from_dict({"trajectory": doc["trajectory"]}, errors, where="")
     parsed = {}
     for key in sections + ([name] if name is not None and name not in sections else []):
         prefix = f"gains.{key}."
         parsed[key] = _record(CONTROLLERS[key], doc.get(key, {}), prefix, prefix, errors)
     if errors:
         raise FileErrors(errors)
-    return parsed[name], disturbance
+    return GainsFile(parsed[name], disturbance, trajectory)
 
 
-def save_gains(gains: PDGains | LQRGains, path: str | Path) -> Path:
+def save_gains(gains, path: str | Path, *, trajectory=None) -> Path:
     path = Path(path)
-    path.write_text(gains_to_toml(gains), encoding="utf-8")
+    path.write_text(gains_to_toml(gains, trajectory=trajectory), encoding="utf-8")
     return path
 
 
@@ -252,12 +290,12 @@ def _read_text(path: str | Path, what: str) -> str:
         raise ValueError(f"{what}: {path} is not UTF-8 text") from None
 
 
-def load_gains(path: str | Path, *, controller: str | None = None) -> PDGains | LQRGains:
+def load_gains(path: str | Path, *, controller: str | None = None):
     return gains_from_toml(_read_text(path, "gains"), controller=controller)
 
 
 def load_gains_file(path: str | Path, *, controller: str | None = None):
-    """(gains, disturbance or None) of a gains TOML file (`gains_file_from_toml`)."""
+    """GainsFile(gains, disturbance, trajectory) of a gains TOML file (`gains_file_from_toml`)."""
     return gains_file_from_toml(_read_text(path, "gains"), controller=controller)
 
 
@@ -269,13 +307,17 @@ def quadsim_version() -> str:
 
 
 SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model",
-                 "disturbance")
+                 "disturbance", "initial_euler_rad", "initial_velocity_mps")
 
 
 def _fields_dict(rec) -> dict:
     """Every constructor field of a record, tuples as lists."""
-    return {f.name: (list(val) if isinstance(val := getattr(rec, f.name), tuple) else val)
-            for f in fields(rec) if f.init}
+    return {f.name: _listed(getattr(rec, f.name)) for f in fields(rec) if f.init}
+
+
+def _listed(val):
+    """Tuples (nested too) as lists."""
+    return [_listed(x) for x in val] if isinstance(val, tuple) else val
 
 
 def scenario_to_dict(sc) -> dict:
@@ -291,6 +333,8 @@ def scenario_to_dict(sc) -> dict:
         "stop_m": None if sc.stop_m is None else list(sc.stop_m),
         "model": None if sc.model is None else _fields_dict(sc.model),
         "disturbance": disturbance_to_dict(sc.disturbance),
+        "initial_euler_rad": None if sc.initial_euler_rad is None else list(sc.initial_euler_rad),
+        "initial_velocity_mps": None if sc.initial_velocity_mps is None else list(sc.initial_velocity_mps),
     }
 
 
@@ -321,13 +365,13 @@ def disturbance_from_dict(section, file_prefix: str, errors: list[str]):
     return rec.with_(**parts)
 
 
-def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[str], default):
+def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[str], default, scope="scenario."):
     """The trajectory or controller of a scenario dict: a table with "name" (one of `classes`)
-    and that record's fields; `default` if the key is absent."""
+    and that record's fields; `default` if the key is absent. Messages name scope + key."""
     if key not in d:
         return default()
     section = d[key]
-    where = f"scenario.{key}"
+    where = f"{scope}{key}"
     if not isinstance(section, dict):
         errors.append(f"{where}: expected a table with a name, got {_show(section)}")
         return None
@@ -339,6 +383,14 @@ def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[
         errors.append(f"{where}.name: unknown {_show(name)}; choose from {', '.join(classes)}")
         return None
     return _record(classes[name], section, record_prefix(name), f"{where}.", errors, skip=("name",))
+
+
+def trajectory_from_dict(d: dict, errors: list[str], *, where: str = "scenario."):
+    """The Trajectory of d["trajectory"] (a table with its name and parameters; missing parameters
+    take their defaults), or None with the problems appended to `errors`, each named where + field."""
+    from quadsim.trajectories import TRAJECTORIES, DiamondHelix
+
+    return _named_record(d, "trajectory", TRAJECTORIES, lambda name: "trajectory.", errors, DiamondHelix, scope=where)
 
 
 def _point(d: dict, key: str, errors: list[str]):
@@ -364,8 +416,6 @@ def scenario_from_dict(d: dict):
     (e.g. "scenario.vehicle.foo: unknown field; expected mass_kg, ...")."""
     from quadsim.params import SimConfig, Vehicle
     from quadsim.simulate import Scenario, scenario_rule_errors
-    from quadsim.trajectories import TRAJECTORIES, DiamondHelix
-
     if not isinstance(d, dict):
         raise FileErrors([f"scenario: expected a table (JSON object), got {_show(d)}"])
     errors: list[str] = []
@@ -373,8 +423,8 @@ def scenario_from_dict(d: dict):
     version = d.get("quadsim_version")
     if version is not None and not isinstance(version, str):
         errors.append(f"scenario.quadsim_version: expected a string, got {_show(version)}")
-    traj = _named_record(d, "trajectory", TRAJECTORIES, lambda name: "trajectory.", errors, DiamondHelix)
-    ctrl = _named_record(d, "controller", CONTROLLERS, lambda name: f"gains.{name}.", errors, PDGains)
+    traj = trajectory_from_dict(d, errors)
+    ctrl = _named_record(d, "controller", CONTROLLERS, lambda name: f"gains.{name}.", errors, REGISTRY["pd"].gains)
     parts = {}
     for key, cls in (("vehicle", Vehicle), ("config", SimConfig)):
         parts[key] = _record(cls, d.get(key, {}), f"{key}.", f"scenario.{key}.", errors)
@@ -383,12 +433,14 @@ def scenario_from_dict(d: dict):
         model = _record(Vehicle, d["model"], "vehicle.", "scenario.model.", errors)
     disturbance = disturbance_from_dict(d.get("disturbance", {}), "scenario.disturbance.", errors)
     start, stop = _point(d, "start_m", errors), _point(d, "stop_m", errors)
+    euler, vel0 = _point(d, "initial_euler_rad", errors), _point(d, "initial_velocity_mps", errors)
     if traj is not None and parts["config"] is not None and disturbance is not None:
         errors += [f"scenario.{e}" for e in scenario_rule_errors(traj, parts["config"], disturbance, start)]
     if errors:
         raise FileErrors(errors)
     return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
-                    start_m=start, stop_m=stop, model=model, disturbance=disturbance)
+                    start_m=start, stop_m=stop, model=model, disturbance=disturbance, initial_euler_rad=euler,
+                    initial_velocity_mps=vel0)
 
 
 def save_scenario(path: str | Path, sc) -> Path:

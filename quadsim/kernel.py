@@ -132,8 +132,9 @@ def _gust(world, t):
 
 
 @jit(inline=True)
-def _noisy(s, noise, state, inc):
-    """The view s (12-tuple) with Gaussian noise of σ noise (pos, vel, att, rate); new stream state."""
+def _noisy(m, noise, state, inc):
+    """The measurement m (13-tuple: p, v, q_wb, ω_b) with Gaussian noise of σ noise (pos, vel, att,
+    rate); the attitude noise is a body-frame rotation δ ~ N(0, σ²I), q ← q ⊗ exp(δ/2). New stream state."""
     state, a0, a1 = normal_pair(state, inc)
     state, a2, a3 = normal_pair(state, inc)
     state, a4, a5 = normal_pair(state, inc)
@@ -141,8 +142,17 @@ def _noisy(s, noise, state, inc):
     state, b2, b3 = normal_pair(state, inc)
     state, b4, b5 = normal_pair(state, inc)
     sp, sv, sa, sr = noise[0], noise[1], noise[2], noise[3]
-    return state, (s[0] + sp * a0, s[1] + sp * a1, s[2] + sp * a2, s[3] + sv * a3, s[4] + sv * a4, s[5] + sv * a5,
-                   s[6] + sa * b0, s[7] + sa * b1, s[8] + sa * b2, s[9] + sr * b3, s[10] + sr * b4, s[11] + sr * b5)
+    qw, qx, qy, qz = m[6], m[7], m[8], m[9]
+    if sa > 0.0:
+        dx, dy, dz = sa * b0, sa * b1, sa * b2
+        ang = math.sqrt(dx * dx + dy * dy + dz * dz)
+        c = math.cos(0.5 * ang)
+        s = 0.5 if ang == 0.0 else math.sin(0.5 * ang) / ang
+        ew, ex, ey, ez = c, s * dx, s * dy, s * dz
+        qw, qx, qy, qz = (qw * ew - qx * ex - qy * ey - qz * ez, qw * ex + qx * ew + qy * ez - qz * ey,
+                          qw * ey - qx * ez + qy * ew + qz * ex, qw * ez + qx * ey - qy * ex + qz * ew)
+    return state, (m[0] + sp * a0, m[1] + sp * a1, m[2] + sp * a2, m[3] + sv * a3, m[4] + sv * a4, m[5] + sv * a5,
+                   qw, qx, qy, qz, m[10] + sr * b3, m[11] + sr * b4, m[12] + sr * b5)
 
 
 @jit(inline=True)
@@ -156,9 +166,17 @@ def goal_reached(x, stop, pos_tol, vel_tol) -> bool:
 
 @jit(inline=True)
 def controller_view(x):
-    """The controllers' 12-state (p, v, (φ, θ, ψ), ω_b) as a tuple, of the full state x (array or tuple)."""
+    """The report's 12-state (p, v, (φ, θ, ψ), ω_b) as a tuple, of a state x (array or tuple; the
+    first 13 entries: p, v, q_wb, ω_b): what the recorder stores."""
     phi, theta, psi = euler_zxy_from_quat(x[6], x[7], x[8], x[9])
     return (x[0], x[1], x[2], x[3], x[4], x[5], phi, theta, psi, x[10], x[11], x[12])
+
+
+@jit(inline=True)
+def measurement(x):
+    """What the controllers read: the rigid-body state (p, v, q_wb, ω_b) as a 13-tuple, of a state
+    x (array or tuple)."""
+    return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12])
 
 
 @jit
@@ -207,7 +225,7 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
     for j in range(delay + 1):
         for i in range(13):
             hist[j, i] = y[i]
-    s = controller_view(y)
+    s = measurement(y)
     meas = s
     cmd = (0.0, 0.0, 0.0, 0.0, 0.0)
     thrust = (0.0, 0.0, 0.0, 0.0)
@@ -243,9 +261,9 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
                     to_inner = steps_per_inner
                     if delay > 0:
                         old = (k - delay) % (delay + 1)
-                        s = controller_view(hist[old])
+                        s = measurement(hist[old])
                     else:
-                        s = controller_view(y)
+                        s = measurement(y)
                     if noisy:
                         state, s = _noisy(s, world.noise, state, inc)
                     meas = s
@@ -303,8 +321,9 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
                         rec.sat[n_samples] = sat
                         for i in range(3):
                             rec.wind[n_samples, i] = wind[i]
+                        mv = controller_view(meas)
                         for i in range(12):
-                            rec.meas[n_samples, i] = meas[i]
+                            rec.meas[n_samples, i] = mv[i]
                     n_samples += 1
                 if lag:
                     y = rk4(y, wrench, omega_des, veh, dt, wind)

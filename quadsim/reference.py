@@ -17,8 +17,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, actuate, derivative, initial_state, rotor_speed, same_vehicle
-from quadsim.kernel import controller_view, goal_reached
+from quadsim.dynamics import N_STATE, actuate, derivative, rotor_speed, same_vehicle
+from quadsim.kernel import goal_reached, measurement
 from quadsim.simulate import Scenario
 
 
@@ -51,7 +51,7 @@ def continuous_rhs(scenario: Scenario):
 
     def f(t, x):
         ref = traj.evaluate(t).packed()
-        s = controller_view(x)
+        s = measurement(x)
         cmd = controller_outer(ctrl, ref, 0, s, gains, veh_model, cmd0)
         wrench_cmd = controller_inner(ctrl, ref, 0, cmd, s, gains, veh_model)
         thrust, wrench, _ = actuate(wrench_cmd, veh, veh_model, same)
@@ -67,7 +67,7 @@ def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float =
     """Fly `scenario` with solve_ivp and the continuous controller; same termination as the kernel."""
     cfg = scenario.config
     f = continuous_rhs(scenario)
-    x = initial_state(scenario.vehicle, scenario.start)
+    x = scenario.initial_state()
     stop = np.asarray(scenario.stop)
     n = cfg.samples_per_iteration
     goal_from_s = scenario.trajectory.goal_check_from_s

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from quadsim import _validate as v
-from quadsim.controllers import LQRGains, PDGains
+from quadsim.controllers import GAINS_TYPES, REGISTRY, LQRGains, PDGains, SE3Gains
 from quadsim.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
 from quadsim.dynamics import N_STATE, initial_state
 from quadsim.kernel import (
@@ -27,7 +27,7 @@ from quadsim.metrics import SATURATED_SHARE, SATURATED_WINDOW_S, Failure, Metric
 from quadsim.params import SimConfig, Vehicle
 from quadsim.trajectories import DiamondHelix, FlatOutputs, Trajectory
 
-Gains = PDGains | LQRGains
+Gains = PDGains | LQRGains | SE3Gains
 
 
 def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -> None:
@@ -68,9 +68,10 @@ def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance:
 class Scenario:
     """One flight: trajectory, controller gains, vehicle (the plant: the physics), config,
     start/stop points [m] (3,) in W (None = the trajectory's own start / end point) and model: the
-    vehicle the controller believes in (None = the plant; see `controller_vehicle`), and the
-    disturbance: wind, turbulence, sensor noise, latency (quadsim.disturbance). Immutable and
-    hashable."""
+    vehicle the controller believes in (None = the plant; see `controller_vehicle`), the
+    disturbance: wind, turbulence, sensor noise, latency (quadsim.disturbance), and the initial
+    attitude as Z-X-Y Euler angles (φ, θ, ψ) [rad] and velocity [m/s] in W (None: level, at
+    rest). Immutable and hashable."""
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
     controller: Gains = field(default_factory=PDGains)
@@ -80,12 +81,15 @@ class Scenario:
     stop_m: tuple[float, float, float] | None = None
     model: Vehicle | None = None
     disturbance: Disturbance = field(default_factory=Disturbance)
+    initial_euler_rad: tuple[float, float, float] | None = None
+    initial_velocity_mps: tuple[float, float, float] | None = None
 
     def __post_init__(self):
         if not isinstance(self.trajectory, Trajectory):
             raise ValueError(f"trajectory: expected a Trajectory, got {type(self.trajectory).__name__}")
-        if not isinstance(self.controller, (PDGains, LQRGains)):
-            raise ValueError(f"controller: expected PDGains or LQRGains, got {type(self.controller).__name__}")
+        if not isinstance(self.controller, GAINS_TYPES):
+            names = " or ".join(spec.gains.__name__ for spec in REGISTRY.values())
+            raise ValueError(f"controller: expected {names}, got {type(self.controller).__name__}")
         if not isinstance(self.vehicle, Vehicle):
             raise ValueError(f"vehicle: expected a Vehicle, got {type(self.vehicle).__name__}")
         if self.model is not None and not isinstance(self.model, Vehicle):
@@ -98,6 +102,10 @@ class Scenario:
             val = getattr(self, name)
             if val is not None:
                 object.__setattr__(self, name, v.vector(name.removesuffix("_m"), val, 3))
+        for name in ("initial_euler_rad", "initial_velocity_mps"):
+            val = getattr(self, name)
+            if val is not None:
+                object.__setattr__(self, name, v.vector(name, val, 3))
         problems = scenario_rule_errors(self.trajectory, self.config, self.disturbance, self.start_m)
         if problems:
             raise ValueError(problems[0])
@@ -116,6 +124,17 @@ class Scenario:
     @property
     def stop(self) -> tuple[float, float, float]:
         return self.stop_m if self.stop_m is not None else self.trajectory.end_m
+
+    def initial_state(self, start_m=None) -> np.ndarray:
+        """(N_STATE,) state at t = 0: at start_m (default: `start`) with the initial attitude and
+        velocity, body rates 0, rotors at hover speed."""
+        from quadsim.rotation import euler_zxy_to_rot, rot_to_quat
+
+        quat = (1.0, 0.0, 0.0, 0.0)
+        if self.initial_euler_rad is not None:
+            quat = tuple(rot_to_quat(euler_zxy_to_rot(*self.initial_euler_rad)))
+        vel = self.initial_velocity_mps if self.initial_velocity_mps is not None else (0.0, 0.0, 0.0)
+        return initial_state(self.vehicle, self.start if start_m is None else start_m, velocity_mps=vel, quat_wb=quat)
 
     def with_(self, **changes) -> Scenario:
         """A copy with fields replaced."""
@@ -165,13 +184,19 @@ class Result:
 
     def summary(self) -> dict:
         """Metrics plus identity of the run, JSON-ready; "scenario" (`io.scenario_to_dict`) is the
-        whole scenario, so `io.load_scenario` of this summary flies the same run again."""
+        whole scenario, so `io.load_scenario` of this summary flies the same run again. A one-axis
+        step test adds "step": rise, overshoot, settling, steady-state error (`analysis.step_response`)."""
         from quadsim import io
 
         sc = self.scenario
         d = {"controller": sc.controller.name, "trajectory": sc.trajectory.name,
              "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason, "failure": self.failure}
         d.update(self.metrics.to_dict())
+        from quadsim.analysis import step_response
+
+        step = step_response(self)
+        if step is not None:
+            d["step"] = step
         d["quadsim_version"] = io.quadsim_version()
         d["scenario"] = io.scenario_to_dict(sc)
         return d
@@ -279,7 +304,7 @@ def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
                    np.empty((n_max, 4)), np.zeros(n_max, dtype=np.bool_), np.zeros((n_max, 3)), np.zeros((n_max, 12)))
     out_x, out_s, out_w, out_f, out_sat = rec.x, rec.s, rec.wrench, rec.thrust, rec.sat
     acc = np.zeros(N_ACC)
-    x = initial_state(sc.vehicle, sc.start)
+    x = sc.initial_state()
     run_one(x, **args, rec=rec, acc=acc)
     metrics = Metrics.from_accumulators(acc, final_pos_m=x[0:3], stop_m=args["stop"])
     n = metrics.n_samples

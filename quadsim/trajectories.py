@@ -1,5 +1,11 @@
-"""Reference trajectories as flat outputs (position, velocity, acceleration, yaw, yaw rate),
-vectorised over time (docs/architecture.md §1.5). Every trajectory holds its final point after its duration.
+"""Reference trajectories: one contract for every path (docs/architecture.md §1.5).
+
+A trajectory is a frozen dataclass of its parameters (each with a unit, a range and a label in its
+field metadata: the CLI, the scenario files and the app's widgets are built from them) that gives,
+vectorised over time, the flat outputs of the quadrotor up to snap: position, velocity,
+acceleration, jerk and snap (N, 3) in W, and the yaw with its rate and acceleration. It holds its
+final point after `duration_s`. Yaw modes: "constant" (yaw_rad) or "velocity" (the heading of the
+horizontal velocity, plus yaw_rad).
 
 Rest-to-rest polynomials on τ = t/T ∈ [0, 1]:
     quintic s5(τ) = 10τ³ - 15τ⁴ + 6τ⁵            (velocity, acceleration zero at both ends)
@@ -8,9 +14,10 @@ Rest-to-rest polynomials on τ = t/T ∈ [0, 1]:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,39 +25,76 @@ from quadsim import _validate as v
 
 # Columns of the packed reference table handed to the kernel: (N, REF_COLS); sin and cos of the
 # yaw are precomputed so that the hot loop needs no trigonometry for them.
-REF_POS, REF_VEL, REF_ACC, REF_YAW, REF_YAW_RATE, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 0, 3, 6, 9, 10, 11, 12, 13
+REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP = 0, 3, 6, 9, 12
+REF_YAW, REF_YAW_RATE, REF_YAW_ACC, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 15, 16, 17, 18, 19, 20
+YAW_MODES = ("constant", "velocity")
+_MOVING_MPS = 1e-3  # below this horizontal speed the "velocity" yaw holds the nearest moving heading
+
+
+def param(default, *, unit: str, lo: float | None = None, hi: float | None = None, label: str = "",
+          kind: str = "float"):
+    """A trajectory parameter: default, unit, the widget's range [lo, hi] (a soft range: values
+    beyond it are valid where the validation allows), label. kind: float, vec3, points, choice."""
+    meta = {"unit": unit, "lo": lo, "hi": hi, "label": label, "kind": kind}
+    if isinstance(default, (list, tuple)):
+        return field(default=tuple(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def parameters(cls_or_obj) -> list[dataclasses.Field]:
+    """The trajectory's parameter fields (those declared with `param`), in order."""
+    return [f for f in dataclasses.fields(cls_or_obj) if "unit" in f.metadata]
 
 
 @dataclass(frozen=True)
 class FlatOutputs:
-    """Reference at N times: pos_m, vel_mps, acc_mps2 (N, 3) in W; yaw_rad, yaw_rate_radps (N,)."""
+    """Reference at N times t_s (N,) [s]: pos_m, vel_mps, acc_mps2, jerk_mps3, snap_mps4 (N, 3) in W;
+    yaw_rad, yaw_rate_radps, yaw_acc_radps2 (N,)."""
 
     t_s: np.ndarray
     pos_m: np.ndarray
     vel_mps: np.ndarray
     acc_mps2: np.ndarray
+    jerk_mps3: np.ndarray
+    snap_mps4: np.ndarray
     yaw_rad: np.ndarray
     yaw_rate_radps: np.ndarray
+    yaw_acc_radps2: np.ndarray
 
     def packed(self) -> np.ndarray:
-        """(N, REF_COLS) table: pos, vel, acc, yaw, yaw rate, sin yaw, cos yaw."""
-        return np.column_stack([self.pos_m, self.vel_mps, self.acc_mps2, self.yaw_rad, self.yaw_rate_radps,
+        """(N, REF_COLS) table: pos, vel, acc, jerk, snap, yaw, yaw rate, yaw acceleration, sin yaw, cos yaw."""
+        return np.column_stack([self.pos_m, self.vel_mps, self.acc_mps2, self.jerk_mps3, self.snap_mps4,
+                                self.yaw_rad, self.yaw_rate_radps, self.yaw_acc_radps2,
                                 np.sin(self.yaw_rad), np.cos(self.yaw_rad)])
 
 
-def _rest_to_rest(tau: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(s, ds/dτ, d²s/dτ²) of the rest-to-rest polynomial of the given order (5 or 7), τ clipped to [0, 1]."""
+def _rest_to_rest(tau: np.ndarray, order: int):
+    """(s, ds/dτ, …, d⁴s/dτ⁴) of the rest-to-rest polynomial of the given order (5 or 7), τ clipped
+    to [0, 1]; the derivatives are 0 outside."""
     t = np.clip(tau, 0.0, 1.0)
     if order == 5:
         s = t**3 * (10.0 - 15.0 * t + 6.0 * t**2)
         ds = 30.0 * t**2 * (1.0 - t) ** 2
         dds = 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t)
+        d3 = 60.0 - 360.0 * t + 360.0 * t**2
+        d4 = -360.0 + 720.0 * t
     else:
         s = t**4 * (35.0 - 84.0 * t + 70.0 * t**2 - 20.0 * t**3)
         ds = 140.0 * t**3 * (1.0 - t) ** 3
         dds = 420.0 * t**2 * (1.0 - t) ** 2 * (1.0 - 2.0 * t)
+        d3 = 840.0 * t * (1.0 - t) * (1.0 - 5.0 * t + 5.0 * t**2)
+        d4 = 840.0 * (1.0 - 12.0 * t + 30.0 * t**2 - 20.0 * t**3)
     outside = (tau < 0.0) | (tau > 1.0)
-    return s, np.where(outside, 0.0, ds), np.where(outside, 0.0, dds)
+    return (s, np.where(outside, 0.0, ds), np.where(outside, 0.0, dds), np.where(outside, 0.0, d3),
+            np.where(outside, 0.0, d4))
+
+
+def _rotating(th):
+    """Derivatives 1…4 of e^{iθ(t)} divided by e^{iθ}, as complex arrays, from th = (θ, θ', …, θ'''')."""
+    _, d1, d2, d3, d4 = th
+    j = 1j
+    return (j * d1, j * d2 - d1**2, j * d3 - 3.0 * d1 * d2 - j * d1**3,
+            j * d4 - 3.0 * d2**2 - 4.0 * d1 * d3 - 6.0 * j * d1**2 * d2 + d1**4)
 
 
 def _clean(p: np.ndarray) -> tuple[float, float, float]:
@@ -59,10 +103,13 @@ def _clean(p: np.ndarray) -> tuple[float, float, float]:
 
 
 class Trajectory:
-    """Base: subclasses define name, duration_s, start_m, end_m and _position(t)."""
+    """Base: subclasses are frozen dataclasses with name, duration_s, yaw_rad, yaw_mode and
+    _flat(t) -> (pos, vel, acc, jerk, snap), each (N, 3)."""
 
     name: str = ""
+    title: str = ""
     yaw_rad: float = 0.0
+    yaw_mode: str = "constant"
 
     @functools.cached_property
     def start_m(self) -> tuple[float, float, float]:
@@ -88,39 +135,74 @@ class Trajectory:
     def evaluate(self, t_s) -> FlatOutputs:
         """Flat outputs at times t_s (N,) [s] (a scalar gives N = 1)."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        pos, vel, acc = self._position(t)
-        yaw = np.full(t.shape, self.yaw_rad)
-        return FlatOutputs(t, pos, vel, acc, yaw, np.zeros(t.shape))
+        pos, vel, acc, jerk, snap = self._flat(t)
+        if self.yaw_mode == "velocity":
+            yaw, rate, yacc = self._heading(t, vel, acc, jerk)
+        else:
+            yaw, rate, yacc = np.full(t.shape, self.yaw_rad), np.zeros(t.shape), np.zeros(t.shape)
+        return FlatOutputs(t, pos, vel, acc, jerk, snap, yaw, rate, yacc)
 
-    def _position(self, t: np.ndarray):  # pragma: no cover - abstract
+    @functools.cached_property
+    def _rest_headings(self) -> tuple[float, float]:
+        """Heading [rad] of the first and the last moving instant (where the horizontal speed
+        exceeds _MOVING_MPS), on a 10 000-point grid; (0, 0) for a path that never moves sideways."""
+        t = np.linspace(0.0, self.duration_s, 10001)
+        vel = self._flat(t)[1]
+        moving = np.flatnonzero(np.hypot(vel[:, 0], vel[:, 1]) > _MOVING_MPS)
+        if moving.size == 0:
+            return 0.0, 0.0
+        a, b = vel[moving[0]], vel[moving[-1]]
+        return math.atan2(a[1], a[0]), math.atan2(b[1], b[0])
+
+    def _heading(self, t, vel, acc, jerk):
+        """Yaw along the horizontal velocity, ψ = atan2(ẏ, ẋ) + yaw_rad, with ψ̇ = (ẋÿ − ẏẍ)/D and
+        ψ̈ = ((ẋy⃛ − ẏx⃛)·D − (ẋÿ − ẏẍ)·Ḋ)/D², D = ẋ² + ẏ². Where the path is (nearly) at rest
+        sideways the heading of the nearest moving instant is held (rates 0)."""
+        vx, vy, ax, ay, jx, jy = vel[:, 0], vel[:, 1], acc[:, 0], acc[:, 1], jerk[:, 0], jerk[:, 1]
+        d = vx * vx + vy * vy
+        moving = np.sqrt(d) > _MOVING_MPS
+        ds = np.where(moving, d, 1.0)
+        num = vx * ay - vy * ax
+        rate = np.where(moving, num / ds, 0.0)
+        yacc = np.where(moving, ((vx * jy - vy * jx) * ds - num * 2.0 * (vx * ax + vy * ay)) / ds**2, 0.0)
+        first, last = self._rest_headings
+        held = np.where(t < 0.5 * self.duration_s, first, last)
+        yaw = np.where(moving, np.arctan2(vy, vx), held) + self.yaw_rad
+        return np.arctan2(np.sin(yaw), np.cos(yaw)), rate, yacc
+
+    def _flat(self, t: np.ndarray):  # pragma: no cover - abstract
         raise NotImplementedError
 
-
-def _check_yaw(obj) -> None:
-    object.__setattr__(obj, "yaw_rad", v.finite("trajectory.yaw_rad", obj.yaw_rad))
+    def _check_common(self, *, duration: bool = True) -> None:
+        if duration:
+            object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
+        object.__setattr__(self, "yaw_rad", v.finite("trajectory.yaw_rad", self.yaw_rad))
+        if self.yaw_mode not in YAW_MODES:
+            raise ValueError(f"trajectory.yaw_mode: {self.yaw_mode!r} is not one of {', '.join(YAW_MODES)}")
 
 
 @dataclass(frozen=True)
 class CircleHelix(Trajectory):
     """x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5)."""
 
-    radius_m: float = 1.0
-    height_m: float = 0.5
-    duration_s: float = 8.0
-    turns: float = 1.0
-    yaw_rad: float = 0.0
+    radius_m: float = param(1.0, unit="m", lo=0.1, hi=3.0, label="radius")
+    height_m: float = param(0.5, unit="m", lo=-2.0, hi=3.0, label="climb")
+    duration_s: float = param(8.0, unit="s", lo=2.0, hi=30.0, label="duration")
+    turns: float = param(1.0, unit="", lo=0.25, hi=4.0, label="turns")
+    yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
+    yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
     name = "circle"
+    title = "circular helix"
 
     def __post_init__(self):
         object.__setattr__(self, "radius_m", v.positive("trajectory.radius_m", self.radius_m))
         object.__setattr__(self, "height_m", v.finite("trajectory.height_m", self.height_m))
-        object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
         object.__setattr__(self, "turns", v.finite("trajectory.turns", self.turns))
-        _check_yaw(self)
+        self._check_common()
 
-    def _position(self, t):
+    def _flat(self, t):
         T = self.duration_s
-        s, ds, dds = _rest_to_rest(t / T, 7)
+        s, ds, dds, d3, d4 = _rest_to_rest(t / T, 7)
         ang_total = 2.0 * math.pi * self.turns
         th, dth, ddth = ang_total * s, ang_total * ds / T, ang_total * dds / T**2
         r = self.radius_m
@@ -129,34 +211,42 @@ class CircleHelix(Trajectory):
         vel = np.column_stack([-r * sn * dth, r * c * dth, self.height_m * ds / T])
         acc = np.column_stack([-r * c * dth**2 - r * sn * ddth, -r * sn * dth**2 + r * c * ddth,
                                self.height_m * dds / T**2])
-        return pos, vel, acc
+        _, _, j3, j4 = _rotating((th, dth, ddth, ang_total * d3 / T**3, ang_total * d4 / T**4))
+        e = r * np.exp(1j * th)
+        jerk = np.column_stack([(j3 * e).real, (j3 * e).imag, self.height_m * d3 / T**3])
+        snap = np.column_stack([(j4 * e).real, (j4 * e).imag, self.height_m * d4 / T**4])
+        return pos, vel, acc, jerk, snap
 
 
 @dataclass(frozen=True)
 class DiamondHelix(Trajectory):
     """x = length·s5(t/T); (y, z) round the diamond (0,0) → (a,a) → (0,2a) → (-a,a) → (0,0) in
-    four equal legs, each a rest-to-rest quintic s from 0 to a (docs/architecture.md §1.5; a = √2 by default)."""
+    four equal legs, each a rest-to-rest quintic s from 0 to a (docs/architecture.md §1.5; a = √2
+    by default). The quintic's jerk does not vanish at the corners: the jerk jumps there."""
 
-    length_m: float = 1.0
-    corner_m: float = math.sqrt(2.0)
-    duration_s: float = 8.0
-    yaw_rad: float = 0.0
+    length_m: float = param(1.0, unit="m", lo=-3.0, hi=3.0, label="length")
+    corner_m: float = param(math.sqrt(2.0), unit="m", lo=0.2, hi=3.0, label="corner")
+    duration_s: float = param(8.0, unit="s", lo=2.0, hi=30.0, label="duration")
+    yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
+    yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
     name = "diamond"
+    title = "diamond helix"
 
     def __post_init__(self):
         object.__setattr__(self, "length_m", v.finite("trajectory.length_m", self.length_m))
         object.__setattr__(self, "corner_m", v.positive("trajectory.corner_m", self.corner_m))
-        object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
-        _check_yaw(self)
+        self._check_common()
 
-    def _position(self, t):
+    def _flat(self, t):
         T, a = self.duration_s, self.corner_m
-        sx, dsx, ddsx = _rest_to_rest(t / T, 5)
+        sx, dsx, ddsx, d3x, d4x = _rest_to_rest(t / T, 5)
         leg_T = T / 4.0
         leg = np.clip(np.floor(t / leg_T), 0, 3).astype(int)
         tau = np.where(t >= T, 1.0, (t - leg * leg_T) / leg_T)
-        s, ds, dds = _rest_to_rest(tau, 5)
-        s, ds, dds = a * s, a * ds / leg_T, a * dds / leg_T**2
+        s, ds, dds, d3, d4 = _rest_to_rest(tau, 5)
+        after = t >= T  # the legs' jerk and snap are 0 once the diamond holds
+        d3, d4 = np.where(after, 0.0, d3), np.where(after, 0.0, d4)
+        s, ds, dds, d3, d4 = a * s, a * ds / leg_T, a * dds / leg_T**2, a * d3 / leg_T**3, a * d4 / leg_T**4
         # per leg: (y, z) = offset + sign·s
         y0 = np.array([0.0, a, 0.0, -a])[leg]
         z0 = np.array([0.0, a, 2 * a, a])[leg]
@@ -166,70 +256,220 @@ class DiamondHelix(Trajectory):
         pos = np.column_stack([L * sx, y0 + ys * s, z0 + zs * s])
         vel = np.column_stack([L * dsx / T, ys * ds, zs * ds])
         acc = np.column_stack([L * ddsx / T**2, ys * dds, zs * dds])
-        return pos, vel, acc
+        jerk = np.column_stack([L * d3x / T**3, ys * d3, zs * d3])
+        snap = np.column_stack([L * d4x / T**4, ys * d4, zs * d4])
+        return pos, vel, acc, jerk, snap
+
+
+@dataclass(frozen=True)
+class FigureEight(Trajectory):
+    """A lemniscate of Gerono at constant height: x = a·sin θ, y = (a/2)·sin 2θ, z = height_m, with
+    θ = 2π·laps·s7(t/T), T = laps·period_s: rest to rest, one lap per period_s on average; size_m = a
+    is the half-width (the figure is 2a long and a wide)."""
+
+    size_m: float = param(1.0, unit="m", lo=0.2, hi=3.0, label="half-width")
+    height_m: float = param(1.0, unit="m", lo=0.0, hi=3.0, label="height")
+    period_s: float = param(6.0, unit="s", lo=2.0, hi=20.0, label="lap time")
+    laps: float = param(1.0, unit="", lo=0.5, hi=5.0, label="laps")
+    yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
+    yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
+    name = "figure8"
+    title = "figure-8"
+
+    def __post_init__(self):
+        object.__setattr__(self, "size_m", v.positive("trajectory.size_m", self.size_m))
+        object.__setattr__(self, "height_m", v.finite("trajectory.height_m", self.height_m))
+        object.__setattr__(self, "period_s", v.positive("trajectory.period_s", self.period_s))
+        object.__setattr__(self, "laps", v.positive("trajectory.laps", self.laps))
+        self._check_common(duration=False)
+
+    @property
+    def duration_s(self) -> float:
+        return self.laps * self.period_s
+
+    @property
+    def goal_check_from_s(self) -> float:
+        return self.duration_s  # it ends where it starts
+
+    def _flat(self, t):
+        T = self.duration_s
+        s = _rest_to_rest(t / T, 7)
+        ang = 2.0 * math.pi * self.laps
+        th = tuple(ang * s[k] / T**k for k in range(5))
+        a = self.size_m
+        out_x, out_y = [a * np.sin(th[0])], [0.5 * a * np.sin(2.0 * th[0])]
+        e1, e2 = np.exp(1j * th[0]), np.exp(2j * th[0])
+        for d1, d2 in zip(_rotating(th), _rotating(tuple(2.0 * x for x in th)), strict=True):
+            out_x.append(a * (d1 * e1).imag)
+            out_y.append(0.5 * a * (d2 * e2).imag)
+        z = [np.full(t.shape, self.height_m)] + [np.zeros(t.shape)] * 4
+        return tuple(np.column_stack([out_x[k], out_y[k], z[k]]) for k in range(5))
+
+
+@dataclass(frozen=True)
+class MinimumSnap(Trajectory):
+    """Minimum-snap path through waypoints (k, 3) [m]: 7th-order polynomial pieces, continuous to
+    snap, passing waypoint i at its knot time (quadsim.minsnap). Segment times are allocated by
+    distance from a total duration_s, or from an average speed_mps when that is given (it then
+    overrides duration_s). The ends have the given velocities [m/s] (rest to rest by default)
+    with zero acceleration and jerk."""
+
+    waypoints: tuple = param(((0.0, 0.0, 0.0), (1.0, 0.5, 0.5), (0.0, 1.0, 1.0), (-1.0, 0.5, 0.5)), unit="m",
+                             label="waypoints", kind="points")
+    duration_s: float = param(8.0, unit="s", lo=1.0, hi=60.0, label="duration")
+    speed_mps: float | None = param(None, unit="m/s", lo=0.1, hi=3.0, label="average speed", kind="optional")
+    start_velocity_mps: tuple = param((0.0, 0.0, 0.0), unit="m/s", label="start velocity", kind="vec3")
+    end_velocity_mps: tuple = param((0.0, 0.0, 0.0), unit="m/s", label="end velocity", kind="vec3")
+    yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
+    yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
+    name = "minsnap"
+    title = "minimum-snap"
+
+    def __post_init__(self):
+        from quadsim import minsnap
+
+        try:
+            pts = np.asarray(self.waypoints, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"trajectory.waypoints: expected a list of [x, y, z] points, got "
+                             f"{v._short(self.waypoints)}") from None
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
+            raise ValueError(f"trajectory.waypoints: expected at least 2 points of 3 numbers, got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("trajectory.waypoints: must be finite")
+        object.__setattr__(self, "waypoints", tuple(tuple(float(c) for c in p) for p in pts))
+        if self.speed_mps is not None:
+            object.__setattr__(self, "speed_mps", v.positive("trajectory.speed_mps", self.speed_mps))
+        for name in ("start_velocity_mps", "end_velocity_mps"):
+            object.__setattr__(self, name, v.vector(f"trajectory.{name}", getattr(self, name), 3))
+        if self.speed_mps is None:
+            self._check_common()
+            times = minsnap.allocate_times(pts, duration_s=self.duration_s)
+        else:
+            times = minsnap.allocate_times(pts, speed_mps=self.speed_mps)
+            object.__setattr__(self, "duration_s", float(np.sum(times)))
+            self._check_common()
+        coeffs = minsnap.solve(pts, times, v_start=self.start_velocity_mps, v_end=self.end_velocity_mps)
+        object.__setattr__(self, "_pieces", (coeffs, times))
+
+    @property
+    def goal_check_from_s(self) -> float:
+        return self.duration_s  # a path through waypoints may pass its end point on the way
+
+    @property
+    def knot_times_s(self) -> np.ndarray:
+        """(k,) the time [s] at which the path passes each waypoint."""
+        return np.concatenate([[0.0], np.cumsum(self._pieces[1])])
+
+    def _flat(self, t):
+        from quadsim import minsnap
+
+        coeffs, times = self._pieces
+        d = minsnap.evaluate(coeffs, times, t, order=4)
+        return d[0], d[1], d[2], d[3], d[4]
 
 
 @dataclass(frozen=True)
 class Hover(Trajectory):
     """Hold position_m (3,) [m]; the goal test starts after duration_s."""
 
-    position_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    duration_s: float = 5.0
-    yaw_rad: float = 0.0
+    position_m: tuple = param((0.0, 0.0, 1.0), unit="m", label="position", kind="vec3")
+    duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration")
+    yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
+    yaw_mode = "constant"
     name = "hover"
+    title = "hover"
 
     def __post_init__(self):
         object.__setattr__(self, "position_m", v.vector("trajectory.position_m", self.position_m, 3))
-        object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
-        _check_yaw(self)
+        self._check_common()
 
     @property
     def goal_check_from_s(self) -> float:
         return self.duration_s
 
-    def _position(self, t):
+    def _flat(self, t):
         pos = np.tile(np.asarray(self.position_m), (t.size, 1))
-        return pos, np.zeros_like(pos), np.zeros_like(pos)
+        z = np.zeros_like(pos)
+        return pos, z, z, z, z
 
 
 @dataclass(frozen=True)
 class Step(Trajectory):
-    """Reference jumps from from_m to to_m (3,) [m] at step_time_s; velocity and acceleration zero;
-    the goal test starts at step_time_s."""
+    """Reference jumps from from_m to to_m (3,) [m] at step_time_s, and the yaw from yaw_rad to
+    yaw_to_rad (None: no yaw step); velocity and higher derivatives zero. The goal test starts at
+    duration_s: a step test records the whole response (rise, overshoot, settling), then ends once
+    the vehicle is at rest on the goal."""
 
-    from_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    to_m: tuple[float, float, float] = (1.0, 0.0, 0.5)
-    step_time_s: float = 1.0
-    duration_s: float = 5.0
-    yaw_rad: float = 0.0
+    from_m: tuple = param((0.0, 0.0, 0.0), unit="m", label="from", kind="vec3")
+    to_m: tuple = param((1.0, 0.0, 0.5), unit="m", label="to", kind="vec3")
+    step_time_s: float = param(1.0, unit="s", lo=0.0, hi=5.0, label="step at")
+    duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration")
+    yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
+    yaw_to_rad: float | None = param(None, unit="rad", lo=-math.pi, hi=math.pi, label="yaw after", kind="optional")
+    yaw_mode = "constant"
     name = "step"
+    title = "step"
 
     def __post_init__(self):
         object.__setattr__(self, "from_m", v.vector("trajectory.from_m", self.from_m, 3))
         object.__setattr__(self, "to_m", v.vector("trajectory.to_m", self.to_m, 3))
         object.__setattr__(self, "step_time_s", v.nonnegative("trajectory.step_time_s", self.step_time_s))
-        object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
+        if self.yaw_to_rad is not None:
+            object.__setattr__(self, "yaw_to_rad", v.finite("trajectory.yaw_to_rad", self.yaw_to_rad))
+        self._check_common()
         if self.step_time_s > self.duration_s:
             raise ValueError("trajectory.step_time_s: must not exceed trajectory.duration_s")
-        _check_yaw(self)
+
+    @classmethod
+    def along(cls, axis: str, size: float, *, at=(0.0, 0.0, 1.0), step_time_s: float = 1.0,
+              duration_s: float = 5.0) -> Step:
+        """A step test on one axis: 'x', 'y', 'z' (size [m]) or 'yaw' (size [rad]) from a hover
+        at `at` [m] (yaw 0)."""
+        at = v.vector("trajectory.at", at, 3)
+        size = v.finite("trajectory.size", size)
+        if axis == "yaw":
+            return cls(from_m=at, to_m=at, step_time_s=step_time_s, duration_s=duration_s, yaw_to_rad=size)
+        if axis not in ("x", "y", "z"):
+            raise ValueError(f"trajectory.axis: {axis!r} is not one of x, y, z, yaw")
+        to = list(at)
+        to["xyz".index(axis)] += size
+        return cls(from_m=at, to_m=tuple(to), step_time_s=step_time_s, duration_s=duration_s)
+
+    @property
+    def step_axis(self) -> tuple[str, float]:
+        """(axis, size) of a one-axis step ('x', 'y', 'z' [m] or 'yaw' [rad]); ('', 0) otherwise."""
+        d = np.subtract(self.to_m, self.from_m)
+        dyaw = 0.0 if self.yaw_to_rad is None else self.yaw_to_rad - self.yaw_rad
+        moved = [("xyz"[i], float(d[i])) for i in range(3) if d[i] != 0.0] + ([("yaw", dyaw)] if dyaw else [])
+        return moved[0] if len(moved) == 1 else ("", 0.0)
 
     @property
     def goal_check_from_s(self) -> float:
-        return self.step_time_s
+        return self.duration_s
 
-    def _position(self, t):
+    def evaluate(self, t_s) -> FlatOutputs:
+        out = super().evaluate(t_s)
+        if self.yaw_to_rad is None:
+            return out
+        yaw = np.where(out.t_s >= self.step_time_s, self.yaw_to_rad, self.yaw_rad)
+        return dataclasses.replace(out, yaw_rad=yaw)
+
+    def _flat(self, t):
         after = (t >= self.step_time_s)[:, None]
         pos = np.where(after, np.asarray(self.to_m), np.asarray(self.from_m))
-        return pos, np.zeros_like(pos), np.zeros_like(pos)
+        z = np.zeros_like(pos)
+        return pos, z, z, z, z
 
 
 TRAJECTORIES: dict[str, type[Trajectory]] = {
-    "circle": CircleHelix, "diamond": DiamondHelix, "hover": Hover, "step": Step,
+    "circle": CircleHelix, "diamond": DiamondHelix, "figure8": FigureEight, "minsnap": MinimumSnap,
+    "hover": Hover, "step": Step,
 }
 
 
 def make_trajectory(name: str, **params) -> Trajectory:
-    """Trajectory by name ('circle', 'diamond', 'hover', 'step') with keyword parameters."""
+    """Trajectory by name (TRAJECTORIES: circle, diamond, figure8, minsnap, hover, step) with keyword parameters."""
     try:
         cls = TRAJECTORIES[name]
     except KeyError:

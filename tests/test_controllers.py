@@ -9,7 +9,7 @@ from scipy.linalg import solve_continuous_are
 
 from quadsim.controllers import LQRGains, PDGains, controller_inner, controller_outer, hover_linearization, lqr_gain
 from quadsim.dynamics import initial_state, state_derivative
-from quadsim.kernel import controller_view
+from quadsim.kernel import controller_view, measurement
 from quadsim.params import Vehicle
 from quadsim.rotation import body_rates_to_euler_rates, euler_zxy_from_quat, euler_zxy_to_rot, rot_to_quat
 from quadsim.trajectories import FlatOutputs
@@ -60,8 +60,9 @@ def test_report_lqr_gains_are_as_large_as_stated():
 
 
 def _ref_row(pos, vel, acc, yaw):
-    t = np.zeros(1)
-    return FlatOutputs(t, np.array([pos]), np.array([vel]), np.array([acc]), np.array([yaw]), np.zeros(1)).packed()
+    t, z = np.zeros(1), np.zeros((1, 3))
+    return FlatOutputs(t, np.array([pos]), np.array([vel]), np.array([acc]), z, z, np.array([yaw]), np.zeros(1),
+                       np.zeros(1)).packed()
 
 
 def test_lqr_law_honours_A_of_reference_yaw():
@@ -73,10 +74,10 @@ def test_lqr_law_honours_A_of_reference_yaw():
     x = initial_state(veh, (0.1, -0.2, 0.05), velocity_mps=(0.3, 0.1, -0.2),
                       quat_wb=rot_to_quat(euler_zxy_to_rot(0.02, -0.03, psi_t + 0.01)), omega_b=(0.1, -0.2, 0.05))
     ref = _ref_row((0, 0, 0), (0, 0, 0), (0, 0, 0), psi_t)
-    s = controller_view(x)
-    u = controller_inner(gains.ctrl_id, ref, 0, (0.0,) * 5, s, gains.packed(veh, design_yaw_rad=0.0), veh.packed())
+    u = controller_inner(gains.ctrl_id, ref, 0, (0.0,) * 5, measurement(x), gains.packed(veh, design_yaw_rad=0.0),
+                         veh.packed())
     K = gains.design(veh, psi_t).K
-    q = np.array(s)
+    q = np.array(controller_view(x))
     q_des = np.zeros(12)
     q_des[8] = psi_t
     np.testing.assert_allclose(u, K @ (q_des - q) + [veh.hover_thrust_N, 0, 0, 0], rtol=1e-9, atol=1e-12)
@@ -89,7 +90,7 @@ def test_pd_law_is_report_equations():
                       quat_wb=rot_to_quat(euler_zxy_to_rot(0.05, -0.04, 0.1)), omega_b=(0.3, -0.2, 0.1))
     pos_t, vel_t, acc_t = np.array([0.2, 0.1, 0.25]), np.array([0.4, 0.0, 0.1]), np.array([0.5, -0.3, 0.2])
     ref = _ref_row(pos_t, vel_t, acc_t, 0.0)
-    s = controller_view(x)
+    s = measurement(x)
     cmd = controller_outer(g.ctrl_id, ref, 0, s, g.packed(), veh.packed(), (0.0,) * 5)
     a = acc_t + np.array(g.kd_pos) * (vel_t - x[3:6]) + np.array(g.kp_pos) * (pos_t - x[0:3])
     gg = veh.gravity_mps2

@@ -83,7 +83,7 @@ BAD = [
      "inertia_kgm2, arm_length_m, k_f, k_m, thrust_min_frac, thrust_max_frac, drag_Nspm, motor_lag_per_s, "
      "yaw_through_rotors"),
     ({"speed": 3}, "scenario.speed: unknown field; expected quadsim_version, trajectory, controller, vehicle, "
-     "config, start_m, stop_m, model, disturbance"),
+     "config, start_m, stop_m, model, disturbance, initial_euler_rad, initial_velocity_mps"),
     ({"vehicle": {"mass_kg": "0.03"}}, 'scenario.vehicle.mass_kg: expected a number, got "0.03"'),
     ({"vehicle": {"yaw_through_rotors": "no"}},
      'scenario.vehicle.yaw_through_rotors: expected true or false, got "no"'),
@@ -94,15 +94,16 @@ BAD = [
      "scenario.vehicle.thrust_max_frac: must exceed scenario.vehicle.thrust_min_frac"),
     ({"config": {"sample_s": 0.0015}}, "scenario.config.sample_s: 0.0015/0.001 = 1.5 is not a whole number >= 1"),
     ({"trajectory": "circle"}, 'scenario.trajectory: expected a table with a name, got "circle"'),
-    ({"trajectory": {"radius_m": 1.0}}, "scenario.trajectory.name: missing; choose from circle, diamond, hover, step"),
-    ({"trajectory": {"name": "spiral"}}, 'scenario.trajectory.name: unknown "spiral"; choose from circle, diamond, '
-     "hover, step"),
+    ({"trajectory": {"radius_m": 1.0}},
+     "scenario.trajectory.name: missing; choose from circle, diamond, figure8, minsnap, hover, step"),
+    ({"trajectory": {"name": "spiral"}},
+     'scenario.trajectory.name: unknown "spiral"; choose from circle, diamond, figure8, minsnap, hover, step'),
     ({"trajectory": {"name": "step", "step_time_s": 6.0}},
      "scenario.trajectory.step_time_s: must not exceed scenario.trajectory.duration_s"),
     ({"controller": {"name": "pd", "kp_pos": [1, -2, 3]}}, "scenario.controller.kp_pos[1]: must be >= 0, got -2.0"),
     ({"controller": {"name": "lqr", "feedforward": 1}},
      "scenario.controller.feedforward: expected true or false, got 1"),
-    ({"controller": {"name": "mpc"}}, 'scenario.controller.name: unknown "mpc"; choose from pd, lqr'),
+    ({"controller": {"name": "mpc"}}, 'scenario.controller.name: unknown "mpc"; choose from pd, lqr, se3'),
     ({"start_m": [0, None, 0]}, "scenario.start_m[1]: expected a number, got null"),
     ({"stop_m": [0, 1]}, "scenario.stop_m: expected 3 numbers, got 2"),
     ({"start_m": [999, 0, 0]}, "scenario.start_m: (999, 0, 0) is 999 m from the reference at t = 0, beyond "
@@ -136,8 +137,8 @@ def test_a_file_with_many_errors_lists_them_all(tmp_path, capsys):
     bad["config"] = dict(good["config"], max_time_s=1e9)
     expected = [
         "scenario.extra: unknown field; expected quadsim_version, trajectory, controller, vehicle, config, start_m, "
-        "stop_m, model, disturbance",
-        "scenario.trajectory.foo: unknown field; expected length_m, corner_m, duration_s, yaw_rad",
+        "stop_m, model, disturbance, initial_euler_rad, initial_velocity_mps",
+        "scenario.trajectory.foo: unknown field; expected length_m, corner_m, duration_s, yaw_rad, yaw_mode",
         'scenario.trajectory.duration_s: expected a number, got "8"',
         "scenario.trajectory.corner_m: must be > 0, got -1.0",
         "scenario.controller.q_diag: expected 12 numbers, got 11",

@@ -1,28 +1,37 @@
 """Trajectory-tracking controllers: gains as frozen records, laws as pure compiled functions.
 
-Every controller has an integer id used by the compiled loop, a gains record with `packed()`
-(the kernel's flat gain vector) and `to_dict()` (the TOML gains format; `quadsim.io` reads it
-back, checking every field).
+Every controller is one registry entry (`registry.ControllerSpec`): a gains record whose fields
+carry units and ranges, with an integer id for the compiled dispatch (`base`), `packed()` (the
+kernel's flat gain vector), `to_dict()` (the TOML gains format; `quadsim.io` reads it back,
+checking every field) and its presets. Registered here: pd, lqr, se3.
 """
 
-from quadsim.controllers.base import CTRL_LQR, CTRL_PD, N_GAINS, controller_inner, controller_outer
+from quadsim.controllers.base import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS, controller_inner, controller_outer
 from quadsim.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.controllers.pd import PDGains
+from quadsim.controllers.registry import REGISTRY, ControllerSpec, gain_fields, register, spec_of
+from quadsim.controllers.se3 import SE3Gains
 
-CONTROLLERS = {"pd": PDGains, "lqr": LQRGains}
+register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"),
+                        link=(("kp_att", (0, 1)), ("kd_att", (0, 1)))))
+register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, ("report", "tuned")))
+register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, ("crazyflie",),
+                        link=(("kr", (0, 1)), ("kw", (0, 1)))))
+
+CONTROLLERS = {name: spec.gains for name, spec in REGISTRY.items()}
+GAINS_TYPES = tuple(CONTROLLERS.values())
 
 
-def default_gains(name: str, preset: str = "report"):
-    """Gains record of controller `name` ('pd', 'lqr') for preset 'report' or 'tuned'."""
-    try:
-        cls = CONTROLLERS[name]
-    except KeyError:
-        raise ValueError(f"controller: unknown {name!r}; choose from {', '.join(CONTROLLERS)}") from None
-    return cls.preset(preset)
+def default_gains(name: str, preset: str | None = None):
+    """Gains record of controller `name` (REGISTRY) for `preset` (None: the controller's default)."""
+    spec = spec_of(name)
+    if preset is not None and preset not in spec.presets:
+        raise ValueError(f"preset: unknown {preset!r} for {name}; choose {', '.join(spec.presets)}")
+    return spec.preset(preset)
 
 
 __all__ = [
-    "CONTROLLERS", "CTRL_LQR", "CTRL_PD", "LQRDesign", "LQRGains", "N_GAINS", "PDGains",
-    "controller_inner", "controller_outer", "default_gains", "hover_linearization",
-    "lqr_gain",
+    "CONTROLLERS", "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "ControllerSpec", "GAINS_TYPES", "LQRDesign", "LQRGains",
+    "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "controller_inner", "controller_outer", "default_gains",
+    "gain_fields", "hover_linearization", "lqr_gain", "register", "spec_of",
 ]

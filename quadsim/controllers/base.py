@@ -1,11 +1,13 @@
-"""Compiled controller dispatch.
+"""Compiled controller dispatch: the one place where the kernel's integer controller id meets the
+laws (every other layer reads the registry in `quadsim.controllers`).
 
-The controller sees the report's 12-state s (12,) = (p_w [m], v_w [m/s], (φ, θ, ψ) [rad],
-ω_b = (p, q, r) [rad/s]) and the reference table ref (N, REF_COLS) of `trajectories`, read at row k.
-It runs as two loops (docs/architecture.md §2.2): the outer loop (position; SimConfig.outer_rate_hz) writes the
-command tuple cmd (N_CMD floats); the inner loop (attitude; SimConfig.inner_rate_hz) turns it into the
-commanded wrench (F [N], M1, M2, M3 [N·m]). Single-loop controllers (LQR) do all their work in
-the inner loop.
+The controller sees the measured rigid-body state m (13-tuple) = (p_w [m], v_w [m/s], q_wb
+(w, x, y, z), ω_b = (p, q, r) [rad/s]) and the reference table ref (N, REF_COLS) of
+`trajectories` (flat outputs up to snap, yaw, its rate and acceleration), read at row k; the laws
+that use Euler angles extract them. It runs as two loops (docs/architecture.md §2.2): the outer
+loop (position; SimConfig.outer_rate_hz) writes the command tuple cmd (N_CMD floats); the inner
+loop (attitude; SimConfig.inner_rate_hz) turns it into the commanded wrench (F [N], M1, M2, M3
+[N·m]). Single-loop controllers (LQR, SE(3)) do all their work in the inner loop.
 """
 
 from __future__ import annotations
@@ -13,11 +15,12 @@ from __future__ import annotations
 import math
 
 from quadsim._jit import jit
+from quadsim.controllers.se3_law import se3_law
 from quadsim.params import P_G, P_INV_G, P_IXX, P_IYY, P_IZZ, P_MASS
-from quadsim.rotation import wrap_angle
+from quadsim.rotation import euler_zxy_from_quat, wrap_angle
 from quadsim.trajectories import REF_ACC, REF_COS_YAW, REF_POS, REF_SIN_YAW, REF_VEL, REF_YAW, REF_YAW_RATE
 
-CTRL_PD, CTRL_LQR = 0, 1
+CTRL_PD, CTRL_LQR, CTRL_SE3 = 0, 1, 2
 N_GAINS = 64  # length of every packed gain vector
 N_CMD = 5  # outer-loop command: (F [N], φ_des, θ_des, ψ_des [rad], r_des [rad/s])
 
@@ -28,7 +31,7 @@ G_K, G_FEEDFORWARD, G_SIN_YAW0, G_COS_YAW0 = 0, 48, 49, 50
 
 
 @jit(inline=True)
-def _pd_outer(ref, k, s, gains, veh):
+def _pd_outer(ref, k, s, gains, veh):  # s: the measurement (only p, v are read)
     """Position loop, report eqs. (6)-(10), at reference row ref[k]:
     r̈_des = r̈_T + Kd∘(ṙ_T - ṙ) + Kp∘(r_T - r);  u1 = m(g + r̈_des,3);
     φ_des = (r̈1 sinψ_T - r̈2 cosψ_T)/g,  θ_des = (r̈1 cosψ_T + r̈2 sinψ_T)/g.
@@ -46,14 +49,16 @@ def _pd_outer(ref, k, s, gains, veh):
 
 
 @jit(inline=True)
-def _pd_inner(cmd, s, gains, veh):
+def _pd_inner(cmd, m, gains, veh):
     """Attitude loop, report eq. (11) and Table 1: M = I·(Kp∘(γ_des - γ) + Kd∘(ω_des - ω_b)),
-    ω_des = (0, 0, ψ̇_T); the yaw error is wrapped to [-π, π). Returns the wrench (F, M1, M2, M3)."""
+    γ the Z-X-Y angles of the measured quaternion, ω_des = (0, 0, ψ̇_T); the yaw error is wrapped
+    to [-π, π). Returns the wrench (F, M1, M2, M3)."""
+    phi, theta, psi = euler_zxy_from_quat(m[6], m[7], m[8], m[9])
     return (
         cmd[0],
-        veh[P_IXX] * (gains[G_KP_ATT] * (cmd[1] - s[6]) - gains[G_KD_ATT] * s[9]),
-        veh[P_IYY] * (gains[G_KP_ATT + 1] * (cmd[2] - s[7]) - gains[G_KD_ATT + 1] * s[10]),
-        veh[P_IZZ] * (gains[G_KP_ATT + 2] * wrap_angle(cmd[3] - s[8]) + gains[G_KD_ATT + 2] * (cmd[4] - s[11])),
+        veh[P_IXX] * (gains[G_KP_ATT] * (cmd[1] - phi) - gains[G_KD_ATT] * m[10]),
+        veh[P_IYY] * (gains[G_KP_ATT + 1] * (cmd[2] - theta) - gains[G_KD_ATT + 1] * m[11]),
+        veh[P_IZZ] * (gains[G_KP_ATT + 2] * wrap_angle(cmd[3] - psi) + gains[G_KD_ATT + 2] * (cmd[4] - m[12])),
     )
 
 
@@ -66,7 +71,7 @@ def _dot12(g, o, e):
 
 
 @jit(inline=True)
-def _lqr(ref, k, s, gains, veh):
+def _lqr(ref, k, m, gains, veh):
     """u = u_ff + K·(q_des - q) (report eqs. 12-13), K designed on A(ψ0), ψ0 = design yaw.
 
     q_des = (r_T, ṙ_T, φ_ff, θ_ff, ψ_T, 0, 0, ψ̇_T); u_ff = (m·g, 0, 0, 0), or with feedforward
@@ -75,46 +80,49 @@ def _lqr(ref, k, s, gains, veh):
     whenever Q weights x and y alike (the hover model is yaw-symmetric).
     Returns the wrench (F, M1, M2, M3).
     """
-    m, g = veh[P_MASS], veh[P_G]
+    mass, g = veh[P_MASS], veh[P_G]
+    phi, theta, psi = euler_zxy_from_quat(m[6], m[7], m[8], m[9])
     psi_t = ref[k, REF_YAW]
     sp, cp = ref[k, REF_SIN_YAW], ref[k, REF_COS_YAW]
     s0, c0 = gains[G_SIN_YAW0], gains[G_COS_YAW0]
     c, sn = cp * c0 + sp * s0, sp * c0 - cp * s0  # cos, sin of ψ_T - ψ0
     phi_ff = 0.0
     theta_ff = 0.0
-    f_ff = m * g
+    f_ff = mass * g
     if gains[G_FEEDFORWARD] > 0.5:
         ax, ay = ref[k, REF_ACC], ref[k, REF_ACC + 1]
         phi_ff = (ax * sp - ay * cp) / g
         theta_ff = (ax * cp + ay * sp) / g
-        f_ff = m * (g + ref[k, REF_ACC + 2])
-    ex = ref[k, REF_POS] - s[0]
-    ey = ref[k, REF_POS + 1] - s[1]
-    evx = ref[k, REF_VEL] - s[3]
-    evy = ref[k, REF_VEL + 1] - s[4]
+        f_ff = mass * (g + ref[k, REF_ACC + 2])
+    ex = ref[k, REF_POS] - m[0]
+    ey = ref[k, REF_POS + 1] - m[1]
+    evx = ref[k, REF_VEL] - m[3]
+    evy = ref[k, REF_VEL + 1] - m[4]
     # world -> design frame: rotate by -(ψ_T - ψ0)
-    e = (c * ex + sn * ey, -sn * ex + c * ey, ref[k, REF_POS + 2] - s[2],
-         c * evx + sn * evy, -sn * evx + c * evy, ref[k, REF_VEL + 2] - s[5],
-         phi_ff - s[6], theta_ff - s[7], wrap_angle(psi_t - s[8]),
-         -s[9], -s[10], ref[k, REF_YAW_RATE] - s[11])
+    e = (c * ex + sn * ey, -sn * ex + c * ey, ref[k, REF_POS + 2] - m[2],
+         c * evx + sn * evy, -sn * evx + c * evy, ref[k, REF_VEL + 2] - m[5],
+         phi_ff - phi, theta_ff - theta, wrap_angle(psi_t - psi),
+         -m[10], -m[11], ref[k, REF_YAW_RATE] - m[12])
     return (_dot12(gains, G_K, e) + f_ff, _dot12(gains, G_K + 12, e), _dot12(gains, G_K + 24, e),
             _dot12(gains, G_K + 36, e))
 
 
 @jit(inline=True)
-def controller_outer(ctrl_id, ref, k, s, gains, veh, cmd):
-    """Outer-loop update of controller ctrl_id at reference row k: the new command (N_CMD-tuple);
-    single-loop controllers return cmd unchanged."""
+def controller_outer(ctrl_id, ref, k, m, gains, veh, cmd):
+    """Outer-loop update of controller ctrl_id at reference row k, from the measurement m
+    (13-tuple): the new command (N_CMD-tuple); single-loop controllers return cmd unchanged."""
     if ctrl_id == CTRL_PD:
-        return _pd_outer(ref, k, s, gains, veh)
+        return _pd_outer(ref, k, m, gains, veh)
     return cmd
 
 
 @jit(inline=True)
-def controller_inner(ctrl_id, ref, k, cmd, s, gains, veh):
+def controller_inner(ctrl_id, ref, k, cmd, m, gains, veh):
     """Inner-loop update of controller ctrl_id: the commanded wrench (F [N], M1, M2, M3 [N·m])."""
     if ctrl_id == CTRL_PD:
-        return _pd_inner(cmd, s, gains, veh)
+        return _pd_inner(cmd, m, gains, veh)
     if ctrl_id == CTRL_LQR:
-        return _lqr(ref, k, s, gains, veh)
+        return _lqr(ref, k, m, gains, veh)
+    if ctrl_id == CTRL_SE3:
+        return se3_law(ref, k, m, gains, veh)
     return (math.nan, math.nan, math.nan, math.nan)

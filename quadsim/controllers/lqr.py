@@ -21,6 +21,7 @@ import numpy as np
 
 from quadsim import _validate as v
 from quadsim.controllers.base import CTRL_LQR, G_COS_YAW0, G_FEEDFORWARD, G_K, G_SIN_YAW0, N_GAINS
+from quadsim.controllers.registry import gain
 from quadsim.params import Vehicle
 
 REPORT_Q = (500.0, 500.0, 500.0, 100.0, 100.0, 100.0, 1000.0, 1000.0, 1000.0, 10.0, 10.0, 10.0)
@@ -123,10 +124,12 @@ class LQRGains:
     trajectory's acceleration (thrust and tilt) to the law. Defaults: report Table 2, whose Q tail
     is cut off in the report after "10, 1": we use 10 for each of the last three."""
 
-    q_diag: tuple[float, ...] = REPORT_Q
-    r_diag: tuple[float, ...] = REPORT_R
-    input_units: str = "physical"
-    feedforward: bool = False
+    q_diag: tuple = gain(REPORT_Q, unit="", lo=1e-3, hi=1e6, scale="log",
+                         labels=("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r"))
+    r_diag: tuple = gain(REPORT_R, unit="", lo=1e-8, hi=1e3, scale="log", labels=("F", "M1", "M2", "M3"))
+    input_units: str = gain("physical", unit="", choices=INPUT_UNITS,
+                            help="physical: R weighs N, N·m (report); acceleration: R weighs m/s², rad/s²")
+    feedforward: bool = gain(False, unit="", help="add the trajectory's acceleration to the law")
 
     name = "lqr"
     ctrl_id = CTRL_LQR

@@ -8,8 +8,10 @@ import numpy as np
 
 from quadsim import _validate as v
 from quadsim.controllers.base import CTRL_PD, G_KD_ATT, G_KD_POS, G_KP_ATT, G_KP_POS, N_GAINS
+from quadsim.controllers.registry import gain
 
 _FIELDS = ("kp_pos", "kd_pos", "kp_att", "kd_att")
+_XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
 
 
 @dataclass(frozen=True)
@@ -18,10 +20,10 @@ class PDGains:
     kd_att (3,) [1/s] for roll, pitch, yaw (the attitude law multiplies by the inertia I).
     Defaults: report Table 1."""
 
-    kp_pos: tuple[float, float, float] = (6.19, 9.0, 18.5)
-    kd_pos: tuple[float, float, float] = (6.9, 7.0, 22.0)
-    kp_att: tuple[float, float, float] = (1000.0, 1000.0, 300.0)
-    kd_att: tuple[float, float, float] = (80.0, 80.0, 60.0)
+    kp_pos: tuple = gain((6.19, 9.0, 18.5), unit="1/s²", hi=60.0, labels=_XYZ)
+    kd_pos: tuple = gain((6.9, 7.0, 22.0), unit="1/s", hi=40.0, labels=_XYZ)
+    kp_att: tuple = gain((1000.0, 1000.0, 300.0), unit="1/s²", hi=5000.0, labels=_RPY)
+    kd_att: tuple = gain((80.0, 80.0, 60.0), unit="1/s", hi=400.0, labels=_RPY)
 
     name = "pd"
     ctrl_id = CTRL_PD

@@ -1,0 +1,855 @@
+"""Control-engineering views of a scenario (headless, pure): step-response metrics, the loop transfer
+functions of the PD cascade and of the LQR at hover, their stability margins, the closed-loop poles,
+and the margins under random plant-parameter errors.
+
+    a = quadsim.analysis.analyze(scenario)
+    a.loops["z"].pm_deg, a.bode("roll"), a.poles, a.format_table(), a.to_dict()
+
+**Linear model.** The hover linearisation of `controllers.lqr.hover_linearization` (12 states
+q = (r, ṙ, (φ, θ, ψ), (p, q, r)), inputs u = (F − m·g, M1, M2, M3)) of the *plant*
+(`scenario.vehicle`), plus
+
+- its linear drag −D·v/m (body axes, rotated by the yaw; `drag=False` drops it: the textbook and
+  LQR-design model, whose closed forms the docstrings quote);
+- the actuator chain from the commanded to the applied wrench: the mixer is the controller's model
+  (`scenario.controller_vehicle`), the plant's kF, arm and kM/kF make the wrench, so the gains are
+  r = kF_plant/kF_model on F, r·L_plant/L_model on M1, M2, r·γ_plant/γ_model on M3 (γ = kM/kF; 1 with
+  the course simulator's pass-through yaw, `yaw_through_rotors=False`);
+- the motor lag 1/(τs + 1), τ = 1/`motor_lag_per_s` of the plant, on F, M1, M2 and on M3 when the
+  yaw goes through the rotors (None: no lag).
+
+The controller's laws use the model's mass, inertia and g, so parameter errors scale the loop gains
+by model/plant ratios (m_model/m_plant on z, I_model/I_plant on the attitude loops, g_plant/g_model
+on x, y).
+
+**Delays** (exact e^{−sτ} in every frequency response, never Padé). A loop updated every T holds its
+output: the zero-order hold is modelled as its mean delay T/2 (its sinc magnitude, −0.14 dB at a
+tenth of the sampling rate, is neglected). The kernel updates the outer and the inner loop at the
+same instants (the outer rate divides the inner one), so each signal path is held once, at the rate
+of the loop that samples it:
+
+- attitude paths (the PD's φ, θ, ψ and rate feedback) and every LQR channel: T = 1/inner_rate_hz;
+- position paths (the PD's r, ṙ feedback, through θ_des / φ_des, and its thrust u1, which the outer
+  loop computes): T = 1/outer_rate_hz (equal to the inner delay at the default rates).
+
+The disturbance's measurement latency (`latency_s`) is added to every path. "no_delay" margins drop
+the hold and the latency (the motor lag stays).
+
+**PD loops** (at hover, ψ = 0; with equal roll/pitch gains and equal x/y drag the numbers hold at
+any yaw). Without errors, lag, drag or delay:
+
+- "z": broken at the thrust input: L = (kd_z·s + kp_z)/s²;
+- "roll", "pitch", "yaw": broken at the moment input, position loop open (φ_des, θ_des, ψ_T fixed):
+  L = (kd·s + kp)/s² (the derivative acts on the measured rate; M = I·(kp·e − kd·ω));
+- "x" (through pitch), "y" (through roll): broken at the position loop's output θ_des (φ_des), the
+  attitude loop closed inside: L = (kd·s + kp)·T_att(s)/s², T_att = kp_att/(s² + kd_att·s + kp_att)
+  (the derivative on the measurement only puts no zero in T_att).
+
+**LQR loops** ("thrust", "M1", "M2", "M3"): loop at a time at the plant input, the other three
+channels closed (with their delays and lags): L_i = G_ii − G_i,o·(I + G_o,o)⁻¹·G_o,i for
+G(s) = K·(sI − A)⁻¹·B·E(s), E the channels' actuator gain, lag and delay; u = −K·q, so a stable
+design has positive margins. The design is `LQRGains.design(model, ψ0)`, ψ0 the trajectory's
+initial yaw.
+
+**Margins** (`margins`): L(jω) on a log grid (1e-2 … 1e4 rad/s, 2000 points, extended by decades
+while |L| > 1 at the top, up to 1e9 rad/s), crossings refined with `scipy.optimize.brentq` on the
+exact expression.
+- pm_deg: the phase margin in (−180°, 180°], the smallest over the gain crossovers (python-control
+  takes the smallest |PM|: the same for one crossover), wc_rps its frequency; inf without a
+  crossover, NaN when |L| > 1 still at the top of the grid.
+- gm_db: the upper gain margin, the smallest positive one over the phase crossovers (L real
+  negative), wpc_rps its frequency; when every crossover has |L| > 1, the one closest to 0 dB
+  (negative: the gain must fall); inf when the phase never crosses −180°. gm_low_db: the lower
+  gain margin (the gain reduction a conditionally stable loop tolerates: the negative margin
+  closest to 0 dB; −inf if none).
+- dm_s: the delay margin, the extra delay the loop tolerates: min over the crossovers of
+  PM [rad]/ωc (0 when a PM ≤ 0, inf without crossover).
+Far above the default grid (report-LQR gains) the grid may miss phase crossovers of the delayed
+loop; the gain crossover and its PM stay exact, and the delay-free delay margin tells.
+
+**Poles**: eigenvalues of the delay-free linear closed loop (plant, errors, drag, actuator gains;
+the motor lag adds one state per lagged channel) under u = K·(q_des − q); for the PD the cascade
+linearised into K (4, 12).
+"""
+
+from __future__ import annotations
+
+import cmath
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy.optimize import brentq
+
+from quadsim.controllers.lqr import hover_linearization
+from quadsim.params import Vehicle
+
+PM_WARN_DEG = 30.0
+GM_WARN_DB = 6.0
+W_MIN_RPS, W_MAX_RPS, W_POINTS = 1e-2, 1e4, 2000
+W_TOP_LIMIT_RPS = 1e9  # the grid is extended upwards at most to here
+_PER_DECADE = W_POINTS / math.log10(W_MAX_RPS / W_MIN_RPS)
+_REFINE = 2  # phase crossovers refined per sign of their margin (the best by the grid estimate)
+PD_LOOPS = ("x", "y", "z", "roll", "pitch", "yaw")
+LQR_LOOPS = ("thrust", "M1", "M2", "M3")
+
+
+# ---------------------------------------------------------------------------------------------
+# step-response metrics
+# ---------------------------------------------------------------------------------------------
+
+def step_metrics(t_s, y, *, y_from: float, y_to: float, t_step_s: float, band: float = 0.02,
+                 tail: float = 0.05) -> dict:
+    """Metrics of a step response y (N,) at the increasing times t_s (N,) [s], the reference going
+    from y_from to y_to at t_step_s; any sign of step (the response is normalised by y_to − y_from).
+
+    Only samples at t ≥ t_step_s count; times are after t_step_s, crossings interpolated linearly.
+    - rise_time_s: 10 % → 90 % of the step (first reaching of each); NaN if 90 % is never reached.
+    - overshoot_pct: the peak beyond y_to in % of |y_to − y_from| (≥ 0; 0 without overshoot).
+    - peak_time_s: time of that peak (the extreme in the step's direction); NaN without overshoot.
+    - settling_time_s: from t_step_s to when |y − y_to| enters, for good, the band·|y_to − y_from|
+      band (2 %); NaN if the last sample is outside it (not settled within the data).
+    - steady_state_error: y_to − the mean of y over the last `tail` (5 %) of the samples after the
+      step (at least one sample), in y's units: positive when y ends short of a rising step.
+    ValueError on arrays of different lengths, fewer than 2 samples after the step, non-finite or
+    non-increasing times, NaN in y, or y_to == y_from."""
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    yy = np.asarray(y, dtype=float).reshape(-1)
+    if t.shape != yy.shape:
+        raise ValueError(f"step_metrics: t_s and y differ in length ({t.size} and {yy.size})")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
+        raise ValueError("step_metrics: t_s must be finite and strictly increasing")
+    if np.any(np.isnan(yy)):
+        raise ValueError("step_metrics: y contains NaN")
+    y0, y1, ts = (float(v) for v in (y_from, y_to, t_step_s))
+    if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(ts)):
+        raise ValueError("step_metrics: y_from, y_to and t_step_s must be finite")
+    if y1 == y0:
+        raise ValueError("step_metrics: y_to equals y_from (no step)")
+    if not 0.0 < band < 1.0 or not 0.0 < tail <= 1.0:
+        raise ValueError("step_metrics: band must be in (0, 1) and tail in (0, 1]")
+    after = t >= ts
+    if after.sum() < 2:
+        raise ValueError(f"step_metrics: fewer than 2 samples at or after t_step_s = {ts:g} s")
+    ta, n = t[after], (yy[after] - y0) / (y1 - y0)
+
+    def first_reach(level: float) -> float:
+        hit = np.nonzero(n >= level)[0]
+        if not len(hit):
+            return math.nan
+        k = int(hit[0])
+        if k == 0:
+            return float(ta[0])
+        return float(ta[k - 1] + (level - n[k - 1]) / (n[k] - n[k - 1]) * (ta[k] - ta[k - 1]))
+
+    rise = first_reach(0.9) - first_reach(0.1)
+    k_peak = int(np.argmax(n))
+    err = np.abs(n - 1.0)
+    out = np.nonzero(err > band)[0]
+    if not len(out):
+        settle = float(ta[0] - ts)
+    elif out[-1] == len(n) - 1:
+        settle = math.nan
+    else:
+        k = int(out[-1])
+        settle = float(ta[k] + (err[k] - band) / (err[k] - err[k + 1]) * (ta[k + 1] - ta[k]) - ts)
+    m = max(1, int(math.ceil(tail * len(n))))
+    return {
+        "rise_time_s": float(rise),
+        "overshoot_pct": float(max(0.0, 100.0 * (n[k_peak] - 1.0))),
+        "peak_time_s": float(ta[k_peak] - ts) if n[k_peak] > 1.0 else math.nan,
+        "settling_time_s": settle,
+        "steady_state_error": float(y1 - np.mean(yy[after][-m:])),
+    }
+
+
+def step_response(result) -> dict | None:
+    """Step metrics (`step_metrics`) of a simulated one-axis step test (a Step trajectory with
+    `step_axis`: x, y, z [m] or yaw [rad]), plus "axis" and "size"; None for any other run or a
+    run too short to measure."""
+    traj = result.scenario.trajectory
+    axis, size = getattr(traj, "step_axis", ("", 0.0))
+    if not axis:
+        return None
+    if axis == "yaw":
+        y = np.unwrap(result.euler_rad[:, 2])
+        y_from, y_to = traj.yaw_rad, traj.yaw_to_rad
+    else:
+        i = "xyz".index(axis)
+        y, y_from, y_to = result.pos_m[:, i], traj.from_m[i], traj.to_m[i]
+    try:
+        m = step_metrics(result.t_s, y, y_from=y_from, y_to=y_to, t_step_s=traj.step_time_s)
+    except ValueError:
+        return None
+    return {"axis": axis, "size": size, **m}
+
+
+# ---------------------------------------------------------------------------------------------
+# margins of a loop transfer function
+# ---------------------------------------------------------------------------------------------
+
+LoopFn = Callable[[np.ndarray], np.ndarray]  # L(s) on a complex array s (any shape)
+
+
+def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: float = W_MAX_RPS,
+                   points: int = W_POINTS, *, at: Callable[[float], complex] | None = None) -> np.ndarray:
+    """The log grid [rad/s] of the margins; with L (or at: ω -> L(jω)), extended by decades (same
+    density) while |L(jω)| > 1 at the top, up to W_TOP_LIMIT_RPS (a crossover above the default range)."""
+    top = w_max
+    if L is not None or at is not None:
+        f = _scalar(L) if at is None else at
+        while top < W_TOP_LIMIT_RPS and abs(f(top)) > 1.0:
+            top *= 10.0
+    n = points if top == w_max else int(round(points + _PER_DECADE * math.log10(top / w_max)))
+    return np.logspace(math.log10(w_min), math.log10(top), n)
+
+
+def _scalar(L: LoopFn) -> Callable[[float], complex]:
+    return lambda w: complex(np.asarray(L(np.array([1j * w])))[0])
+
+
+def margins(L: LoopFn, w: np.ndarray | None = None, *, Lw: np.ndarray | None = None,
+            at: Callable[[float], complex] | None = None) -> dict:
+    """Stability margins of the loop L (a function of complex s, vectorised; negative feedback
+    1 + L): {"gm_db", "gm_low_db", "pm_deg", "wc_rps", "wpc_rps", "dm_s"} (conventions: module
+    docstring). w: the frequency grid [rad/s] (default `frequency_grid(L)`); Lw: L(jw) if known;
+    at: ω -> L(jω) for one frequency (default: through L), for the root finder."""
+    if w is None:
+        w = frequency_grid(L)
+    w = np.asarray(w, dtype=float)
+    Lw = L(1j * w) if Lw is None else np.asarray(Lw)
+    f = _scalar(L) if at is None else at
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lm = np.log(np.abs(Lw))
+        im = Lw.imag / np.abs(Lw)
+    # gain crossovers: |L| = 1
+    wcs, pms = [], []
+    for i in np.nonzero(np.diff(np.sign(lm)) != 0)[0]:
+        if np.isfinite(lm[i]) and np.isfinite(lm[i + 1]) and (abs(f(w[i])) - 1.0) * (abs(f(w[i + 1])) - 1.0) < 0:
+            wc = brentq(lambda x: math.log(abs(f(x))), w[i], w[i + 1], xtol=1e-12, rtol=1e-12)
+            wcs.append(wc)
+            pms.append(math.degrees(np.angle(-f(wc))))
+    # phase crossovers: L real and negative; refined: the few best candidates of each sign by
+    # their grid estimate (a delayed loop far above its bandwidth crosses in every grid interval)
+    idx = np.nonzero((np.diff(np.sign(im)) != 0) & np.isfinite(im[:-1]) & np.isfinite(im[1:])
+                     & (Lw.real[:-1] + Lw.real[1:] < 0.0))[0]
+    with np.errstate(divide="ignore"):
+        est = -10.0 * np.log10(np.abs(Lw[idx]) * np.abs(Lw[idx + 1]))
+    pos, neg = idx[est > 0.0], idx[est <= 0.0]
+    pick = np.r_[pos[np.argsort(est[est > 0.0])[:_REFINE]], neg[np.argsort(-est[est <= 0.0])[:_REFINE]]]
+    wps, gms = [], []
+
+    def unit_imag(x):
+        v = f(x)
+        return v.imag / abs(v)
+
+    for i in np.sort(pick):
+        if unit_imag(w[i]) * unit_imag(w[i + 1]) >= 0.0:  # the grid's sign change was round-off
+            continue
+        wp = brentq(unit_imag, w[i], w[i + 1], xtol=1e-12, rtol=1e-12)
+        v = f(wp)
+        if v.real < 0.0:
+            wps.append(wp)
+            gms.append(-20.0 * math.log10(abs(v)) if v != 0 else math.inf)
+    if pms:
+        k = int(np.argmin(pms))
+        pm, wc = pms[k], wcs[k]
+        dm = 0.0 if min(pms) <= 0.0 else min(math.radians(p) / x for p, x in zip(pms, wcs, strict=True))
+    elif np.abs(Lw[-1]) > 1.0:  # the crossover lies above the grid: unknown
+        pm, wc, dm = math.nan, math.nan, math.nan
+    else:
+        pm, wc, dm = math.inf, math.nan, math.inf
+    gm, wp, gm_low = math.inf, math.nan, -math.inf
+    if gms:
+        g = np.asarray(gms)
+        k = int(np.argmin(np.where(g > 0.0, g, np.inf))) if np.any(g > 0.0) else int(np.argmax(g))
+        gm, wp = gms[k], wps[k]
+        if np.any(g < 0.0):
+            gm_low = float(np.max(g[g < 0.0]))
+    return {"gm_db": float(gm), "gm_low_db": gm_low, "pm_deg": float(pm), "wc_rps": float(wc),
+            "wpc_rps": float(wp), "dm_s": float(dm)}
+
+
+def bode_of(L: LoopFn, w: np.ndarray | None = None, *, w_ref: float | None = None):
+    """(w [rad/s], |L| [dB], phase [deg]) of L on w (default: the margins' grid). The phase is
+    unwrapped and shifted by whole turns so that at w_ref (a gain crossover: PM = phase + 180°
+    there) it lies in (−360°, 0]; without w_ref the first point lies in (−270°, 90°]."""
+    w = frequency_grid(L) if w is None else np.asarray(w, dtype=float)
+    Lw = L(1j * w)
+    with np.errstate(divide="ignore"):
+        mag = 20.0 * np.log10(np.abs(Lw))
+    ph = np.degrees(np.unwrap(np.angle(Lw)))
+    if len(ph):
+        if w_ref is not None and math.isfinite(w_ref) and w[0] <= w_ref <= w[-1]:
+            p_ref = float(np.interp(math.log(w_ref), np.log(w), ph))
+            ph -= 360.0 * math.ceil(p_ref / 360.0)
+        elif not -270.0 < ph[0] <= 90.0:
+            ph -= 360.0 * math.floor((ph[0] + 270.0) / 360.0)
+    return w, mag, ph
+
+
+# ---------------------------------------------------------------------------------------------
+# the linear plant and actuators
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Pair:
+    """Small-signal numbers of a (model, plant) pair, ψ the linearisation yaw."""
+
+    m_ratio: float  # m_model / m_plant
+    i_ratio: np.ndarray  # (3,) I_model / I_plant
+    g_ratio: float  # g_plant / g_model
+    act: np.ndarray  # (4,) applied / commanded wrench (F, M1, M2, M3)
+    tau: np.ndarray  # (4,) motor lag time constants [s], 0 = none
+    A: np.ndarray  # (12, 12) plant (drag included if asked)
+    B: np.ndarray  # (12, 4) plant input matrix (physical inputs, before the actuator gains)
+    drag: np.ndarray  # (3,) D/m_plant [1/s] per body axis (0 without drag)
+
+
+def _pair(model: Vehicle, plant: Vehicle, yaw_rad: float, drag: bool) -> _Pair:
+    r = plant.k_f / model.k_f
+    arm = plant.arm_length_m / model.arm_length_m
+    if plant.yaw_through_rotors:
+        yaw = r * (plant.k_m / plant.k_f) / (model.k_m / model.k_f) if model.yaw_through_rotors else 0.0
+    else:
+        yaw = 1.0
+    tau = 0.0 if plant.motor_lag_per_s is None else 1.0 / plant.motor_lag_per_s
+    taus = np.array([tau, tau, tau, tau if plant.yaw_through_rotors else 0.0])
+    A, B = hover_linearization(plant, yaw_rad)
+    A = A.copy()
+    d = np.asarray(plant.drag_Nspm, dtype=float) / plant.mass_kg if drag else np.zeros(3)
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    A[3:6, 3:6] = -Rz @ np.diag(d) @ Rz.T
+    return _Pair(m_ratio=model.mass_kg / plant.mass_kg,
+                 i_ratio=np.asarray(model.inertia_kgm2, dtype=float) / np.asarray(plant.inertia_kgm2, dtype=float),
+                 g_ratio=plant.gravity_mps2 / model.gravity_mps2 if model.gravity_mps2 > 0 else math.nan,
+                 act=np.array([r, r * arm, r * arm, yaw]), tau=taus, A=A, B=B, drag=d)
+
+
+def _closed_loop(p: _Pair, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A_cl, B_ref) of the delay-free closed loop under u = K·(q_des − q): states (q (12), the
+    applied wrench of each lagged channel), input q_des (12)."""
+    lagged = np.nonzero(p.tau > 0.0)[0]
+    free = np.nonzero(p.tau <= 0.0)[0]
+    n = 12 + len(lagged)
+    Acl = np.zeros((n, n))
+    Bref = np.zeros((n, 12))
+    GK = p.act[:, None] * K  # applied wrench per error
+    Acl[:12, :12] = p.A - p.B[:, free] @ GK[free]
+    Bref[:12] = p.B[:, free] @ GK[free]
+    for j, c in enumerate(lagged):
+        Acl[:12, 12 + j] = p.B[:, c]
+        Acl[12 + j, :12] = -GK[c] / p.tau[c]
+        Acl[12 + j, 12 + j] = -1.0 / p.tau[c]
+        Bref[12 + j] = GK[c] / p.tau[c]
+    return Acl, Bref
+
+
+def _delay(s, tau_s: float, on: bool):
+    return np.exp(-s * tau_s) if on and tau_s > 0.0 else 1.0
+
+
+@dataclass(frozen=True)
+class _Ctx:
+    """Rates and options of one analysis."""
+
+    inner_delay_s: float  # T_inner/2 + latency
+    outer_delay_s: float  # T_outer/2 + latency
+    yaw_rad: float
+    drag: bool
+    latency_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """What a controller's analysis provides: loop functions L(s, delay) by name, the
+    linear gain K (4, 12) (u = K·(q_des − q)), the closed loop, and LQR's K (None for PD)."""
+
+    loops: dict
+    descriptions: dict
+    K_law: np.ndarray
+    A_cl: np.ndarray
+    B_ref: np.ndarray
+    K: np.ndarray | None
+    delays: dict  # name -> the hold and latency delay on the loop's path [s]
+    grid_values: Callable | None = None  # w -> {name: L(jw)} (shared work), or None
+    scalars: dict | None = None  # name -> f(ω [rad/s], delay) = L(jω), fast, for the root finder
+
+
+# ---------------------------------------------------------------------------------------------
+# PD cascade
+# ---------------------------------------------------------------------------------------------
+
+def pd_gain_matrix(gains, model: Vehicle) -> np.ndarray:
+    """K (4, 12) of the PD cascade linearised at hover (ψ = 0), u = K·(q_des − q), u = (F − m·g,
+    M1, M2, M3), q = (r, ṙ, (φ, θ, ψ), (p, q, r)): F = m(kp_z·e_z + kd_z·e_ż),
+    M1 = Ixx(kp_φ(−(kp_y·e_y + kd_y·e_ẏ)/g + e_φ) + kd_φ·e_p), M2 = Iyy(kp_θ((kp_x·e_x + kd_x·e_ẋ)/g + e_θ)
+    + kd_θ·e_q), M3 = Izz(kp_ψ·e_ψ + kd_ψ·e_r) (the model's m, I, g)."""
+    kp, kd = np.asarray(gains.kp_pos, float), np.asarray(gains.kd_pos, float)
+    ka, kr = np.asarray(gains.kp_att, float), np.asarray(gains.kd_att, float)
+    m, g = model.mass_kg, model.gravity_mps2
+    Ixx, Iyy, Izz = model.inertia_kgm2
+    K = np.zeros((4, 12))
+    K[0, 2], K[0, 5] = m * kp[2], m * kd[2]
+    K[1, 1], K[1, 4] = -Ixx * ka[0] * kp[1] / g, -Ixx * ka[0] * kd[1] / g
+    K[1, 6], K[1, 9] = Ixx * ka[0], Ixx * kr[0]
+    K[2, 0], K[2, 3] = Iyy * ka[1] * kp[0] / g, Iyy * ka[1] * kd[0] / g
+    K[2, 7], K[2, 10] = Iyy * ka[1], Iyy * kr[1]
+    K[3, 8], K[3, 11] = Izz * ka[2], Izz * kr[2]
+    return K
+
+
+def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
+    p = _pair(model, plant, 0.0, ctx.drag)
+    kp, kd = np.asarray(gains.kp_pos, float), np.asarray(gains.kd_pos, float)
+    ka, kr = np.asarray(gains.kp_att, float), np.asarray(gains.kd_att, float)
+    di, do = ctx.inner_delay_s, ctx.outer_delay_s
+
+    def act(c, s):
+        return p.act[c] / (p.tau[c] * s + 1.0)
+
+    def attitude(axis, s, delay):  # the attitude loop's L: a·E·(kd s + kp)·D_in / s²
+        return p.i_ratio[axis] * act(axis + 1, s) * (kr[axis] * s + ka[axis]) * _delay(s, di, delay) / s**2
+
+    def position(axis, att, s, delay):  # (kd s + kp)·T_att·g_p/g_m / (s (s + d)), T_att held at the outer rate
+        a = p.i_ratio[att] * act(att + 1, s)
+        t_att = a * ka[att] * _delay(s, do, delay) / (s**2 + a * _delay(s, di, delay) * (kr[att] * s + ka[att]))
+        return p.g_ratio * (kd[axis] * s + kp[axis]) * t_att / (s * (s + p.drag[axis]))
+
+    loops = {
+        "x": lambda s, delay=True: position(0, 1, s, delay),
+        "y": lambda s, delay=True: position(1, 0, s, delay),
+        "z": lambda s, delay=True: (p.m_ratio * act(0, s) * (kd[2] * s + kp[2]) * _delay(s, do, delay)
+                                    / (s * (s + p.drag[2]))),
+        "roll": lambda s, delay=True: attitude(0, s, delay),
+        "pitch": lambda s, delay=True: attitude(1, s, delay),
+        "yaw": lambda s, delay=True: attitude(2, s, delay),
+    }
+    desc = {
+        "x": "x position through pitch, broken at θ_des (attitude loop closed)",
+        "y": "y position through roll, broken at φ_des (attitude loop closed)",
+        "z": "altitude, broken at the thrust input",
+        "roll": "roll attitude, broken at the M1 input (position loop open)",
+        "pitch": "pitch attitude, broken at the M2 input (position loop open)",
+        "yaw": "yaw, broken at the M3 input",
+    }
+    K = pd_gain_matrix(gains, model)
+    A_cl, B_ref = _closed_loop(p, K)
+    delays = {k: do if k in ("x", "y", "z") else di for k in loops}
+    return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=None, delays=delays)
+
+
+# ---------------------------------------------------------------------------------------------
+# LQR
+# ---------------------------------------------------------------------------------------------
+
+def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
+    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> (4, 4)). For the hover
+    model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
+    ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
+    (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
+    sum of 14 fixed 4×4 matrices (~20× a batched solve); any other A by a batched solve."""
+    Z = np.zeros((12, 12), dtype=bool)
+    Z[0:3, 3:6] = Z[3:6, 3:9] = Z[6:9, 9:12] = True
+    Avv = A[3:6, 3:6]
+    hover = (not np.any(A[~Z]) and np.array_equal(A[0:3, 3:6], np.eye(3)) and np.array_equal(A[6:9, 9:12], np.eye(3))
+             and np.allclose(Avv, Avv.T, rtol=0.0, atol=1e-12 * (1.0 + np.abs(Avv).max()))
+             and not np.any(B[0:3]) and not np.any(B[6:9]))
+    if not hover:
+        eye = np.eye(12)
+
+        def solve(s):
+            return K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
+
+        return solve, lambda x: solve(np.array([complex(x)]))[0]
+    lam, U = np.linalg.eigh(0.5 * (Avv + Avv.T))
+    Bw = B[9:12]
+    P1, P2 = K[:, 0:3] @ U, K[:, 3:6] @ U
+    Q1, Q2 = U.T @ A[3:6, 6:9] @ Bw, U.T @ B[3:6]
+    # G0(s) = Σ_k [P1_k Q1_k/s³ + P2_k Q1_k/s² + P1_k Q2_k/s + P2_k Q2_k]/(s − λ_k) + R1/s² + R2/s
+    terms = [np.outer(P[:, k], Q[k]) for k in range(3) for P, Q in ((P1, Q1), (P2, Q1), (P1, Q2), (P2, Q2))]
+    S = np.array([*terms, K[:, 6:9] @ Bw, K[:, 9:12] @ Bw]).reshape(14, 16)
+    lam_l = [float(v) for v in lam]
+
+    def coefficients(s):  # (N, 14)
+        s = s[:, None]
+        d = 1.0 / (s - lam[None, :])  # (N, 3)
+        pw = np.concatenate([s**-3, s**-2, s**-1, np.ones_like(s)], axis=1)  # (N, 4)
+        return np.concatenate([(d[:, :, None] * pw[:, None, :]).reshape(-1, 12), s**-2, s**-1], axis=1)
+
+    def G0(s):
+        return (coefficients(s) @ S).reshape(-1, 4, 4)
+
+    def G0_scalar(x):
+        i1 = 1.0 / x
+        i2 = i1 * i1
+        pw = (i2 * i1, i2, i1, 1.0)
+        c = [pw[j] / (x - lk) for lk in lam_l for j in range(4)]
+        return (np.array([*c, i2, i1]) @ S).reshape(4, 4)
+
+    return G0, G0_scalar
+
+
+def _schur(G, i: int):
+    """G_ii − G_io·(I + G_oo)⁻¹·G_oi of a 4×4 nested list G[r][c] of complex numbers or of equal
+    arrays (elementwise; Cramer's rule on the 3×3 block)."""
+    o = [j for j in range(4) if j != i]
+    (a, b, c), (d, e, f), (g, h, k) = ([G[r][q] + (1.0 if r == q else 0.0) for q in o] for r in o)
+    y0, y1, y2 = (G[r][i] for r in o)
+    c0, c1, c2 = e * k - f * h, f * g - d * k, d * h - e * g
+    det = a * c0 + b * c1 + c * c2
+    x0 = (y0 * c0 + b * (f * y2 - y1 * k) + c * (y1 * h - e * y2)) / det
+    x1 = (a * (y1 * k - f * y2) + y0 * (f * g - d * k) + c * (d * y2 - y1 * g)) / det
+    x2 = (a * (e * y2 - y1 * h) + b * (y1 * g - d * y2) + y0 * (d * h - e * g)) / det
+    return G[i][i] - (G[i][o[0]] * x0 + G[i][o[1]] * x1 + G[i][o[2]] * x2)
+
+
+def _lqr_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
+    K = np.asarray(gains.design(model, ctx.yaw_rad).K, dtype=float)
+    p = _pair(model, plant, ctx.yaw_rad, ctx.drag)
+    G0, G0_scalar = _loop_gain_fn(p.A, p.B, K)
+    act, tau, td = [float(v) for v in p.act], [float(v) for v in p.tau], ctx.inner_delay_s
+    last = {}  # the grid's K(sI − A)⁻¹B, shared by the margins with and without delays
+
+    def G_of(s, delay):
+        """G(s) (N, 4, 4) = K (sI − A)⁻¹ B E(s), s (N,)."""
+        s = np.asarray(s, dtype=complex).reshape(-1)
+        E = p.act / (p.tau * s[:, None] + 1.0) * np.asarray(_delay(s, td, delay)).reshape(-1, 1)
+        if s.size < 16:
+            return G0(s) * E[:, None, :]
+        if last.get("s") is None or last["s"].shape != s.shape or not np.array_equal(last["s"], s):
+            last["s"], last["G0"] = s, G0(s)
+        return last["G0"] * E[:, None, :]
+
+    def channel(G, i):
+        return _schur([[G[:, r, c] for c in range(4)] for r in range(4)], i)
+
+    def make(i):
+        def L(s, delay=True):
+            s = np.asarray(s)
+            return channel(G_of(s, delay), i).reshape(s.shape)
+        return L
+
+    def make_scalar(i):
+        def f(w: float, delay: bool = True) -> complex:
+            x = 1j * w
+            dl = cmath.exp(-x * td) if delay and td > 0.0 else 1.0
+            e = [act[c] * dl / (tau[c] * x + 1.0) for c in range(4)]
+            G = (G0_scalar(x) * np.array(e)).tolist()
+            return _schur(G, i)
+        return f
+
+    loops = {name: make(i) for i, name in enumerate(LQR_LOOPS)}
+    scalars = {name: make_scalar(i) for i, name in enumerate(LQR_LOOPS)}
+    desc = {name: f"{name} input, loop at a time (the other channels closed)" for name in LQR_LOOPS}
+
+    def grid_values(w, delay=True):
+        G = G_of(1j * np.asarray(w, dtype=float), delay)
+        return {name: channel(G, i) for i, name in enumerate(LQR_LOOPS)}
+
+    A_cl, B_ref = _closed_loop(p, K)
+    return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=K.copy(),
+                  delays={k: ctx.inner_delay_s for k in loops}, grid_values=grid_values, scalars=scalars)
+
+
+# The linear analyses by controller name (the gains record's `name`): f(gains, model, plant, ctx) -> _Parts.
+# Register another controller here (e.g. an SE(3) law linearised at hover).
+def _se3_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
+    """The SE(3) law linearised at hover is the cascaded PD with kp_pos = kx, kd_pos = kv,
+    kp_att = kr, kd_att = kw: F = m(−kx∘e_x − kv∘e_v + g e3) tilts b3d by the PD's (φ_des, θ_des);
+    e_R → (φ − φ_d, θ − θ_d, ψ − ψ_d) and e_Ω → ω_b (Ω_d = 0 at hover); f = F·R e3 → F_z. The
+    drag compensation acts on the reference velocity only (no feedback). The whole law runs at the
+    inner rate, so the position path is held by the inner loop's period."""
+    from quadsim.controllers import PDGains
+
+    pd = PDGains(kp_pos=gains.kx, kd_pos=gains.kv, kp_att=gains.kr, kd_att=gains.kw)
+    return _pd_parts(pd, model, plant, dataclasses.replace(ctx, outer_delay_s=ctx.inner_delay_s))
+
+
+_LOOPS: dict[str, Callable[..., _Parts]] = {"pd": _pd_parts, "lqr": _lqr_parts, "se3": _se3_parts}
+
+
+# ---------------------------------------------------------------------------------------------
+# the analysis of a scenario
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Margins of one loop (conventions: module docstring), with all delays and without the hold and
+    latency delays (`*_no_delay`; the motor lag stays); delay_s: the hold and latency delay on the
+    loop's path [s] (the PD's x and y loops hold their attitude loop at the inner rate)."""
+
+    gm_db: float
+    pm_deg: float
+    wc_rps: float
+    wpc_rps: float
+    dm_s: float
+    gm_low_db: float
+    gm_db_no_delay: float
+    pm_deg_no_delay: float
+    wc_rps_no_delay: float
+    dm_s_no_delay: float
+    delay_s: float = 0.0
+    description: str = ""
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "description"}
+
+
+def _json(x):
+    """Non-finite floats → None (strict JSON), arrays → lists."""
+    if isinstance(x, dict):
+        return {k: _json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_json(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
+def _warnings(loops: dict, poles: np.ndarray) -> list[str]:
+    out = []
+    for name, m in loops.items():
+        if math.isnan(m.pm_deg):
+            out.append(f"{name}: gain crossover above {W_TOP_LIMIT_RPS:.0e} rad/s (|L| > 1 there): not analysed")
+        if m.dm_s_no_delay < m.delay_s:  # says it all: the PM and GM at a crossover so high mean little
+            out.append(f"{name}: unstable at this control rate: without delays it tolerates "
+                       f"{1e3 * m.dm_s_no_delay:.3g} ms of delay, its hold and latency are {1e3 * m.delay_s:.3g} ms")
+            continue
+        if m.pm_deg < PM_WARN_DEG:
+            out.append(f"{name}: phase margin {m.pm_deg:.1f}° < {PM_WARN_DEG:g}°")
+        if m.gm_db < GM_WARN_DB:
+            out.append(f"{name}: gain margin {m.gm_db:.1f} dB < {GM_WARN_DB:g} dB")
+    if len(poles) and np.max(poles.real) > 0.0:
+        p = poles[int(np.argmax(poles.real))]
+        out.append(f"closed loop unstable even without delays: pole at {p.real:.3g} {'+' if p.imag >= 0 else '−'} "
+                   f"{abs(p.imag):.3g}j 1/s")
+    return out
+
+
+def _fmt(x: float, scale: float = 1.0, digits: int = 1) -> str:
+    if x is None or not math.isfinite(x):
+        return "inf" if x is not None and x > 0 else ("-inf" if x is not None and x < 0 else "—")
+    return f"{x * scale:.{digits}f}"
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """The linear analysis of a scenario at hover (module docstring): loops (name → LoopMargins),
+    poles (complex (n,), sorted by real part) of the delay-free closed loop, K (4, 12) for LQR (None
+    for PD), warnings naming the loop (PM < 30°, GM < 6 dB, a hold and latency delay beyond the
+    delay-free loop's delay margin, a crossover above the grid; an unstable delay-free closed loop),
+    K_law: the linear law u = K_law·(q_des − q) (PD: the linearised cascade), A_cl, B_ref: the
+    delay-free closed loop q̇ = A_cl·q + B_ref·q_des (motor-lag states after the 12), settings: the
+    delays, lag and options used."""
+
+    controller: str
+    loops: dict
+    poles: np.ndarray
+    K: np.ndarray | None
+    warnings: tuple
+    K_law: np.ndarray
+    A_cl: np.ndarray
+    B_ref: np.ndarray
+    settings: dict
+    _fns: dict = field(default_factory=dict, repr=False)
+
+    def loop_fn(self, loop: str, *, delay: bool = True) -> LoopFn:
+        """L(s) of a loop (complex s, vectorised), with or without the hold and latency delays."""
+        if loop not in self._fns:
+            raise ValueError(f"loop: unknown {loop!r}; choose from {', '.join(self._fns)}")
+        fn = self._fns[loop]
+        return lambda s: fn(s, delay)
+
+    def bode(self, loop: str, w=None, *, delay: bool = True):
+        """(w [rad/s], |L| [dB], phase [deg]) of a loop on w (default: the margins' grid), with or
+        without the delays; the phase unwrapped and, for both, in (−360°, 0] at the loop's gain
+        crossover (with delays; PM = phase + 180° there) when there is one on w."""
+        fn = self.loop_fn(loop, delay=delay)
+        m = self.loops[loop]
+        ref = m.wc_rps if math.isfinite(m.wc_rps) else m.wc_rps_no_delay
+        return bode_of(fn, w, w_ref=ref if math.isfinite(ref) else None)
+
+    def closed_loop_ss(self):
+        """python-control StateSpace of the delay-free closed loop: input q_des (12), output q (12)."""
+        import control
+
+        n = self.A_cl.shape[0]
+        C = np.zeros((12, n))
+        C[:, :12] = np.eye(12)
+        return control.ss(self.A_cl, self.B_ref, C, np.zeros((12, 12)))
+
+    def to_dict(self) -> dict:
+        """JSON-ready (non-finite numbers as None: gm_db None = no phase crossover)."""
+        return _json({
+            "controller": self.controller,
+            "loops": {k: m.to_dict() for k, m in self.loops.items()},
+            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+            "K": None if self.K is None else self.K.tolist(),
+            "warnings": list(self.warnings),
+            "settings": dict(self.settings),
+        })
+
+    def format_table(self) -> str:
+        """A plain-text table of the margins, the slowest and fastest poles, and the warnings."""
+        head = f"{'loop':<8}{'GM [dB]':>9}{'PM [deg]':>10}{'DM [ms]':>9}{'wc [rad/s]':>12}{'w180 [rad/s]':>14}" \
+               f"{'PM no delay':>13}"
+        lines = [f"{self.controller.upper()} loops at hover ({self._setting_text()})", head, "-" * len(head)]
+        for name, m in self.loops.items():
+            lines.append(f"{name:<8}{_fmt(m.gm_db):>9}{_fmt(m.pm_deg):>10}{_fmt(m.dm_s, 1e3, 2):>9}"
+                         f"{_fmt(m.wc_rps, 1.0, 2):>12}{_fmt(m.wpc_rps, 1.0, 1):>14}{_fmt(m.pm_deg_no_delay):>13}")
+        if len(self.poles):
+            re = self.poles.real
+            lines.append(f"poles: {len(self.poles)}, slowest Re {re.max():.4g} 1/s, fastest Re {re.min():.4g} 1/s")
+        lines += [f"warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+    def _setting_text(self) -> str:
+        s = self.settings
+        lag = "no motor lag" if not s["motor_tau_s"] else f"motor lag τ {1e3 * s['motor_tau_s']:.3g} ms"
+        return (f"delays (hold + latency) {1e3 * s['inner_delay_s']:.3g} / {1e3 * s['outer_delay_s']:.3g} ms "
+                f"inner / outer, {lag}, drag {'on' if s['drag'] else 'off'}")
+
+
+def _ctx_of(scenario, drag: bool) -> _Ctx:
+    cfg = scenario.config
+    lat = float(getattr(getattr(scenario, "disturbance", None), "latency_s", 0.0) or 0.0)
+    yaw = float(getattr(scenario.trajectory, "initial_yaw_rad", 0.0) or 0.0)
+    return _Ctx(inner_delay_s=0.5 / cfg.inner_rate_hz + lat, outer_delay_s=0.5 / cfg.outer_rate_hz + lat,
+                yaw_rad=yaw, drag=bool(drag), latency_s=lat)
+
+
+def _parts_of(scenario, plant: Vehicle | None, drag: bool) -> tuple[_Parts, _Ctx, str]:
+    from quadsim.simulate import Scenario
+
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+    name = getattr(scenario.controller, "name", type(scenario.controller).__name__)
+    if name not in _LOOPS:
+        raise ValueError(f"analysis: no linear analysis for controller {name!r}; available: {', '.join(_LOOPS)}")
+    ctx = _ctx_of(scenario, drag)
+    plant = scenario.vehicle if plant is None else plant
+    return _LOOPS[name](scenario.controller, scenario.controller_vehicle, plant, ctx), ctx, name
+
+
+def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
+    """name -> (margins with delay, margins without) on a shared grid."""
+    out = {}
+    for delay, on in ((True, with_delay), (False, no_delay)):
+        if not on:
+            continue
+        fns = {k: functools.partial(f, delay=delay) for k, f in parts.loops.items()}
+        at = {k: functools.partial(g, delay=delay) for k, g in (parts.scalars or {}).items()}
+        if parts.grid_values is not None:
+            w = max((frequency_grid(f, at=at.get(k)) for k, f in fns.items()), key=len)
+            vals = parts.grid_values(w, delay)
+            out[delay] = {k: margins(f, w, Lw=vals[k], at=at.get(k)) for k, f in fns.items()}
+        else:
+            out[delay] = {k: margins(f) for k, f in fns.items()}
+    return out
+
+
+def analyze(scenario, *, drag: bool = True) -> Analysis:
+    """The linear analysis of `scenario` at hover (module docstring): the controller's gains
+    (`scenario.controller`, dispatched on its name through `_LOOPS`), the model the controller
+    believes in (`scenario.controller_vehicle`), the plant (`scenario.vehicle`), the loop rates
+    (`scenario.config`) and the measurement latency (`scenario.disturbance.latency_s`).
+    drag: include the plant's linear drag. ValueError for a controller without a linear analysis."""
+    parts, ctx, name = _parts_of(scenario, None, drag)
+    m = _loop_margins(parts)
+    loops = {}
+    for k in parts.loops:
+        a, b = m[True][k], m[False][k]
+        loops[k] = LoopMargins(**a, gm_db_no_delay=b["gm_db"], pm_deg_no_delay=b["pm_deg"],
+                               wc_rps_no_delay=b["wc_rps"], dm_s_no_delay=b["dm_s"], delay_s=parts.delays[k],
+                               description=parts.descriptions.get(k, ""))
+    poles = np.linalg.eigvals(parts.A_cl)
+    poles = poles[np.lexsort((poles.imag, poles.real))]
+    plant = scenario.vehicle
+    settings = {"inner_delay_s": ctx.inner_delay_s, "outer_delay_s": ctx.outer_delay_s,
+                "latency_s": ctx.latency_s,
+                "motor_tau_s": 0.0 if plant.motor_lag_per_s is None else 1.0 / plant.motor_lag_per_s,
+                "drag": ctx.drag, "yaw_rad": ctx.yaw_rad if name != "pd" else 0.0}
+    return Analysis(controller=name, loops=loops, poles=poles, K=parts.K, warnings=tuple(_warnings(loops, poles)),
+                    K_law=parts.K_law, A_cl=parts.A_cl, B_ref=parts.B_ref, settings=settings, _fns=dict(parts.loops))
+
+
+# ---------------------------------------------------------------------------------------------
+# margins under parameter errors
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class ErrorMargins:
+    """Margins over n random plants (the controller keeps its model): per loop, the draws' PM
+    [deg], GM [dB] and DM [s] (arrays (n,)) and `loops`: name → {pm_deg_min, pm_deg_p5,
+    gm_db_min, gm_db_p5, dm_s_min, dm_s_p5}; errors_pct: the draws (n, 4) of (mass, inertia, kF,
+    arm) errors [%] (`Vehicle.with_errors`); sigma_pct the standard deviations used."""
+
+    controller: str
+    n: int
+    seed: int
+    sigma_pct: dict
+    errors_pct: np.ndarray
+    pm_deg: dict
+    gm_db: dict
+    dm_s: dict
+    loops: dict
+
+    def to_dict(self) -> dict:
+        return _json({"controller": self.controller, "n": self.n, "seed": self.seed, "sigma_pct": self.sigma_pct,
+                      "loops": self.loops})
+
+    def format_table(self) -> str:
+        head = f"{'loop':<8}{'PM min':>9}{'PM p5':>9}{'GM min':>9}{'GM p5':>9}{'DM min [ms]':>13}"
+        sig = ", ".join(f"{k.removesuffix('_error')} {v:g} %" for k, v in self.sigma_pct.items() if v)
+        lines = [f"{self.controller.upper()} margins over {self.n} plants (σ: {sig or 'none'}; seed {self.seed})",
+                 head, "-" * len(head)]
+        for k, d in self.loops.items():
+            lines.append(f"{k:<8}{_fmt(d['pm_deg_min']):>9}{_fmt(d['pm_deg_p5']):>9}{_fmt(d['gm_db_min']):>9}"
+                         f"{_fmt(d['gm_db_p5']):>9}{_fmt(d['dm_s_min'], 1e3, 2):>13}")
+        return "\n".join(lines)
+
+
+def margins_under_errors(scenario, n: int = 200, seed: int = 0, *, mass_error: float = 10.0,
+                         inertia_error: float = 10.0, kf_error: float = 5.0, arm_error: float = 0.0,
+                         drag: bool = True) -> ErrorMargins:
+    """Margins (with all delays) of `scenario`'s loops over n plants drawn around the scenario's
+    plant: each relative error [%] (the representation of `Vehicle.with_errors` and the CLI's
+    --mass-error …) is normal with the given standard deviation [%] (inertia: one draw for all
+    three axes; kM follows kF), clipped to ±90 %; numpy Generator(PCG64(seed)). The controller keeps
+    `scenario.controller_vehicle`. Returns per loop the min and 5th percentile of PM, GM and DM."""
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= 100_000:
+        raise ValueError(f"n: expected an integer in [1, 100000], got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    sig = {"mass_error": mass_error, "inertia_error": inertia_error, "kf_error": kf_error, "arm_error": arm_error}
+    for k, v in sig.items():
+        if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool) or not math.isfinite(v) \
+                or not 0.0 <= v <= 100.0:
+            raise ValueError(f"{k}: expected a standard deviation in [0, 100] %, got {v!r}")
+    parts, ctx, name = _parts_of(scenario, None, drag)  # checks the scenario and the controller
+    rng = np.random.Generator(np.random.PCG64(int(seed)))
+    draws = np.clip(rng.standard_normal((int(n), 4)) * np.array(list(sig.values()), dtype=float), -90.0, 90.0)
+    base = scenario.vehicle
+    loop_names = list(parts.loops)
+    pm = {k: np.empty(n) for k in loop_names}
+    gm = {k: np.empty(n) for k in loop_names}
+    dm = {k: np.empty(n) for k in loop_names}
+    for i, (em, ei, ek, ea) in enumerate(draws):
+        plant = base.with_errors(mass_pct=em, inertia_pct=ei, k_f_pct=ek, arm_pct=ea)
+        parts_i, _, _ = _parts_of(scenario, plant, drag)
+        res = _loop_margins(parts_i, no_delay=False)[True]
+        for k in loop_names:
+            pm[k][i], gm[k][i], dm[k][i] = res[k]["pm_deg"], res[k]["gm_db"], res[k]["dm_s"]
+
+    def p5(a):
+        return float(np.percentile(a, 5.0, method="lower"))
+
+    loops = {k: {"pm_deg_min": float(pm[k].min()), "pm_deg_p5": p5(pm[k]), "gm_db_min": float(gm[k].min()),
+                 "gm_db_p5": p5(gm[k]), "dm_s_min": float(dm[k].min()), "dm_s_p5": p5(dm[k])} for k in loop_names}
+    return ErrorMargins(controller=name, n=int(n), seed=int(seed), sigma_pct={k: float(v) for k, v in sig.items()},
+                        errors_pct=draws, pm_deg=pm, gm_db=gm, dm_s=dm, loops=loops)

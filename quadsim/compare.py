@@ -1,0 +1,90 @@
+"""One scenario flown by several controllers, side by side (`quadsim compare`, the app's
+comparison): the same trajectory, vehicle, world, start and random streams; only the control law
+and its gains differ.
+
+    >>> import quadsim
+    >>> from quadsim.compare import compare
+    >>> c = compare(quadsim.Scenario(trajectory=quadsim.DiamondHelix()))
+    >>> print(c.markdown())
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from quadsim.controllers import REGISTRY, spec_of
+from quadsim.simulate import Result, Scenario, simulate
+
+COLUMNS = (("controller", "controller", ""), ("status", "status", ""), ("mse_m2", "MSE", "m²"),
+           ("max_error_m", "max error", "m"), ("rotor_limit_pct", "rotor at limit", "%"),
+           ("flight_time_s", "flight time", "s"), ("control_effort_N2s", "effort", "N²·s"))
+
+
+def _row(name: str, r: Result) -> dict:
+    m = r.metrics
+    return {"controller": name, "status": m.status, "mse_m2": m.mse_m2, "max_error_m": m.max_error_m,
+            "rotor_limit_pct": 100.0 * m.rotor_limit_fraction, "flight_time_s": m.flight_time_s,
+            "control_effort_N2s": m.control_effort_N2s, "reason": r.reason}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """results: controller name → Result, in the order flown."""
+
+    results: dict
+
+    def rows(self) -> list[dict]:
+        """One dict per controller: status, mse_m2, max_error_m, rotor_limit_pct, flight_time_s,
+        control_effort_N2s, reason."""
+        return [_row(name, r) for name, r in self.results.items()]
+
+    def to_dict(self) -> dict:
+        """JSON-ready: the rows and the shared scenario (with the first controller's gains)."""
+        from quadsim import io
+
+        first = next(iter(self.results.values()))
+        return {"rows": self.rows(), "scenario": io.scenario_to_dict(first.scenario),
+                "gains": {name: r.scenario.controller.to_dict() for name, r in self.results.items()}}
+
+    def markdown(self) -> str:
+        """The metrics table as Markdown (the CLI and the app print it)."""
+        head = "| " + " | ".join(f"{label} [{unit}]" if unit else label for _, label, unit in COLUMNS) + " |"
+        lines = [head, "|" + "---|" * len(COLUMNS)]
+        for row in self.rows():
+            cells = []
+            for key, _, _ in COLUMNS:
+                val = row[key]
+                if isinstance(val, float):
+                    cells.append("n/a" if not math.isfinite(val) else f"{val:.3g}" if key != "mse_m2" else f"{val:.3e}")
+                else:
+                    cells.append(str(val).replace("_", " "))
+            lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def scenarios(scenario: Scenario, controllers=None, gains: dict | None = None) -> dict:
+    """controller name → the scenario flown by it: `scenario` with its controller replaced by
+    gains[name] (default: the scenario's own gains for its controller, the best tuned preset
+    (ControllerSpec.presets[-1]) for the others). controllers: names (default: every registered controller)."""
+    names = list(REGISTRY) if controllers is None else list(controllers)
+    if not names:
+        raise ValueError("controllers: give at least one")
+    gains = dict(gains or {})
+    out = {}
+    for name in names:
+        spec = spec_of(name)
+        if name in out:
+            raise ValueError(f"controllers: {name!r} is given twice")
+        g = gains.get(name)
+        if g is None:
+            g = scenario.controller if scenario.controller.name == name else spec.preset(spec.presets[-1])
+        elif not isinstance(g, spec.gains):
+            raise ValueError(f"gains.{name}: expected {spec.gains.__name__}, got {type(g).__name__}")
+        out[name] = scenario.with_(controller=g)
+    return out
+
+
+def compare(scenario: Scenario, controllers=None, gains: dict | None = None) -> Comparison:
+    """Fly `scenario` with each controller (see `scenarios`) and return the Comparison."""
+    return Comparison({name: simulate(sc) for name, sc in scenarios(scenario, controllers, gains).items()})

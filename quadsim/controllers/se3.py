@@ -1,0 +1,67 @@
+"""Geometric SE(3) tracking controller (Lee, Leok & McClamroch 2010): the gains record; the law is
+`controllers.se3_law`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadsim import _validate as v
+from quadsim.controllers.base import CTRL_SE3, N_GAINS
+from quadsim.controllers.registry import gain
+from quadsim.controllers.se3_law import G_DRAG, G_FF, G_KR, G_KV, G_KW, G_KX
+
+_XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
+_FIELDS = ("kx", "kv", "kr", "kw")
+# "crazyflie": chosen by a batch sweep on the report's diamond and circle with the report's
+# Crazyflie (README "SE(3) preset"): rotors off their limits, attitude loop well inside the
+# 1 kHz control rate.
+_PRESETS = {
+    "crazyflie": dict(kx=(16.0, 16.0, 16.0), kv=(8.0, 8.0, 8.0), kr=(400.0, 400.0, 100.0), kw=(40.0, 40.0, 20.0)),
+}
+
+
+@dataclass(frozen=True)
+class SE3Gains:
+    """kx (3,) [1/s²] and kv (3,) [1/s]: position and velocity gains per world axis, normalised by
+    the mass (F = m(−kx∘e_x − kv∘e_v + g e3 + ẍ_d)); kr (3,) [1/s²] and kw (3,) [1/s]: attitude
+    and body-rate gains per body axis, normalised by the inertia (M = J∘(−kr∘e_R − kw∘e_Ω) + …);
+    feedforward: desired body rates and angular accelerations from the reference's jerk and snap;
+    drag_compensation: cancel the model's body drag at the reference velocity (se3_law)."""
+
+    kx: tuple = gain((16.0, 16.0, 16.0), unit="1/s²", lo=0.0, hi=60.0, labels=_XYZ)
+    kv: tuple = gain((8.0, 8.0, 8.0), unit="1/s", lo=0.0, hi=30.0, labels=_XYZ)
+    kr: tuple = gain((400.0, 400.0, 100.0), unit="1/s²", lo=0.0, hi=2000.0, labels=_RPY)
+    kw: tuple = gain((40.0, 40.0, 20.0), unit="1/s", lo=0.0, hi=150.0, labels=_RPY)
+    feedforward: bool = gain(True, unit="", help="Ω_d, Ω̇_d from jerk and snap")
+    drag_compensation: bool = gain(True, unit="", help="cancel the model's body drag at the reference velocity")
+
+    name = "se3"
+    ctrl_id = CTRL_SE3
+
+    def __post_init__(self):
+        for f in _FIELDS:
+            object.__setattr__(self, f, v.vector(f"gains.se3.{f}", getattr(self, f), 3, sign="nonnegative"))
+        for f in ("feedforward", "drag_compensation"):
+            if not isinstance(getattr(self, f), (bool, np.bool_)):
+                raise ValueError(f"gains.se3.{f}: expected true or false, got {getattr(self, f)!r}")
+
+    @classmethod
+    def preset(cls, name: str = "crazyflie") -> SE3Gains:
+        if name not in _PRESETS:
+            raise ValueError(f"preset: unknown {name!r} for se3; choose {', '.join(_PRESETS)}")
+        return cls(**_PRESETS[name])
+
+    def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
+        """(N_GAINS,) kernel gain vector."""
+        g = np.zeros(N_GAINS)
+        g[G_KX:G_KX + 3], g[G_KV:G_KV + 3] = self.kx, self.kv
+        g[G_KR:G_KR + 3], g[G_KW:G_KW + 3] = self.kr, self.kw
+        g[G_FF] = 1.0 if self.feedforward else 0.0
+        g[G_DRAG] = 1.0 if self.drag_compensation else 0.0
+        return g
+
+    def to_dict(self) -> dict:
+        return {"kx": list(self.kx), "kv": list(self.kv), "kr": list(self.kr), "kw": list(self.kw),
+                "feedforward": bool(self.feedforward), "drag_compensation": bool(self.drag_compensation)}
