@@ -182,13 +182,13 @@ def test_controls_without_a_valid_run_draw_no_run(app, tab):
     settle(s)
     assert s.error is None and not s.error_md.visible and s.shown.scenario == s.panel.scenario()
     # circle helix with a negative radius
-    s.panel.trajectory.value = "Circle helix"
+    s.panel.trajectory.value = "Circular helix"
     settle(s)
     assert s.shown.scenario.trajectory == quadsim.CircleHelix()
-    s.panel.radius.value = -1.0
+    s.panel.input("radius_m", "circle").value = -1.0
     settle(s)
     assert "trajectory.radius_m" in s.error and s.shown is None
-    s.panel.radius.value = 1.0
+    s.panel.input("radius_m", "circle").value = 1.0
     s.panel.trajectory.value = "Diamond helix"
     settle(s)
     assert http_ok(app)
@@ -201,7 +201,8 @@ def test_app_limits_on_number_inputs(app, tab):
     # the guard's, and scenario() checks them again.
     assert (p.duration.min, p.duration.max) == (None, None) and p.start.min is None
     assert p.limits[p.duration._impl.uuid] == (0.5, 120.0)
-    for h in (p.radius, p.height, p.length, p.corner):
+    for h in (p.input("radius_m", "circle"), p.input("height_m", "circle"), p.input("length_m", "diamond"),
+              p.input("corner_m", "diamond")):
         lo, hi = p.limits[h._impl.uuid]
         assert hi == 20.0 and lo in (0.0, -20.0)
     assert p.limits[p.start._impl.uuid] == ((-50.0,) * 3, (50.0,) * 3)
@@ -223,10 +224,10 @@ def test_app_limits_on_number_inputs(app, tab):
     assert len(pts) + 1 <= 2001  # polyline vertices
     assert np.allclose(pts[-1, 1], s.shown.scenario.trajectory.end_m, atol=1e-6)
     p.duration.value = 8.0
-    p.length.value = 25.0
+    p.input("length_m").value = 25.0
     settle(s)
     assert "trajectory.length_m" in s.error and "±20 m" in s.error
-    p.length.value = 1.0
+    p.input("length_m").value = 1.0
     p.start_stop.value = "custom"
     p.start.value = (0.0, 60.0, 0.0)
     settle(s)
@@ -309,7 +310,7 @@ def test_failed_session_build_closes_its_runner():
 
 def test_start_stop_modes(tab):
     _, s = tab
-    s.panel.trajectory.value = "Circle helix"
+    s.panel.trajectory.value = "Circular helix"
     settle(s)
     assert s.shown.scenario.start == (1.0, 0.0, 0.0) and s.shown.scenario.stop == (1.0, 0.0, 0.5)
     s.panel.start_stop.value = s.panel.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0)
@@ -577,7 +578,7 @@ def test_rotor_limit_warning_and_a_goal_off_the_trajectory_are_said(tab):
     assert s.shown.metrics.rotor_limit_fraction > 0.9
     assert "Rotors at a limit in 100 % of the samples" in s.readout.content
     p.controller.value = "PD"
-    p.trajectory.value = "Circle helix"
+    p.trajectory.value = "Circular helix"
     p.start_stop.value = p.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0) on the circle
     settle(s)
     assert s.shown.status == "timeout"
@@ -590,7 +591,7 @@ def test_rotor_limit_warning_and_a_goal_off_the_trajectory_are_said(tab):
 def test_the_ghost_is_drawn_only_for_the_same_trajectory(tab):
     _, s = tab
     diamond = s.shown
-    s.panel.trajectory.value = "Circle helix"
+    s.panel.trajectory.value = "Circular helix"
     settle(s)
     assert s.previous is diamond
     assert not s.scene.ghost.visible  # a diamond over a circle would mix unlike runs
@@ -635,8 +636,8 @@ def test_camera_reset_frames_the_reference_when_a_run_flew_far_off(tab):
 def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tmp_path):
     client, s = tab
     p = s.panel
-    p.trajectory.value = "Circle helix"
-    p.radius.value = 1.5
+    p.trajectory.value = "Circular helix"
+    p.input("radius_m", "circle").value = 1.5
     p.start_stop.value = "custom"
     p.start.value = (1.2, 0.1, 0.0)
     p.stop.value = (1.5, 0.0, 0.5)
@@ -650,7 +651,7 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
     summary = res.folder / "summary.json"
     doc = json.loads(summary.read_text())
     assert doc["scenario"]["trajectory"] == {"name": "circle", **{k: getattr(r.scenario.trajectory, k) for k in (
-        "radius_m", "height_m", "duration_s", "turns", "yaw_rad")}}
+        "radius_m", "height_m", "duration_s", "turns", "yaw_rad", "yaw_mode")}}
     assert doc["quadsim_version"] and doc["scenario"]["start_m"] == [1.2, 0.1, 0.0]
     # the library and the CLI fly exactly that run
     assert quadsim.io.load_scenario(summary) == r.scenario
@@ -669,7 +670,7 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
         wait_for(lambda: s2.shown is not None and s2.shown.scenario == r.scenario, 30)
         settle(s2)
         assert s2.shown.metrics == r.metrics
-        assert s2.panel.start_stop.value == "custom" and s2.panel.radius.value == 1.5
+        assert s2.panel.start_stop.value == "custom" and s2.panel.input("radius_m", "circle").value == 1.5
         assert "Loaded the run" in s2.file_md.content
     finally:
         fresh.close()

@@ -99,7 +99,7 @@ def test_tampered_corpus_is_rejected_without_tracebacks(app_process):
         lines = [ln for ln in text.splitlines() if ": rejected " in ln]
         assert all(len(ln) < 300 for ln in lines), max(lines, key=len)
         assert any("Kp x = nan: must be a finite number" in ln for ln in lines), lines[:5]
-        assert any("Trajectory = 'abc': must be one of 'Diamond helix', 'Circle helix'" in ln for ln in lines)
+        assert any("Trajectory = 'abc': must be one of 'Diamond helix', 'Circular helix'" in ln for ln in lines)
         assert proc.poll() is None
 
         # The widgets went back to their last valid values, the result on screen did not change,
