@@ -136,6 +136,23 @@ _SCENARIO_OPTIONS = (
 )
 
 
+def _add_cluster_args(p) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_nonneg_int, default=None, metavar="N",
+                   help="run on a dask LocalCluster of N worker processes on this machine")
+    g.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run on an existing dask.distributed cluster")
+    p.add_argument("--chunk", type=_nonneg_int, default=256, metavar="RUNS", help="runs per dask task (default 256)")
+
+
+def _runner(ns):
+    from quadsim.sweep import runner_of
+
+    if ns.workers == 0 or ns.chunk == 0:
+        raise _UsageError("--workers and --chunk: must be ≥ 1")
+    return runner_of(scheduler=ns.scheduler, workers=ns.workers, chunk=ns.chunk)
+
+
 def _names(text: str) -> list[str]:
     from quadsim.controllers import REGISTRY
 
@@ -201,6 +218,8 @@ def _build_parser() -> _Parser:
     _add_scenario_args(run)
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--csv", metavar="FILE", help="write the 0.01 s samples to FILE")
+    run.add_argument("--run-index", type=_nonneg_int, default=0, metavar="I",
+                     help="the random stream (with --seed): run I of a Monte-Carlo or a sweep's seed column")
 
     ex = sub.add_parser("export", help="simulate one flight and write the report's figures, JSON and CSV")
     _add_scenario_args(ex)
@@ -217,6 +236,7 @@ def _build_parser() -> _Parser:
     mc.add_argument("--runs", type=_nonneg_int, default=100, help="number of runs (default 100)")
     mc.add_argument("--threads", type=_nonneg_int, default=None, help="worker threads (default: all cores)")
     mc.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cluster_args(mc)
 
     cmp_ = sub.add_parser("compare", help="fly one scenario with several controllers and compare them")
     _add_scenario_args(cmp_)
@@ -232,6 +252,38 @@ def _build_parser() -> _Parser:
     an.add_argument("--json", action="store_true", help="print one JSON object")
     an.add_argument("--mc", type=_nonneg_int, default=0, metavar="N",
                     help="also the margins under N random plant-parameter draws (mass, inertia, kF)")
+
+    tu = sub.add_parser("tune", help="tune a controller's gains with CMA-ES for a nominal or robust objective")
+    _add_scenario_args(tu)
+    tu.add_argument("--objective", choices=["nominal", "robust-mean", "robust-p95"], default="nominal",
+                    help="nominal: the scenario's own world; robust-*: the mean / 95th percentile over --runs "
+                         "Monte-Carlo runs under the disturbance (the same random streams for every candidate)")
+    tu.add_argument("--budget", type=_nonneg_int, default=2000, metavar="EVALS",
+                    help="candidates to fly (default 2000)")
+    tu.add_argument("--runs", type=_nonneg_int, default=16,
+                    help="Monte-Carlo runs per candidate (robust objectives; default 16)")
+    tu.add_argument("--tune-seed", type=_nonneg_int, default=0, metavar="S",
+                    help="seed of the optimiser (default 0; --seed is the disturbance's)")
+    tu.add_argument("--method", choices=["cma-es", "random"], default="cma-es",
+                    help="cma-es, or random search with the same budget (the baseline)")
+    tu.add_argument("-o", "--output", metavar="FILE", default=None, help="write the best gains as a gains TOML file "
+                    "(with the scenario's trajectory and disturbance tables)")
+    tu.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cluster_args(tu)
+
+    sw = sub.add_parser("sweep", help="fly a grid (or random samples) of gain values, locally or on dask")
+    _add_scenario_args(sw)
+    sw.add_argument("--vary", action="append", default=[], metavar="FIELD=LO:HI:N",
+                    help="a gain entry as in the gains file, e.g. pd.kp_pos[0]=2:12:11 (N values; add :log for "
+                         "a geometric range); repeatable: the sweep is the product grid")
+    sw.add_argument("--random", type=_nonneg_int, default=None, metavar="N",
+                    help="N random samples inside the --vary ranges instead of the grid")
+    sw.add_argument("--sample-seed", type=_nonneg_int, default=0, help="seed of --random (default 0)")
+    sw.add_argument("--seeds", type=_nonneg_int, default=1, metavar="N",
+                    help="random streams per point (run indices 0 … N−1, default 1)")
+    sw.add_argument("--out", metavar="FILE", required=True, help="results.parquet or results.csv: one row per run")
+    sw.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_cluster_args(sw)
 
     t = sub.add_parser("table", help="reproduce the report's table (PD, LQR; both helices; both starts)")
     t.add_argument("--json", action="store_true")
@@ -300,7 +352,7 @@ def _cmd_run(ns) -> int:
     from quadsim import io
     from quadsim.simulate import simulate
 
-    result = simulate(_scenario(ns))
+    result = simulate(_scenario(ns), run_index=ns.run_index)
     if ns.csv:
         io.write_csv(result, ns.csv)
     s = result.summary()
@@ -327,7 +379,15 @@ def _cmd_montecarlo(ns) -> int:
 
     if ns.threads is not None and ns.threads < 1:
         raise ValueError(f"threads: must be ≥ 1, got {ns.threads}")
-    mc = montecarlo(_scenario(ns), runs=ns.runs, threads=ns.threads)
+    from quadsim.sweep import LocalRunner
+
+    sc = _scenario(ns)
+    runner = _runner(ns)
+    try:
+        mc = montecarlo(sc, runs=ns.runs, threads=ns.threads,
+                        runner=None if isinstance(runner, LocalRunner) else runner)
+    finally:
+        runner.close()
     s = mc.summary()
     if ns.json:
         print(io.dumps_json(s))
@@ -406,6 +466,113 @@ def _cmd_analyze(ns) -> int:
     return 0
 
 
+def _cmd_tune(ns) -> int:
+    from quadsim import io
+    from quadsim.tune import tune
+
+    sc = _scenario(ns)
+    if ns.objective != "nominal" and sc.disturbance.calm:
+        raise _UsageError(f"--objective {ns.objective}: needs a disturbance (--disturbance PRESET or its options); "
+                          "in a calm world every run is the nominal one")
+    bar = None
+    if sys.stderr.isatty() and not ns.json:
+        from tqdm import tqdm
+
+        bar = tqdm(total=ns.budget, unit="eval", file=sys.stderr)
+
+    def progress(r) -> None:
+        if bar is not None:
+            bar.update(r.evaluations - bar.n)
+            bar.set_postfix_str(f"best {r.best_cost:.3e} m²")
+
+    interrupted = []
+
+    def stop() -> bool:
+        return bool(interrupted)
+
+    import signal
+
+    runner = _runner(ns)
+    old = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))  # Ctrl-C: stop, keep the best so far
+    try:
+        res = tune(sc, objective=ns.objective, budget=ns.budget, runs=ns.runs, seed=ns.tune_seed, method=ns.method,
+                   on_generation=progress, should_stop=stop, runner=runner)
+    finally:
+        signal.signal(signal.SIGINT, old)
+        runner.close()
+        if bar is not None:
+            bar.close()
+    doc = res.summary()
+    if ns.output:
+        text = io.gains_to_toml(res.best_gains, trajectory=sc.trajectory, disturbance=sc.disturbance)
+        try:
+            with open(ns.output, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as exc:
+            raise ValueError(f"output: cannot write {ns.output}: {exc.strerror or exc}") from None
+        doc["output"] = ns.output
+    if ns.json:
+        print(io.dumps_json(doc))
+    else:
+        how = " (stopped early)" if res.stopped else ""
+        print(f"{res.method} {res.objective}: best {res.best_cost:.4e} m² (start {res.start_cost:.4e}), "
+              f"{res.evaluations} evaluations, {res.runs_flown} runs in {res.wall_s:.1f} s{how}")
+        if ns.output:
+            print(f"  wrote {ns.output}")
+    return 130 if res.stopped else 0
+
+
+def _cmd_sweep(ns) -> int:
+    import signal
+
+    from quadsim import io
+    from quadsim.sweep import parse_vary, sweep
+
+    if not ns.vary:
+        raise _UsageError("--vary: give at least one FIELD=LO:HI:N")
+    if ns.seeds == 0:
+        raise _UsageError("--seeds: must be ≥ 1")
+    if not ns.out.endswith((".parquet", ".csv")):
+        raise _UsageError(f"--out: expected a .parquet or .csv file name, got {ns.out!r}")
+    vary = [parse_vary(t) for t in ns.vary]
+    sc = _scenario(ns)
+    bar = None
+    if sys.stderr.isatty() and not ns.json:
+        from tqdm import tqdm
+
+        bar = tqdm(unit="run", file=sys.stderr)
+
+    def progress(done, total) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    interrupted = []
+    runner = _runner(ns)
+    old = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))  # Ctrl-C: cancel, keep the runs done
+    try:
+        res = sweep(sc, vary, seeds=ns.seeds, random=ns.random, sample_seed=ns.sample_seed, runner=runner,
+                    on_progress=progress, should_stop=lambda: bool(interrupted))
+    finally:
+        signal.signal(signal.SIGINT, old)
+        runner.close()
+        if bar is not None:
+            bar.close()
+    res.write(ns.out)
+    doc = res.summary()
+    doc["out"] = ns.out
+    if ns.json:
+        print(io.dumps_json(doc))
+    else:
+        how = " (stopped early)" if res.stopped else ""
+        print(f"{res.runs} runs in {res.wall_s:.2f} s ({doc['runs_per_s'] or 0:.0f} runs/s){how}; wrote {ns.out}")
+        if doc["best"] is not None:
+            b = doc["best"]
+            swept = ", ".join(f"{k} = {b[k]:g}" for k in b if "[" in k)
+            print(f"  best: {swept}, seed {b['seed']}: MSE {b['mse_m2']:.4e} m² ({b['status']})")
+    return 130 if res.stopped else 0
+
+
 def _cmd_gains(ns) -> int:
     from quadsim import io
     from quadsim.controllers import default_gains
@@ -446,7 +613,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         ns = parser.parse_args(argv)
         commands = {"run": _cmd_run, "export": _cmd_export, "montecarlo": _cmd_montecarlo, "gains": _cmd_gains,
-                    "table": _cmd_table, "warmup": _cmd_warmup, "compare": _cmd_compare, "analyze": _cmd_analyze}
+                    "table": _cmd_table, "warmup": _cmd_warmup, "compare": _cmd_compare, "analyze": _cmd_analyze,
+                    "tune": _cmd_tune, "sweep": _cmd_sweep}
         return commands[ns.command](ns)
     except _UsageError as exc:
         print(f"quadsim: error: {exc}", file=sys.stderr)

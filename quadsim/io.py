@@ -200,6 +200,8 @@ def _toml_value(x) -> str:
         return json.dumps(x)
     if isinstance(x, list | tuple):
         return "[" + ", ".join(_toml_value(e) for e in x) + "]"
+    if isinstance(x, int | np.integer):
+        return str(int(x))
     f = float(x)
     if not math.isfinite(f):
         raise ValueError(f"gains: cannot write non-finite value {f}")
@@ -215,10 +217,11 @@ def _unit_note(gains, key: str) -> str:
     return (labels + unit).strip()
 
 
-def gains_to_toml(gains, *, trajectory=None) -> str:
-    """TOML text of a gains record, and of a trajectory if given (its [trajectory] table; None
-    parameters are left out, TOML has no null). Floats are written exactly: reading the text back
-    gives equal records."""
+def gains_to_toml(gains, *, trajectory=None, disturbance=None) -> str:
+    """TOML text of a gains record, and of a trajectory and a disturbance if given (their
+    [trajectory] and [disturbance] tables; None values are left out, TOML has no null, and read
+    back as the defaults they are). Floats are written exactly: reading the text back gives equal
+    records."""
     lines = ["# quadsim gains file: edit freely; read by `quadsim run --gains` and the app",
              f"controller = {json.dumps(gains.name)}", "", f"[{gains.name}]"]
     for key, val in gains.to_dict().items():
@@ -228,6 +231,14 @@ def gains_to_toml(gains, *, trajectory=None) -> str:
         for key, val in _fields_dict(trajectory).items():
             if val is not None:
                 lines.append(f"{key} = {_toml_value(val)}")
+    if disturbance is not None and not disturbance.calm:
+        d = disturbance_to_dict(disturbance)
+        lines += ["", "[disturbance]"] + [f"{k} = {_toml_value(x)}" for k, x in d.items()
+                                          if x is not None and not isinstance(x, dict)]
+        for sub in ("gust", "turbulence"):
+            if d[sub] is not None:
+                lines += ["", f"[disturbance.{sub}]"] + [f"{k} = {_toml_value(x)}" for k, x in d[sub].items()
+                                                        if x is not None]
     return "\n".join(lines) + "\n"
 
 

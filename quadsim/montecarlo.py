@@ -67,10 +67,11 @@ class MonteCarloResult(RunArrays):
 
 
 def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, keep: int = 0,
-               threads: int | None = None) -> MonteCarloResult:
+               threads: int | None = None, runner=None) -> MonteCarloResult:
     """Fly `scenario` `runs` times (run indices 0 … runs−1) under the random streams of `seed`
     (default: the scenario's disturbance seed). keep: how many runs (the first ones) to re-fly with
-    their full paths. threads: worker threads (default: all cores)."""
+    their full paths. threads: worker threads (default: all cores). runner: where the runs go
+    (quadsim.sweep: e.g. a DaskRunner; default: this process)."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     for name, value, lo in (("runs", runs, 1), ("keep", keep, 0)):
@@ -80,10 +81,13 @@ def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, 
         raise ValueError(f"keep: at most runs ({runs}), got {keep}")
     sc = scenario if seed is None else scenario.with_(disturbance=scenario.disturbance.with_(seed=seed))
     t0 = time.perf_counter()
-    batch = simulate_batch(sc, run_indices=range(int(runs)), threads=threads)
+    if runner is None:
+        metrics = simulate_batch(sc, run_indices=range(int(runs)), threads=threads).metrics
+    else:
+        metrics = tuple(runner.metrics(sc, [sc.controller] * int(runs), list(range(int(runs)))))
     wall = time.perf_counter() - t0
     paths = {i: simulate(sc, run_index=i) for i in range(int(keep))}
-    return MonteCarloResult(scenario=sc, metrics=batch.metrics, paths=paths, wall_s=wall)
+    return MonteCarloResult(scenario=sc, metrics=metrics, paths=paths, wall_s=wall)
 
 
 __all__ = ["MonteCarloResult", "montecarlo"]

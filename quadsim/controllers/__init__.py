@@ -16,7 +16,7 @@ register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned
                         link=(("kp_att", (0, 1)), ("kd_att", (0, 1)))))
 register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, ("report", "tuned")))
 register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, ("crazyflie",),
-                        link=(("kr", (0, 1)), ("kw", (0, 1)))))
+                        link=(("kr", (0, 1)), ("kw", (0, 1))), tune_log=True))
 
 CONTROLLERS = {name: spec.gains for name, spec in REGISTRY.items()}
 GAINS_TYPES = tuple(CONTROLLERS.values())

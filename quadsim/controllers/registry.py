@@ -35,13 +35,15 @@ class ControllerSpec:
     """A registered controller: name (the TOML section, the CLI choice), title, gains record class
     (with ctrl_id, preset(name), packed(vehicle, design_yaw_rad=…), to_dict()), its preset names
     (the first is the default, the last the best tuned one: comparisons fly it), and link: pairs
-    of (field, (i, j)) the app offers to move together."""
+    of (field, (i, j)) the app offers to move together; tune_log: the auto-tuner searches all its
+    gains in log₁₀ (fields of 'log' scale always are)."""
 
     name: str
     title: str
     gains: type
     presets: tuple[str, ...]
     link: tuple = ()
+    tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.tune)
 
     def preset(self, name: str | None = None):
         """The gains of preset `name` (None: the default preset)."""

@@ -1,0 +1,336 @@
+"""Parameter sweeps, and many-run work (Monte-Carlo, tuning generations) spread over processes or
+machines with dask.distributed.
+
+A sweep varies gain entries named as in the gains TOML file ("pd.kp_pos[0]": section, field,
+index) over a product grid of ranges (`Vary`) or random samples inside them, each flown with
+`seeds` random streams (run indices 0 … seeds−1). Results: one row per run, with the swept
+values, the seed and the metrics (`SweepResult.write` → Parquet or CSV).
+
+Where the runs go (`Runner`):
+    LocalRunner     this process: compiled batches on all cores (numba prange)
+    DaskRunner      a dask.distributed Client: a LocalCluster of worker processes on this machine,
+                    or an existing cluster by its scheduler address. Tasks are chunks of
+                    `chunk` runs (hundreds: one task costs a few ms of scheduling); each worker
+                    runs its chunk single-threaded. Workers warm the numba cache once, one at a
+                    time (a cluster-wide distributed.Lock): concurrent compiles into one cache
+                    directory are a known source of numba crashes.
+Both give identical metrics for identical runs (a run depends on its own gains, start and stream
+only).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from quadsim.batch import simulate_batch
+from quadsim.controllers import gain_fields, spec_of
+from quadsim.metrics import Metrics
+from quadsim.simulate import Scenario
+
+METRIC_COLUMNS = ("status", "mse_m2", "rmse_m", "max_error_m", "final_error_m", "rotor_limit_fraction",
+                  "flight_time_s", "iterations", "control_effort_N2s")
+_FIELD = re.compile(r"^(?:(\w+)\.)?(\w+)\[(\d+)\]$")
+MAX_SWEEP_RUNS = 2_000_000
+
+
+# ------------------------------------------------------------------------------------------ runners
+
+
+class LocalRunner:
+    """Runs batches in this process (all cores unless threads is given)."""
+
+    def __init__(self, threads: int | None = None):
+        self.threads = threads
+
+    def metrics(self, scenario: Scenario, gains: Sequence, run_indices: Sequence[int], *,
+                on_progress: Callable[[int], None] | None = None,
+                should_stop: Callable[[], bool] | None = None, chunk: int = 4096) -> list[Metrics]:
+        """Metrics of scenario flown with gains[i] on stream run_indices[i], in order (chunked, so
+        progress is reported and a stop request is honoured between chunks: the runs done so far
+        are returned)."""
+        out: list[Metrics] = []
+        for a in range(0, len(gains), chunk):
+            if should_stop is not None and should_stop():
+                break
+            b = simulate_batch(scenario, gains=list(gains[a:a + chunk]), run_indices=list(run_indices[a:a + chunk]),
+                               threads=self.threads)
+            out.extend(b.metrics)
+            if on_progress is not None:
+                on_progress(len(out))
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+def _warm_worker() -> str:
+    """On a dask worker: compile or load the kernel, one worker of the cluster at a time."""
+    from distributed import Lock
+
+    from quadsim.warmup import warm_up
+
+    with Lock("quadsim-numba-cache"):
+        warm_up()
+    return "ready"
+
+
+def _run_chunk(scenario: Scenario, gains: list, run_indices: list) -> list[Metrics]:
+    return list(simulate_batch(scenario, gains=gains, run_indices=run_indices, threads=1).metrics)
+
+
+class DaskRunner:
+    """Runs chunks of `chunk` runs as dask tasks on `client` (a distributed.Client). With
+    `scheduler` (an address, "tcp://host:port") it connects to an existing cluster; with neither,
+    it starts a LocalCluster of `workers` single-threaded processes (default: the cores)."""
+
+    def __init__(self, client=None, *, scheduler: str | None = None, workers: int | None = None, chunk: int = 256):
+        from distributed import Client, LocalCluster
+
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise ValueError(f"chunk: expected an integer ≥ 1, got {chunk!r}")
+        self.chunk = chunk
+        self._own = client is None
+        self._cluster = None
+        if client is None:
+            if scheduler is not None:
+                try:
+                    client = Client(scheduler, timeout="10s")
+                except OSError as exc:
+                    raise ValueError(f"scheduler: cannot connect to {scheduler}: {exc}") from None
+            else:
+                import os
+
+                n = workers or os.cpu_count() or 1
+                if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                    raise ValueError(f"workers: expected an integer ≥ 1, got {workers!r}")
+                self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                             dashboard_address=None, host="127.0.0.1")
+                client = Client(self._cluster)
+        self.client = client
+        client.wait_for_workers(1, timeout=60)
+        self.warm()
+
+    def warm(self) -> None:
+        """A warm-up task on every worker (each waits for the cluster-wide lock)."""
+        workers = list(self.client.scheduler_info()["workers"])
+        futs = [self.client.submit(_warm_worker, workers=[w], allow_other_workers=False, pure=False) for w in workers]
+        self.client.gather(futs)
+
+    def metrics(self, scenario: Scenario, gains: Sequence, run_indices: Sequence[int], *,
+                on_progress: Callable[[int], None] | None = None,
+                should_stop: Callable[[], bool] | None = None) -> list[Metrics]:
+        """As LocalRunner.metrics, as one task per chunk; a stop request cancels the tasks not yet
+        done and returns the chunks finished before it, in order, up to the first missing one."""
+        from distributed import as_completed
+
+        futures = [self.client.submit(_run_chunk, scenario, list(gains[a:a + self.chunk]),
+                                      list(run_indices[a:a + self.chunk]), pure=False)
+                   for a in range(0, len(gains), self.chunk)]
+        index = {f.key: i for i, f in enumerate(futures)}
+        parts: dict[int, list[Metrics]] = {}
+        done = 0
+        for fut in as_completed(futures):
+            parts[index[fut.key]] = fut.result()
+            done += len(parts[index[fut.key]])
+            if on_progress is not None:
+                on_progress(done)
+            if should_stop is not None and should_stop():
+                self.client.cancel(futures)
+                break
+        out: list[Metrics] = []
+        for i in range(len(futures)):
+            if i not in parts:
+                break
+            out.extend(parts[i])
+        return out
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+            if self._cluster is not None:
+                self._cluster.close()
+
+
+def runner_of(*, scheduler: str | None = None, workers: int | None = None, threads: int | None = None,
+              chunk: int = 256):
+    """LocalRunner unless a scheduler address or a worker count is given (then a DaskRunner)."""
+    if scheduler is None and workers is None:
+        return LocalRunner(threads)
+    return DaskRunner(scheduler=scheduler, workers=workers, chunk=chunk)
+
+
+# ------------------------------------------------------------------------------------------- sweeps
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One swept gain entry: field ("pd.kp_pos[0]" or "kp_pos[0]"), n values from lo to hi
+    (linear; log: geometric)."""
+
+    field: str
+    lo: float
+    hi: float
+    n: int
+    log: bool = False
+
+    def values(self) -> np.ndarray:
+        if self.log:
+            return np.geomspace(self.lo, self.hi, self.n)
+        return np.linspace(self.lo, self.hi, self.n)
+
+
+def parse_vary(text: str) -> Vary:
+    """FIELD=LO:HI:N (N ≥ 1 values, linear) or FIELD=LO:HI:N:log."""
+    if "=" not in text:
+        raise ValueError(f"vary: expected FIELD=LO:HI:N, got {text!r}")
+    name, rng = text.split("=", 1)
+    parts = rng.split(":")
+    log = len(parts) == 4 and parts[3] == "log"
+    if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
+        raise ValueError(f"vary.{name.strip()}: expected LO:HI:N or LO:HI:N:log, got {rng!r}")
+    try:
+        lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise ValueError(f"vary.{name.strip()}: expected numbers LO:HI and an integer N, got {rng!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or n < 1:
+        raise ValueError(f"vary.{name.strip()}: LO and HI must be finite and N ≥ 1, got {rng!r}")
+    if log and not (lo > 0 and hi > 0):
+        raise ValueError(f"vary.{name.strip()}: a log range needs LO, HI > 0, got {rng!r}")
+    return Vary(name.strip(), lo, hi, n, log)
+
+
+def _locate(gains, spec: str) -> tuple[str, int]:
+    """(field, index) of a sweep field name for this gains record; ValueError naming it otherwise."""
+    m = _FIELD.match(spec)
+    if m is None:
+        raise ValueError(f"vary.{spec}: expected SECTION.FIELD[INDEX], e.g. {gains.name}.kp_pos[0]")
+    section, fname, idx = m.group(1), m.group(2), int(m.group(3))
+    if section is not None and section != gains.name:
+        spec_of(section)  # an unknown controller is named as such
+        raise ValueError(f"vary.{spec}: the scenario flies {gains.name}, not {section}")
+    vec = {f.name: getattr(gains, f.name) for f in gain_fields(gains) if isinstance(getattr(gains, f.name), tuple)}
+    if fname not in vec:
+        raise ValueError(f"vary.{spec}: {gains.name} has no gain vector {fname!r}; choose from {', '.join(vec)}")
+    if idx >= len(vec[fname]):
+        raise ValueError(f"vary.{spec}: index {idx} beyond {fname}'s {len(vec[fname])} entries")
+    return fname, idx
+
+
+def _with(gains, located, values):
+    vals = {}
+    for (fname, idx), x in zip(located, values, strict=True):
+        vals.setdefault(fname, list(getattr(gains, fname)))[idx] = float(x)
+    return replace(gains, **{k: tuple(v) for k, v in vals.items()})
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """columns: name → array, one entry per run (the swept fields, "seed", METRIC_COLUMNS);
+    runs, wall_s; stopped: a stop request ended it early (the rows are the runs done)."""
+
+    columns: dict
+    runs: int
+    wall_s: float
+    stopped: bool = False
+
+    def best(self) -> dict | None:
+        """The row of the lowest MSE among runs that did not diverge (None if every run did)."""
+        mse = np.where(self.columns["status"] == "diverged", np.inf, self.columns["mse_m2"])
+        if not len(mse) or not np.isfinite(mse.min()):
+            return None
+        i = int(np.argmin(mse))
+        return {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in self.columns.items()}
+
+    def summary(self) -> dict:
+        rate = self.runs / self.wall_s if self.wall_s else None
+        return {"runs": self.runs, "wall_s": self.wall_s, "runs_per_s": rate, "stopped": self.stopped,
+                "best": self.best()}
+
+    def write(self, path) -> str:
+        """Write the rows to path: .parquet (pyarrow) or .csv. Returns the path."""
+        from pathlib import Path
+
+        p = Path(path)
+        if p.suffix not in (".parquet", ".csv"):
+            raise ValueError(f"out: expected a .parquet or .csv file name, got {str(p)!r}")
+        try:
+            if p.suffix == ".parquet":
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+
+                pq.write_table(pa.table({k: np.asarray(v) for k, v in self.columns.items()}), p)
+            else:
+                import csv
+
+                keys = list(self.columns)
+                with p.open("w", newline="", encoding="utf-8") as fh:
+                    w = csv.writer(fh)
+                    w.writerow(keys)
+                    for i in range(self.runs):
+                        row = [self.columns[k][i] for k in keys]
+                        w.writerow([repr(float(x)) if isinstance(x, float | np.floating) else x for x in row])
+        except OSError as exc:
+            raise ValueError(f"out: cannot write {str(p)!r}: {exc.strerror or exc}") from None
+        return str(p)
+
+
+def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: int | None = None,
+          sample_seed: int = 0, runner=None, on_progress: Callable[[int, int], None] | None = None,
+          should_stop: Callable[[], bool] | None = None) -> SweepResult:
+    """Fly scenario with its gains changed on the `vary` entries: the product grid of their values,
+    or `random` uniform samples inside their [lo, hi] (log-uniform for a log range; numpy
+    Generator seeded by sample_seed), each on `seeds` streams. runner: LocalRunner (default) or a
+    DaskRunner. on_progress(done, total) after each finished chunk."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+    vary = list(vary)
+    if not vary:
+        raise ValueError("vary: give at least one field to vary")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"seeds: expected an integer ≥ 1, got {seeds!r}")
+    base = scenario.controller
+    located = [_locate(base, v.field) for v in vary]
+    names = [f"{base.name}.{f}[{i}]" for f, i in located]
+    if len(set(names)) != len(names):
+        raise ValueError(f"vary: a field is given twice ({', '.join(names)})")
+    if random is not None:
+        if isinstance(random, bool) or not isinstance(random, int) or random < 1:
+            raise ValueError(f"random: expected an integer ≥ 1, got {random!r}")
+        rng = np.random.default_rng(sample_seed)
+        cols = []
+        for v in vary:
+            if v.log:
+                cols.append(np.exp(rng.uniform(math.log(v.lo), math.log(v.hi), random)))
+            else:
+                cols.append(rng.uniform(v.lo, v.hi, random))
+        points = np.column_stack(cols)
+    else:
+        grids = np.meshgrid(*[v.values() for v in vary], indexing="ij")
+        points = np.column_stack([g.reshape(-1) for g in grids])
+    total = len(points) * seeds
+    if total > MAX_SWEEP_RUNS:
+        raise ValueError(f"sweep: {total} runs exceed the limit of {MAX_SWEEP_RUNS}")
+    cands = [_with(base, located, p) for p in points]  # each gains record is checked here
+    gains = [g for g in cands for _ in range(seeds)]
+    run_indices = list(range(seeds)) * len(cands)
+    runner = runner or LocalRunner()
+    t0 = time.perf_counter()
+    metrics = runner.metrics(scenario, gains, run_indices,
+                             on_progress=None if on_progress is None else (lambda d: on_progress(d, total)),
+                             should_stop=should_stop)
+    wall = time.perf_counter() - t0
+    n = len(metrics)
+    columns = {name: np.repeat(points[:, j], seeds)[:n] for j, name in enumerate(names)}
+    columns["seed"] = np.array(run_indices[:n], dtype=np.int64)
+    for c in METRIC_COLUMNS:
+        columns[c] = np.array([getattr(m, c) for m in metrics])
+    return SweepResult(columns=columns, runs=n, wall_s=wall, stopped=n < total)
+
+
+__all__ = ["METRIC_COLUMNS", "DaskRunner", "LocalRunner", "SweepResult", "Vary", "parse_vary", "runner_of", "sweep"]

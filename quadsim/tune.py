@@ -1,0 +1,255 @@
+"""Automatic tuning of one controller's gains against a simulated mission, with CMA-ES (the `cmaes`
+package, ask/tell with bounds).
+
+The search space is every numeric gain of the controller's record (`controllers.gain_fields`),
+inside the ranges its metadata declares: linear for the PD gains, log₁₀ for the LQR weights and
+the SE(3) gains (ControllerSpec.tune_log). Booleans and choices (LQR input units, feedforward
+flags) keep the starting gains' values.
+
+Objectives (lower is better), each a cost per candidate:
+    nominal      the candidate's cost in the scenario's own world (run index 0)
+    robust-mean  the mean cost over `runs` Monte-Carlo runs (run indices 0 … runs−1)
+    robust-p95   their 95th percentile
+Every candidate flies the same random streams (common random numbers), so candidates differ by
+their gains only. The cost of one run is its MSE [m²] times (1 + SAT_WEIGHT · the share of samples
+with a rotor at a limit); a diverged run costs DIVERGED_COST. Each generation is one compiled batch
+(`batch.simulate_batch`) on all cores.
+
+    >>> from quadsim.tune import tune
+    >>> res = tune(quadsim.Scenario(), budget=2000)
+    >>> res.best_gains, res.best_cost
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from quadsim.batch import simulate_batch
+from quadsim.controllers import gain_fields, spec_of
+from quadsim.simulate import Scenario
+
+OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
+SAT_WEIGHT = 20.0  # cost = MSE·(1 + SAT_WEIGHT·share of samples with a rotor at a limit)
+DIVERGED_COST = 100.0  # [m²] = the default divergence bound squared: worse than any flown run
+LOG_FLOOR = 1e-3  # a log-space gain's lower bound, as a fraction of its upper bound, when the metadata says 0
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One searched gain: gains field, index in its vector, bounds [lo, hi] (physical), log: searched
+    as log₁₀."""
+
+    field: str
+    index: int
+    lo: float
+    hi: float
+    log: bool
+
+    @property
+    def name(self) -> str:
+        return f"{self.field}[{self.index}]"
+
+
+def search_space(gains, *, log: bool | None = None) -> list[Dimension]:
+    """The searched dimensions of a gains record: every entry of its numeric vector fields, bounded
+    by the field metadata (lo, hi); log (default: the controller's ControllerSpec.tune_log, or the
+    field's 'log' scale) searches log₁₀."""
+    spec = spec_of(gains.name)
+    use_log = spec.tune_log if log is None else log
+    dims = []
+    for f in gain_fields(gains):
+        val = getattr(gains, f.name)
+        if not isinstance(val, tuple):
+            continue
+        meta = f.metadata
+        is_log = meta["scale"] == "log" or use_log
+        hi = float(meta["hi"])
+        lo = float(meta["lo"])
+        if is_log and lo <= 0.0:
+            lo = hi * LOG_FLOOR
+        dims.extend(Dimension(f.name, i, lo, hi, is_log) for i in range(len(val)))
+    return dims
+
+
+def _to_search(dims, gains) -> np.ndarray:
+    x = []
+    for d in dims:
+        v = min(max(float(getattr(gains, d.field)[d.index]), d.lo), d.hi)
+        x.append(math.log10(v) if d.log else v)
+    return np.array(x)
+
+
+def _bounds(dims) -> np.ndarray:
+    return np.array([[math.log10(d.lo), math.log10(d.hi)] if d.log else [d.lo, d.hi] for d in dims])
+
+
+def gains_at(dims, base, x) -> object:
+    """The gains record `base` with the searched entries set from the search point x."""
+    vals = {}
+    for d, xi in zip(dims, x, strict=True):
+        v = 10.0 ** float(xi) if d.log else float(xi)
+        vals.setdefault(d.field, list(getattr(base, d.field)))[d.index] = v
+    return replace(base, **{k: tuple(v) for k, v in vals.items()})
+
+
+def run_cost(metrics) -> float:
+    """The cost of one run (module docstring)."""
+    if metrics.status == "diverged" or not math.isfinite(metrics.mse_m2):
+        return DIVERGED_COST
+    return metrics.mse_m2 * (1.0 + SAT_WEIGHT * metrics.rotor_limit_fraction)
+
+
+def _metrics(scenario, gains, run_indices, runner, threads):
+    if runner is None:
+        return simulate_batch(scenario, gains=gains, run_indices=run_indices, threads=threads).metrics
+    return runner.metrics(scenario, gains, run_indices)
+
+
+def costs(scenario: Scenario, candidates: list, *, objective: str = "nominal", runs: int = 16,
+          threads: int | None = None, runner=None) -> np.ndarray:
+    """The objective's cost of each gains record in `candidates` (one batch on all cores, or on
+    `runner`: a quadsim.sweep runner, e.g. a DaskRunner)."""
+    _check_objective(objective)
+    n = len(candidates)
+    if objective == "nominal":
+        return np.array([run_cost(m) for m in _metrics(scenario, candidates, [0] * n, runner, threads)])
+    gains = [g for g in candidates for _ in range(runs)]
+    ms = _metrics(scenario, gains, list(range(runs)) * n, runner, threads)
+    c = np.array([run_cost(m) for m in ms]).reshape(n, runs)
+    return c.mean(axis=1) if objective == "robust-mean" else np.percentile(c, 95, axis=1)
+
+
+def _check_objective(objective: str) -> None:
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective: {objective!r} is not one of {', '.join(OBJECTIVES)}")
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """best_gains and best_cost (the objective's cost of them); best_mse_m2: the objective's
+    statistic of the plain MSE of the best gains (nominal: the run's MSE, what `quadsim run` prints;
+    robust-mean / -p95: the mean / 95th percentile over the runs, what `quadsim montecarlo --runs`
+    prints; equal to best_cost when no rotor saturates and no run diverges); start_cost (of the starting gains);
+    evaluations (candidates flown), runs_flown, wall_s, objective, runs (Monte-Carlo runs per
+    candidate; 1 for nominal), method ('cma-es' or 'random'), history: (evaluations, best cost)
+    after each generation, stopped: True if should_stop ended it early."""
+
+    best_gains: object
+    best_cost: float
+    best_mse_m2: float
+    start_cost: float
+    evaluations: int
+    runs_flown: int
+    wall_s: float
+    objective: str
+    runs: int
+    method: str
+    history: tuple = field(default=())
+    stopped: bool = False
+
+    def summary(self) -> dict:
+        """JSON-ready: best_mse_m2, best_cost, evaluations, wall_s, objective, gains (the TOML gains
+        dict) and the rest."""
+        return {"best_mse_m2": self.best_mse_m2, "best_cost": self.best_cost, "start_cost": self.start_cost,
+                "evaluations": self.evaluations,
+                "runs_flown": self.runs_flown, "wall_s": self.wall_s, "objective": self.objective, "runs": self.runs,
+                "method": self.method, "stopped": self.stopped, "controller": self.best_gains.name,
+                "gains": self.best_gains.to_dict(), "history": [list(h) for h in self.history]}
+
+
+def _check(scenario, budget, runs, popsize):
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
+    for name, value, lo in (("budget", budget, 2), ("runs", runs, 1)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+            raise ValueError(f"{name}: expected an integer ≥ {lo}, got {value!r}")
+    if popsize is not None and (isinstance(popsize, bool) or not isinstance(popsize, int) or popsize < 2):
+        raise ValueError(f"popsize: expected an integer ≥ 2, got {popsize!r}")
+
+
+def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, runs: int = 16, seed: int = 0,
+         popsize: int | None = None, sigma: float | None = None, method: str = "cma-es",
+         on_generation: Callable[[TuneResult], None] | None = None,
+         should_stop: Callable[[], bool] | None = None, threads: int | None = None, runner=None) -> TuneResult:
+    """Tune scenario.controller's gains (the start point) for `objective` with at most `budget`
+    candidate evaluations. method 'cma-es' (seeded CMA-ES, population popsize, default
+    4 + ⌊3 ln n⌋ doubled; initial step sigma, default ¼ of the search box) or 'random' (uniform in
+    the search box, the same budget: the baseline). on_generation(best so far) is called after
+    every generation; should_stop() is polled before each one (Ctrl-C, a cancel button): the result
+    then holds the best so far. runner: where the batches run (quadsim.sweep; default: this
+    process, `threads` cores)."""
+    _check_objective(objective)
+    _check(scenario, budget, runs, popsize)
+    if method not in ("cma-es", "random"):
+        raise ValueError(f"method: {method!r} is not one of cma-es, random")
+    base = scenario.controller
+    dims = search_space(base)
+    bounds = _bounds(dims)
+    n_runs = 1 if objective == "nominal" else int(runs)
+    t0 = time.perf_counter()
+    start_cost = float(costs(scenario, [base], objective=objective, runs=n_runs, threads=threads, runner=runner)[0])
+    best_cost, best_gains = start_cost, base
+    evals, history, stopped = 1, [(1, start_cost)], False
+    rng = np.random.default_rng(seed)
+    lam = popsize or 2 * (4 + int(3 * math.log(len(dims))))
+    opt = None
+    if method == "cma-es":
+        from cmaes import CMA
+
+        width = bounds[:, 1] - bounds[:, 0]
+        x0 = np.clip(_to_search(dims, base), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)
+        # a per-dimension scale through the bounds: CMA's sigma is relative to the box
+        opt = CMA(mean=(x0 - bounds[:, 0]) / width, sigma=0.25 if sigma is None else float(sigma),
+                  bounds=np.column_stack([np.zeros(len(dims)), np.ones(len(dims))]), seed=int(seed),
+                  population_size=lam)
+
+    def snapshot(mse: float = math.nan) -> TuneResult:
+        return TuneResult(best_gains=best_gains, best_cost=best_cost, best_mse_m2=mse, start_cost=start_cost,
+                          evaluations=evals,
+                          runs_flown=evals * n_runs, wall_s=time.perf_counter() - t0, objective=objective,
+                          runs=n_runs, method=method, history=tuple(history), stopped=stopped)
+
+    while evals < budget:
+        if should_stop is not None and should_stop():
+            stopped = True
+            break
+        k = min(lam, budget - evals)
+        if opt is not None:
+            unit = [opt.ask() for _ in range(opt.population_size)]
+            pts = [bounds[:, 0] + u * (bounds[:, 1] - bounds[:, 0]) for u in unit]
+        else:
+            unit = None
+            pts = [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(k)]
+        cands = [gains_at(dims, base, p) for p in pts]
+        c = costs(scenario, cands, objective=objective, runs=n_runs, threads=threads, runner=runner)
+        if opt is not None:
+            opt.tell(list(zip(unit, c.tolist(), strict=True)))
+            c, cands = c[:k], cands[:k]  # a last short generation counts only its budgeted part
+        evals += len(cands)
+        i = int(np.argmin(c))
+        if c[i] < best_cost:
+            best_cost, best_gains = float(c[i]), cands[i]
+        history.append((evals, best_cost))
+        if on_generation is not None:
+            on_generation(snapshot())
+    return snapshot(mse_statistic(scenario, best_gains, objective=objective, runs=n_runs, threads=threads,
+                                  runner=runner))
+
+
+def mse_statistic(scenario: Scenario, gains, *, objective: str, runs: int, threads: int | None = None,
+                  runner=None) -> float:
+    """The objective's statistic of the plain MSE of `gains` (TuneResult.best_mse_m2)."""
+    n = 1 if objective == "nominal" else runs
+    mse = np.array([m.mse_m2 for m in _metrics(scenario, [gains] * n, list(range(n)), runner, threads)])
+    if objective == "robust-p95":
+        return float(np.percentile(mse, 95))
+    return float(np.mean(mse))
+
+
+__all__ = ["DIVERGED_COST", "OBJECTIVES", "SAT_WEIGHT", "Dimension", "TuneResult", "costs", "gains_at", "run_cost",
+           "search_space", "tune"]
