@@ -9,7 +9,8 @@ arcsinh scale so poles from 0.1 to 1e7 1/s stay readable).
 uPlot options stay JSON (viser 1.1.1 sends them as they are): no functions, no series "value"
 option (it breaks uPlot), every series as a float array of the x array's length. The section does
 not compute: `show(analysis)` draws a `quadsim.analysis.Analysis`, `show_error(msg)` says why there
-is none, `clear()` empties it."""
+is none, `clear()` empties it. The folder heading counts the warnings, so a collapsed folder still
+shows them ("Analysis: ⚠ 2 warnings")."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import numpy as np
 from quadsim.analysis import GM_WARN_DB, PD_LOOPS, PM_WARN_DEG, W_MIN_RPS, Analysis
 
 BODE_POINTS = 400
+TITLE = "Analysis"
 HEIGHT_PX = 190
 _C = ("#1f77b4", "#d62728", "#777777", "#2ca02c")
 _LOG_X = {"x": {"time": False, "distr": 3}}
@@ -95,7 +97,7 @@ class AnalysisPanel:
                  height: int = HEIGHT_PX):
         self._analysis: Analysis | None = None
         self._muted = False
-        self.folder = gui.add_folder("Analysis", order=order, expand_by_default=expand_by_default)
+        self.folder = gui.add_folder(TITLE, order=order, expand_by_default=expand_by_default)
         with self.folder:
             self.warning = gui.add_markdown("", visible=False)
             self.table = gui.add_markdown("*no analysis yet*")
@@ -149,6 +151,7 @@ class AnalysisPanel:
         self.clear()
         self.warning.content = f'<span style="color:#c62828">⚠ {html.escape(str(msg))}</span>'
         self.warning.visible = True
+        self._label(f"{TITLE}: not available")
 
     def clear(self) -> None:
         self._analysis = None
@@ -161,7 +164,13 @@ class AnalysisPanel:
 
     # ---- internals --------------------------------------------------------------------------------
 
+    def _label(self, label: str) -> None:
+        if self.folder.label != label:
+            self.folder.label = label
+
     def _warn(self, warnings: list[str]) -> None:
+        n = len(warnings)
+        self._label(f"{TITLE}: ⚠ {n} warning{'s' if n > 1 else ''}" if n else TITLE)
         if not warnings:
             self.warning.content = ""
             self.warning.visible = False

@@ -6,7 +6,10 @@ sync key (hovering or zooming one moves all) and carry a playback-time cursor: a
 the current playback time. uPlot has no vertical markers, so it is a series on its own fixed [0, 1]
 scale that sits at -1 (outside the plot, clipped) except for a spike to 2 at three samples
 inserted at that time (the other series are interpolated there, so they look unchanged; NaN gaps
-would break uPlot's autoscaling of typed arrays)."""
+would break uPlot's autoscaling of typed arrays).
+
+`OverlayPlot` draws the tracking-error norm of several runs (compared controllers, pinned runs), one
+series each, on the same cursor sync key and with the same playback cursor."""
 
 from __future__ import annotations
 
@@ -43,6 +46,27 @@ def same_course(a: quadsim.Result, b: quadsim.Result) -> bool:
     return a.scenario.trajectory == b.scenario.trajectory
 
 
+def course_name(result: quadsim.Result) -> str:
+    """The trajectory's title as readouts name it ("diamond helix", "figure-8", "minimum-snap")."""
+    t = result.scenario.trajectory
+    return getattr(t, "title", "") or t.name
+
+
+def _num(x, fmt: str) -> str:
+    return format(x, fmt) if x is not None and math.isfinite(x) else "—"
+
+
+def step_markdown(step: dict | None) -> str:
+    """The step-test metrics (`quadsim.analysis.step_response`) as one readout line ("" for None)."""
+    if not step:
+        return ""
+    unit = "rad" if step["axis"] == "yaw" else "m"
+    return (f"step {step['axis']} {step['size']:+g} {unit}: rise **{_num(step['rise_time_s'], '.3g')} s** · "
+            f"overshoot **{_num(step['overshoot_pct'], '.3g')} %** · settling (2 %) "
+            f"**{_num(step['settling_time_s'], '.3g')} s** · steady-state error "
+            f"**{_num(step['steady_state_error'], '.3g')} {unit}**")
+
+
 def warnings_of(result: quadsim.Result) -> list[str]:
     """Why a run may look broken, in words."""
     out = []
@@ -58,9 +82,11 @@ def warnings_of(result: quadsim.Result) -> list[str]:
     return out
 
 
-def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | None = None) -> str:
+def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | None = None, *,
+                     step: dict | None = None) -> str:
     """Markdown describing the drawn run `result` (diverged ones marked, with their partial
-    metrics), with the previous run's MSE beside it (labelled when it flew another trajectory)."""
+    metrics), with the previous run's MSE beside it (labelled when it flew another trajectory) and,
+    for a step test, its step metrics (`step`, from `quadsim.analysis.step_response`)."""
     if result is None:
         return "*simulating…*"
     m, sc = result.metrics, result.scenario
@@ -73,7 +99,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         lines += [f"**{result.reason}**", ""]
     prev = ""
     if previous is not None:
-        other = "" if same_course(previous, result) else f" ({previous.scenario.trajectory.name} helix, not drawn)"
+        other = "" if same_course(previous, result) else f" ({course_name(previous)}, not drawn)"
         prev = f" · previous{other} **{fmt_mse(previous.metrics.mse_m2)}**"
     part = " up to the divergence" if diverged else ""
     ax = ", ".join(f"{a} {fmt_mse(v)}" for a, v in zip("xyz", m.mse_axis_m2, strict=True))
@@ -88,9 +114,11 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         f"iterations **{m.iterations}** · flight time **{m.flight_time_s:.2f} s** · "
         f"rotor at limit **{100.0 * m.rotor_limit_fraction:.1f} %** of samples",
     ]
+    if step:
+        lines += ["", step_markdown(step)]
     for w in warnings_of(result):
         lines += ["", f'<span style="color:#b26a00">⚠ {html.escape(w)}</span>']
-    lines += ["", f"<small>{sc.controller.name.upper()} on the {sc.trajectory.name} helix, "
+    lines += ["", f"<small>{sc.controller.name.upper()} · {html.escape(course_name(result))} · "
                   f"start {_pt(sc.start)} → goal {_pt(sc.stop)}</small>"]
     return "\n".join(lines)
 
@@ -219,3 +247,60 @@ class Plots:
     def set_height(self, height: int) -> None:
         for p in self.all:
             p.handle.height = height
+
+
+def error_norm_on(t: np.ndarray, result: quadsim.Result) -> np.ndarray:
+    """‖p − p_des‖ [m] of a run at times t (linear between samples; after the run ends its last
+    value, before it starts its first; non-finite errors as 0 so a diverged run stays plottable)."""
+    if not len(result.t_s):
+        return np.zeros(len(t))
+    e = np.nan_to_num(np.linalg.norm(result.error_m, axis=1), nan=0.0, posinf=0.0, neginf=0.0)
+    return np.interp(t, result.t_s, e)
+
+
+class OverlayPlot:
+    """The tracking-error norm [mm] of several runs, one series each (label, colour), on one time
+    grid (the longest run's samples, decimated; a shorter run holds its last value), with the
+    playback cursor. uPlot takes its series when it is created, so a new set of series replaces
+    the plot (same place: `container`, `order`); new data for the same series is assigned."""
+
+    def __init__(self, gui, container, *, title: str, order: float | None = None, height: int = HEIGHT_PX):
+        self._gui, self._container = gui, container
+        self.title, self.order, self.height = title, order, height
+        self.plot: _Plot | None = None
+        self._key: tuple = ()
+        self.labels: tuple[str, ...] = ()
+
+    @property
+    def series_data(self) -> tuple[np.ndarray, ...]:
+        """(t, *series) as plotted [s, mm] (empty when hidden)."""
+        return self.plot.series_data if self.plot is not None else ()
+
+    def show(self, runs, t_cursor: float | None = None) -> None:
+        """runs: [(label, '#rrggbb', Result)]; empty: the plot is removed."""
+        key = tuple((label, color) for label, color, _ in runs)
+        if key != self._key:
+            if self.plot is not None:
+                self.plot.handle.remove()
+                self.plot = None
+            if runs:
+                with self._container:
+                    self.plot = _Plot(self._gui, self.title, "mm", [_series(lb, c) for lb, c in key], decimals=2,
+                                      height=self.height, order=self.order)
+            self._key, self.labels = key, tuple(label for label, _ in key)
+        if not runs:
+            return
+        longest = max((r for _, _, r in runs), key=lambda r: r.t_s[-1] if len(r.t_s) else -1.0)
+        t = longest.t_s[_decimate(len(longest.t_s))] if len(longest.t_s) else np.zeros(2)
+        if len(t) < 2:
+            t = np.array([0.0, max(float(t[0]) if len(t) else 0.0, 0.01)])
+        self.plot.set(t, [1e3 * error_norm_on(t, r) for _, _, r in runs], t_cursor)
+
+    def cursor(self, t_s: float | None) -> None:
+        if self.plot is not None:
+            self.plot.cursor(t_s)
+
+    def set_height(self, height: int) -> None:
+        self.height = height
+        if self.plot is not None:
+            self.plot.handle.height = height

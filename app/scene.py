@@ -8,6 +8,10 @@ Vehicle: body mesh + four propeller frames at the hub positions of assets/quadro
 each spinning about its own +z with the rotor speed (drawn slowed down: SPIN_VISUAL_SCALE) in the
 layout's spin direction. The 12 cm vehicle is drawn enlarged (vehicle scale) so it is visible next
 to a metre-sized trajectory.
+
+Lab nodes, added and removed as they come: one transform-control handle per minimum-snap waypoint
+(`show_waypoints`; translation only, numbered), the knot points of a drawn minimum-snap target
+(`/knots`), and uniformly coloured paths of pinned and compared runs (`show_runs`, one group each).
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ PATH_STRIDE = 2  # draw every 2nd 0.01 s sample of the flown path
 TARGET_DT_S = 0.02  # target line sampling, coarsened when that would exceed TARGET_MAX_POINTS
 TARGET_MAX_POINTS = 2000
 TARGET_MAX_T_S = 600.0  # the target line covers at most this long (the panel allows ≤ 120 s)
+HANDLE_SCALE_PX = 70.0  # waypoint handles: a fixed on-screen size (drei PivotControls `fixed`: scale in pixels)
+KNOT_COLOR = (20, 30, 120)
+KNOT_SIZE_M = 0.045
 
 
 @dataclass(frozen=True)
@@ -96,6 +103,23 @@ def _segments(points: np.ndarray) -> np.ndarray:
     if len(p) < 2:
         p = np.vstack([p, p]) if len(p) else np.zeros((2, 3), np.float32)
     return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def finite_path(pos_m: np.ndarray, stride: int = PATH_STRIDE) -> np.ndarray:
+    """Every `stride`-th position (and the last) of a run with finite coordinates (a diverged
+    run's path up to where it stopped)."""
+    p = np.asarray(pos_m, dtype=float)
+    if not len(p):
+        return p.reshape(0, 3)
+    idx = np.unique(np.r_[np.arange(0, len(p), stride), len(p) - 1])
+    p = p[idx]
+    return p[np.isfinite(p).all(axis=1)]
+
+
+def hex_rgb(color: str) -> tuple[int, int, int]:
+    """'#rrggbb' → (r, g, b)."""
+    c = color.lstrip("#")
+    return int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)
 
 
 def framing_points(reference_m: np.ndarray, flown_m: np.ndarray | None = None, *,
@@ -163,6 +187,13 @@ class SceneView:
         self.ref_marker = scene.add_icosphere("/reference_now", radius=0.025, color=(40, 90, 220))
         self.diverge_marker = scene.add_icosphere("/diverged", radius=0.05, color=(200, 0, 0), visible=False)
         self.diverge_label = scene.add_label("/diverged/label", "diverged", position=(0.0, 0.0, 0.08))
+        # Where a minimum-snap target passes its waypoints (its knots), on the drawn target line.
+        self.knots = scene.add_point_cloud("/knots", np.zeros((1, 3), np.float32), KNOT_COLOR, point_size=KNOT_SIZE_M,
+                                           point_shape="circle", point_shading="flat", precision="float32",
+                                           visible=False)
+        self.waypoint_handles: list = []  # transform controls, one per waypoint (show_waypoints)
+        self.dragging: set[str] = set()  # names of the handles being dragged (their positions are the user's)
+        self._run_nodes: dict[str, list] = {}  # group → [(key, rgb, line segments handle)] (show_runs)
 
         # Vehicle: /quad (pose) → body mesh, /quad/rotor_i (hub, spin) → propeller mesh.
         self.quad = scene.add_frame("/quad", show_axes=False)
@@ -214,9 +245,77 @@ class SceneView:
         self.ref_marker.visible = True
         self.start_marker.position = np.asarray(sc.start, dtype=float)
         self.goal_marker.position = np.asarray(sc.stop, dtype=float)
+        self._show_knots(sc.trajectory)
         xy = np.abs(np.vstack([pos, self.target.points.reshape(-1, 3)])[:, :2])
         size = min(max(2.0 * float(np.ceil(np.nanmax(xy) + 0.5)), 4.0), 40.0)
         self.grid.width = self.grid.height = size
+
+    def _show_knots(self, trajectory) -> None:
+        """Mark the knots (the waypoints' times) on a minimum-snap target; hidden for others."""
+        knot_t = getattr(trajectory, "knot_times_s", None)
+        if knot_t is None or not len(knot_t):
+            if self.knots.visible:
+                self.knots.visible = False
+            return
+        pts = trajectory.evaluate(np.asarray(knot_t, dtype=float)).pos_m
+        self.knots.points = np.asarray(pts, dtype=np.float32)
+        self.knots.visible = True
+
+    # ---- minimum-snap waypoint handles -------------------------------------------------------------
+
+    def show_waypoints(self, points, on_event=None, *, force: bool = False) -> None:
+        """One translation handle per waypoint at `points` ((k, 3) [m]; None or empty: none).
+        The same count moves the handles in place (a handle being dragged keeps the user's
+        position unless `force`: e.g. going back to the last valid points after a bad drag);
+        another count rebuilds them, each calling on_event(TransformControlsEvent)."""
+        pts = [] if points is None else [tuple(float(c) for c in p) for p in points]
+        if len(pts) != len(self.waypoint_handles):
+            for h in self.waypoint_handles:
+                h.remove()
+            self.waypoint_handles = []
+            self.dragging.clear()
+            for i, p in enumerate(pts):
+                h = self._scene.add_transform_controls(f"/waypoints/wp_{i}", scale=HANDLE_SCALE_PX, fixed=True,
+                                                       disable_rotations=True, depth_test=False, position=p)
+                self._scene.add_label(f"/waypoints/wp_{i}/label", f"{i + 1}", position=(0.0, 0.0, 0.05))
+                if on_event is not None:
+                    h.on_update(on_event)
+                self.waypoint_handles.append(h)
+            return
+        for h, p in zip(self.waypoint_handles, pts, strict=True):
+            if (force or h.name not in self.dragging) and not np.allclose(h.position, p, rtol=0.0, atol=1e-9):
+                h.position = p
+
+    def waypoint_positions(self) -> tuple[tuple[float, float, float], ...]:
+        """Where the handles are (the browser's last reported pose of each)."""
+        return tuple(tuple(float(c) for c in h.position) for h in self.waypoint_handles)
+
+    # ---- pinned and compared runs ---------------------------------------------------------------
+
+    def show_runs(self, group: str, runs) -> None:
+        """Draw runs as uniformly coloured paths under /<group>: runs = [(key, '#rrggbb', Result,
+        visible)]; a group's nodes are rebuilt when its keys or colours change, else updated in place
+        (empty: the group is removed)."""
+        old = self._run_nodes.get(group, [])
+        want = [(key, hex_rgb(color)) for key, color, _, _ in runs]
+        if [(k, c) for k, c, _ in old] != want:
+            for _, _, h in old:
+                h.remove()
+            old = []
+            for i, (key, rgb) in enumerate(want):
+                h = self._scene.add_line_segments(f"/{group}/run_{i}", _segments(np.zeros((2, 3))), rgb,
+                                                  thickness=2.5, thickness_units="screen", visible=False)
+                old.append((key, rgb, h))
+            self._run_nodes[group] = old
+        for (_, _, h), (_, _, result, visible) in zip(old, runs, strict=True):
+            path = finite_path(result.pos_m) if visible else np.zeros((0, 3))
+            if len(path) >= 2:
+                h.points = _segments(path)
+                h.visible = True
+            elif h.visible:
+                h.visible = False
+        if not runs:
+            self._run_nodes.pop(group, None)
 
     def _show_ghost(self, previous: quadsim.Result | None) -> None:
         if previous is not None and len(previous.t_s):
@@ -243,6 +342,7 @@ class SceneView:
         self.diverge_marker.visible = False
         self.ref_marker.visible = False
         self.bundle.visible = False
+        self.knots.visible = False
         self._show_ghost(last)
 
     def set_vehicle_scale(self, scale: float) -> None:

@@ -16,6 +16,29 @@ still matches them.
 The ghost ("previous") is the last non-diverged run that stayed on screen for at least
 `ghost_settle_s` (while a slider is dragged it keeps showing the run from before the drag), drawn
 only when it flew the same trajectory; otherwise the readout names its trajectory.
+
+The lab (issue 9 parts 4-5, issue 12 part 3):
+
+- Waypoints: for the minimum-snap trajectory one 3D translation handle per waypoint
+  (`SceneView.show_waypoints`, redrawn on the panel's `on_shape`). Releasing a handle reads every
+  handle and hands the points to `Panel.set_waypoints`, then reruns (latest-wins, as any change). A
+  drag the controls cannot fly (two waypoints on top of each other, beyond the app's limits) is
+  refused: named in the error line, the handles go back to the last valid points and the run on
+  screen stays theirs. The knots of the drawn target are marked. "Save gains" writes the
+  minimum-snap trajectory into the file; "Load" shows a file's [trajectory] table.
+- Compare controllers: "Pin current run" keeps a run (labelled, drawn in its own colour, a series
+  of the overlay error plot); "Fly all controllers" flies the controls' scenario with every
+  registered controller (`Panel.gains_of`) on a third latest-wins worker and shows each in its
+  colour, the overlaid error norms and `Comparison.markdown()`. It is only drawn while the controls
+  still describe it: any change marks it stale (table kept, marked; paths and series removed), and
+  a comparison that was overtaken by a change while flying is not shown.
+- Analysis: after each drawn run a fourth latest-wins worker computes `quadsim.analysis.analyze`
+  of its scenario (never delaying the run; once the run has stayed drawn ANALYSIS_SETTLE_S, so a
+  drag does not analyse every intermediate run); `AnalysisPanel` shows it if that run is still the
+  drawn one. A step test's metrics (`step_response`) are in the readout.
+
+Locks: the session `_lock` is innermost. Panel methods are never called while it is held (the
+panel runs our callbacks, e.g. `aim_camera`, with its own lock held).
 """
 
 from __future__ import annotations
@@ -30,11 +53,20 @@ from pathlib import Path
 import numpy as np
 
 import quadsim
-from app.export import ExportResult, export_run, new_export_dir, png_bytes
+from app.analysis import AnalysisPanel
+from app.export import ExportResult, export_run, gains_text, new_export_dir, png_bytes
 from app.guard import install_guard
 from app.keys import KEYBOARD_FIX_HTML
 from app.panel import Panel
-from app.plots import HEIGHT_PX, LARGE_HEIGHT_PX, Plots, readout_markdown, same_course
+from app.plots import (
+    HEIGHT_PX,
+    LARGE_HEIGHT_PX,
+    OverlayPlot,
+    Plots,
+    course_name,
+    readout_markdown,
+    same_course,
+)
 from app.robustness import (
     BIG_RUNS,
     DEFAULT_RUNS,
@@ -47,7 +79,12 @@ from app.robustness import (
 )
 from app.runner import Job, Runner
 from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
-from quadsim.io import gains_from_toml, gains_to_toml, scenario_from_json
+from app.tuning import TunePanel
+from quadsim.analysis import analyze, step_response
+from quadsim.compare import Comparison
+from quadsim.compare import scenarios as compare_scenarios
+from quadsim.controllers import REGISTRY
+from quadsim.io import gains_file_from_toml, scenario_from_json
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +96,16 @@ LEGEND_MD = ("<small><b>3D view:</b> <span style='color:#285adc'>■</span> targ
              "error, <span style='color:#2ca02c'>green</span> 0 → <span style='color:#d62728'>red</span> "
              "≥ 20 cm · <span style='color:#999'>■</span> grey: previous run (same trajectory) · "
              "<span style='color:#285adc'>●</span> the reference now · <span style='color:#c80000'>●</span> "
-             "where a run diverged. Plots: drag to zoom (all follow), double-click to reset.</small>")
+             "where a run diverged · <span style='color:#141e78'>●</span> minimum-snap knots (drag the numbered "
+             "handles to move the waypoints). Plots: drag to zoom (all follow), double-click to reset.</small>")
+WAYPOINTS_TRAJECTORY = "minsnap"  # the trajectory whose waypoints have 3D handles (Panel.waypoints)
+WAYPOINT_DECIMALS = 4  # a dragged waypoint is kept to 0.1 mm
+MAX_PINS = 4
+COMPARE_COLORS = ("#ff7f0e", "#9467bd", "#17becf", "#bcbd22", "#8c564b")  # per controller, registry order
+PIN_COLORS = ("#111111", "#e377c2", "#7f7f7f", "#a05a2c")
+CURRENT_COLOR = "#2ca02c"  # the drawn run, in the overlay plot beside pinned runs
+OVERLAY_TITLE = "Tracking error ‖p − p_des‖ [mm]: compared and pinned runs"
+ANALYSIS_SETTLE_S = 0.08  # the analysis of a drawn run waits this long; skipped if another run is drawn by then
 
 
 def _error_markdown(text: str, note: str = "") -> str:
@@ -69,12 +115,30 @@ def _error_markdown(text: str, note: str = "") -> str:
     return f'<span style="color:#c62828"><b>Error:</b> {body}</span>{note}'
 
 
+TUNE_COLOR = "#e377c2"  # the auto-tuner's best-so-far path
+
+
+def controller_color(name: str) -> str:
+    """The comparison colour of a registered controller (by registry order)."""
+    names = list(REGISTRY)
+    return COMPARE_COLORS[(names.index(name) if name in names else len(names)) % len(COMPARE_COLORS)]
+
+
+def fly_plan(plan: tuple) -> tuple:
+    """((name, scenario), …) → ((name, Result), …): the comparison's runs, one after the other."""
+    return tuple((name, quadsim.simulate(sc)) for name, sc in plan)
+
+
+def _swatch(color: str, label: str) -> str:
+    return f"<span style='color:{color}'>■</span> {html.escape(label)}"
+
+
 def _no_run_markdown(last: quadsim.Result | None) -> str:
     grey = ""
     if last is not None:
         sc = last.scenario
-        grey = (f" Grey in the 3D view: the last run ({sc.controller.name.upper()} on the "
-                f"{sc.trajectory.name} helix), for comparison.")
+        grey = (f" Grey in the 3D view: the last run ({sc.controller.name.upper()}, "
+                f"{html.escape(course_name(last))}), for comparison.")
     return f"**No run**: the controls describe no valid flight (see the error below).{grey}"
 
 
@@ -112,6 +176,21 @@ class Session:
         self.mc_runner = Runner(self._apply_mc, simulate=lambda req: fly_bundle(*req),
                                 name=f"quadsim-mc-{client.client_id}")
         self.bundle: Bundle | None = None  # the Monte-Carlo runs on screen (of the drawn scenario)
+        # Compare controllers: a third latest-wins worker; analysis: a fourth (after each drawn run)
+        cid = client.client_id
+        self.compare_runner = Runner(self._apply_compare, simulate=fly_plan, name=f"quadsim-compare-{cid}")
+        self.analysis_runner = Runner(self._apply_analysis, simulate=self._analyze_settled,
+                                      name=f"quadsim-analysis-{cid}")
+        self.comparison: Comparison | None = None  # the controllers' runs on screen (or marked stale)
+        self.compare_stale = False  # the controls changed since `comparison` was requested
+        self._compare_plan: dict | None = None  # controller → scenario of the requested / shown comparison
+        self._compare_seq = 0  # the compare_runner job whose result may be shown (0: none)
+        self.pins: list[tuple[str, str, quadsim.Result]] = []  # (label, colour, run), oldest first
+        self._n_pins = 0
+        self.compare_latencies_s: collections.deque[float] = collections.deque(maxlen=200)
+        self.analysis_latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # run → analysis
+        self._shape_lock = threading.Lock()  # one read of the waypoints + redraw of their handles at a time
+        self._waypoint_lock = threading.Lock()  # one drag release committed at a time
         self.big_run: BigRun | None = None
         self.big_result: quadsim.MonteCarloResult | None = None  # the last finished 1000-run job
         try:
@@ -133,6 +212,17 @@ class Session:
                 self.readout = gui.add_markdown(readout_markdown(None, None))
                 self.mc_md = gui.add_markdown("", visible=False)  # the Monte-Carlo summary, beside the MSE
                 self.error_md = gui.add_markdown("", visible=False)
+            self.compare_folder = gui.add_folder("Compare controllers", order=12.5, expand_by_default=False)
+            with self.compare_folder:
+                self.pin_button = gui.add_button("Pin current run", icon="pin",
+                                                 hint=f"keep the drawn run on screen (its own colour, labelled; "
+                                                      f"up to {MAX_PINS}) to compare later runs with it")
+                self.fly_all_button = gui.add_button(
+                    "Fly all controllers", hint="fly the scenario of the controls with every controller ("
+                    + ", ".join(n.upper() for n in REGISTRY) + "), each with the gains its folder holds")
+                self.compare_clear = gui.add_button("Clear", hint="remove pinned and compared runs")
+                self.compare_md = gui.add_markdown("", visible=False)
+            self.overlay = OverlayPlot(gui, self.compare_folder, title=OVERLAY_TITLE)
             with gui.add_folder("Robustness", order=13, expand_by_default=False):
                 self.mc_on = gui.add_checkbox("Monte-Carlo runs", True,
                                               hint="fly the scenario N more times under its random disturbance "
@@ -158,7 +248,11 @@ class Session:
                                                     hint="the 12 cm vehicle is drawn enlarged to be visible")
                 self.view_note = gui.add_markdown(self._view_note(vehicle_scale))
                 self.reset_view = gui.add_button("Reset camera view")
-            self.panel = Panel(gui, on_change=self.request_run, order=10, on_reject=self._rejected)
+            self.panel = Panel(gui, on_change=self.request_run, order=10, on_reject=self._rejected,
+                               on_shape=self._shape_changed)
+            self.analysis = AnalysisPanel(gui, order=14, expand_by_default=False)
+            self.tuner = TunePanel(gui, scenario=self.panel.scenario, apply_gains=self._tuned, on_best=self._tune_best,
+                                   order=13)
             self._limits.update(self.panel.limits)
             self._limits.update(self._mc_limits)
             with gui.add_folder("Gains file (TOML)", order=20):
@@ -198,9 +292,13 @@ class Session:
         self.save_button.on_click(self._save_gains)
         self.load_button.on_upload(self._load_gains)
         self.export_button.on_click(self._export)
+        self.pin_button.on_click(lambda _e: self.pin_current())
+        self.fly_all_button.on_click(lambda _e: self.fly_all())
+        self.compare_clear.on_click(lambda _e: self.clear_comparison())
         self.panel.trajectory.on_update(lambda _e: self.aim_camera())
 
         self.aim_camera()
+        self._shape_changed()
         self.request_run()
         if playback:
             self._player = threading.Thread(target=self._play_loop, name=f"quadsim-playback-{client.client_id}",
@@ -226,6 +324,7 @@ class Session:
         large = bool(self.large_plots.value)
         with self._lock:
             self.plots.set_height(LARGE_HEIGHT_PX if large else HEIGHT_PX)
+            self.overlay.set_height(LARGE_HEIGHT_PX if large else HEIGHT_PX)
             if self.plots_panel is not None:
                 self.plots_panel.set_width(620 if large else 380)
 
@@ -250,10 +349,31 @@ class Session:
         self._closed.set()
         self.runner.close()
         self.mc_runner.close()
+        self.compare_runner.close()
+        self.analysis_runner.close()
+        tuner = getattr(self, "tuner", None)  # absent when building the GUI failed
+        if tuner is not None:
+            tuner.close()
         if self.big_run is not None:
             self.big_run.cancel()
         if self._player is not None and self._player is not threading.current_thread():
             self._player.join(timeout=2.0)
+
+    # ---- auto-tune -------------------------------------------------------------------------------
+
+    def _tune_best(self, result: quadsim.Result, _tr) -> None:
+        """The auto-tuner's best-so-far flight (tuning thread): its path, in the tuner's colour."""
+        with self._lock:
+            if self.closed:
+                return
+            self.scene.show_runs("autotune", [("best so far", TUNE_COLOR, result, True)])
+
+    def _tuned(self, gains) -> None:
+        """The tuner's result (or an undo): the sliders take it, one rerun; the live path goes."""
+        with self._lock:
+            if not self.closed:
+                self.scene.show_runs("autotune", [])
+        self.panel.set_gains(gains)
 
     # ---- simulation ------------------------------------------------------------------------------
 
@@ -267,10 +387,13 @@ class Session:
                 self.panel.refresh_labels()
                 scenario = self.panel.scenario()
             except ValueError as exc:
+                self._controls_changed(None)
                 return self.runner.submit(error=str(exc), t_event=t_event)
             except Exception as exc:  # a bug in the panel must not take the tab down
                 log.exception("reading the panel failed")
+                self._controls_changed(None)
                 return self.runner.submit(error=f"internal error: {type(exc).__name__}: {exc}", t_event=t_event)
+            self._controls_changed(scenario)
             return self.runner.submit(scenario, t_event=t_event)
 
     def _apply(self, job: Job, result: quadsim.Result | None, error: str | None) -> None:
@@ -301,6 +424,8 @@ class Session:
         if self.shown is not None:
             self.previous = self.shown if self.shown.status != "diverged" else self.previous
         self.shown = None
+        self.analysis.show_error("No analysis: the controls describe no valid run.")
+        self._draw_overlay()
 
     def _apply_run(self, result: quadsim.Result, job: Job) -> None:
         """Draw `result`, the run of the current controls, diverged or not."""
@@ -322,11 +447,254 @@ class Session:
         t_end = float(result.t_s[-1]) if len(result.t_s) else 0.0
         self._t = min(self._t, t_end)
         self.plots.update(result, self._t)
-        self.readout.content = readout_markdown(result, ghost)
+        self.readout.content = readout_markdown(result, ghost, step=self._step_metrics(result))
         self.time_slider.max = max(t_end, 0.01)
         self.time_slider.value = round(self._t, 2)
         self.scene.set_pose(result, self._t)
+        self._draw_overlay()
         self._request_mc(result, job.t_event)
+        self.analysis_runner.submit(result.scenario, t_event=job.t_event)
+
+    @staticmethod
+    def _step_metrics(result: quadsim.Result) -> dict | None:
+        try:
+            return step_response(result)
+        except Exception:  # the readout must not fail over a metric
+            log.exception("step metrics failed")
+            return None
+
+    # ---- analysis --------------------------------------------------------------------------------
+
+    def _analyze_settled(self, scenario: quadsim.Scenario):
+        """analyze(scenario) once its run has stayed drawn ANALYSIS_SETTLE_S (during a drag most runs
+        are replaced sooner: their analyses would only compete with the next run for the CPU);
+        None if it was replaced."""
+        if self._closed.wait(ANALYSIS_SETTLE_S):
+            return None
+        shown = self.shown
+        if shown is None or shown.scenario != scenario:
+            return None
+        return analyze(scenario)
+
+    def _apply_analysis(self, job: Job, analysis, error: str | None) -> None:
+        """The linear analysis of a drawn run's scenario: shown only if that run is still drawn."""
+        with self._lock:
+            if (self.closed or (analysis is None and error is None) or self.shown is None
+                    or self.shown.scenario != job.scenario):
+                return
+            with self.client.atomic():
+                if error is not None:
+                    self.analysis.show_error(error)
+                else:
+                    self.analysis.show(analysis)
+            self.client.flush()
+            self.analysis_latencies_s.append(time.time() - job.t_event)
+
+    # ---- minimum-snap waypoint handles ------------------------------------------------------------
+
+    def _shape_changed(self, *, force: bool = False) -> None:
+        """The panel's on_shape (the selected trajectory or the waypoints changed): one handle per
+        waypoint for the minimum-snap trajectory, none otherwise."""
+        if self.closed:
+            return
+        with self._shape_lock:
+            try:
+                pts = self.panel.waypoints() if self.panel.trajectory_name == WAYPOINTS_TRAJECTORY else None
+            except Exception:  # a panel bug must not take the tab down
+                log.exception("reading the waypoints failed")
+                pts = None
+            with self._lock:
+                if self.closed:
+                    return
+                with self.client.atomic():
+                    self.scene.show_waypoints(pts, self._waypoint_event, force=force)
+
+    async def _waypoint_event(self, event) -> None:
+        """A handle's drag phase (on viser's event loop, in order): a release commits the points on
+        a thread of its own (the loop must not wait for the panel or the session lock)."""
+        name = event.target.name
+        if event.phase == "start":
+            self.scene.dragging.add(name)
+        elif event.phase == "end":
+            self.scene.dragging.discard(name)
+            threading.Thread(target=self.commit_waypoints, name=f"quadsim-waypoints-{self.client.client_id}",
+                             daemon=True).start()
+
+    def commit_waypoints(self) -> bool:
+        """Read every handle into the panel's waypoints and rerun (True), or refuse points the
+        controls cannot fly: the error line names why, the handles go back to the last valid
+        points and the run on screen stays theirs (False)."""
+        try:
+            with self._waypoint_lock:
+                if self.closed or self.panel.trajectory_name != WAYPOINTS_TRAJECTORY:
+                    return False
+                with self._lock:
+                    pts = self.scene.waypoint_positions()
+                old = self.panel.waypoints()
+                pts = tuple(tuple(round(c, WAYPOINT_DECIMALS) + 0.0 for c in p) for p in pts)
+                if len(pts) != len(old) or pts == old:
+                    return False  # handles being rebuilt, or nothing moved
+                try:
+                    self.panel.trajectory_obj()
+                    valid_before = True
+                except ValueError:
+                    valid_before = False  # another field is invalid already: the run names it
+                changed = False
+                try:
+                    self.panel.set_waypoints(pts, notify=False)
+                    changed = True
+                    if valid_before:
+                        self.panel.trajectory_obj()  # the minimum-snap path through them (and the app's limits)
+                except ValueError as exc:
+                    if changed:
+                        self.panel.set_waypoints(old, notify=False)
+                        self.request_run()  # a run read meanwhile must not stay on screen
+                    self._show_error(f"waypoint drag refused: {exc}", "The handles went back to the last valid "
+                                     "waypoints; the run on screen is theirs.")
+                    self._shape_changed(force=True)
+                    return False
+                self.request_run()
+                return True
+        except Exception:  # nothing a drag does may take the tab down
+            log.exception("committing the waypoints failed")
+            return False
+
+    # ---- compare controllers ---------------------------------------------------------------------
+
+    def _controls_changed(self, scenario: quadsim.Scenario | None) -> None:
+        """Every panel read (request_run): a comparison of another scenario becomes stale."""
+        with self._lock:
+            plan = self._compare_plan
+            if plan is None or self.compare_stale or self.closed:
+                return
+            if scenario is None or plan.get(scenario.controller.name) != scenario:
+                self.compare_stale = True
+                with self.client.atomic():
+                    self._draw_lab()
+
+    def fly_all(self) -> int:
+        """Fly the controls' scenario with every registered controller (its folder's gains) on the
+        compare worker; returns the job's seq (0 if the controls describe no valid run)."""
+        t_event = time.time()
+        with self._submit_lock:  # ordered with request_run's reads: a later change marks it stale
+            try:
+                sc = self.panel.scenario()
+                plan = compare_scenarios(sc, gains={name: self.panel.gains_of(name) for name in REGISTRY})
+            except ValueError as exc:
+                with self._lock:
+                    self.compare_md.content = f"Nothing to compare: {html.escape(str(exc))}"
+                    self.compare_md.visible = True
+                return 0
+            with self._lock:
+                self._compare_plan, self.compare_stale = plan, False
+                self._compare_seq = self.compare_runner.submit(tuple(plan.items()), t_event=t_event)
+                self.compare_md.content = f"Flying {len(plan)} controllers…" + self._pins_markdown()
+                self.compare_md.visible = True
+                return self._compare_seq
+
+    def _apply_compare(self, job: Job, runs: tuple | None, error: str | None) -> None:
+        with self._lock:
+            if self.closed or job.seq != self._compare_seq:
+                return  # superseded (a newer request, or Clear)
+            with self.client.atomic():
+                if error is not None:
+                    self.comparison = None
+                    self._compare_plan = None
+                    self.compare_md.content = f"Comparison failed: {html.escape(error)}" + self._pins_markdown()
+                elif self.compare_stale:  # overtaken while flying: it no longer describes the controls
+                    self.comparison = None
+                    self._compare_plan = None
+                    self.compare_stale = False
+                    self._draw_lab()
+                    self.compare_md.content = ("The controls changed while the controllers flew: not shown. Fly "
+                                               "all controllers again." + self._pins_markdown())
+                else:
+                    self.comparison = Comparison(dict(runs))
+                    self._draw_lab()
+            self.client.flush()
+            self.compare_latencies_s.append(time.time() - job.t_event)
+
+    def pin_current(self) -> bool:
+        """Keep the drawn run (labelled, its own colour): False if there is none."""
+        with self._lock:
+            shown = self.shown
+        if shown is None:
+            with self._lock:
+                self.compare_md.content = "Nothing to pin: the controls describe no valid run." + self._pins_markdown()
+                self.compare_md.visible = True
+            return False
+        name = shown.scenario.controller.name
+        try:  # the preset the pinned gains are, if the panel still holds them
+            preset = self.panel.preset_name(name) if self.panel.gains_of(name) == shown.scenario.controller else ""
+        except ValueError:
+            preset = ""
+        with self._lock:
+            self._n_pins += 1
+            used = {c for _, c, _ in self.pins[-(MAX_PINS - 1):]}
+            color = next((c for c in PIN_COLORS if c not in used), PIN_COLORS[0])
+            label = f"pin {self._n_pins}: {name.upper()}" + (f" {preset}" if preset else "")
+            self.pins = [*self.pins, (label, color, shown)][-MAX_PINS:]
+            with self.client.atomic():
+                self._draw_lab()
+        return True
+
+    def clear_comparison(self) -> None:
+        with self._lock:
+            self.pins, self.comparison, self._compare_plan, self.compare_stale = [], None, None, False
+            self._compare_seq = 0
+            with self.client.atomic():
+                self._draw_lab()
+
+    @property
+    def comparison_fresh(self) -> bool:
+        """A comparison is drawn and still describes the controls."""
+        return self.comparison is not None and not self.compare_stale
+
+    def _draw_lab(self) -> None:
+        """Compared and pinned runs: 3D paths, the overlay plot and the tables (lock held)."""
+        fresh = self.comparison_fresh
+        runs = self.comparison.results.items() if fresh else ()
+        self.scene.show_runs("compare", [(n, controller_color(n), r, True) for n, r in runs])
+        self.scene.show_runs("pins", [(label, color, r, True) for label, color, r in self.pins])
+        self._draw_overlay()
+        parts = []
+        if self.comparison is not None:
+            c = self.comparison
+            first = next(iter(c.results.values()))
+            if self.compare_stale:
+                head = ('<span style="color:#b26a00"><b>Stale</b></span>: the controls changed after this comparison '
+                        "was flown; the table is of the scenario before the change (its paths are no longer drawn). "
+                        "Fly all controllers again.")
+            else:
+                sc = first.scenario
+                head = (f"**Controllers compared**: {html.escape(course_name(first))}, start {tuple(sc.start)} → "
+                        f"goal {tuple(sc.stop)}")
+            legend = " · ".join(_swatch(controller_color(n), n.upper()) for n in c.results)
+            parts += [head, "", legend, "", Comparison({n.upper(): r for n, r in c.results.items()}).markdown()]
+        self.compare_md.content = "\n".join(parts) + self._pins_markdown()
+        self.compare_md.visible = bool(self.compare_md.content)
+
+    def _pins_markdown(self) -> str:
+        if not self.pins:
+            return ""
+        legend = " · ".join(_swatch(color, label) for label, color, _ in self.pins)
+        other = [label for label, _, r in self.pins if self.shown is not None and not same_course(r, self.shown)]
+        note = (f"<br/><small>Other trajectory than the drawn run: {html.escape(', '.join(other))}</small>"
+                if other else "")
+        table = Comparison({label: r for label, _, r in self.pins}).markdown()
+        return f"\n\n**Pinned runs**\n\n{legend}{note}\n\n{table}"
+
+    def _draw_overlay(self) -> None:
+        """The overlay error plot: the compared controllers (while fresh) or the drawn run, and the
+        pins (lock held)."""
+        series = []
+        if self.comparison_fresh:
+            series = [(n.upper(), controller_color(n), r) for n, r in self.comparison.results.items()]
+        elif self.pins and self.shown is not None:
+            series = [(f"drawn run ({self.shown.scenario.controller.name.upper()})", CURRENT_COLOR, self.shown)]
+        series += [(label, color, r) for label, color, r in self.pins]
+        if series or self.overlay.plot is not None:
+            self.overlay.show(series, self._t)
 
     # ---- Monte-Carlo ----------------------------------------------------------------------------
 
@@ -469,6 +837,7 @@ class Session:
                     self.time_slider.value = round(t, 2)
                 if self._frame % CURSOR_EVERY == 0:
                     self.plots.set_cursor(t)
+                    self.overlay.cursor(t)
 
     def _toggle_play(self, _e=None) -> None:
         with self._lock:
@@ -488,6 +857,7 @@ class Session:
             if self.shown is not None:
                 self.scene.set_pose(self.shown, self._t)
                 self.plots.set_cursor(self._t)
+                self.overlay.cursor(self._t)
 
     def _rescaled(self, _e) -> None:
         with self._lock:
@@ -542,15 +912,20 @@ class Session:
         self._show_error(f"{field}: {text}", "The control keeps its last valid value; the run on screen is "
                                               "still the one the controls describe.")
 
+    def gains_file(self) -> tuple[str, str]:
+        """(file name, TOML text) of "Save gains": the selected controller's gains and, for the
+        minimum-snap trajectory, the trajectory (its waypoints) as the [trajectory] table."""
+        gains = self.panel.gains()
+        traj = self.panel.trajectory_obj() if self.panel.trajectory_name == WAYPOINTS_TRAJECTORY else None
+        return f"quadsim_{gains.name}_gains.toml", gains_text(gains, traj)
+
     def _save_gains(self, _e=None) -> None:
         try:
-            gains = self.panel.gains()
-            text = gains_to_toml(gains)
+            name, text = self.gains_file()
         except ValueError as exc:
             self._show_error(f"cannot save gains: {exc}")
             return
-        self.client.send_file_download(f"quadsim_{gains.name}_gains.toml", text.encode("utf-8"),
-                                       save_immediately=True)
+        self.client.send_file_download(name, text.encode("utf-8"), save_immediately=True)
 
     def _file_note(self, text: str) -> None:
         self.file_md.content = f'<small style="color:#2e7d32">{html.escape(text)}</small>'
@@ -568,12 +943,17 @@ class Session:
             if name.lower().endswith(".json") or text.lstrip().startswith("{"):
                 scenario = scenario_from_json(text, source=name)
                 self.panel.load_scenario(scenario, name)
-                what = (f"the run: {scenario.controller.name.upper()} on the {scenario.trajectory.name} helix, "
+                title = getattr(scenario.trajectory, "title", "") or scenario.trajectory.name
+                what = (f"the run: {scenario.controller.name.upper()}, {title}, "
                         f"start {tuple(scenario.start)} → goal {tuple(scenario.stop)}")
             else:
-                gains = gains_from_toml(text)
-                self.panel.load_gains(gains, name)
-                what = f"{gains.name.upper()} gains"
+                gf = gains_file_from_toml(text)
+                self.panel.load_gains(gf.gains, name, trajectory=gf.trajectory)
+                what = f"{gf.gains.name.upper()} gains"
+                if gf.trajectory is not None:
+                    what += f" and the {getattr(gf.trajectory, 'title', '') or gf.trajectory.name} trajectory"
+                if gf.disturbance is not None:
+                    what += " (its [disturbance] table is not applied: the Disturbances folder sets the world)"
         except Exception as exc:  # ValueError naming the fields; anything else must not go unseen either
             if not isinstance(exc, ValueError):
                 log.warning("loading %s failed: %s: %s", name, type(exc).__name__, exc)

@@ -356,7 +356,7 @@ def test_analysis_panel_shows_switches_and_clears(pd):
         assert panel.loop.options == an.LQR_LOOPS and panel.warning.visible
         panel.loop.value = "M3"
         panel.show_error("analysis: no linear analysis for controller 'mpc'")
-        assert "se3" in panel.warning.content
+        assert "mpc" in panel.warning.content
         panel.clear()
         panel.show(pd)
     finally:

@@ -17,46 +17,13 @@ import urllib.request
 
 import numpy as np
 import pytest
+from apphelpers import new_session, settle, wait_for
 
 import quadsim
 from app.export import export_run
 from app.plots import MAX_POINTS, fmt_mse
-from app.server import create_app
 from app.testing import REPO, HeadlessClient, app_env, start_app_process
 from quadsim.io import gains_from_toml, gains_to_toml
-
-
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"), render_timeout_s=0.5,
-                   ghost_settle_s=0.0)
-    yield a
-    a.stop()
-
-
-@pytest.fixture
-def tab(app):
-    """A connected tab: (client, session) with its first result applied."""
-    before = set(app.sessions)
-    client = HeadlessClient(app.port)
-    yield client, new_session(app, before)
-    client.close()
-
-
-def new_session(app, before: set):
-    """The session of a tab connected after `before` (a set of session ids), with its first result."""
-    deadline = time.monotonic() + 30
-    while not (set(app.sessions) - before):
-        assert time.monotonic() < deadline, "session was not created"
-        time.sleep(0.01)
-    (cid,) = set(app.sessions) - before
-    s = app.sessions[cid]
-    assert s.runner.wait_idle(180)  # the first run may wait for a cold numba compile
-    return s
-
-
-def settle(session, timeout: float = 20.0) -> None:
-    assert session.runner.wait_idle(timeout), "runner did not become idle"
 
 
 def shown_mse_text(session) -> str:
@@ -383,12 +350,6 @@ def test_switching_input_units_keeps_the_design(tab):
     assert s.shown.scenario.controller == before  # switched back without an edit: exactly the weights from before
     assert p.lqr_folder.label == "LQR weights: report (Table 2)"
 
-
-def wait_for(cond, timeout: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        assert time.monotonic() < deadline, "condition not met in time"
-        time.sleep(0.01)
 
 
 def test_gains_save_and_load(tab):
@@ -726,8 +687,8 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
         kp_x = s.panel.pd_sliders[("kp_pos", 0)]
         c.set_value(kp_x._impl.uuid, 100.0)  # what the number box beside the slider sends for a typed 100
         wait_for(lambda: kp_x.value == 100.0 and kp_x.max == 100.0, 20)
-        settle(s)
-        assert s.shown.scenario.controller.kp_pos[0] == 100.0  # flown as typed, never clamped
+        # flown as typed, never clamped (the rerun is submitted from viser's callback thread)
+        wait_for(lambda: s.shown is not None and s.shown.scenario.controller.kp_pos[0] == 100.0, 20)
         c.set_value(kp_x._impl.uuid, 2e6)  # beyond the app's limit: refused, named
         wait_for(lambda: s.error is not None and "Kp x" in s.error, 20)
         assert kp_x.value == 100.0

@@ -11,46 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from apphelpers import new_session, settle
 
 import quadsim
 from app.panel import OPTIONAL, POINT_MAX_M, Panel, controller_label
-from app.server import create_app
 from app.testing import HeadlessClient
 from quadsim.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
 from quadsim.controllers.registry import gain
 from quadsim.io import gains_file_from_toml, gains_to_toml
 from quadsim.trajectories import CircleHelix, DiamondHelix, FigureEight, Hover, MinimumSnap, Step
-
-
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"), render_timeout_s=0.5,
-                   ghost_settle_s=0.0)
-    yield a
-    a.stop()
-
-
-def new_session(app, before: set):
-    deadline = time.monotonic() + 30
-    while not (set(app.sessions) - before):
-        assert time.monotonic() < deadline, "session was not created"
-        time.sleep(0.01)
-    (cid,) = set(app.sessions) - before
-    s = app.sessions[cid]
-    assert s.runner.wait_idle(180)  # the first run may wait for a cold numba compile
-    return s
-
-
-@pytest.fixture
-def tab(app):
-    before = set(app.sessions)
-    client = HeadlessClient(app.port)
-    yield client, new_session(app, before)
-    client.close()
-
-
-def settle(session, timeout: float = 30.0) -> None:
-    assert session.runner.wait_idle(timeout), "runner did not become idle"
 
 
 @pytest.fixture(scope="module")

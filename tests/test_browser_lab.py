@@ -1,0 +1,118 @@
+"""The lab parts of the app in headless Chromium (Playwright, Debian's /usr/bin/chromium, software
+WebGL): the minimum-snap waypoint handles render, the controller comparison shows its table. The
+server runs in-process (the test also looks at the session); every wait is explicit."""
+
+from __future__ import annotations
+
+import io
+import re
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import quadsim
+from app.server import create_app
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--disable-quic"]
+VIEWPORT = {"width": 1400, "height": 850}
+LOAD_TIMEOUT_S = 60.0
+MSE_RE = re.compile(r"MSE (\S+) m²")
+GIZMO_RED = np.array([255, 32, 96])  # drei PivotControls' x-axis colour (nothing else in the scene is near it)
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
+]
+
+
+def wait_for(cond, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while True:
+        value = cond()
+        if value:
+            return value
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def canvas_box(page) -> dict:
+    boxes = [c.bounding_box() for c in page.locator("canvas").all()]
+    boxes = [b for b in boxes if b and b["width"] > 0 and b["height"] > 0]
+    return max(boxes, key=lambda b: b["width"] * b["height"])
+
+
+def gizmo_pixels(page, box) -> int:
+    """Pixels of the 3D view near a transform handle's x-axis colour."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(page.screenshot(clip=box))).convert("RGB")).astype(int)
+    return int((np.abs(img - GIZMO_RED).max(axis=2) < 25).sum())
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
+    yield a
+    a.stop()
+
+
+def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
+    from playwright.sync_api import sync_playwright
+
+    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
+    errors: list[str] = []
+    try:
+        with sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                       headless=True, viewport=VIEWPORT)
+            try:
+                before = set(app.sessions)
+                page = ctx.new_page()
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+                (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+                s = app.sessions[cid]
+                assert s.runner.wait_idle(180)  # the first run may wait for a cold numba compile
+                page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
+                box = canvas_box(page)
+                time.sleep(1.0)
+                n0 = gizmo_pixels(page, box)  # the diamond: no handles (a few path or propeller pixels)
+
+                # switch to the minimum-snap trajectory: one handle per waypoint, drawn
+                dropdown = page.locator(f'[id="{s.panel.trajectory._impl.uuid}"]')
+                dropdown.scroll_into_view_if_needed()
+                dropdown.click()
+                page.get_by_role("option", name="Minimum-snap", exact=True).click()
+                wait_for(lambda: s.runner.wait_idle(1) and s.shown is not None
+                         and s.shown.scenario.trajectory.name == "minsnap", 30.0, "the minimum-snap run")
+                assert len(s.scene.waypoint_handles) == 4
+                page.get_by_text("minimum-snap", exact=False).first.wait_for(timeout=20000)
+                wait_for(lambda: gizmo_pixels(page, box) > n0 + 250, 30.0, "the waypoint handles in the WebGL canvas")
+
+                # fly all controllers: the side-by-side table appears
+                page.get_by_text("Compare controllers").click()  # open the folder
+                button = page.get_by_role("button", name="Fly all controllers")
+                button.scroll_into_view_if_needed()
+                button.click()
+                wait_for(lambda: s.compare_runner.wait_idle(1) and s.comparison_fresh, 60.0, "the comparison")
+                page.get_by_text("Controllers compared").wait_for(timeout=30000)
+                for name, r in s.comparison.results.items():
+                    assert r.metrics.mse_m2 == quadsim.simulate(r.scenario).metrics.mse_m2
+                    cell = page.get_by_role("cell", name=f"{r.metrics.mse_m2:.3e}", exact=True)
+                    cell.first.wait_for(timeout=20000)
+                    assert page.get_by_role("cell", name=name.upper(), exact=True).first.is_visible()
+                page.get_by_text(re.compile(r"Tracking error .* compared and pinned runs")).wait_for(timeout=20000)
+                time.sleep(1.0)  # the overlay plot and the three coloured paths render
+                page.close()
+            finally:
+                ctx.close()
+    finally:
+        shutil.rmtree(user_data, ignore_errors=True)
+    assert not errors, f"JavaScript errors in the page: {errors[:3]}"
