@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from apphelpers import wait_for
 
 import quadsim
 from app.plots import fmt_mse
@@ -55,16 +56,6 @@ def context():
         finally:
             ctx.close()
             shutil.rmtree(user_data, ignore_errors=True)
-
-
-def wait_for(cond, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = cond()
-        if value:
-            return value
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.05)
 
 
 @pytest.fixture
