@@ -875,18 +875,25 @@ class Panel:
             if any(getattr(gains, n)[a] != getattr(gains, n)[b] for n, a, b in pairs):
                 cb.value = False  # a file with unequal linked gains unlinks them
 
-    def load_gains(self, gains, name: str = "file", trajectory=None) -> None:
+    def load_gains(self, gains, name: str = "file", trajectory=None, disturbance=None) -> None:
         """A loaded gains file: shown, rerun, and what "Revert to loaded file" returns to. With a
-        trajectory (the file's [trajectory] table) that is shown too; ValueError naming
-        scenario.trajectory if the panel cannot show it (nothing changes then)."""
+        trajectory or a disturbance (the file's [trajectory] and [disturbance] tables) those are
+        shown too; ValueError naming the table if the panel cannot show it (nothing changes then)."""
         check_gains(gains)
         if trajectory is not None:
             self._check_trajectory(trajectory, "scenario.trajectory")
+        if disturbance is not None:
+            self._check_disturbance(disturbance, "disturbance")
         shape = self._shape_key()
         with self._lock:
             if trajectory is not None:
                 with self.muted():
                     self._write_trajectory(trajectory)
+            if disturbance is not None:
+                with self.muted():
+                    self.world.show(disturbance)
+                    self.world.preset.value = CUSTOM_WORLD
+                    self.world.refresh_label()
             self._register_load(gains, name)
             self.set_gains(gains, notify=False)
         self._after_load(shape)
@@ -923,9 +930,7 @@ class Panel:
         if sc.controller.name not in self.controllers:
             raise ValueError(f"scenario.controller: {sc.controller.name!r} was registered after this tab was built")
         d = sc.disturbance
-        if d.turbulence is not None and d.turbulence != quadsim.Turbulence(d.turbulence.severity):
-            raise ValueError("scenario.disturbance.turbulence: the app sets only the severity; fly this one with "
-                             "`quadsim run --scenario`")
+        self._check_disturbance(d, "scenario.disturbance")
         if sc.start_m is None and sc.stop_m is None:
             mode = START_STOP_OWN
         elif sc.start == REPORT_START and sc.stop == REPORT_STOP:
@@ -951,6 +956,13 @@ class Panel:
             self._register_load(sc.controller, name)
             self.set_gains(sc.controller, notify=False)
         self._after_load(shape)
+
+    @staticmethod
+    def _check_disturbance(d, where: str) -> None:
+        """ValueError naming `where` unless the Disturbances folder can show d exactly."""
+        if d.turbulence is not None and d.turbulence != quadsim.Turbulence(d.turbulence.severity):
+            raise ValueError(f"{where}.turbulence: the app sets only the severity; fly this one with "
+                             "`quadsim run --gains` or `--scenario`")
 
     def _check_trajectory(self, t, where: str) -> None:
         """ValueError naming `where` unless the panel can show trajectory t exactly, within the

@@ -948,12 +948,13 @@ class Session:
                         f"start {tuple(scenario.start)} → goal {tuple(scenario.stop)}")
             else:
                 gf = gains_file_from_toml(text)
-                self.panel.load_gains(gf.gains, name, trajectory=gf.trajectory)
-                what = f"{gf.gains.name.upper()} gains"
+                self.panel.load_gains(gf.gains, name, trajectory=gf.trajectory, disturbance=gf.disturbance)
+                parts = [f"{gf.gains.name.upper()} gains"]
                 if gf.trajectory is not None:
-                    what += f" and the {getattr(gf.trajectory, 'title', '') or gf.trajectory.name} trajectory"
+                    parts.append(f"the {getattr(gf.trajectory, 'title', '') or gf.trajectory.name} trajectory")
                 if gf.disturbance is not None:
-                    what += " (its [disturbance] table is not applied: the Disturbances folder sets the world)"
+                    parts.append("the world of its [disturbance] table")
+                what = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
         except Exception as exc:  # ValueError naming the fields; anything else must not go unseen either
             if not isinstance(exc, ValueError):
                 log.warning("loading %s failed: %s: %s", name, type(exc).__name__, exc)

@@ -156,22 +156,25 @@ class TunePanel:
             self._on_best(flown, r)
 
     def _done(self, job: TuneJob, res: TuneResult | None, error: str | None) -> None:
+        """The job ended: the sliders take its best gains, then the folder says so and is free for
+        the next run (`job` is cleared last, so a caller waiting for it sees the final state)."""
         with self._lock:
             if job is not self.job:
                 return
-            self.job = None
+        if res is not None:
+            self._apply(res.best_gains)
+        with self._lock:
             self.progress.visible = self.cancel_button.visible = False
             self.start_button.disabled = False
             if res is None:
                 self.status.content = f"⚠ auto-tune failed: {error}"
-                return
-            self.last = res
-        how = "cancelled; best so far" if res.stopped else "done"
-        ratio = res.start_cost / res.best_cost if res.best_cost > 0 else math.inf
-        self._apply(res.best_gains)
-        with self._lock:
-            self.undo_button.visible = True
-            self.status.content = (f"{how}: **{res.objective}** {res.best_mse_m2:.4g} m² (cost {res.best_cost:.4g}, "
-                                   f"{ratio:.3g}× below the start) after {res.evaluations} candidates, "
-                                   f"{res.runs_flown} runs in {res.wall_s:.1f} s. The sliders hold the result; "
-                                   "Undo goes back.")
+            else:
+                self.last = res
+                how = "cancelled; best so far" if res.stopped else "done"
+                ratio = res.start_cost / res.best_cost if res.best_cost > 0 else math.inf
+                self.undo_button.visible = True
+                self.status.content = (f"{how}: **{res.objective}** {res.best_mse_m2:.4g} m² (cost "
+                                       f"{res.best_cost:.4g}, {ratio:.3g}× below the start) after {res.evaluations} "
+                                       f"candidates, {res.runs_flown} runs in {res.wall_s:.1f} s. The sliders hold "
+                                       "the result; Undo goes back.")
+            self.job = None

@@ -52,3 +52,20 @@ def test_cancel_keeps_the_best_so_far_and_robust_needs_a_world(tab):
     assert t.last.stopped and t.last.evaluations < 2000 and "cancelled" in t.status.content
     wait_for(lambda: s.panel.gains() == t.last.best_gains)
     assert isinstance(s.panel.gains(), q.PDGains)
+
+
+def test_a_tuned_gains_file_brings_its_world(tab):
+    """`quadsim tune -o` writes the [disturbance] it tuned under; loading the file in the app sets
+    the Disturbances folder to it (and a world the folder cannot show is refused, named)."""
+    from quadsim.io import gains_to_toml
+
+    client, s = tab
+    world = q.Disturbance.preset("indoor").with_(seed=5)
+    gains = q.PDGains(kp_pos=(7.0, 9.0, 18.5))
+    client.upload(s.load_button, "robust.toml", gains_to_toml(gains, disturbance=world).encode())
+    wait_for(lambda: s.shown is not None and s.shown.scenario.controller == gains, 30)
+    assert s.panel.scenario().disturbance == world and s.shown.scenario.disturbance == world
+    odd = world.with_(turbulence=q.Turbulence("light", update_s=0.02))
+    client.upload(s.load_button, "odd.toml", gains_to_toml(q.PDGains(), disturbance=odd).encode())
+    wait_for(lambda: s.error is not None and "disturbance.turbulence" in s.error, 30)
+    assert s.panel.scenario().disturbance == world  # nothing changed
