@@ -30,6 +30,8 @@ _GRID = {"grid": {"stroke": "#eeeeee", "width": 0.5}, "ticks": {"size": 4, "widt
 _X_AXIS = {"label": "ω [rad/s]", **_GRID}
 
 
+MC_PLANTS = 100  # draws of the Monte-Carlo margins (≈ 0.5 s per analysis, off by default)
+
 def _series(label: str, color: str, *, dash: bool = False, width: float = 1.5) -> dict:
     s = {"label": label, "stroke": color, "width": width}
     if dash:
@@ -101,6 +103,10 @@ class AnalysisPanel:
         with self.folder:
             self.warning = gui.add_markdown("", visible=False)
             self.table = gui.add_markdown("*no analysis yet*")
+            self.mc_on = gui.add_checkbox(f"Margins over {MC_PLANTS} random plants", False,
+                                          hint="min and p5 of the margins when the plant's mass, inertia and kF "
+                                               "differ from the controller's model (σ 10 %, 10 %, 5 %; seeded)")
+            self.mc_table = gui.add_markdown("", visible=False)
             self.loop = gui.add_dropdown("Loop", PD_LOOPS, initial_value="z",
                                          hint="the loop of the Bode plot (where it is broken: see the docs)")
             empty = (np.array([W_MIN_RPS, 1e4]),) + (np.zeros(2),) * 2
@@ -146,6 +152,19 @@ class AnalysisPanel:
         self.poles.scales = _pole_scales(re, im)
         self.poles.data = (re, im)
 
+    def show_under_errors(self, em) -> None:
+        """The margins over random plants (a quadsim.analysis.ErrorMargins), or None: hidden."""
+        if em is None:
+            self.mc_table.visible = False
+            return
+        rows = ["| loop | PM min [°] | PM p5 [°] | GM min [dB] | GM p5 [dB] |", "|---|---|---|---|---|"]
+        for name, d in em.loops.items():
+            rows.append(f"| {name} | {_num(d['pm_deg_min'])} | {_num(d['pm_deg_p5'])} | {_num(d['gm_db_min'])} | "
+                        f"{_num(d['gm_db_p5'])} |")
+        sig = ", ".join(f"{k.removesuffix('_error')} {v:g} %" for k, v in em.sigma_pct.items() if v)
+        self.mc_table.content = f"<small>{em.n} plants (σ {sig}; seed {em.seed})</small>\n\n" + "\n".join(rows)
+        self.mc_table.visible = True
+
     def show_error(self, msg: str) -> None:
         """No analysis for the drawn scenario: say why (the plots are emptied)."""
         self.clear()
@@ -155,6 +174,7 @@ class AnalysisPanel:
 
     def clear(self) -> None:
         self._analysis = None
+        self.mc_table.visible = False
         self.table.content = "*no analysis yet*"
         self._warn([])
         x = np.array([W_MIN_RPS, 1e4])

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 import quadsim
-from app.analysis import AnalysisPanel
+from app.analysis import MC_PLANTS, AnalysisPanel
 from app.export import ExportResult, export_run, gains_text, new_export_dir, png_bytes
 from app.guard import install_guard
 from app.keys import KEYBOARD_FIX_HTML
@@ -80,7 +80,7 @@ from app.robustness import (
 from app.runner import Job, Runner
 from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
 from app.tuning import TunePanel
-from quadsim.analysis import analyze, step_response
+from quadsim.analysis import analyze, margins_under_errors, step_response
 from quadsim.compare import Comparison
 from quadsim.compare import scenarios as compare_scenarios
 from quadsim.controllers import REGISTRY
@@ -293,6 +293,7 @@ class Session:
         self.load_button.on_upload(self._load_gains)
         self.export_button.on_click(self._export)
         self.pin_button.on_click(lambda _e: self.pin_current())
+        self.analysis.mc_on.on_update(lambda _e: self._reanalyze())
         self.fly_all_button.on_click(lambda _e: self.fly_all())
         self.compare_clear.on_click(lambda _e: self.clear_comparison())
         self.panel.trajectory.on_update(lambda _e: self.aim_camera())
@@ -474,7 +475,15 @@ class Session:
         shown = self.shown
         if shown is None or shown.scenario != scenario:
             return None
-        return analyze(scenario)
+        a = analyze(scenario)
+        em = margins_under_errors(scenario, n=MC_PLANTS) if self.analysis.mc_on.value else None
+        return a, em
+
+    def _reanalyze(self) -> None:
+        """The analysis of the drawn run again (the Monte-Carlo margins were switched)."""
+        shown = self.shown
+        if shown is not None:
+            self.analysis_runner.submit(shown.scenario, t_event=time.time())
 
     def _apply_analysis(self, job: Job, analysis, error: str | None) -> None:
         """The linear analysis of a drawn run's scenario: shown only if that run is still drawn."""
@@ -486,7 +495,8 @@ class Session:
                 if error is not None:
                     self.analysis.show_error(error)
                 else:
-                    self.analysis.show(analysis)
+                    self.analysis.show(analysis[0])
+                    self.analysis.show_under_errors(analysis[1])
             self.client.flush()
             self.analysis_latencies_s.append(time.time() - job.t_event)
 

@@ -272,6 +272,27 @@ def test_analysis_follows_the_drawn_run(tab):
     assert s.latencies_s  # the run itself never waited for it
 
 
+def test_margins_over_random_plants_on_request(tab):
+    """The Monte-Carlo companion: off by default; switched on, the drawn run's margins over
+    MC_PLANTS plants appear, equal to the library's (the same seed)."""
+    from app.analysis import MC_PLANTS
+    from quadsim.analysis import margins_under_errors
+
+    _, s = tab
+    assert s.analysis_runner.wait_idle(30) and not s.analysis.mc_table.visible
+    s.analysis.mc_on.value = True
+    wait_for(lambda: s.analysis.mc_table.visible, 30, "the Monte-Carlo margins")
+    em = margins_under_errors(s.shown.scenario, n=MC_PLANTS)
+    z = em.loops["z"]
+    assert f"| z | {z['pm_deg_min']:.1f} | {z['pm_deg_p5']:.1f} |" in s.analysis.mc_table.content
+    s.analysis.mc_on.value = False
+    s.panel.controller.value = s.panel.controller.options[2]  # SE(3): a new run, no Monte-Carlo margins
+    settle(s)
+    assert s.analysis_runner.wait_idle(30)
+    wait_for(lambda: s.analysis._analysis is not None and s.analysis._analysis.controller == "se3", 30)
+    assert not s.analysis.mc_table.visible
+
+
 def test_a_step_test_shows_its_step_metrics(tab):
     _, s = tab
     s.panel.trajectory.value = "Step"
