@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from quadsim.analysis import GM_WARN_DB, PD_LOOPS, PM_WARN_DEG, W_MIN_RPS, Analysis
+from quadsim.controllers import label_of
 
 BODE_POINTS = 400
 TITLE = "Analysis"
@@ -55,7 +56,7 @@ def margins_markdown(analysis: Analysis) -> str:
                      f"{_num(m.wc_rps, 1.0, '.4g')} |")
     s = analysis.settings
     lag = f", motor lag τ {1e3 * s['motor_tau_s']:.3g} ms" if s.get("motor_tau_s") else ""
-    lines += ["", f"<small>{analysis.controller.upper()} at hover; delay (hold + latency) "
+    lines += ["", f"<small>{label_of(analysis.controller)} at hover; delay (hold + latency) "
                   f"{1e3 * s['inner_delay_s']:.3g} ms inner, {1e3 * s['outer_delay_s']:.3g} ms outer{lag}. "
                   f"DM: the extra delay the loop tolerates.</small>"]
     return "\n".join(lines)

@@ -89,7 +89,6 @@ STEP_DEFAULT = Step.along("z", 0.5)  # the step test a tab starts with
 OPTIONAL = ".set"  # inputs[trajectory][field + OPTIONAL]: the "Set …" checkbox of an optional parameter
 
 # Small display hooks (anything not named here gets a generated label).
-SHORT_NAMES = {"pd": "PD", "lqr": "LQR", "se3": "SE(3)"}  # controller dropdown (default: spec.title)
 PRESET_LABELS = {("pd", "report"): "report Table 1", ("lqr", "report"): "report (Table 2)"}
 RESET_LABELS = {"pd": "Reset to Table 1"}  # one-preset controllers: the reset button (default "Reset to <preset>")
 PARAM_CHOICES = {"yaw_mode": YAW_MODES}  # options of 'choice' trajectory parameters without metadata choices
@@ -195,8 +194,8 @@ def _cap(text: str) -> str:
 
 
 def controller_label(spec: ControllerSpec) -> str:
-    """The controller's dropdown entry: a short name (PD, LQR, SE(3)) or its title."""
-    return SHORT_NAMES.get(spec.name, spec.title or spec.name)
+    """The controller's dropdown entry: its short label (PD, LQR, SE(3)) or its title."""
+    return spec.label or spec.title or spec.name
 
 
 def preset_label(controller: str, preset: str) -> str:

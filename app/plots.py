@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 import quadsim
+from quadsim.controllers import label_of
 
 MAX_POINTS = 400
 HEIGHT_PX = 170
@@ -118,7 +119,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         lines += ["", step_markdown(step)]
     for w in warnings_of(result):
         lines += ["", f'<span style="color:#b26a00">⚠ {html.escape(w)}</span>']
-    lines += ["", f"<small>{sc.controller.name.upper()} · {html.escape(course_name(result))} · "
+    lines += ["", f"<small>{label_of(sc.controller.name)} · {html.escape(course_name(result))} · "
                   f"start {_pt(sc.start)} → goal {_pt(sc.stop)}</small>"]
     return "\n".join(lines)
 

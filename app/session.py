@@ -83,7 +83,7 @@ from app.tuning import TunePanel
 from quadsim.analysis import analyze, margins_under_errors, step_response
 from quadsim.compare import Comparison
 from quadsim.compare import scenarios as compare_scenarios
-from quadsim.controllers import REGISTRY
+from quadsim.controllers import REGISTRY, label_of
 from quadsim.io import gains_file_from_toml, scenario_from_json
 
 log = logging.getLogger(__name__)
@@ -137,7 +137,7 @@ def _no_run_markdown(last: quadsim.Result | None) -> str:
     grey = ""
     if last is not None:
         sc = last.scenario
-        grey = (f" Grey in the 3D view: the last run ({sc.controller.name.upper()}, "
+        grey = (f" Grey in the 3D view: the last run ({label_of(sc.controller.name)}, "
                 f"{html.escape(course_name(last))}), for comparison.")
     return f"**No run**: the controls describe no valid flight (see the error below).{grey}"
 
@@ -219,7 +219,7 @@ class Session:
                                                       f"up to {MAX_PINS}) to compare later runs with it")
                 self.fly_all_button = gui.add_button(
                     "Fly all controllers", hint="fly the scenario of the controls with every controller ("
-                    + ", ".join(n.upper() for n in REGISTRY) + "), each with the gains its folder holds")
+                    + ", ".join(label_of(n) for n in REGISTRY) + "), each with the gains its folder holds")
                 self.compare_clear = gui.add_button("Clear", hint="remove pinned and compared runs")
                 self.compare_md = gui.add_markdown("", visible=False)
             self.overlay = OverlayPlot(gui, self.compare_folder, title=OVERLAY_TITLE)
@@ -642,7 +642,7 @@ class Session:
             self._n_pins += 1
             used = {c for _, c, _ in self.pins[-(MAX_PINS - 1):]}
             color = next((c for c in PIN_COLORS if c not in used), PIN_COLORS[0])
-            label = f"pin {self._n_pins}: {name.upper()}" + (f" {preset}" if preset else "")
+            label = f"pin {self._n_pins}: {label_of(name)}" + (f" {preset}" if preset else "")
             self.pins = [*self.pins, (label, color, shown)][-MAX_PINS:]
             with self.client.atomic():
                 self._draw_lab()
@@ -679,8 +679,8 @@ class Session:
                 sc = first.scenario
                 head = (f"**Controllers compared**: {html.escape(course_name(first))}, start {tuple(sc.start)} → "
                         f"goal {tuple(sc.stop)}")
-            legend = " · ".join(_swatch(controller_color(n), n.upper()) for n in c.results)
-            parts += [head, "", legend, "", Comparison({n.upper(): r for n, r in c.results.items()}).markdown()]
+            legend = " · ".join(_swatch(controller_color(n), label_of(n)) for n in c.results)
+            parts += [head, "", legend, "", c.markdown()]
         self.compare_md.content = "\n".join(parts) + self._pins_markdown()
         self.compare_md.visible = bool(self.compare_md.content)
 
@@ -699,9 +699,9 @@ class Session:
         pins (lock held)."""
         series = []
         if self.comparison_fresh:
-            series = [(n.upper(), controller_color(n), r) for n, r in self.comparison.results.items()]
+            series = [(label_of(n), controller_color(n), r) for n, r in self.comparison.results.items()]
         elif self.pins and self.shown is not None:
-            series = [(f"drawn run ({self.shown.scenario.controller.name.upper()})", CURRENT_COLOR, self.shown)]
+            series = [(f"drawn run ({label_of(self.shown.scenario.controller.name)})", CURRENT_COLOR, self.shown)]
         series += [(label, color, r) for label, color, r in self.pins]
         if series or self.overlay.plot is not None:
             self.overlay.show(series, self._t)
@@ -954,12 +954,12 @@ class Session:
                 scenario = scenario_from_json(text, source=name)
                 self.panel.load_scenario(scenario, name)
                 title = getattr(scenario.trajectory, "title", "") or scenario.trajectory.name
-                what = (f"the run: {scenario.controller.name.upper()}, {title}, "
+                what = (f"the run: {label_of(scenario.controller.name)}, {title}, "
                         f"start {tuple(scenario.start)} → goal {tuple(scenario.stop)}")
             else:
                 gf = gains_file_from_toml(text)
                 self.panel.load_gains(gf.gains, name, trajectory=gf.trajectory, disturbance=gf.disturbance)
-                parts = [f"{gf.gains.name.upper()} gains"]
+                parts = [f"{label_of(gf.gains.name)} gains"]
                 if gf.trajectory is not None:
                     parts.append(f"the {getattr(gf.trajectory, 'title', '') or gf.trajectory.name} trajectory")
                 if gf.disturbance is not None:

@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 
 import quadsim
+from quadsim.controllers import label_of
 from quadsim.tune import OBJECTIVES, TuneResult, tune
 
 log = logging.getLogger(__name__)
@@ -113,7 +114,7 @@ class TunePanel:
             self.progress.visible = self.cancel_button.visible = True
             self.start_button.disabled = True
             self.undo_button.visible = False
-            self.status.content = (f"tuning **{sc.controller.name.upper()}** on the {sc.trajectory.title} for "
+            self.status.content = (f"tuning **{label_of(sc.controller.name)}** on the {sc.trajectory.title} for "
                                    f"**{objective}**, {self.budget.value} candidates …")
             self.job.start()
 

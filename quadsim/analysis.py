@@ -85,6 +85,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from quadsim.controllers.lqr import hover_linearization
+from quadsim.controllers.registry import label_of
 from quadsim.params import Vehicle
 
 PM_WARN_DEG = 30.0
@@ -698,7 +699,7 @@ class Analysis:
         """A plain-text table of the margins, the slowest and fastest poles, and the warnings."""
         head = f"{'loop':<8}{'GM [dB]':>9}{'PM [deg]':>10}{'DM [ms]':>9}{'wc [rad/s]':>12}{'w180 [rad/s]':>14}" \
                f"{'PM no delay':>13}"
-        lines = [f"{self.controller.upper()} loops at hover ({self._setting_text()})", head, "-" * len(head)]
+        lines = [f"{label_of(self.controller)} loops at hover ({self._setting_text()})", head, "-" * len(head)]
         for name, m in self.loops.items():
             lines.append(f"{name:<8}{_fmt(m.gm_db):>9}{_fmt(m.pm_deg):>10}{_fmt(m.dm_s, 1e3, 2):>9}"
                          f"{_fmt(m.wc_rps, 1.0, 2):>12}{_fmt(m.wpc_rps, 1.0, 1):>14}{_fmt(m.pm_deg_no_delay):>13}")
@@ -806,7 +807,7 @@ class ErrorMargins:
     def format_table(self) -> str:
         head = f"{'loop':<8}{'PM min':>9}{'PM p5':>9}{'GM min':>9}{'GM p5':>9}{'DM min [ms]':>13}"
         sig = ", ".join(f"{k.removesuffix('_error')} {v:g} %" for k, v in self.sigma_pct.items() if v)
-        lines = [f"{self.controller.upper()} margins over {self.n} plants (σ: {sig or 'none'}; seed {self.seed})",
+        lines = [f"{label_of(self.controller)} margins over {self.n} plants (σ: {sig or 'none'}; seed {self.seed})",
                  head, "-" * len(head)]
         for k, d in self.loops.items():
             lines.append(f"{k:<8}{_fmt(d['pm_deg_min']):>9}{_fmt(d['pm_deg_p5']):>9}{_fmt(d['gm_db_min']):>9}"

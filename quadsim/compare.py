@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from quadsim.controllers import REGISTRY, spec_of
+from quadsim.controllers import REGISTRY, label_of, spec_of
 from quadsim.simulate import Result, Scenario, simulate
 
 COLUMNS = (("controller", "controller", ""), ("status", "status", ""), ("mse_m2", "MSE", "m²"),
@@ -54,7 +54,7 @@ class Comparison:
         for row in self.rows():
             cells = []
             for key, _, _ in COLUMNS:
-                val = row[key]
+                val = row[key] if key != "controller" else label_of(row[key])
                 if isinstance(val, float):
                     cells.append("n/a" if not math.isfinite(val) else f"{val:.3g}" if key != "mse_m2" else f"{val:.3e}")
                 else:

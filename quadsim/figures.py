@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
+from quadsim.controllers import label_of
 from quadsim.simulate import Result
 
 __all__ = [
@@ -94,7 +95,7 @@ def _bottom_legend(fig: Figure, ncols: int, handles=None) -> None:
 
 def _label(result: Result) -> str:
     sc = result.scenario
-    return f"{sc.controller.name.upper()} · {sc.trajectory.name or type(sc.trajectory).__name__}"
+    return f"{label_of(sc.controller.name)} · {sc.trajectory.name or type(sc.trajectory).__name__}"
 
 
 def _title(result: Result) -> str:
@@ -319,10 +320,10 @@ def figure_comparison(comparison) -> Figure:
     for i, (name, r) in enumerate(results):
         c = f"C{i}"
         p = _finite(r.pos_m)
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, linewidth=1.4, label=name.upper())
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, linewidth=1.4, label=label_of(name))
         ax_e.plot(r.t_s, np.linalg.norm(_finite(r.pos_m - r.ref.pos_m), axis=1), color=c, linewidth=1.4,
-                  label=name.upper())
-        names.append(name.upper())
+                  label=label_of(name))
+        names.append(label_of(name))
         mses.append(r.metrics.mse_m2 if math.isfinite(r.metrics.mse_m2) and r.metrics.mse_m2 > 0 else np.nan)
     ax3.set_xlabel("x [m]")
     ax3.set_ylabel("y [m]")

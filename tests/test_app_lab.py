@@ -17,7 +17,7 @@ from viser import _messages
 import quadsim
 from app.testing import HeadlessClient
 from quadsim.compare import scenarios as compare_scenarios
-from quadsim.controllers import REGISTRY
+from quadsim.controllers import REGISTRY, label_of
 from quadsim.io import gains_file_from_toml
 from quadsim.trajectories import MinimumSnap, Step
 
@@ -147,13 +147,13 @@ def test_compare_flies_every_controller_and_a_change_marks_it_stale(tab):
         ref = quadsim.simulate(scn)
         assert r.metrics.mse_m2 == ref.metrics.mse_m2
         assert f"{ref.metrics.mse_m2:.3e}" in md, (name, md)
-        assert f"| {name.upper()} |" in md
+        assert f"| {label_of(name)} |" in md
     assert c.results["pd"].metrics == s.shown.metrics  # the drawn controller's run is the drawn run
     # 3D: one coloured path per controller, distinct colours; the overlay plot: one series each
     nodes = s.scene._run_nodes["compare"]
     assert len(nodes) == 3 and all(h.visible for _, _, h in nodes)
     assert len({rgb for _, rgb, _ in nodes}) == 3
-    assert s.overlay.labels == ("PD", "LQR", "SE3")
+    assert s.overlay.labels == ("PD", "LQR", "SE(3)")
     t, *ys = s.overlay.series_data
     assert len(ys) == 3 and len(t) <= 401
     k = len(t) // 3

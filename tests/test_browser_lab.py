@@ -17,6 +17,7 @@ from apphelpers import wait_for
 
 import quadsim
 from app.server import create_app
+from quadsim.controllers import label_of
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
@@ -98,7 +99,7 @@ def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
                     assert r.metrics.mse_m2 == quadsim.simulate(r.scenario).metrics.mse_m2
                     cell = page.get_by_role("cell", name=f"{r.metrics.mse_m2:.3e}", exact=True)
                     cell.first.wait_for(timeout=20000)
-                    assert page.get_by_role("cell", name=name.upper(), exact=True).first.is_visible()
+                    assert page.get_by_role("cell", name=label_of(name), exact=True).first.is_visible()
                 page.get_by_text(re.compile(r"Tracking error .* compared and pinned runs")).wait_for(timeout=20000)
                 time.sleep(1.0)  # the overlay plot and the three coloured paths render
                 page.close()

@@ -21,7 +21,7 @@ def test_each_controller_flies_the_same_scenario():
     np.testing.assert_array_equal(c.results["pd"].pos_m, q.simulate(base).pos_m)
     rows = {r["controller"]: r for r in c.rows()}
     assert rows["se3"]["mse_m2"] < rows["pd"]["mse_m2"]
-    assert "| se3 |" in c.markdown() and "| pd |" in c.markdown()
+    assert "| SE(3) |" in c.markdown() and "| PD |" in c.markdown()
 
 
 def test_bad_requests_name_the_field():

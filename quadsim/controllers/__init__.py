@@ -9,14 +9,14 @@ checking every field) and its presets. Registered here: pd, lqr, se3.
 from quadsim.controllers.base import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS, controller_inner, controller_outer
 from quadsim.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.controllers.pd import PDGains
-from quadsim.controllers.registry import REGISTRY, ControllerSpec, gain_fields, register, spec_of
+from quadsim.controllers.registry import REGISTRY, ControllerSpec, gain_fields, label_of, register, spec_of
 from quadsim.controllers.se3 import SE3Gains
 
-register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"),
+register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"), label="PD",
                         link=(("kp_att", (0, 1)), ("kd_att", (0, 1)))))
-register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, ("report", "tuned")))
+register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, ("report", "tuned"), label="LQR"))
 register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, ("crazyflie",),
-                        link=(("kr", (0, 1)), ("kw", (0, 1))), tune_log=True))
+                        link=(("kr", (0, 1)), ("kw", (0, 1))), tune_log=True, label="SE(3)"))
 
 CONTROLLERS = {name: spec.gains for name, spec in REGISTRY.items()}
 GAINS_TYPES = tuple(CONTROLLERS.values())
@@ -33,5 +33,5 @@ def default_gains(name: str, preset: str | None = None):
 __all__ = [
     "CONTROLLERS", "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "ControllerSpec", "GAINS_TYPES", "LQRDesign", "LQRGains",
     "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "controller_inner", "controller_outer", "default_gains",
-    "gain_fields", "hover_linearization", "lqr_gain", "register", "spec_of",
+    "gain_fields", "hover_linearization", "label_of", "lqr_gain", "register", "spec_of",
 ]

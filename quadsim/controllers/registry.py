@@ -44,6 +44,7 @@ class ControllerSpec:
     presets: tuple[str, ...]
     link: tuple = ()
     tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.tune)
+    label: str = ""  # the short display name (PD, LQR, SE(3)); default: the name in capitals
 
     def preset(self, name: str | None = None):
         """The gains of preset `name` (None: the default preset)."""
@@ -58,6 +59,15 @@ def register(spec: ControllerSpec) -> ControllerSpec:
         raise ValueError(f"controller: {spec.name!r} is already registered")
     REGISTRY[spec.name] = spec
     return spec
+
+
+def label_of(name: str) -> str:
+    """The display name of controller `name`: its spec's label, else the name in capitals; any
+    other text (an unregistered name, a pinned run's label) unchanged."""
+    spec = REGISTRY.get(name)
+    if spec is None:
+        return str(name)
+    return spec.label or spec.name.upper()
 
 
 def spec_of(name: str) -> ControllerSpec:
