@@ -924,6 +924,10 @@ class Panel:
         if sc.config != quadsim.SimConfig():
             raise ValueError("scenario.config: the app uses the default rates and limits; fly this configuration "
                              "with `quadsim run --scenario`")
+        for f in ("initial_euler_rad", "initial_velocity_mps"):
+            if getattr(sc, f) is not None:
+                raise ValueError(f"scenario.{f}: the app starts level and at rest; fly this initial state with "
+                                 "`quadsim run --scenario`")
         self._check_trajectory(sc.trajectory, "scenario.trajectory")
         check_gains(sc.controller)
         if sc.controller.name not in self.controllers:

@@ -572,12 +572,22 @@ class Session:
     # ---- compare controllers ---------------------------------------------------------------------
 
     def _controls_changed(self, scenario: quadsim.Scenario | None) -> None:
-        """Every panel read (request_run): a comparison of another scenario becomes stale."""
+        """Every panel read (request_run): a comparison of another scenario becomes stale, and so
+        does one whose other controllers' folders changed ("Fly all" flew their gains too). The
+        panel is read before the session lock is taken (the lock order)."""
+        plan = self._compare_plan
+        if plan is None or self.compare_stale or self.closed:
+            return
+        stale = scenario is None or plan.get(scenario.controller.name) != scenario
+        if not stale:
+            try:
+                stale = any(plan[name].controller != self.panel.gains_of(name) for name in plan)
+            except ValueError:
+                stale = True
+        if not stale:
+            return
         with self._lock:
-            plan = self._compare_plan
-            if plan is None or self.compare_stale or self.closed:
-                return
-            if scenario is None or plan.get(scenario.controller.name) != scenario:
+            if self._compare_plan is plan and not self.compare_stale and not self.closed:
                 self.compare_stale = True
                 with self.client.atomic():
                     self._draw_lab()

@@ -108,6 +108,7 @@ class TunePanel:
                                        "folder (in a calm world every run is the nominal one)")
                 return
             self.before = sc.controller
+            self.last, self._last_flown = None, 0.0  # the new job's own best-so-far
             self.job = TuneJob(sc, objective, int(self.budget.value), on_generation=self._generation,
                                on_done=self._done)
             self.progress.value = 0.0

@@ -176,8 +176,12 @@ def step_response(result) -> dict | None:
     if not axis:
         return None
     if axis == "yaw":
+        # the laws wrap the yaw error and turn the short way: the step is wrap(size), |·| ≤ π
         y = np.unwrap(result.euler_rad[:, 2])
-        y_from, y_to = traj.yaw_rad, traj.yaw_to_rad
+        y_from = traj.yaw_rad
+        y_to = y_from + math.remainder(traj.yaw_to_rad - traj.yaw_rad, 2.0 * math.pi)
+        if y_to == y_from:
+            return None
     else:
         i = "xyz".index(axis)
         y, y_from, y_to = result.pos_m[:, i], traj.from_m[i], traj.to_m[i]

@@ -111,7 +111,7 @@ def _add_scenario_args(run) -> None:
                    help="a 1−cos gust: amplitude [m/s], start [s], length [s]")
     d.add_argument("--turbulence", choices=list(W20_KT), default=None, help="Dryden turbulence (MIL-F-8785C)")
     for opt, unit, what in (("--noise-pos", "M", "position"), ("--noise-vel", "M/S", "velocity"),
-                            ("--noise-att", "RAD", "attitude (each Z-X-Y angle)"),
+                            ("--noise-att", "RAD", "attitude (a body-frame rotation, σ per axis)"),
                             ("--noise-rate", "RAD/S", "body rates")):
         d.add_argument(opt, type=float, default=None, metavar=unit, help=f"σ of the noise on the measured {what}")
     d.add_argument("--latency-ms", type=float, default=None, metavar="MS", help="measurement latency [ms]")
@@ -259,7 +259,7 @@ def _build_parser() -> _Parser:
                     help="nominal: the scenario's own world; robust-*: the mean / 95th percentile over --runs "
                          "Monte-Carlo runs under the disturbance (the same random streams for every candidate)")
     tu.add_argument("--budget", type=_nonneg_int, default=2000, metavar="EVALS",
-                    help="candidates to fly (default 2000)")
+                    help="candidates to fly at most (default 2000)")
     tu.add_argument("--runs", type=_nonneg_int, default=16,
                     help="Monte-Carlo runs per candidate (robust objectives; default 16)")
     tu.add_argument("--tune-seed", type=_nonneg_int, default=0, metavar="S",
@@ -267,7 +267,8 @@ def _build_parser() -> _Parser:
     tu.add_argument("--method", choices=["cma-es", "random"], default="cma-es",
                     help="cma-es, or random search with the same budget (the baseline)")
     tu.add_argument("-o", "--output", metavar="FILE", default=None, help="write the best gains as a gains TOML file "
-                    "(with the scenario's trajectory and disturbance tables)")
+                    "(with the scenario's trajectory and disturbance tables) and FILE.scenario.json, the whole "
+                    "scenario with them (start/stop, plant errors, rates too)")
     tu.add_argument("--json", action="store_true", help="print one JSON object")
     _add_cluster_args(tu)
 
@@ -504,13 +505,17 @@ def _cmd_tune(ns) -> int:
             bar.close()
     doc = res.summary()
     if ns.output:
+        from pathlib import Path
+
         text = io.gains_to_toml(res.best_gains, trajectory=sc.trajectory, disturbance=sc.disturbance)
+        whole = Path(ns.output).with_suffix(".scenario.json")
         try:
             with open(ns.output, "w", encoding="utf-8") as fh:
                 fh.write(text)
         except OSError as exc:
             raise ValueError(f"output: cannot write {ns.output}: {exc.strerror or exc}") from None
-        doc["output"] = ns.output
+        io.save_scenario(whole, sc.with_(controller=res.best_gains))
+        doc["output"], doc["scenario_file"] = ns.output, str(whole)
     if ns.json:
         print(io.dumps_json(doc))
     else:
@@ -518,7 +523,9 @@ def _cmd_tune(ns) -> int:
         print(f"{res.method} {res.objective}: best {res.best_cost:.4e} m² (start {res.start_cost:.4e}), "
               f"{res.evaluations} evaluations, {res.runs_flown} runs in {res.wall_s:.1f} s{how}")
         if ns.output:
-            print(f"  wrote {ns.output}")
+            print(f"  wrote {ns.output} (gains, trajectory, world) and {doc['scenario_file']} (the whole scenario: "
+                  f"`quadsim {'run' if res.objective == 'nominal' else 'montecarlo --runs ' + str(res.runs)} "
+                  f"--scenario {doc['scenario_file']}` reproduces it, whatever other options were given)")
     return 130 if res.stopped else 0
 
 

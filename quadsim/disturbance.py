@@ -100,10 +100,11 @@ class Turbulence:
 class Disturbance:
     """What the world does to a flight. wind_mps (3,): constant wind in W [m/s]; gust, turbulence
     (None: none); noise_*: σ of the Gaussian noise added to what the controller measures, at every
-    controller update: position [m], velocity [m/s], attitude (each Z-X-Y angle) [rad], body rates
-    [rad/s]; latency_s: the controller sees the state this long ago (a whole number of physics
-    steps); seed: with the run index, all the randomness. Drag acts on the velocity relative to
-    the air. Motor lag is a property of the plant (`Vehicle.motor_lag_per_s`)."""
+    controller update: position [m], velocity [m/s], attitude (a body-frame rotation of the
+    measured quaternion, σ per axis) [rad], body rates [rad/s]; latency_s: the controller sees
+    the state this long ago (a whole number of physics steps); seed: with the run index, all the
+    randomness. Drag acts on the velocity relative to the air. Motor lag is a property of the
+    plant (`Vehicle.motor_lag_per_s`)."""
 
     wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust: Gust | None = None

@@ -44,6 +44,9 @@ def _snap_hessian() -> np.ndarray:
 _H = _snap_hessian()
 
 
+MAX_WAYPOINTS = 100
+
+
 def _waypoints(waypoints) -> np.ndarray:
     try:
         w = np.array(waypoints, dtype=float)
@@ -53,6 +56,9 @@ def _waypoints(waypoints) -> np.ndarray:
         raise ValueError(f"trajectory.waypoints: expected shape (n, 3), got {w.shape}")
     if w.shape[0] < 2:
         raise ValueError(f"trajectory.waypoints: need at least 2 waypoints, got {w.shape[0]}")
+    if w.shape[0] > MAX_WAYPOINTS:
+        raise ValueError(f"trajectory.waypoints: at most {MAX_WAYPOINTS} waypoints (the dense KKT solve grows with "
+                         f"their cube: 100 take ~0.2 s), got {w.shape[0]}")
     if not np.all(np.isfinite(w)):
         raise ValueError("trajectory.waypoints: must be finite")
     return w

@@ -101,19 +101,23 @@ class DaskRunner:
             if scheduler is not None:
                 try:
                     client = Client(scheduler, timeout="10s")
-                except OSError as exc:
-                    raise ValueError(f"scheduler: cannot connect to {scheduler}: {exc}") from None
+                except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address
+                    raise ValueError(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
             else:
                 import os
 
-                n = workers or os.cpu_count() or 1
-                if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
                     raise ValueError(f"workers: expected an integer ≥ 1, got {workers!r}")
+                n = workers or os.cpu_count() or 1
                 self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                              dashboard_address=None, host="127.0.0.1")
                 client = Client(self._cluster)
         self.client = client
-        client.wait_for_workers(1, timeout=60)
+        try:
+            client.wait_for_workers(1, timeout=60)
+        except (TimeoutError, OSError) as exc:
+            self.close()
+            raise ValueError(f"scheduler: no worker joined the cluster within 60 s ({exc})") from None
         self.warm()
 
     def warm(self) -> None:
@@ -302,6 +306,10 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
     if random is not None:
         if isinstance(random, bool) or not isinstance(random, int) or random < 1:
             raise ValueError(f"random: expected an integer ≥ 1, got {random!r}")
+    points_n = random if random is not None else math.prod(v.n for v in vary)
+    if points_n * seeds > MAX_SWEEP_RUNS:
+        raise ValueError(f"sweep: {points_n * seeds} runs exceed the limit of {MAX_SWEEP_RUNS}")
+    if random is not None:
         rng = np.random.default_rng(sample_seed)
         cols = []
         for v in vary:
@@ -314,8 +322,6 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
         grids = np.meshgrid(*[v.values() for v in vary], indexing="ij")
         points = np.column_stack([g.reshape(-1) for g in grids])
     total = len(points) * seeds
-    if total > MAX_SWEEP_RUNS:
-        raise ValueError(f"sweep: {total} runs exceed the limit of {MAX_SWEEP_RUNS}")
     cands = [_with(base, located, p) for p in points]  # each gains record is checked here
     gains = [g for g in cands for _ in range(seeds)]
     run_indices = list(range(seeds)) * len(cands)

@@ -28,7 +28,7 @@ from quadsim import _validate as v
 REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP = 0, 3, 6, 9, 12
 REF_YAW, REF_YAW_RATE, REF_YAW_ACC, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 15, 16, 17, 18, 19, 20
 YAW_MODES = ("constant", "velocity")
-_MOVING_MPS = 1e-3  # below this horizontal speed the "velocity" yaw holds the nearest moving heading
+_MOVING_MPS = 0.05  # below this horizontal speed the "velocity" yaw holds the last moving heading
 
 
 def param(default, *, unit: str, lo: float | None = None, hi: float | None = None, label: str = "",
@@ -143,21 +143,19 @@ class Trajectory:
         return FlatOutputs(t, pos, vel, acc, jerk, snap, yaw, rate, yacc)
 
     @functools.cached_property
-    def _rest_headings(self) -> tuple[float, float]:
-        """Heading [rad] of the first and the last moving instant (where the horizontal speed
-        exceeds _MOVING_MPS), on a 10 000-point grid; (0, 0) for a path that never moves sideways."""
+    def _moving_headings(self) -> tuple[np.ndarray, np.ndarray]:
+        """(times [s], headings [rad]) of the instants of a 10 001-point grid over the duration
+        where the horizontal speed exceeds _MOVING_MPS (empty for a path that never moves sideways)."""
         t = np.linspace(0.0, self.duration_s, 10001)
         vel = self._flat(t)[1]
-        moving = np.flatnonzero(np.hypot(vel[:, 0], vel[:, 1]) > _MOVING_MPS)
-        if moving.size == 0:
-            return 0.0, 0.0
-        a, b = vel[moving[0]], vel[moving[-1]]
-        return math.atan2(a[1], a[0]), math.atan2(b[1], b[0])
+        moving = np.hypot(vel[:, 0], vel[:, 1]) > _MOVING_MPS
+        return t[moving], np.arctan2(vel[moving, 1], vel[moving, 0])
 
     def _heading(self, t, vel, acc, jerk):
         """Yaw along the horizontal velocity, ψ = atan2(ẏ, ẋ) + yaw_rad, with ψ̇ = (ẋÿ − ẏẍ)/D and
-        ψ̈ = ((ẋy⃛ − ẏx⃛)·D − (ẋÿ − ẏẍ)·Ḋ)/D², D = ẋ² + ẏ². Where the path is (nearly) at rest
-        sideways the heading of the nearest moving instant is held (rates 0)."""
+        ψ̈ = ((ẋy⃛ − ẏx⃛)·D − (ẋÿ − ẏẍ)·Ḋ)/D², D = ẋ² + ẏ². Below a horizontal speed of
+        _MOVING_MPS the heading of the last moving instant before t is held (before any motion: the
+        first one's; rates 0): a hover, a vertical climb or a turn-around does not spin the vehicle."""
         vx, vy, ax, ay, jx, jy = vel[:, 0], vel[:, 1], acc[:, 0], acc[:, 1], jerk[:, 0], jerk[:, 1]
         d = vx * vx + vy * vy
         moving = np.sqrt(d) > _MOVING_MPS
@@ -165,8 +163,11 @@ class Trajectory:
         num = vx * ay - vy * ax
         rate = np.where(moving, num / ds, 0.0)
         yacc = np.where(moving, ((vx * jy - vy * jx) * ds - num * 2.0 * (vx * ax + vy * ay)) / ds**2, 0.0)
-        first, last = self._rest_headings
-        held = np.where(t < 0.5 * self.duration_s, first, last)
+        tm, hm = self._moving_headings
+        if len(tm):
+            held = hm[np.clip(np.searchsorted(tm, t, side="right") - 1, 0, len(tm) - 1)]
+        else:
+            held = np.zeros(t.shape)
         yaw = np.where(moving, np.arctan2(vy, vx), held) + self.yaw_rad
         return np.arctan2(np.sin(yaw), np.cos(yaw)), rate, yacc
 
@@ -335,6 +336,8 @@ class MinimumSnap(Trajectory):
                              f"{v._short(self.waypoints)}") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
             raise ValueError(f"trajectory.waypoints: expected at least 2 points of 3 numbers, got shape {pts.shape}")
+        if pts.shape[0] > minsnap.MAX_WAYPOINTS:
+            raise ValueError(f"trajectory.waypoints: at most {minsnap.MAX_WAYPOINTS} waypoints, got {pts.shape[0]}")
         if not np.all(np.isfinite(pts)):
             raise ValueError("trajectory.waypoints: must be finite")
         object.__setattr__(self, "waypoints", tuple(tuple(float(c) for c in p) for p in pts))

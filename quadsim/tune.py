@@ -12,7 +12,8 @@ Objectives (lower is better), each a cost per candidate:
     robust-p95   their 95th percentile
 Every candidate flies the same random streams (common random numbers), so candidates differ by
 their gains only. The cost of one run is its MSE [m²] times (1 + SAT_WEIGHT · the share of samples
-with a rotor at a limit); a diverged run costs DIVERGED_COST. Each generation is one compiled batch
+with a rotor at a limit); a diverged run costs DIVERGED_COST, more than any run that stays within
+the divergence bound can cost. Each generation is one compiled batch
 (`batch.simulate_batch`) on all cores.
 
     >>> from quadsim.tune import tune
@@ -35,7 +36,7 @@ from quadsim.simulate import Scenario
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
 SAT_WEIGHT = 20.0  # cost = MSE·(1 + SAT_WEIGHT·share of samples with a rotor at a limit)
-DIVERGED_COST = 100.0  # [m²] = the default divergence bound squared: worse than any flown run
+DIVERGED_COST = 1e4  # [m²]: above any flown run's cost, at most (1 + SAT_WEIGHT)·(10 m bound)² = 2100
 LOG_FLOOR = 1e-3  # a log-space gain's lower bound, as a fraction of its upper bound, when the metadata says 0
 
 
@@ -135,7 +136,8 @@ class TuneResult:
     statistic of the plain MSE of the best gains (nominal: the run's MSE, what `quadsim run` prints;
     robust-mean / -p95: the mean / 95th percentile over the runs, what `quadsim montecarlo --runs`
     prints; equal to best_cost when no rotor saturates and no run diverges); start_cost (of the starting gains);
-    evaluations (candidates flown), runs_flown, wall_s, objective, runs (Monte-Carlo runs per
+    evaluations (candidates flown, the start included; at most the budget: CMA-ES flies whole
+    generations), runs_flown (evaluations × runs), wall_s, objective, runs (Monte-Carlo runs per
     candidate; 1 for nominal), method ('cma-es' or 'random'), history: (evaluations, best cost)
     after each generation, stopped: True if should_stop ended it early."""
 
@@ -162,7 +164,12 @@ class TuneResult:
                 "gains": self.best_gains.to_dict(), "history": [list(h) for h in self.history]}
 
 
-def _check(scenario, budget, runs, popsize):
+def _check(scenario, budget, runs, popsize, seed, sigma):
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**32:
+        raise ValueError(f"seed: expected an integer in [0, 2³² − 1], got {seed!r}")
+    if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, int | float)
+                              or not math.isfinite(sigma) or not 0.0 < sigma <= 1.0):
+        raise ValueError(f"sigma: expected a number in (0, 1] (a share of the search box), got {sigma!r}")
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     for name, value, lo in (("budget", budget, 2), ("runs", runs, 1)):
@@ -184,7 +191,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     then holds the best so far. runner: where the batches run (quadsim.sweep; default: this
     process, `threads` cores)."""
     _check_objective(objective)
-    _check(scenario, budget, runs, popsize)
+    _check(scenario, budget, runs, popsize, seed, sigma)
     if method not in ("cma-es", "random"):
         raise ValueError(f"method: {method!r} is not one of cma-es, random")
     base = scenario.controller
@@ -219,6 +226,8 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
             stopped = True
             break
         k = min(lam, budget - evals)
+        if opt is not None and k < lam:
+            break  # CMA-ES learns from whole generations only: the budget is an upper bound
         if opt is not None:
             unit = [opt.ask() for _ in range(opt.population_size)]
             pts = [bounds[:, 0] + u * (bounds[:, 1] - bounds[:, 0]) for u in unit]
@@ -229,7 +238,6 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
         c = costs(scenario, cands, objective=objective, runs=n_runs, threads=threads, runner=runner)
         if opt is not None:
             opt.tell(list(zip(unit, c.tolist(), strict=True)))
-            c, cands = c[:k], cands[:k]  # a last short generation counts only its budgeted part
         evals += len(cands)
         i = int(np.argmin(c))
         if c[i] < best_cost:

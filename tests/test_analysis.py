@@ -363,13 +363,30 @@ def test_analysis_panel_shows_switches_and_clears(pd):
         server.stop()
 
 
-def test_se3_at_hover_is_the_pd_cascade_with_its_gains():
-    """SE(3) linearised at hover: x, y, z, roll, pitch, yaw loops equal the PD's for kp_pos = kx,
-    kd_pos = kv, kp_att = kr, kd_att = kw (e_R → small angles, Ω_d = 0)."""
-    se3 = q.default_gains("se3")
-    pd = q.PDGains(kp_pos=se3.kx, kd_pos=se3.kv, kp_att=se3.kr, kd_att=se3.kw)
-    a, b = an.analyze(q.Scenario(controller=se3)), an.analyze(q.Scenario(controller=pd))
-    for loop in ("x", "y", "z", "roll", "pitch", "yaw"):
-        assert a.loops[loop].pm_deg == pytest.approx(b.loops[loop].pm_deg, rel=1e-9)
-        assert a.loops[loop].wc_rps == pytest.approx(b.loops[loop].wc_rps, rel=1e-9)
-    np.testing.assert_allclose(np.sort_complex(a.poles), np.sort_complex(b.poles), rtol=1e-9)
+def test_se3_hover_linearisation_is_the_compiled_laws_jacobian():
+    """The SE(3) analysis's linear law K_law (u = K·(q_des − q)) equals the central-difference
+    Jacobian of the compiled se3_law at hover, in the report's 12-state (p, v, Z-X-Y angles, ω);
+    and the law runs at the inner rate, so with a slower outer rate only the PD's position path
+    carries the outer loop's hold."""
+    from quadsim.controllers.se3_law import se3_law
+    from quadsim.rotation import euler_zxy_to_rot, rot_to_quat
+
+    veh, g = q.Vehicle(), q.default_gains("se3")
+    hover = q.Hover(position_m=(0.0, 0.0, 1.0))
+    ref = hover.evaluate(np.zeros(1)).packed()
+
+    def u(x):
+        quat = rot_to_quat(euler_zxy_to_rot(*x[6:9]))
+        m = (*(x[0:3] + np.array([0.0, 0.0, 1.0])), *x[3:6], *quat, *x[9:12])
+        return np.array(se3_law(ref, 0, m, g.packed(), veh.packed()))
+
+    h = 1e-7
+    J = np.column_stack([(u(e) - u(-e)) / (2 * h) for e in h * np.eye(12)])
+    K = an.analyze(q.Scenario(controller=g, trajectory=hover)).K_law
+    np.testing.assert_allclose(-J, K, atol=1e-7 * np.abs(K).max())
+    cfg = q.SimConfig(outer_rate_hz=100.0)
+    se3 = an.analyze(q.Scenario(controller=g, trajectory=hover, config=cfg))
+    pd = an.analyze(q.Scenario(controller=q.PDGains(kp_pos=g.kx, kd_pos=g.kv, kp_att=g.kr, kd_att=g.kw),
+                               trajectory=hover, config=cfg))
+    assert se3.loops["x"].pm_deg > pd.loops["x"].pm_deg + 1.0  # 0.5 ms of hold, not the PD's 5 ms
+    assert se3.loops["roll"].pm_deg == pytest.approx(pd.loops["roll"].pm_deg, rel=1e-12)

@@ -180,6 +180,13 @@ def test_compare_flies_every_controller_and_a_change_marks_it_stale(tab):
     assert s.compare_stale
     s.clear_comparison()
     assert s.comparison is None and not s.compare_md.visible
+    # a change in a controller folder that is not drawn: "Fly all" flew those gains too, so stale
+    s.fly_all()
+    assert s.compare_runner.wait_idle(60) and s.comparison_fresh
+    lqr_ff = s.panel.controllers["lqr"].inputs["feedforward"]
+    lqr_ff.handles[0].value = not lqr_ff.read()
+    settle(s)
+    wait_for(lambda: s.compare_stale, 10, "the comparison to go stale")
 
 
 def test_a_comparison_overtaken_by_a_change_is_not_shown(tab):
@@ -341,3 +348,16 @@ def test_saved_gains_carry_the_minimum_snap_trajectory_and_load_it(app, tab):
         assert "and the minimum-snap trajectory" in s2.file_md.content
     finally:
         fresh.close()
+
+
+def test_a_run_with_an_initial_state_is_refused_by_name(tab):
+    """The app starts level and at rest: an exported run with an initial attitude or velocity is
+    refused with the field named (never loaded without it)."""
+    from quadsim import io
+
+    client, s = tab
+    before = s.shown.scenario
+    sc = quadsim.Scenario(controller=quadsim.SE3Gains(), initial_euler_rad=(0.5, 0.0, 0.0))
+    client.upload(s.load_button, "tilted.json", io.dumps_json(io.scenario_to_dict(sc)).encode())
+    wait_for(lambda: s.error is not None and "scenario.initial_euler_rad" in s.error, 30)
+    assert s.panel.scenario() == before

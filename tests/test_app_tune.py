@@ -25,7 +25,7 @@ def test_auto_tune_shows_progress_holds_the_result_and_undoes(tab):
     assert t.job is not None and t.progress.visible and t.cancel_button.visible
     wait_for(lambda: t.job is None, 120, "the tuning to finish")
     res = t.last
-    assert res.evaluations == 200 and res.best_cost < res.start_cost
+    assert 200 - 22 < res.evaluations <= 200 and res.best_cost < res.start_cost
     wait_for(lambda: s.panel.gains() == res.best_gains)  # the sliders hold the result
     wait_for(lambda: s.shown is not None and s.shown.scenario.controller == res.best_gains)
     assert s.shown.metrics.mse_m2 == pytest.approx(res.best_mse_m2, rel=1e-12)

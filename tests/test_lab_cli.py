@@ -105,3 +105,13 @@ def test_step_run_reports_step_metrics_end_to_end():
     # SE(3) z loop s² + kv s + kx = s² + 8 s + 16: critically damped, no overshoot, 10-90 % in 0.84 s
     assert st["overshoot_pct"] < 0.5 and st["rise_time_s"] == pytest.approx(3.357 / 4.0, rel=0.05)
     assert abs(st["steady_state_error"]) < 0.004
+
+
+def test_a_yaw_step_beyond_half_a_turn_is_measured_the_short_way(capsys):
+    """The laws wrap the yaw error: a 4 rad step turns −2.28 rad; the metrics measure that step."""
+    from quadsim.analysis import step_response
+
+    r = q.simulate(q.Scenario(trajectory=q.Step.along("yaw", 4.0), controller=q.default_gains("se3")))
+    st = step_response(r)
+    assert st["axis"] == "yaw" and math.isfinite(st["rise_time_s"]) and math.isfinite(st["settling_time_s"])
+    assert abs(st["steady_state_error"]) < 1e-3

@@ -92,7 +92,7 @@ def test_recovers_from_a_170_degree_roll_and_returns_to_its_hover_point():
 
 def test_tracking_errors_decay_exponentially_from_an_offset_start():
     """From 0.3 m off a hover point, ‖e_x‖ falls by a constant factor per interval: the log of the
-    error is a straight line (rate within 15 % across the decay), at the rate the linear
+    error is a straight line (rate within 5 % across the decay), at the rate the linear
     closed loop s² + kv s + kx predicts for the slower pole (a drag-free vehicle: drag would add
     damping the law does not cancel in a hover)."""
     g = SE3Gains(kx=(4.0, 4.0, 4.0), kv=(5.0, 5.0, 5.0))  # real poles: −1, −4
@@ -106,8 +106,9 @@ def test_tracking_errors_decay_exponentially_from_an_offset_start():
     assert rates == pytest.approx([1.0] * 3, rel=0.05)
 
 
-@pytest.mark.parametrize("traj,start", [(q.DiamondHelix(), None), (q.CircleHelix(), None)], ids=["diamond", "circle"])
-def test_preset_beats_the_report_pd_five_times_with_no_rotor_at_a_limit(traj, start):
+@pytest.mark.parametrize("traj", [q.DiamondHelix(), q.CircleHelix()], ids=["diamond", "circle"])
+def test_preset_beats_the_report_pd_five_times_with_no_rotor_at_a_limit(traj):
+    """The issue's target, on the report's diamond and on the circle from its own start."""
     pd = q.simulate(q.Scenario(trajectory=traj)).metrics
     se3 = q.simulate(q.Scenario(trajectory=traj, controller=SE3Gains.preset("crazyflie"))).metrics
     assert se3.status == "reached_goal" and se3.rotor_limit_fraction == 0.0

@@ -45,9 +45,12 @@ def test_derivatives_match_finite_differences(traj):
 @pytest.mark.parametrize("traj", [CircleHelix(yaw_mode="velocity"), FigureEight(yaw_mode="velocity", yaw_rad=0.2),
                                   MinimumSnap(yaw_mode="velocity")], ids=lambda t: t.name)
 def test_yaw_along_the_velocity(traj):
-    """ψ = atan2(ẏ, ẋ) + yaw_rad while moving; ψ̇, ψ̈ match finite differences of the unwrapped ψ."""
+    """ψ = atan2(ẏ, ẋ) + yaw_rad while moving (faster than 5 cm/s sideways); ψ̇, ψ̈ match finite
+    differences of the unwrapped ψ."""
     h = 1e-5
     t = np.linspace(0.2, traj.duration_s - 0.2, 301)
+    v = traj.evaluate(t).vel_mps
+    t = t[np.hypot(v[:, 0], v[:, 1]) > 0.06]
     f0, fp, fm = traj.evaluate(t), traj.evaluate(t + h), traj.evaluate(t - h)
     heading = np.arctan2(f0.vel_mps[:, 1], f0.vel_mps[:, 0]) + traj.yaw_rad
     np.testing.assert_allclose(np.cos(f0.yaw_rad - heading), 1.0, atol=1e-12)
@@ -116,3 +119,27 @@ def test_step_and_unknown():
         make_trajectory("circle", radius_m=-1.0)
     with pytest.raises(ValueError, match="trajectory.duration_s"):
         make_trajectory("diamond", duration_s=float("nan"))
+
+
+def test_velocity_yaw_holds_the_last_moving_heading_when_slow():
+    """Below 5 cm/s sideways (the start, a turn-around before a climb) the heading of the last
+    moving instant is held: constant while slow, equal to where the motion left it; before any
+    motion, the first moving heading."""
+    m = MinimumSnap(waypoints=((0, 0, 1), (1, 0, 1), (1, 0, 2), (1, 0, 3), (2, 0, 3)), duration_s=8.0,
+                    yaw_mode="velocity")
+    t = np.linspace(0.0, 8.0, 8001)
+    f = m.evaluate(t)
+    slow = np.hypot(f.vel_mps[:, 0], f.vel_mps[:, 1]) <= 0.05
+    assert slow[0] and slow.sum() > 100 and not slow.all()
+    first_moving = np.argmax(~slow)
+    np.testing.assert_allclose(f.yaw_rad[:first_moving], f.yaw_rad[first_moving], atol=0.01)
+    for i in np.flatnonzero(slow[1:] & ~slow[:-1]) + 1:  # each slow spell after motion
+        j = i + np.argmax(~slow[i:]) if (~slow[i:]).any() else len(t)
+        np.testing.assert_allclose(f.yaw_rad[i:j], f.yaw_rad[i - 1], atol=0.01)
+        assert np.all(f.yaw_rate_radps[i:j] == 0.0)
+
+
+def test_minimum_snap_refuses_more_waypoints_than_it_solves_quickly():
+    pts = [(float(i), 0.0, 1.0) for i in range(101)]
+    with pytest.raises(ValueError, match="trajectory.waypoints: at most 100"):
+        MinimumSnap(waypoints=pts)

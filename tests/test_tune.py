@@ -45,11 +45,11 @@ def test_tune_improves_is_seeded_and_reports_a_reproducible_mse():
     a = tune(sc, budget=120, seed=3)
     b = tune(sc, budget=120, seed=3)
     assert a.best_gains == b.best_gains and a.history == b.history  # seeded: the same search
-    assert a.evaluations == 120 and a.best_cost < a.start_cost / 3
+    assert 120 - 22 < a.evaluations <= 120 and a.best_cost < a.start_cost / 3  # whole generations of 22
     assert a.best_mse_m2 == q.simulate(sc.with_(controller=a.best_gains)).metrics.mse_m2
     assert [h[1] for h in a.history] == sorted((h[1] for h in a.history), reverse=True)  # best so far
     r = tune(sc, budget=60, method="random", seed=3)
-    assert r.evaluations == 60 and r.method == "random"
+    assert r.evaluations == 60 and r.method == "random"  # random search uses the budget to the last run
 
 
 def test_robust_objective_uses_common_random_numbers_and_stops_on_request():
@@ -73,6 +73,10 @@ def test_bad_tuning_requests_name_the_field():
         tune(q.Scenario(), budget=0)
     with pytest.raises(ValueError, match="method"):
         tune(q.Scenario(), method="grid")
+    with pytest.raises(ValueError, match="sigma"):
+        tune(q.Scenario(), sigma=0.0)
+    with pytest.raises(ValueError, match="seed"):
+        tune(q.Scenario(), seed=2**40)
 
 
 def test_cli_tune_writes_a_file_that_run_and_montecarlo_reproduce(tmp_path, capsys):
@@ -82,6 +86,12 @@ def test_cli_tune_writes_a_file_that_run_and_montecarlo_reproduce(tmp_path, caps
     d = json.loads(capsys.readouterr().out)
     assert set(("best_mse_m2", "evaluations", "wall_s", "objective", "gains")) <= set(d)
     assert main(["run", "--gains", str(out), "--max-time", "12", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mse_m2"] == d["best_mse_m2"]
+    # options a gains file cannot carry (start, stop, plant errors): the scenario file beside it
+    assert main(["tune", "--start", "0,0,0", "--stop", "1,0,0", "--mass-error", "10", "--max-time", "12",
+                 "--budget", "30", "--json", "-o", str(out)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert main(["run", "--scenario", d["scenario_file"], "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["mse_m2"] == d["best_mse_m2"]
     rob = tmp_path / "robust.toml"
     assert main(["tune", "--objective", "robust-mean", "--disturbance", "indoor", "--runs", "3", "--budget", "30",
@@ -114,6 +124,11 @@ def test_sweep_grid_rows_and_files(tmp_path):
                        ("pd.gain[0]=1:2:2", "no gain vector"), ("pd.kp_pos[0]=1:2", "LO:HI:N")):
         with pytest.raises(ValueError, match=match):
             sweep(sc, [parse_vary(bad)])
+    huge = [parse_vary(f"kp_pos[{i}]=1:2:100000") for i in range(3)]  # refused before any grid is built
+    with pytest.raises(ValueError, match="runs exceed the limit"):
+        sweep(sc, huge)
+    with pytest.raises(ValueError, match="runs exceed the limit"):
+        sweep(sc, huge[:1], random=10**11)
 
 
 def test_a_local_dask_cluster_gives_the_in_process_results():
