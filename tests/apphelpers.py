@@ -2,6 +2,14 @@
 
 import time
 
+# headless Chromium for the browser tests: Debian's package, software WebGL
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--disable-quic"]
+VIEWPORT = {"width": 1400, "height": 850}
+LOAD_TIMEOUT_S = 60.0
+
 
 def new_session(app, before: set):
     """The session of a tab connected after `before` (a set of session ids), with its first result."""

@@ -13,18 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import wait_for
+from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, wait_for
 
 import quadsim
 from app.server import create_app
 from quadsim.controllers import label_of
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                 "--disable-gpu-sandbox", "--no-first-run", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--disable-quic"]
-VIEWPORT = {"width": 1400, "height": 850}
-LOAD_TIMEOUT_S = 60.0
 MSE_RE = re.compile(r"MSE (\S+) m²")
 GIZMO_RED = np.array([255, 32, 96])  # drei PivotControls' x-axis colour (nothing else in the scene is near it)
 
