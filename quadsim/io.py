@@ -209,12 +209,14 @@ def _toml_value(x) -> str:
 
 
 def _unit_note(gains, key: str) -> str:
-    if key in _UNITS:
+    """The comment after a gains entry: the report controllers' hand-written notes, else the
+    field metadata (entry labels and unit, or its help text)."""
+    if gains.name in ("pd", "lqr") and key in _UNITS:
         return _UNITS[key]
     meta = {f.name: f.metadata for f in gain_fields(gains)}.get(key, {})
     labels = ", ".join(meta.get("labels", ()))
     unit = f" [{meta['unit']}]" if meta.get("unit") else ""
-    return (labels + unit).strip()
+    return (labels + unit).strip() or meta.get("help", "")
 
 
 def gains_to_toml(gains, *, trajectory=None, disturbance=None) -> str:
