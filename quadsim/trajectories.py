@@ -32,10 +32,12 @@ _MOVING_MPS = 0.05  # below this horizontal speed the "velocity" yaw holds the l
 
 
 def param(default, *, unit: str, lo: float | None = None, hi: float | None = None, label: str = "",
-          kind: str = "float"):
+          kind: str = "float", check: str = "finite"):
     """A trajectory parameter: default, unit, the widget's range [lo, hi] (a soft range: values
-    beyond it are valid where the validation allows), label. kind: float, vec3, points, choice."""
-    meta = {"unit": unit, "lo": lo, "hi": hi, "label": label, "kind": kind}
+    beyond it are valid where the validation allows), label. kind: float, vec3, points, choice
+    (yaw_mode), optional (a float or None). check: what a float must be (finite, positive,
+    nonnegative); `Trajectory._check_params` applies it, naming trajectory.<field>."""
+    meta = {"unit": unit, "lo": lo, "hi": hi, "label": label, "kind": kind, "check": check}
     if isinstance(default, (list, tuple)):
         return field(default=tuple(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -174,21 +176,33 @@ class Trajectory:
     def _flat(self, t: np.ndarray):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _check_common(self, *, duration: bool = True) -> None:
-        if duration:
-            object.__setattr__(self, "duration_s", v.positive("trajectory.duration_s", self.duration_s))
-        object.__setattr__(self, "yaw_rad", v.finite("trajectory.yaw_rad", self.yaw_rad))
-        if self.yaw_mode not in YAW_MODES:
-            raise ValueError(f"trajectory.yaw_mode: {self.yaw_mode!r} is not one of {', '.join(YAW_MODES)}")
+    def _check_params(self, skip: tuple = ()) -> None:
+        """Check and normalise every parameter field (but `skip`) by its metadata: floats by their
+        `check`, vec3 as 3 finite numbers, optional floats when given, the yaw mode; the first bad
+        one raises ValueError naming trajectory.<field>."""
+        checks = {"finite": v.finite, "positive": v.positive, "nonnegative": v.nonnegative}
+        for f in parameters(self):
+            name, kind, val = f.name, f.metadata["kind"], getattr(self, f.name)
+            where = f"trajectory.{name}"
+            if name in skip or kind == "points" or (kind == "optional" and val is None):
+                continue
+            if kind == "vec3":
+                val = v.vector(where, val, 3)
+            elif kind == "choice":
+                if val not in YAW_MODES:
+                    raise ValueError(f"{where}: {val!r} is not one of {', '.join(YAW_MODES)}")
+            else:
+                val = checks[f.metadata["check"]](where, val)
+            object.__setattr__(self, name, val)
 
 
 @dataclass(frozen=True)
 class CircleHelix(Trajectory):
     """x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5)."""
 
-    radius_m: float = param(1.0, unit="m", lo=0.1, hi=3.0, label="radius")
+    radius_m: float = param(1.0, unit="m", lo=0.1, hi=3.0, label="radius", check="positive")
     height_m: float = param(0.5, unit="m", lo=-2.0, hi=3.0, label="climb")
-    duration_s: float = param(8.0, unit="s", lo=2.0, hi=30.0, label="duration")
+    duration_s: float = param(8.0, unit="s", lo=2.0, hi=30.0, label="duration", check="positive")
     turns: float = param(1.0, unit="", lo=0.25, hi=4.0, label="turns")
     yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
     yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
@@ -196,10 +210,7 @@ class CircleHelix(Trajectory):
     title = "circular helix"
 
     def __post_init__(self):
-        object.__setattr__(self, "radius_m", v.positive("trajectory.radius_m", self.radius_m))
-        object.__setattr__(self, "height_m", v.finite("trajectory.height_m", self.height_m))
-        object.__setattr__(self, "turns", v.finite("trajectory.turns", self.turns))
-        self._check_common()
+        self._check_params()
 
     def _flat(self, t):
         T = self.duration_s
@@ -226,17 +237,15 @@ class DiamondHelix(Trajectory):
     by default). The quintic's jerk does not vanish at the corners: the jerk jumps there."""
 
     length_m: float = param(1.0, unit="m", lo=-3.0, hi=3.0, label="length")
-    corner_m: float = param(math.sqrt(2.0), unit="m", lo=0.2, hi=3.0, label="corner")
-    duration_s: float = param(8.0, unit="s", lo=2.0, hi=30.0, label="duration")
+    corner_m: float = param(math.sqrt(2.0), unit="m", lo=0.2, hi=3.0, label="corner", check="positive")
+    duration_s: float = param(8.0, unit="s", lo=2.0, hi=30.0, label="duration", check="positive")
     yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
     yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
     name = "diamond"
     title = "diamond helix"
 
     def __post_init__(self):
-        object.__setattr__(self, "length_m", v.finite("trajectory.length_m", self.length_m))
-        object.__setattr__(self, "corner_m", v.positive("trajectory.corner_m", self.corner_m))
-        self._check_common()
+        self._check_params()
 
     def _flat(self, t):
         T, a = self.duration_s, self.corner_m
@@ -268,21 +277,17 @@ class FigureEight(Trajectory):
     θ = 2π·laps·s7(t/T), T = laps·period_s: rest to rest, one lap per period_s on average; size_m = a
     is the half-width (the figure is 2a long and a wide)."""
 
-    size_m: float = param(1.0, unit="m", lo=0.2, hi=3.0, label="half-width")
+    size_m: float = param(1.0, unit="m", lo=0.2, hi=3.0, label="half-width", check="positive")
     height_m: float = param(1.0, unit="m", lo=0.0, hi=3.0, label="height")
-    period_s: float = param(6.0, unit="s", lo=2.0, hi=20.0, label="lap time")
-    laps: float = param(1.0, unit="", lo=0.5, hi=5.0, label="laps")
+    period_s: float = param(6.0, unit="s", lo=2.0, hi=20.0, label="lap time", check="positive")
+    laps: float = param(1.0, unit="", lo=0.5, hi=5.0, label="laps", check="positive")
     yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
     yaw_mode: str = param("constant", unit="", label="yaw mode", kind="choice")
     name = "figure8"
     title = "figure-8"
 
     def __post_init__(self):
-        object.__setattr__(self, "size_m", v.positive("trajectory.size_m", self.size_m))
-        object.__setattr__(self, "height_m", v.finite("trajectory.height_m", self.height_m))
-        object.__setattr__(self, "period_s", v.positive("trajectory.period_s", self.period_s))
-        object.__setattr__(self, "laps", v.positive("trajectory.laps", self.laps))
-        self._check_common(duration=False)
+        self._check_params()
 
     @property
     def duration_s(self) -> float:
@@ -317,8 +322,9 @@ class MinimumSnap(Trajectory):
 
     waypoints: tuple = param(((0.0, 0.0, 0.0), (1.0, 0.5, 0.5), (0.0, 1.0, 1.0), (-1.0, 0.5, 0.5)), unit="m",
                              label="waypoints", kind="points")
-    duration_s: float = param(8.0, unit="s", lo=1.0, hi=60.0, label="duration")
-    speed_mps: float | None = param(None, unit="m/s", lo=0.1, hi=3.0, label="average speed", kind="optional")
+    duration_s: float = param(8.0, unit="s", lo=1.0, hi=60.0, label="duration", check="positive")
+    speed_mps: float | None = param(None, unit="m/s", lo=0.1, hi=3.0, label="average speed", kind="optional",
+                                    check="positive")
     start_velocity_mps: tuple = param((0.0, 0.0, 0.0), unit="m/s", label="start velocity", kind="vec3")
     end_velocity_mps: tuple = param((0.0, 0.0, 0.0), unit="m/s", label="end velocity", kind="vec3")
     yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
@@ -341,17 +347,13 @@ class MinimumSnap(Trajectory):
         if not np.all(np.isfinite(pts)):
             raise ValueError("trajectory.waypoints: must be finite")
         object.__setattr__(self, "waypoints", tuple(tuple(float(c) for c in p) for p in pts))
-        if self.speed_mps is not None:
-            object.__setattr__(self, "speed_mps", v.positive("trajectory.speed_mps", self.speed_mps))
-        for name in ("start_velocity_mps", "end_velocity_mps"):
-            object.__setattr__(self, name, v.vector(f"trajectory.{name}", getattr(self, name), 3))
         if self.speed_mps is None:
-            self._check_common()
+            self._check_params()
             times = minsnap.allocate_times(pts, duration_s=self.duration_s)
-        else:
+        else:  # the average speed sets the duration
+            self._check_params(skip=("duration_s",))
             times = minsnap.allocate_times(pts, speed_mps=self.speed_mps)
             object.__setattr__(self, "duration_s", float(np.sum(times)))
-            self._check_common()
         coeffs = minsnap.solve(pts, times, v_start=self.start_velocity_mps, v_end=self.end_velocity_mps)
         object.__setattr__(self, "_pieces", (coeffs, times))
 
@@ -377,15 +379,14 @@ class Hover(Trajectory):
     """Hold position_m (3,) [m]; the goal test starts after duration_s."""
 
     position_m: tuple = param((0.0, 0.0, 1.0), unit="m", label="position", kind="vec3")
-    duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration")
+    duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration", check="positive")
     yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
     yaw_mode = "constant"
     name = "hover"
     title = "hover"
 
     def __post_init__(self):
-        object.__setattr__(self, "position_m", v.vector("trajectory.position_m", self.position_m, 3))
-        self._check_common()
+        self._check_params()
 
     @property
     def goal_check_from_s(self) -> float:
@@ -406,8 +407,8 @@ class Step(Trajectory):
 
     from_m: tuple = param((0.0, 0.0, 0.0), unit="m", label="from", kind="vec3")
     to_m: tuple = param((1.0, 0.0, 0.5), unit="m", label="to", kind="vec3")
-    step_time_s: float = param(1.0, unit="s", lo=0.0, hi=5.0, label="step at")
-    duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration")
+    step_time_s: float = param(1.0, unit="s", lo=0.0, hi=5.0, label="step at", check="nonnegative")
+    duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration", check="positive")
     yaw_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, label="yaw")
     yaw_to_rad: float | None = param(None, unit="rad", lo=-math.pi, hi=math.pi, label="yaw after", kind="optional")
     yaw_mode = "constant"
@@ -415,12 +416,7 @@ class Step(Trajectory):
     title = "step"
 
     def __post_init__(self):
-        object.__setattr__(self, "from_m", v.vector("trajectory.from_m", self.from_m, 3))
-        object.__setattr__(self, "to_m", v.vector("trajectory.to_m", self.to_m, 3))
-        object.__setattr__(self, "step_time_s", v.nonnegative("trajectory.step_time_s", self.step_time_s))
-        if self.yaw_to_rad is not None:
-            object.__setattr__(self, "yaw_to_rad", v.finite("trajectory.yaw_to_rad", self.yaw_to_rad))
-        self._check_common()
+        self._check_params()
         if self.step_time_s > self.duration_s:
             raise ValueError("trajectory.step_time_s: must not exceed trajectory.duration_s")
 
