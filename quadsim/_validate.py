@@ -60,3 +60,10 @@ def integer_multiple(name: str, numerator: float, denominator: float) -> int:
     if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
         raise ValueError(f"{name}: {numerator:g}/{denominator:g} = {ratio:g} is not a whole number >= 1")
     return int(k)
+
+
+def declared_fields(cls_or_obj) -> list:
+    """The dataclass fields that carry metadata with a unit (gains and trajectory parameters), in order."""
+    import dataclasses
+
+    return [f for f in dataclasses.fields(cls_or_obj) if "unit" in f.metadata]

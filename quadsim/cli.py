@@ -210,6 +210,7 @@ def _disturbance(ns, base):
 
 def _build_parser() -> _Parser:
     from quadsim.controllers import CONTROLLERS
+    from quadsim.tune import METHODS, OBJECTIVES
 
     p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR, SE(3)).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -255,7 +256,7 @@ def _build_parser() -> _Parser:
 
     tu = sub.add_parser("tune", help="tune a controller's gains with CMA-ES for a nominal or robust objective")
     _add_scenario_args(tu)
-    tu.add_argument("--objective", choices=["nominal", "robust-mean", "robust-p95"], default="nominal",
+    tu.add_argument("--objective", choices=list(OBJECTIVES), default="nominal",
                     help="nominal: the scenario's own world; robust-*: the mean / 95th percentile over --runs "
                          "Monte-Carlo runs under the disturbance (the same random streams for every candidate)")
     tu.add_argument("--budget", type=_nonneg_int, default=2000, metavar="EVALS",
@@ -264,7 +265,7 @@ def _build_parser() -> _Parser:
                     help="Monte-Carlo runs per candidate (robust objectives; default 16)")
     tu.add_argument("--tune-seed", type=_nonneg_int, default=0, metavar="S",
                     help="seed of the optimiser (default 0; --seed is the disturbance's)")
-    tu.add_argument("--method", choices=["cma-es", "random"], default="cma-es",
+    tu.add_argument("--method", choices=list(METHODS), default="cma-es",
                     help="cma-es, or random search with the same budget (the baseline)")
     tu.add_argument("-o", "--output", metavar="FILE", default=None, help="write the best gains as a gains TOML file "
                     "(with the scenario's trajectory and disturbance tables) and FILE.scenario.json, the whole "
@@ -507,13 +508,8 @@ def _cmd_tune(ns) -> int:
     if ns.output:
         from pathlib import Path
 
-        text = io.gains_to_toml(res.best_gains, trajectory=sc.trajectory, disturbance=sc.disturbance)
+        io.save_gains(res.best_gains, ns.output, trajectory=sc.trajectory, disturbance=sc.disturbance)
         whole = Path(ns.output).with_suffix(".scenario.json")
-        try:
-            with open(ns.output, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        except OSError as exc:
-            raise ValueError(f"output: cannot write {ns.output}: {exc.strerror or exc}") from None
         io.save_scenario(whole, sc.with_(controller=res.best_gains))
         doc["output"], doc["scenario_file"] = ns.output, str(whole)
     if ns.json:
@@ -584,15 +580,11 @@ def _cmd_gains(ns) -> int:
     from quadsim import io
     from quadsim.controllers import default_gains
 
-    text = io.gains_to_toml(default_gains(ns.controller, ns.preset))
+    gains = default_gains(ns.controller, ns.preset)
     if ns.output:
-        try:
-            with open(ns.output, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        except OSError as exc:
-            raise ValueError(f"output: cannot write {ns.output}: {exc.strerror or exc}") from None
+        io.save_gains(gains, ns.output)
     else:
-        sys.stdout.write(text)
+        sys.stdout.write(io.gains_to_toml(gains))
     return 0
 
 

@@ -287,9 +287,13 @@ def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFi
     return GainsFile(parsed[name], disturbance, trajectory)
 
 
-def save_gains(gains, path: str | Path, *, trajectory=None) -> Path:
+def save_gains(gains, path: str | Path, *, trajectory=None, disturbance=None) -> Path:
+    """Write a gains file (`gains_to_toml`); ValueError naming the output if it cannot be written."""
     path = Path(path)
-    path.write_text(gains_to_toml(gains, trajectory=trajectory), encoding="utf-8")
+    try:
+        path.write_text(gains_to_toml(gains, trajectory=trajectory, disturbance=disturbance), encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"output: cannot write {path}: {exc.strerror or exc}") from None
     return path
 
 

@@ -14,7 +14,7 @@ from math import factorial
 
 import numpy as np
 
-from quadsim._validate import positive, vector
+from quadsim._validate import _short, positive, vector
 
 DEGREE = 7
 N_COEFF = DEGREE + 1
@@ -47,11 +47,14 @@ _H = _snap_hessian()
 MAX_WAYPOINTS = 100
 
 
-def _waypoints(waypoints) -> np.ndarray:
+def check_waypoints(waypoints) -> np.ndarray:
+    """The waypoints as an (n, 3) float array: 2 … MAX_WAYPOINTS finite points; ValueError naming
+    trajectory.waypoints otherwise."""
     try:
         w = np.array(waypoints, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError("trajectory.waypoints: expected an (n, 3) array of numbers") from None
+        raise ValueError(f"trajectory.waypoints: expected a list of [x, y, z] points, got {_short(waypoints)}") \
+            from None
     if w.ndim != 2 or w.shape[1] != 3:
         raise ValueError(f"trajectory.waypoints: expected shape (n, 3), got {w.shape}")
     if w.shape[0] < 2:
@@ -82,7 +85,7 @@ def allocate_times(waypoints, *, duration_s: float | None = None, speed_mps: flo
     Give exactly one of duration_s (total time, s; the durations sum to it) or speed_mps
     (mean speed, m/s; T_i = length_i / speed_mps). Coincident consecutive waypoints are rejected.
     """
-    w = _waypoints(waypoints)
+    w = check_waypoints(waypoints)
     if (duration_s is None) == (speed_mps is None):
         raise ValueError("trajectory.duration_s: give exactly one of duration_s and speed_mps")
     d = np.linalg.norm(np.diff(w, axis=0), axis=1)
@@ -115,7 +118,7 @@ def solve(waypoints, seg_times, *, v_start=(0.0, 0.0, 0.0), v_end=(0.0, 0.0, 0.0
     waypoints: (n, 3) positions (m), n >= 2; seg_times: (n-1,) segment durations (s);
     v_start, v_end: velocities (m/s) at the two ends (acceleration and jerk there are zero).
     """
-    w = _waypoints(waypoints)
+    w = check_waypoints(waypoints)
     m = w.shape[0] - 1
     T = _seg_times(seg_times, m)
     vs = np.array(vector("trajectory.start_velocity_mps", v_start, 3))

@@ -24,12 +24,12 @@ import math
 import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from quadsim.batch import simulate_batch
-from quadsim.controllers import gain_fields, spec_of
+from quadsim.controllers import gain_fields, spec_of, with_entries
 from quadsim.metrics import Metrics
 from quadsim.simulate import Scenario
 
@@ -226,13 +226,6 @@ def _locate(gains, spec: str) -> tuple[str, int]:
     return fname, idx
 
 
-def _with(gains, located, values):
-    vals = {}
-    for (fname, idx), x in zip(located, values, strict=True):
-        vals.setdefault(fname, list(getattr(gains, fname)))[idx] = float(x)
-    return replace(gains, **{k: tuple(v) for k, v in vals.items()})
-
-
 @dataclass(frozen=True)
 class SweepResult:
     """columns: name → array, one entry per run (the swept fields, "seed", METRIC_COLUMNS);
@@ -322,7 +315,7 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
         grids = np.meshgrid(*[v.values() for v in vary], indexing="ij")
         points = np.column_stack([g.reshape(-1) for g in grids])
     total = len(points) * seeds
-    cands = [_with(base, located, p) for p in points]  # each gains record is checked here
+    cands = [with_entries(base, located, p) for p in points]  # each gains record is checked here
     gains = [g for g in cands for _ in range(seeds)]
     run_indices = list(range(seeds)) * len(cands)
     runner = runner or LocalRunner()

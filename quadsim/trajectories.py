@@ -45,7 +45,7 @@ def param(default, *, unit: str, lo: float | None = None, hi: float | None = Non
 
 def parameters(cls_or_obj) -> list[dataclasses.Field]:
     """The trajectory's parameter fields (those declared with `param`), in order."""
-    return [f for f in dataclasses.fields(cls_or_obj) if "unit" in f.metadata]
+    return v.declared_fields(cls_or_obj)
 
 
 @dataclass(frozen=True)
@@ -335,17 +335,7 @@ class MinimumSnap(Trajectory):
     def __post_init__(self):
         from quadsim import minsnap
 
-        try:
-            pts = np.asarray(self.waypoints, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"trajectory.waypoints: expected a list of [x, y, z] points, got "
-                             f"{v._short(self.waypoints)}") from None
-        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
-            raise ValueError(f"trajectory.waypoints: expected at least 2 points of 3 numbers, got shape {pts.shape}")
-        if pts.shape[0] > minsnap.MAX_WAYPOINTS:
-            raise ValueError(f"trajectory.waypoints: at most {minsnap.MAX_WAYPOINTS} waypoints, got {pts.shape[0]}")
-        if not np.all(np.isfinite(pts)):
-            raise ValueError("trajectory.waypoints: must be finite")
+        pts = minsnap.check_waypoints(self.waypoints)
         object.__setattr__(self, "waypoints", tuple(tuple(float(c) for c in p) for p in pts))
         if self.speed_mps is None:
             self._check_params()

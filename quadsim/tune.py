@@ -26,15 +26,16 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from quadsim.batch import simulate_batch
-from quadsim.controllers import gain_fields, spec_of
+from quadsim.controllers import gain_fields, spec_of, with_entries
 from quadsim.simulate import Scenario
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
+METHODS = ("cma-es", "random")
 SAT_WEIGHT = 20.0  # cost = MSE·(1 + SAT_WEIGHT·share of samples with a rotor at a limit)
 DIVERGED_COST = 1e4  # [m²]: above any flown run's cost, at most (1 + SAT_WEIGHT)·(10 m bound)² = 2100
 LOG_FLOOR = 1e-3  # a log-space gain's lower bound, as a fraction of its upper bound, when the metadata says 0
@@ -91,11 +92,8 @@ def _bounds(dims) -> np.ndarray:
 
 def gains_at(dims, base, x) -> object:
     """The gains record `base` with the searched entries set from the search point x."""
-    vals = {}
-    for d, xi in zip(dims, x, strict=True):
-        v = 10.0 ** float(xi) if d.log else float(xi)
-        vals.setdefault(d.field, list(getattr(base, d.field)))[d.index] = v
-    return replace(base, **{k: tuple(v) for k, v in vals.items()})
+    return with_entries(base, [(d.field, d.index) for d in dims],
+                        [10.0 ** float(xi) if d.log else float(xi) for d, xi in zip(dims, x, strict=True)])
 
 
 def run_cost(metrics) -> float:
@@ -116,13 +114,20 @@ def costs(scenario: Scenario, candidates: list, *, objective: str = "nominal", r
     """The objective's cost of each gains record in `candidates` (one batch on all cores, or on
     `runner`: a quadsim.sweep runner, e.g. a DaskRunner)."""
     _check_objective(objective)
-    n = len(candidates)
-    if objective == "nominal":
-        return np.array([run_cost(m) for m in _metrics(scenario, candidates, [0] * n, runner, threads)])
-    gains = [g for g in candidates for _ in range(runs)]
-    ms = _metrics(scenario, gains, list(range(runs)) * n, runner, threads)
-    c = np.array([run_cost(m) for m in ms]).reshape(n, runs)
-    return c.mean(axis=1) if objective == "robust-mean" else np.percentile(c, 95, axis=1)
+    return _costs_and_mse(scenario, candidates, objective, runs, threads, runner)[0]
+
+
+def _costs_and_mse(scenario, candidates, objective, runs, threads, runner):
+    """(cost, the same statistic of the plain MSE) per candidate, from one batch: nominal flies
+    run 0, the robust objectives runs 0 … runs−1 (mean or 95th percentile over them)."""
+    n, r = len(candidates), 1 if objective == "nominal" else runs
+    gains = [g for g in candidates for _ in range(r)]
+    ms = _metrics(scenario, gains, list(range(r)) * n, runner, threads)
+    c = np.array([run_cost(m) for m in ms]).reshape(n, r)
+    mse = np.array([m.mse_m2 for m in ms]).reshape(n, r)
+    if objective == "robust-p95":
+        return np.percentile(c, 95, axis=1), np.percentile(mse, 95, axis=1)
+    return c.mean(axis=1), mse.mean(axis=1)
 
 
 def _check_objective(objective: str) -> None:
@@ -192,15 +197,16 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     process, `threads` cores)."""
     _check_objective(objective)
     _check(scenario, budget, runs, popsize, seed, sigma)
-    if method not in ("cma-es", "random"):
-        raise ValueError(f"method: {method!r} is not one of cma-es, random")
+    if method not in METHODS:
+        raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
     base = scenario.controller
     dims = search_space(base)
     bounds = _bounds(dims)
     n_runs = 1 if objective == "nominal" else int(runs)
     t0 = time.perf_counter()
-    start_cost = float(costs(scenario, [base], objective=objective, runs=n_runs, threads=threads, runner=runner)[0])
-    best_cost, best_gains = start_cost, base
+    c0, m0 = _costs_and_mse(scenario, [base], objective, n_runs, threads, runner)
+    start_cost = float(c0[0])
+    best_cost, best_gains, best_mse = start_cost, base, float(m0[0])
     evals, history, stopped = 1, [(1, start_cost)], False
     rng = np.random.default_rng(seed)
     lam = popsize or 2 * (4 + int(3 * math.log(len(dims))))
@@ -215,10 +221,10 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
                   bounds=np.column_stack([np.zeros(len(dims)), np.ones(len(dims))]), seed=int(seed),
                   population_size=lam)
 
-    def snapshot(mse: float = math.nan) -> TuneResult:
-        return TuneResult(best_gains=best_gains, best_cost=best_cost, best_mse_m2=mse, start_cost=start_cost,
-                          evaluations=evals,
-                          runs_flown=evals * n_runs, wall_s=time.perf_counter() - t0, objective=objective,
+    def snapshot() -> TuneResult:
+        return TuneResult(best_gains=best_gains, best_cost=best_cost, best_mse_m2=best_mse, start_cost=start_cost,
+                          evaluations=evals, runs_flown=evals * n_runs, wall_s=time.perf_counter() - t0,
+                          objective=objective,
                           runs=n_runs, method=method, history=tuple(history), stopped=stopped)
 
     while evals < budget:
@@ -235,29 +241,18 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
             unit = None
             pts = [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(k)]
         cands = [gains_at(dims, base, p) for p in pts]
-        c = costs(scenario, cands, objective=objective, runs=n_runs, threads=threads, runner=runner)
+        c, mse = _costs_and_mse(scenario, cands, objective, n_runs, threads, runner)
         if opt is not None:
             opt.tell(list(zip(unit, c.tolist(), strict=True)))
         evals += len(cands)
         i = int(np.argmin(c))
         if c[i] < best_cost:
-            best_cost, best_gains = float(c[i]), cands[i]
+            best_cost, best_gains, best_mse = float(c[i]), cands[i], float(mse[i])
         history.append((evals, best_cost))
         if on_generation is not None:
             on_generation(snapshot())
-    return snapshot(mse_statistic(scenario, best_gains, objective=objective, runs=n_runs, threads=threads,
-                                  runner=runner))
+    return snapshot()
 
 
-def mse_statistic(scenario: Scenario, gains, *, objective: str, runs: int, threads: int | None = None,
-                  runner=None) -> float:
-    """The objective's statistic of the plain MSE of `gains` (TuneResult.best_mse_m2)."""
-    n = 1 if objective == "nominal" else runs
-    mse = np.array([m.mse_m2 for m in _metrics(scenario, [gains] * n, list(range(n)), runner, threads)])
-    if objective == "robust-p95":
-        return float(np.percentile(mse, 95))
-    return float(np.mean(mse))
-
-
-__all__ = ["DIVERGED_COST", "OBJECTIVES", "SAT_WEIGHT", "Dimension", "TuneResult", "costs", "gains_at", "run_cost",
-           "search_space", "tune"]
+__all__ = ["DIVERGED_COST", "METHODS", "OBJECTIVES", "SAT_WEIGHT", "Dimension", "TuneResult", "costs", "gains_at",
+           "run_cost", "search_space", "tune"]

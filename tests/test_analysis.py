@@ -280,7 +280,13 @@ def test_margins_under_errors_is_seeded_and_brackets_the_nominal(pd):
     for name, d in e1.loops.items():
         assert d["pm_deg_min"] <= d["pm_deg_p5"] <= np.max(e1.pm_deg[name])
         assert d["gm_db_min"] <= d["gm_db_p5"]
-        assert d["pm_deg_min"] <= pd.loops[name].pm_deg + 1e-9 or np.min(e1.pm_deg[name]) == d["pm_deg_min"]
+        assert np.min(e1.pm_deg[name]) <= pd.loops[name].pm_deg <= np.max(e1.pm_deg[name])  # brackets it
+    # each draw is the analysis of that plant under the nominal model (an independent call)
+    m, i, k, arm = e1.errors_pct[0]
+    plant = sc.vehicle.with_errors(mass_pct=m, inertia_pct=i, k_f_pct=k, arm_pct=arm)
+    one = an.analyze(q.Scenario(vehicle=plant, model=sc.vehicle))
+    for name in e1.loops:
+        assert e1.pm_deg[name][0] == pytest.approx(one.loops[name].pm_deg, rel=1e-9)
     zero = an.margins_under_errors(sc, n=3, mass_error=0.0, inertia_error=0.0, kf_error=0.0)
     for name, d in zero.loops.items():
         assert d["pm_deg_min"] == pytest.approx(pd.loops[name].pm_deg, abs=1e-9)

@@ -9,7 +9,15 @@ checking every field) and its presets. Registered here: pd, lqr, se3.
 from quadsim.controllers.base import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS, controller_inner, controller_outer
 from quadsim.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.controllers.pd import PDGains
-from quadsim.controllers.registry import REGISTRY, ControllerSpec, gain_fields, label_of, register, spec_of
+from quadsim.controllers.registry import (
+    REGISTRY,
+    ControllerSpec,
+    gain_fields,
+    label_of,
+    register,
+    spec_of,
+    with_entries,
+)
 from quadsim.controllers.se3 import SE3Gains
 
 register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"), label="PD",
@@ -33,5 +41,5 @@ def default_gains(name: str, preset: str | None = None):
 __all__ = [
     "CONTROLLERS", "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "ControllerSpec", "GAINS_TYPES", "LQRDesign", "LQRGains",
     "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "controller_inner", "controller_outer", "default_gains",
-    "gain_fields", "hover_linearization", "label_of", "lqr_gain", "register", "spec_of",
+    "gain_fields", "hover_linearization", "label_of", "lqr_gain", "register", "spec_of", "with_entries",
 ]

@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from quadsim._validate import declared_fields
+
 
 def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "lin", labels: tuple = (),
          help: str = "", choices: tuple = ()):
@@ -27,7 +29,16 @@ def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "
 
 def gain_fields(cls_or_obj) -> list[dataclasses.Field]:
     """The gains fields of a record (declared with `gain`), in order."""
-    return [f for f in dataclasses.fields(cls_or_obj) if "unit" in f.metadata]
+    return declared_fields(cls_or_obj)
+
+
+def with_entries(gains, entries, values):
+    """A copy of the gains record with vector entries set: entries [(field, index)], values the
+    same length (each record checks its new values)."""
+    vals: dict[str, list] = {}
+    for (name, idx), x in zip(entries, values, strict=True):
+        vals.setdefault(name, list(getattr(gains, name)))[idx] = float(x)
+    return dataclasses.replace(gains, **{k: tuple(v) for k, v in vals.items()})
 
 
 @dataclass(frozen=True)
