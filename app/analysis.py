@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from app.plots import _series
 from quadsim.analysis import GM_WARN_DB, PD_LOOPS, PM_WARN_DEG, W_MIN_RPS, Analysis
 from quadsim.controllers import label_of
 
@@ -32,13 +33,6 @@ _X_AXIS = {"label": "ω [rad/s]", **_GRID}
 
 
 MC_PLANTS = 100  # draws of the Monte-Carlo margins (≈ 0.5 s per analysis, off by default)
-
-def _series(label: str, color: str, *, dash: bool = False, width: float = 1.5) -> dict:
-    s = {"label": label, "stroke": color, "width": width}
-    if dash:
-        s["dash"] = [6, 4]
-    return s
-
 
 def _num(x: float, scale: float = 1.0, fmt: str = ".1f") -> str:
     if x is None or math.isnan(x):

@@ -1125,12 +1125,15 @@ class Panel:
             return self.trajectory_name, self._points.get(WAYPOINTS_TRAJECTORY)
 
     def refresh_labels(self) -> None:
-        """Folder headings name the preset the gains equal, or say "modified"."""
+        """The selected controller's folder heading names the preset its gains equal, or says
+        "modified" (called on every change; a hidden folder's gains change only through a preset or
+        a load, which select it first)."""
         with self._lock:
-            for name, cw in self.controllers.items():
-                label = f"{cw.label} {cw.noun}: {self.preset_name(name)}"
-                if cw.folder.label != label:
-                    cw.folder.label = label
+            name = self.controller_name
+            cw = self.controllers[name]
+            label = f"{cw.label} {cw.noun}: {self.preset_name(name)}"
+            if cw.folder.label != label:
+                cw.folder.label = label
 
     def _show_trajectory_group(self) -> None:
         selected = self.trajectory_name

@@ -293,11 +293,11 @@ class SceneView:
     # ---- pinned and compared runs ---------------------------------------------------------------
 
     def show_runs(self, group: str, runs) -> None:
-        """Draw runs as uniformly coloured paths under /<group>: runs = [(key, '#rrggbb', Result,
-        visible)]; a group's nodes are rebuilt when its keys or colours change, else updated in place
+        """Draw runs as uniformly coloured paths under /<group>: runs = [(key, '#rrggbb', Result)];
+        a group's nodes are rebuilt when its keys or colours change, else updated in place
         (empty: the group is removed)."""
         old = self._run_nodes.get(group, [])
-        want = [(key, hex_rgb(color)) for key, color, _, _ in runs]
+        want = [(key, hex_rgb(color)) for key, color, _ in runs]
         if [(k, c) for k, c, _ in old] != want:
             for _, _, h in old:
                 h.remove()
@@ -307,8 +307,8 @@ class SceneView:
                                                   thickness=2.5, thickness_units="screen", visible=False)
                 old.append((key, rgb, h))
             self._run_nodes[group] = old
-        for (_, _, h), (_, _, result, visible) in zip(old, runs, strict=True):
-            path = finite_path(result.pos_m) if visible else np.zeros((0, 3))
+        for (_, _, h), (_, _, result) in zip(old, runs, strict=True):
+            path = finite_path(result.pos_m)
             if len(path) >= 2:
                 h.points = _segments(path)
                 h.visible = True

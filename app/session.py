@@ -80,7 +80,7 @@ from app.robustness import (
 from app.runner import Job, Runner
 from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
 from app.tuning import TunePanel
-from quadsim.analysis import analyze, margins_under_errors, step_response
+from quadsim.analysis import analyze, depends_on, margins_under_errors, step_response
 from quadsim.compare import Comparison
 from quadsim.compare import scenarios as compare_scenarios
 from quadsim.controllers import REGISTRY, label_of
@@ -124,9 +124,12 @@ def controller_color(name: str) -> str:
     return COMPARE_COLORS[(names.index(name) if name in names else len(names)) % len(COMPARE_COLORS)]
 
 
-def fly_plan(plan: tuple) -> tuple:
-    """((name, scenario), …) → ((name, Result), …): the comparison's runs, one after the other."""
-    return tuple((name, quadsim.simulate(sc)) for name, sc in plan)
+def fly_plan(request: tuple) -> tuple:
+    """(((name, scenario), …), known Result or None) → ((name, Result), …): the comparison's runs,
+    one after the other; a scenario equal to the known (drawn) run's is not flown again."""
+    plan, known = request
+    return tuple((name, known if known is not None and known.scenario == sc else quadsim.simulate(sc))
+                 for name, sc in plan)
 
 
 def _swatch(color: str, label: str) -> str:
@@ -179,6 +182,7 @@ class Session:
         # Compare controllers: a third latest-wins worker; analysis: a fourth (after each drawn run)
         cid = client.client_id
         self.compare_runner = Runner(self._apply_compare, simulate=fly_plan, name=f"quadsim-compare-{cid}")
+        self._analysis_memo = None  # (depends_on key, Analysis, margins over random plants) last computed
         self.analysis_runner = Runner(self._apply_analysis, simulate=self._analyze_settled,
                                       name=f"quadsim-analysis-{cid}")
         self.comparison: Comparison | None = None  # the controllers' runs on screen (or marked stale)
@@ -367,7 +371,7 @@ class Session:
         with self._lock:
             if self.closed:
                 return
-            self.scene.show_runs("autotune", [("best so far", TUNE_COLOR, result, True)])
+            self.scene.show_runs("autotune", [("best so far", TUNE_COLOR, result)])
 
     def _tuned(self, gains) -> None:
         """The tuner's result (or an undo): the sliders take it, one rerun; the live path goes."""
@@ -475,9 +479,14 @@ class Session:
         shown = self.shown
         if shown is None or shown.scenario != scenario:
             return None
-        a = analyze(scenario)
-        em = margins_under_errors(scenario, n=MC_PLANTS) if self.analysis.mc_on.value else None
-        return a, em
+        key = depends_on(scenario)
+        memo = self._analysis_memo  # (key, analysis, margins over random plants or None)
+        a, em = (memo[1], memo[2]) if memo is not None and memo[0] == key else (analyze(scenario), None)
+        want_mc = bool(self.analysis.mc_on.value)
+        if want_mc and em is None:
+            em = margins_under_errors(scenario, n=MC_PLANTS)
+        self._analysis_memo = (key, a, em)
+        return a, em if want_mc else None
 
     def _reanalyze(self) -> None:
         """The analysis of the drawn run again (the Monte-Carlo margins were switched)."""
@@ -607,7 +616,7 @@ class Session:
                 return 0
             with self._lock:
                 self._compare_plan, self.compare_stale = plan, False
-                self._compare_seq = self.compare_runner.submit(tuple(plan.items()), t_event=t_event)
+                self._compare_seq = self.compare_runner.submit((tuple(plan.items()), self.shown), t_event=t_event)
                 self.compare_md.content = f"Flying {len(plan)} controllers…" + self._pins_markdown()
                 self.compare_md.visible = True
                 return self._compare_seq
@@ -674,8 +683,8 @@ class Session:
         """Compared and pinned runs: 3D paths, the overlay plot and the tables (lock held)."""
         fresh = self.comparison_fresh
         runs = self.comparison.results.items() if fresh else ()
-        self.scene.show_runs("compare", [(n, controller_color(n), r, True) for n, r in runs])
-        self.scene.show_runs("pins", [(label, color, r, True) for label, color, r in self.pins])
+        self.scene.show_runs("compare", [(n, controller_color(n), r) for n, r in runs])
+        self.scene.show_runs("pins", list(self.pins))
         self._draw_overlay()
         parts = []
         if self.comparison is not None:

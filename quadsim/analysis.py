@@ -758,6 +758,13 @@ def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
     return out
 
 
+def depends_on(scenario) -> tuple:
+    """What `analyze` and `margins_under_errors` read of a scenario (hashable): equal keys give
+    equal analyses, so a caller may reuse one (the app does, across trajectory or world edits)."""
+    return (scenario.controller, scenario.controller_vehicle, scenario.vehicle, scenario.config,
+            scenario.disturbance.latency_s, scenario.trajectory.initial_yaw_rad)
+
+
 def analyze(scenario, *, drag: bool = True) -> Analysis:
     """The linear analysis of `scenario` at hover (module docstring): the controller's gains
     (`scenario.controller`, dispatched on its name through `_LOOPS`), the model the controller

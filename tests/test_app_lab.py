@@ -148,7 +148,7 @@ def test_compare_flies_every_controller_and_a_change_marks_it_stale(tab):
         assert r.metrics.mse_m2 == ref.metrics.mse_m2
         assert f"{ref.metrics.mse_m2:.3e}" in md, (name, md)
         assert f"| {label_of(name)} |" in md
-    assert c.results["pd"].metrics == s.shown.metrics  # the drawn controller's run is the drawn run
+    assert c.results["pd"] is s.shown  # the drawn controller's run is the drawn run, not flown again
     # 3D: one coloured path per controller, distinct colours; the overlay plot: one series each
     nodes = s.scene._run_nodes["compare"]
     assert len(nodes) == 3 and all(h.visible for _, _, h in nodes)
@@ -277,6 +277,22 @@ def test_analysis_follows_the_drawn_run(tab):
     finally:
         s.analysis_runner._simulate = analyze
     assert s.latencies_s  # the run itself never waited for it
+
+
+def test_analysis_is_reused_while_what_it_reads_is_unchanged(tab):
+    """A trajectory edit changes nothing the linear analysis reads (quadsim.analysis.depends_on):
+    the drawn analysis is the same object; a gain change computes a new one."""
+    _, s = tab
+    assert s.analysis_runner.wait_idle(30)
+    first = s.analysis._analysis
+    s.panel.input("duration_s").value = 9.0
+    settle(s)
+    wait_for(lambda: s.shown.scenario.trajectory.duration_s == 9.0 and s.analysis_runner.wait_idle(1), 30)
+    assert s.analysis._analysis is first
+    s.panel.pd_sliders[("kp_pos", 2)].value = 25.0
+    settle(s)
+    wait_for(lambda: s.analysis._analysis is not first and s.analysis_runner.wait_idle(1), 30)
+    assert s.analysis._analysis.loops["z"].wc_rps != first.loops["z"].wc_rps
 
 
 def test_margins_over_random_plants_on_request(tab):
