@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 
 import quadsim
+from app.viser_internals import widget_id
 from quadsim.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
 
 TURBULENCE = ("none", *W20_KT)
@@ -37,12 +38,12 @@ class DisturbancePanel:
                                            hint="calm: the report's perfect world; indoor: motion-capture "
                                                 "estimate; outdoor: RTK-GNSS estimate and Dryden turbulence")
             self.wind = gui.add_vector3("Wind [m/s]", calm.wind_mps, step=0.1, hint="constant wind in the world frame")
-            self.limits[self.wind._impl.uuid] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+            self.limits[widget_id(self.wind)] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
             self.turbulence = gui.add_dropdown("Turbulence", TURBULENCE, initial_value="none",
                                                hint="Dryden, MIL-F-8785C low altitude: W20 = 15 / 30 / 45 kt")
             self.gust_on = gui.add_checkbox("Gust", False, hint="a discrete 1−cos gust")
             self.gust_amp = gui.add_vector3("Gust amplitude [m/s]", (1.0, 0.0, 0.0), step=0.1, visible=False)
-            self.limits[self.gust_amp._impl.uuid] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+            self.limits[widget_id(self.gust_amp)] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
             self.gust_start = self._number(gui, "Gust start [s]", 1.0, (0.0, 600.0), 0.1, visible=False)
             self.gust_length = self._number(gui, "Gust length [s]", 1.0, (0.01, 60.0), 0.1, visible=False)
             self.noise = {
@@ -68,7 +69,7 @@ class DisturbancePanel:
 
     def _number(self, gui, label, value, limits, step, **kw):
         h = gui.add_number(label, value, step=step, **kw)
-        self.limits[h._impl.uuid] = limits
+        self.limits[widget_id(h)] = limits
         return h
 
     # ---- reading ---------------------------------------------------------------------------------

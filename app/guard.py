@@ -15,8 +15,8 @@ while the user types (`typed_out_of_range`), only after a TYPING_PAUSE_S pause w
 from that widget, so the write-back never fights the typing. A valid message goes on to viser
 unchanged.
 
-This reads two viser internals (`client.gui._websock_interface`, `._gui_input_handle_from_uuid`,
-`._handle_gui_updates`): `install_guard` returns False, and logs why, if they are not there.
+Taking over the update stream needs viser internals, all behind app.viser_internals:
+`install_guard` returns False, and logs why, if they are not there.
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ import math
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-from viser import _gui_handles as gh
-from viser import _messages
+import viser
+
+from app.viser_internals import intercept_gui_updates, widget_id, widget_removed
 
 log = logging.getLogger(__name__)
 
@@ -36,14 +37,14 @@ log = logging.getLogger(__name__)
 _REPORTER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="quadsim-guard")
 MAX_TEXT = 200
 TYPING_PAUSE_S = 1.5  # a refused number being typed is written back after this pause
-_NUMBER_HANDLES = (gh.GuiSliderHandle, gh.GuiNumberHandle)
-_OPTION_HANDLES = (gh.GuiDropdownHandle, gh.GuiButtonGroupHandle)
+_NUMBER_HANDLES = (viser.GuiSliderHandle, viser.GuiNumberHandle)
+_OPTION_HANDLES = (viser.GuiDropdownHandle, viser.GuiButtonGroupHandle)
 
 
 def field_name(handle) -> str:
     """The widget's label without a shown value ("Q x = 2000" → "Q x")."""
     label = str(getattr(handle, "label", "") or "")
-    return label.split(" = ", 1)[0] or f"widget {handle._impl.uuid}"
+    return label.split(" = ", 1)[0] or f"widget {widget_id(handle)}"
 
 
 def short(value, limit: int = 60) -> str:
@@ -71,7 +72,7 @@ def typed_out_of_range(handle, value) -> bool:
     the range only on blur), so they are refused but not written back over the user's typing."""
     if isinstance(handle, _NUMBER_HANDLES):
         return _finite(value)
-    if isinstance(handle, gh.GuiVector3Handle):
+    if isinstance(handle, viser.GuiVector3Handle):
         return isinstance(value, list | tuple) and len(value) == 3 and all(_finite(v) for v in value)
     return False
 
@@ -79,21 +80,21 @@ def typed_out_of_range(handle, value) -> bool:
 def check_value(handle, value, limits: tuple | None = None) -> str | None:
     """Why `value` is not one the widget `handle` can hold (None: it can). limits: the app's
     (lo, hi) of a number or vector input that carries no browser min/max (scalars or 3-tuples)."""
-    if isinstance(handle, gh.GuiButtonHandle):
+    if isinstance(handle, viser.GuiButtonHandle):
         return None if value is True or value is False else "a button sends true or false"
-    if isinstance(handle, gh.GuiUploadButtonHandle):
+    if isinstance(handle, viser.GuiUploadButtonHandle):
         return "files arrive as uploads, not as values"
     if isinstance(handle, _OPTION_HANDLES):
         options = tuple(handle.options)
         if not isinstance(value, str) or value not in options:
             return f"must be one of {', '.join(repr(o) for o in options)}"
         return None
-    if isinstance(handle, gh.GuiCheckboxHandle):
+    if isinstance(handle, viser.GuiCheckboxHandle):
         return None if isinstance(value, bool) else "must be true or false"
     if isinstance(handle, _NUMBER_HANDLES):
         lo, hi = limits if limits is not None else (handle.min, handle.max)
         return _number_problem(value, lo, hi)
-    if isinstance(handle, gh.GuiVector3Handle):
+    if isinstance(handle, viser.GuiVector3Handle):
         if not isinstance(value, list | tuple) or len(value) != 3:
             return "must be three numbers"
         lo, hi = limits if limits is not None else (handle.min, handle.max)
@@ -128,15 +129,6 @@ def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[st
     limits: widget uuid → (lo, hi) for inputs whose range the browser does not enforce (it may be
     filled after this call: it is read per message)."""
     limits = {} if limits is None else limits
-    gui = client.gui
-    try:
-        conn = gui._websock_interface
-        handles = gui._gui_input_handle_from_uuid
-        viser_handler = gui._handle_gui_updates
-        conn.unregister_handler(_messages.GuiUpdateMessage, viser_handler)
-    except (AttributeError, AssertionError, ValueError) as exc:
-        log.warning("GUI input guard not installed (viser internals changed: %s)", exc)
-        return False
 
     def report(client_id, field: str, text: str) -> None:
         try:
@@ -146,41 +138,48 @@ def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[st
 
     seq: dict[str, int] = {}  # messages seen per widget: a write-back is for the newest one only
 
-    def write_back(handle, uuid: str, n: int) -> None:
-        if seq.get(uuid) == n and not handle._impl.removed:
-            conn.queue_message(_messages.GuiUpdateMessage(uuid, {"value": handle.value}))
+    def make_guarded(updates):
+        def write_back(handle, uuid: str, n: int) -> None:
+            if seq.get(uuid) == n and not widget_removed(handle):
+                updates.send_value(handle)
 
-    async def guarded(client_id, message: _messages.GuiUpdateMessage) -> None:
-        uuid = message.uuid
-        handle = handles.get(uuid) if isinstance(uuid, str) else None
-        if handle is None:
-            if isinstance(uuid, str):
-                return await viser_handler(client_id, message)  # unknown or removed: viser ignores it
-            log.warning("client %s: rejected a GUI update for widget id %s", client_id, short(uuid))
-            return
-        seq[uuid] = seq.get(uuid, 0) + 1
-        updates = message.updates if isinstance(message.updates, dict) else {}
-        if not updates:
-            problem, shown = "empty update", short(message.updates)
-        elif any(k != "value" for k in updates):
-            problem, shown = f"cannot set {', '.join(short(k) for k in updates if k != 'value')}", short(updates)
-        else:
-            shown = short(updates["value"])
-            problem = check_value(handle, updates["value"], limits.get(uuid))
-        if problem is None:
-            return await viser_handler(client_id, message)
-        field = field_name(handle)
-        log.warning("client %s: rejected %s = %s: %s", client_id, field, shown, problem)
-        if not isinstance(handle, gh.GuiButtonHandle | gh.GuiUploadButtonHandle):
-            # The server still holds the last valid value; put it back in the sender's widget: at
-            # once, or, for what may be a number being typed, once the typing has paused.
-            if typed_out_of_range(handle, updates.get("value")):
-                asyncio.get_running_loop().call_later(TYPING_PAUSE_S, write_back, handle, uuid, seq[uuid])
+        async def guarded(client_id, message) -> None:
+            uuid = message.uuid
+            handle = updates.handle(uuid)
+            if handle is None:
+                if isinstance(uuid, str):
+                    return await updates.apply(client_id, message)  # unknown or removed: viser ignores it
+                log.warning("client %s: rejected a GUI update for widget id %s", client_id, short(uuid))
+                return
+            seq[uuid] = seq.get(uuid, 0) + 1
+            upd = message.updates if isinstance(message.updates, dict) else {}
+            if not upd:
+                problem, shown = "empty update", short(message.updates)
+            elif any(k != "value" for k in upd):
+                problem, shown = f"cannot set {', '.join(short(k) for k in upd if k != 'value')}", short(upd)
             else:
-                write_back(handle, uuid, seq[uuid])
-        # The session takes its lock (held while a run is applied): report from a worker thread, so
-        # the event loop never waits on it.
-        _REPORTER.submit(report, client_id, field, f"rejected {shown}: {problem}")
+                shown = short(upd["value"])
+                problem = check_value(handle, upd["value"], limits.get(uuid))
+            if problem is None:
+                return await updates.apply(client_id, message)
+            field = field_name(handle)
+            log.warning("client %s: rejected %s = %s: %s", client_id, field, shown, problem)
+            if not isinstance(handle, viser.GuiButtonHandle | viser.GuiUploadButtonHandle):
+                # The server still holds the last valid value; put it back in the sender's widget: at
+                # once, or, for what may be a number being typed, once the typing has paused.
+                if typed_out_of_range(handle, upd.get("value")):
+                    asyncio.get_running_loop().call_later(TYPING_PAUSE_S, write_back, handle, uuid, seq[uuid])
+                else:
+                    write_back(handle, uuid, seq[uuid])
+            # The session takes its lock (held while a run is applied): report from a worker thread, so
+            # the event loop never waits on it.
+            _REPORTER.submit(report, client_id, field, f"rejected {shown}: {problem}")
 
-    conn.register_handler(_messages.GuiUpdateMessage, guarded)
+        return guarded
+
+    try:
+        intercept_gui_updates(client, make_guarded)
+    except RuntimeError as exc:
+        log.warning("GUI input guard not installed (%s)", exc)
+        return False
     return True

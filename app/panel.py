@@ -55,6 +55,7 @@ import quadsim
 from app.disturbances import CUSTOM as CUSTOM_WORLD
 from app.disturbances import DisturbancePanel
 from app.guard import TYPING_PAUSE_S, short
+from app.viser_internals import widget_id
 from quadsim import Scenario, Vehicle
 from quadsim.controllers import REGISTRY, ControllerSpec, gain_fields, spec_of
 from quadsim.trajectories import TRAJECTORIES, YAW_MODES, Step, parameters
@@ -469,13 +470,13 @@ class Panel:
     def _number(self, label: str, value: float, limits: tuple[float, float], step: float, **kw):
         """A number input without browser min/max; its app limits go to `limits` (the guard's)."""
         h = self._gui.add_number(label, value, step=step, **kw)
-        self.limits[h._impl.uuid] = limits
+        self.limits[widget_id(h)] = limits
         return h
 
     def _vector(self, label: str, value, limits: tuple, step: float, **kw):
         """A vector input without browser min/max; its app limits go to `limits`."""
         h = self._gui.add_vector3(label, tuple(float(x) for x in value), step=step, **kw)
-        self.limits[h._impl.uuid] = limits
+        self.limits[widget_id(h)] = limits
         return h
 
     def _build_trajectories(self, gui) -> None:
@@ -643,7 +644,7 @@ class Panel:
             top = nice_ceil(v) if v > hi else hi
             bottom = float(math.floor(v)) if v < lo else lo
             h = gui.add_slider(label, bottom, top, step, v, hint=hint)
-            self.limits[h._impl.uuid] = (0.0 if lo >= 0.0 else -GAIN_MAX, GAIN_MAX)
+            self.limits[widget_id(h)] = (0.0 if lo >= 0.0 else -GAIN_MAX, GAIN_MAX)
             handles.append(h)
         return GainInput(f.name, "vector" if vector else "scalar", handles, labels, vector)
 
@@ -664,7 +665,7 @@ class Panel:
                 gi.texts.append(gui.add_text(label, weight_text(vals[i])))
                 lo_i, hi_i = self._log_range(vals[i], rng)
                 h = gui.add_slider(f"log₁₀ {label}", lo_i, hi_i, step, self._log_slider(vals[i], (lo_i, hi_i)))
-                self.limits[h._impl.uuid] = (-lg, lg)
+                self.limits[widget_id(h)] = (-lg, lg)
                 gi.handles.append(h)
         gi.sets = [s.value for s in gi.handles]
         return gi

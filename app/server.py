@@ -24,6 +24,7 @@ import viser
 import quadsim
 from app.scene import bbox_camera
 from app.session import Session
+from quadsim.runtime import limit_blas_threads
 from quadsim.warmup import warm_up_in_background
 
 log = logging.getLogger(__name__)
@@ -154,6 +155,7 @@ def _parse(argv) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     ns = _parse(argv)
+    limit_blas_threads()
     logging.basicConfig(level=logging.WARNING, format="quadsim-app: %(levelname)s %(name)s: %(message)s")
     try:
         app = create_app(ns.host, ns.port, exports_dir=ns.exports)

@@ -80,6 +80,7 @@ from app.robustness import (
 from app.runner import Job, Runner
 from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
 from app.tuning import TunePanel
+from app.viser_internals import connection_closed, widget_id
 from quadsim.analysis import analyze, depends_on, margins_under_errors, step_response
 from quadsim.compare import Comparison
 from quadsim.compare import scenarios as compare_scenarios
@@ -233,7 +234,7 @@ class Session:
                                                    "(turbulence, noise) after each change")
                 self.mc_runs = gui.add_number("Runs N", DEFAULT_RUNS, step=1,
                                               hint=f"2 … {MAX_RUNS}; each run its own random stream")
-                self._mc_limits = {self.mc_runs._impl.uuid: (2, MAX_RUNS)}
+                self._mc_limits = {widget_id(self.mc_runs): (2, MAX_RUNS)}
                 self.big_button = gui.add_button(f"Run {BIG_RUNS}", hint=f"{BIG_RUNS} runs, metrics only: "
                                                  "histogram and statistics")
                 self.big_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
@@ -341,10 +342,7 @@ class Session:
         moment before on_client_disconnect runs; writes in between would only pile up)."""
         if self._closed.is_set():
             return True
-        try:
-            gone = self.client._websock_connection.get_message_buffer().done  # viser internals, read-only
-        except Exception:
-            gone = False
+        gone = connection_closed(self.client)
         if gone:
             self._closed.set()
         return gone

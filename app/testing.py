@@ -23,8 +23,9 @@ from pathlib import Path
 import msgspec
 import viser
 import zstandard
-from viser import _messages
 from websockets.sync.client import connect
+
+from app.viser_internals import decode_frame, encode_message, message, widget_id
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -95,7 +96,7 @@ class HeadlessClient:
                  record: bool = False):
         self.ws = connect(f"ws://{host}:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
                           open_timeout=10)
-        self.send(_messages.ViewerCameraMessage(
+        self.send(message("ViewerCameraMessage",
             wxyz=(1.0, 0.0, 0.0, 0.0), position=(3.0, -3.0, 2.0), fov=0.9, near=0.01, far=1000.0,
             image_height=height, image_width=width, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0)))
         self.n_bytes = 0
@@ -107,16 +108,17 @@ class HeadlessClient:
         self._thread = threading.Thread(target=self._drain, name="headless-client", daemon=True)
         self._thread.start()
 
-    def send(self, msg: _messages.Message) -> None:
-        self.ws.send(msgspec.msgpack.encode(msg.as_serializable_dict()))
+    def send(self, msg) -> None:
+        """Send one of viser's messages (app.viser_internals.message) as the browser would."""
+        self.ws.send(msgspec.msgpack.encode(encode_message(msg)))
 
     def upload(self, handle, filename: str, content: bytes) -> None:
         """What the browser sends when a file is chosen in the upload button `handle`."""
         tid = f"headless-{time.monotonic_ns()}"
-        uuid = handle._impl.uuid
-        self.send(_messages.FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid=tid, filename=filename,
+        uuid = widget_id(handle)
+        self.send(message("FileTransferStartUpload", source_component_uuid=uuid, transfer_uuid=tid, filename=filename,
                                                     mime_type="text/plain", part_count=1, size_bytes=len(content)))
-        self.send(_messages.FileTransferPart(source_component_uuid=uuid, transfer_uuid=tid, part_index=0,
+        self.send(message("FileTransferPart", source_component_uuid=uuid, transfer_uuid=tid, part_index=0,
                                              content=content))
 
     def set_value(self, uuid: str, value) -> None:
@@ -127,10 +129,7 @@ class HeadlessClient:
         self.ws.send(msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}}))
 
     def _decode(self, frame: bytes) -> None:
-        size = int.from_bytes(frame[:8], "little")
-        clen = int.from_bytes(frame[8:16], "little")
-        payload = msgspec.msgpack.decode(self._zstd.decompress(frame[16:16 + clen], max_output_size=size))
-        for m in payload["messages"]:
+        for m in decode_frame(frame, self._zstd):
             kind = m.get("type", "")
             if kind == "GlbMessage":
                 self.glbs[m["name"]] = bytes(m["props"]["glb_data"])

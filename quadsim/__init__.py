@@ -6,20 +6,14 @@ SE(3) trajectory-tracking controllers (headless; see `app` for the browser UI).
     >>> r.metrics.iterations, r.status
 """
 
-import os as _os
-
-# Small linear algebra (LQR designs, ~1 ms single-threaded; slower when OpenBLAS starts threads).
-# Effective only when quadsim is imported before numpy; an explicit setting wins.
-_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-from quadsim.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains  # noqa: E402
-from quadsim.disturbance import Disturbance, Gust, Turbulence  # noqa: E402
-from quadsim.io import FileErrors  # noqa: E402
-from quadsim.metrics import Metrics  # noqa: E402
-from quadsim.montecarlo import MonteCarloResult, montecarlo  # noqa: E402
-from quadsim.params import SimConfig, Vehicle, crazyflie  # noqa: E402
-from quadsim.simulate import Result, Scenario, simulate  # noqa: E402
-from quadsim.trajectories import (  # noqa: E402
+from quadsim.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains
+from quadsim.disturbance import Disturbance, Gust, Turbulence
+from quadsim.io import FileErrors
+from quadsim.metrics import Metrics
+from quadsim.montecarlo import MonteCarloResult, montecarlo
+from quadsim.params import SimConfig, Vehicle, crazyflie
+from quadsim.simulate import Result, Scenario, simulate
+from quadsim.trajectories import (
     CircleHelix,
     DiamondHelix,
     FigureEight,

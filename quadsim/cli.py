@@ -9,6 +9,9 @@ import argparse
 import json
 import sys
 
+from quadsim.extras import MissingExtra, available, require
+from quadsim.runtime import limit_blas_threads
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2
@@ -150,6 +153,8 @@ def _runner(ns):
 
     if ns.workers == 0 or ns.chunk == 0:
         raise _UsageError("--workers and --chunk: must be ≥ 1")
+    if ns.workers is not None or ns.scheduler is not None:
+        require("distributed", "sweep", "--workers and --scheduler (a dask cluster)")
     return runner_of(scheduler=ns.scheduler, workers=ns.workers, chunk=ns.chunk)
 
 
@@ -472,12 +477,14 @@ def _cmd_tune(ns) -> int:
     from quadsim import io
     from quadsim.tune import tune
 
+    if ns.method == "cma-es":
+        require("cmaes", "tune", "quadsim tune --method cma-es (--method random needs no extra)")
     sc = _scenario(ns)
     if ns.objective != "nominal" and sc.disturbance.calm:
         raise _UsageError(f"--objective {ns.objective}: needs a disturbance (--disturbance PRESET or its options); "
                           "in a calm world every run is the nominal one")
     bar = None
-    if sys.stderr.isatty() and not ns.json:
+    if sys.stderr.isatty() and not ns.json and available("tqdm"):  # a progress bar when tqdm is there
         from tqdm import tqdm
 
         bar = tqdm(total=ns.budget, unit="eval", file=sys.stderr)
@@ -537,10 +544,12 @@ def _cmd_sweep(ns) -> int:
         raise _UsageError("--seeds: must be ≥ 1")
     if not ns.out.endswith((".parquet", ".csv")):
         raise _UsageError(f"--out: expected a .parquet or .csv file name, got {ns.out!r}")
+    if ns.out.endswith(".parquet"):
+        require("pyarrow", "sweep", "--out FILE.parquet")
     vary = [parse_vary(t) for t in ns.vary]
     sc = _scenario(ns)
     bar = None
-    if sys.stderr.isatty() and not ns.json:
+    if sys.stderr.isatty() and not ns.json and available("tqdm"):  # a progress bar when tqdm is there
         from tqdm import tqdm
 
         bar = tqdm(unit="run", file=sys.stderr)
@@ -608,6 +617,7 @@ def _cmd_warmup(ns) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    limit_blas_threads()
     parser = _build_parser()
     try:
         ns = parser.parse_args(argv)
@@ -615,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
                     "table": _cmd_table, "warmup": _cmd_warmup, "compare": _cmd_compare, "analyze": _cmd_analyze,
                     "tune": _cmd_tune, "sweep": _cmd_sweep}
         return commands[ns.command](ns)
-    except _UsageError as exc:
+    except (_UsageError, MissingExtra) as exc:
         print(f"quadsim: error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:

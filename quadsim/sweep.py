@@ -30,6 +30,7 @@ import numpy as np
 
 from quadsim.batch import simulate_batch
 from quadsim.controllers import gain_fields, spec_of, with_entries
+from quadsim.extras import require
 from quadsim.metrics import Metrics
 from quadsim.simulate import Scenario
 
@@ -71,7 +72,7 @@ class LocalRunner:
 
 def _warm_worker() -> str:
     """On a dask worker: compile or load the kernel, one worker of the cluster at a time."""
-    from distributed import Lock
+    from distributed import Lock  # on a dask worker: the extra is there
 
     from quadsim.warmup import warm_up
 
@@ -90,7 +91,8 @@ class DaskRunner:
     it starts a LocalCluster of `workers` single-threaded processes (default: the cores)."""
 
     def __init__(self, client=None, *, scheduler: str | None = None, workers: int | None = None, chunk: int = 256):
-        from distributed import Client, LocalCluster
+        distributed = require("distributed", "sweep", "running on a dask cluster")
+        Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise ValueError(f"chunk: expected an integer ≥ 1, got {chunk!r}")
@@ -258,8 +260,8 @@ class SweepResult:
             raise ValueError(f"out: expected a .parquet or .csv file name, got {str(p)!r}")
         try:
             if p.suffix == ".parquet":
-                import pyarrow as pa
-                import pyarrow.parquet as pq
+                pa = require("pyarrow", "sweep", "writing Parquet")
+                pq = require("pyarrow.parquet", "sweep", "writing Parquet")
 
                 pq.write_table(pa.table({k: np.asarray(v) for k, v in self.columns.items()}), p)
             else:

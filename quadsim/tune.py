@@ -32,6 +32,7 @@ import numpy as np
 
 from quadsim.batch import simulate_batch
 from quadsim.controllers import gain_fields, spec_of, with_entries
+from quadsim.extras import require
 from quadsim.simulate import Scenario
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
@@ -212,7 +213,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     lam = popsize or 2 * (4 + int(3 * math.log(len(dims))))
     opt = None
     if method == "cma-es":
-        from cmaes import CMA
+        CMA = require("cmaes", "tune", "auto-tuning with CMA-ES").CMA
 
         width = bounds[:, 1] - bounds[:, 0]
         x0 = np.clip(_to_search(dims, base), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)

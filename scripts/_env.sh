@@ -6,9 +6,12 @@
 # - Otherwise use the project's own virtual environment .venv/ in the checkout, created on first
 #   use from the first Python >= 3.11 on PATH (pyenv, Debian's /usr/bin/python3, ...) and reused
 #   afterwards. Nothing is ever installed into a system Python (PEP 668 is respected, not bypassed).
-# - The pip install runs again only when pyproject.toml or the extras change (a stamp file in the
-#   environment records them), so a second start takes no network and no time.
-# QUADSIM_PYTHON=/path/to/python picks the interpreter .venv is created from.
+# - The versions are the ones in requirements/lock.txt (a pip constraints file; scripts/lock
+#   refreshes it). QUADSIM_UNLOCKED=1 installs the newest versions pyproject.toml allows instead.
+# - The pip install runs again only when pyproject.toml, the lock, the mode or the extras change (a
+#   stamp file in the environment records them), so a second start takes no network and no time.
+# QUADSIM_PYTHON=/path/to/python picks the interpreter the venv is created from; QUADSIM_VENV=DIR
+# another project environment than .venv (CI's newest-versions run uses .venv-latest).
 
 quadsim_die() { echo "scripts: error: $*" >&2; exit 1; }
 
@@ -52,7 +55,7 @@ quadsim_make_venv() {
 }
 
 quadsim_env() {
-  # $1: pip extras, e.g. "test" or "" (none). Sets PY.
+  # $1: pip extras, e.g. "all,test" or "" (none). Sets PY.
   local extras="$1" root venv spec prefix stamps stamp want
   root="$(pwd)"
   if [ -n "${VIRTUAL_ENV:-}" ] && [ -x "$VIRTUAL_ENV/bin/python" ]; then
@@ -60,7 +63,7 @@ quadsim_env() {
   elif [ -n "${CONDA_PREFIX:-}" ] && [ "${CONDA_DEFAULT_ENV:-}" != "base" ] && [ -x "$CONDA_PREFIX/bin/python" ]; then
     PY="$CONDA_PREFIX/bin/python"
   else
-    venv="$root/.venv"
+    venv="${QUADSIM_VENV:-$root/.venv}"
     if [ ! -x "$venv/bin/python" ]; then
       local base
       base=$(quadsim_base_python) || quadsim_die "no Python >= 3.11 found on PATH (set QUADSIM_PYTHON=/path/to/python3.11+)"
@@ -76,7 +79,14 @@ quadsim_env() {
   prefix="$("$PY" -c 'import sys; print(sys.prefix)')"
   # One stamp per checkout and extras set; any current stamp will do for the app (no extras).
   stamps="$prefix/.quadsim-install-$(printf %s "$root" | cksum | cut -d' ' -f1)"
-  want="$(cksum < pyproject.toml)"
+  local lock="requirements/lock.txt" constraint=()
+  if [ "${QUADSIM_UNLOCKED:-0}" = "1" ]; then
+    want="$(cksum < pyproject.toml) unlocked"
+  else
+    [ -f "$lock" ] || quadsim_die "$lock is missing (scripts/lock writes it; QUADSIM_UNLOCKED=1 installs without it)"
+    want="$(cksum < pyproject.toml) $(cksum < "$lock")"
+    constraint=(-c "$lock")
+  fi
   # Installed means: importable from a neutral folder, and from this checkout (an environment holds
   # one editable quadsim; another checkout's install does not count).
   if (cd / && "$PY" -c 'import os, sys, quadsim, app.assets
@@ -85,14 +95,16 @@ sys.exit(0 if all(os.path.realpath(m.__file__).startswith(r) for m in (quadsim, 
       >/dev/null 2>&1; then
     local candidates=("$stamps-${extras:-base}")
     [ -z "$extras" ] && candidates+=("$stamps"-*)
+    [ "$extras" = "all" ] && candidates+=("$stamps-all,test")
     for stamp in "${candidates[@]}"; do
       [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && return 0
     done
   fi
-  echo "scripts: installing quadsim${extras:+ [$extras]} (editable) into $prefix" >&2
+  echo "scripts: installing quadsim${extras:+ [$extras]} (editable, ${constraint[*]:-newest versions}) into $prefix" >&2
   if ! "$PY" -m pip --version >/dev/null 2>&1; then  # e.g. a venv made --without-pip (uv's default)
     "$PY" -m ensurepip --upgrade >/dev/null 2>&1 || quadsim_die "$PY has no pip and ensurepip failed"
   fi
-  "$PY" -m pip install -q --disable-pip-version-check -e "$spec" || quadsim_die "pip install -e $spec failed"
+  "$PY" -m pip install -q --disable-pip-version-check "${constraint[@]}" -e "$spec" ||
+    quadsim_die "pip install -e $spec ${constraint[*]} failed"
   printf %s "$want" > "$stamps-${extras:-base}"
 }

@@ -36,3 +36,42 @@ def wait_for(cond, timeout: float = 20.0, what: str = "condition"):
             return value
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.01)
+
+
+def settled_box(locator, timeout: float = 30.0, quiet_s: float = 0.3) -> dict:
+    """The bounding box of the element `locator` finds, once it is attached, scrolled into view
+    and has kept the same box for quiet_s. A component the app re-renders (a plot whose data
+    arrives) can be replaced between finding and measuring it: the locator is re-resolved then."""
+    from playwright.sync_api import Error as PlaywrightError
+
+    deadline = time.monotonic() + timeout
+    last = None
+    while True:
+        assert time.monotonic() < deadline, f"{locator} never settled (last box {last})"
+        try:
+            locator.scroll_into_view_if_needed(timeout=max(1000.0, 1000.0 * (deadline - time.monotonic())))
+            box = locator.bounding_box(timeout=5000)
+        except PlaywrightError as exc:  # detached or replaced while we looked: find it again
+            if "not attached" not in str(exc) and "Timeout" not in str(exc):
+                raise
+            box = None
+        if box is not None and box == last:
+            return box
+        last = box
+        time.sleep(quiet_s)
+
+
+def wait_for_run_of_the_controls(session, check, timeout: float = 60.0, hold_s: float = 1.0) -> None:
+    """Wait until the run on screen is the one the panel's controls describe and check(gains) holds,
+    then make sure it still is hold_s later (nothing older applied after it). Callbacks still queued
+    on viser's thread pool submit after an idle moment of the runner: this waits for the state,
+    not for one idle moment."""
+
+    def shown() -> bool:
+        s = session
+        return bool(s.runner.wait_idle(1) and s.shown is not None and s.shown.scenario == s.panel.scenario()
+                    and check(s.shown.scenario.controller))
+
+    wait_for(shown, timeout, "the run of the final values")
+    time.sleep(hold_s)
+    assert shown(), "an older run was applied after the run of the final values"

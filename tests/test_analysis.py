@@ -369,6 +369,7 @@ def test_analysis_panel_shows_switches_and_clears(pd):
         server.stop()
 
 
+@pytest.mark.slow
 def test_se3_hover_linearisation_is_the_compiled_laws_jacobian():
     """The SE(3) analysis's linear law K_law (u = K·(q_des − q)) equals the central-difference
     Jacobian of the compiled se3_law at hover, in the report's 12-state (p, v, Z-X-Y angles, ω);

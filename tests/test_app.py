@@ -17,12 +17,14 @@ import urllib.request
 
 import numpy as np
 import pytest
-from apphelpers import new_session, settle, wait_for
+from apphelpers import new_session, settle, wait_for, wait_for_run_of_the_controls
+from numerics import lqr_gain_tolerance
 
 import quadsim
 from app.export import export_run
 from app.plots import MAX_POINTS, fmt_mse
 from app.testing import REPO, HeadlessClient, app_env, start_app_process
+from app.viser_internals import widget_id
 from quadsim.io import gains_from_toml, gains_to_toml
 
 
@@ -167,12 +169,12 @@ def test_app_limits_on_number_inputs(app, tab):
     # No browser min/max (the browser would clamp a typed value silently on blur): the limits are
     # the guard's, and scenario() checks them again.
     assert (p.duration.min, p.duration.max) == (None, None) and p.start.min is None
-    assert p.limits[p.duration._impl.uuid] == (0.5, 120.0)
+    assert p.limits[widget_id(p.duration)] == (0.5, 120.0)
     for h in (p.input("radius_m", "circle"), p.input("height_m", "circle"), p.input("length_m", "diamond"),
               p.input("corner_m", "diamond")):
-        lo, hi = p.limits[h._impl.uuid]
+        lo, hi = p.limits[widget_id(h)]
         assert hi == 20.0 and lo in (0.0, -20.0)
-    assert p.limits[p.start._impl.uuid] == ((-50.0,) * 3, (50.0,) * 3)
+    assert p.limits[widget_id(p.start)] == ((-50.0,) * 3, (50.0,) * 3)
     n_sim = s.runner.n_simulated
     p.duration.value = 1e6  # once took 8.3 GB and a 1.1 GB target line
     settle(s)
@@ -343,7 +345,9 @@ def test_switching_input_units_keeps_the_design(tab):
     settle(s)
     after = s.shown.scenario.controller
     assert after.input_units == "acceleration" and after.r_diag[0] == pytest.approx(before.r_diag[0] * veh.mass_kg**2)
-    np.testing.assert_allclose(after.design(veh, 0.0).K, k_before, rtol=1e-6, atol=1e-9 * np.abs(k_before).max())
+    # the same design up to what the Riccati solver resolves for these weights (tests/numerics.py)
+    tol = lqr_gain_tolerance(before, veh)
+    assert np.abs(after.design(veh, 0.0).K - k_before).max() <= tol
     assert s.shown.metrics.mse_m2 == pytest.approx(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
     p.input_units.value = "physical"
     settle(s)
@@ -666,15 +670,47 @@ def test_interleaved_changes_from_the_browser_end_on_the_controls_run(app):
         s = new_session(app, before)
         kp_x, kd_y = s.panel.pd_sliders[("kp_pos", 0)], s.panel.pd_sliders[("kd_pos", 1)]
         for i in range(60):
-            client.set_value(kp_x._impl.uuid, 5.0 + 0.25 * (i % 20))
-            client.set_value(kd_y._impl.uuid, 6.0 + 0.2 * (i % 15))
-        client.set_value(kp_x._impl.uuid, 7.75)
-        client.set_value(kd_y._impl.uuid, 8.2)
+            client.set_value(widget_id(kp_x), 5.0 + 0.25 * (i % 20))
+            client.set_value(widget_id(kd_y), 6.0 + 0.2 * (i % 15))
+        client.set_value(widget_id(kp_x), 7.75)
+        client.set_value(widget_id(kd_y), 8.2)
         wait_for(lambda: kp_x.value == 7.75 and kd_y.value == 8.2, 30)
-        time.sleep(0.3)
-        settle(s, 30)
-        assert s.shown.scenario == s.panel.scenario()
-        assert s.shown.scenario.controller.kp_pos[0] == 7.75 and s.shown.scenario.controller.kd_pos[1] == 8.2
+        wait_for_run_of_the_controls(s, lambda c: (c.kp_pos[0], c.kd_pos[1]) == (7.75, 8.2))
+    finally:
+        client.close()
+
+
+def test_hundreds_of_updates_from_several_threads_end_on_the_last_values(app):
+    """Four threads, one slider each, 150 values each as fast as the socket takes them: viser
+    applies a tab's updates in arrival order and runs the callbacks on a thread pool, where they
+    overlap; every slider ends on its thread's last value and the run on screen is the one of
+    those values (the session reads and submits under one lock)."""
+    before = set(app.sessions)
+    client = HeadlessClient(app.port, record=True)
+    try:
+        s = new_session(app, before)
+        keys = [("kp_pos", 0), ("kp_pos", 1), ("kd_pos", 2), ("kp_att", 2)]
+        sliders = [s.panel.pd_sliders[k] for k in keys]
+        ids = [widget_id(h) for h in sliders]
+        finals = [7.75, 8.5, 21.0, 310.0]
+        lows = [h.min for h in sliders]
+        send_lock = threading.Lock()  # one websocket: whole frames, in some order between threads
+
+        def sender(k: int) -> None:
+            span = min(sliders[k].max - lows[k], 10.0)
+            for i in range(150):
+                with send_lock:
+                    client.set_value(ids[k], lows[k] + span * ((i * 37 + 11 * k) % 100) / 100.0)
+            with send_lock:
+                client.set_value(ids[k], finals[k])
+
+        threads = [threading.Thread(target=sender, args=(k,)) for k in range(len(keys))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wait_for(lambda: [h.value for h in sliders] == finals, 30, "the last values")
+        wait_for_run_of_the_controls(s, lambda c: [getattr(c, f)[i] for f, i in keys] == finals)
     finally:
         client.close()
 
@@ -685,11 +721,11 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
     try:
         s = new_session(app, before)
         kp_x = s.panel.pd_sliders[("kp_pos", 0)]
-        c.set_value(kp_x._impl.uuid, 100.0)  # what the number box beside the slider sends for a typed 100
+        c.set_value(widget_id(kp_x), 100.0)  # what the number box beside the slider sends for a typed 100
         wait_for(lambda: kp_x.value == 100.0 and kp_x.max == 100.0, 20)
         # flown as typed, never clamped (the rerun is submitted from viser's callback thread)
         wait_for(lambda: s.shown is not None and s.shown.scenario.controller.kp_pos[0] == 100.0, 20)
-        c.set_value(kp_x._impl.uuid, 2e6)  # beyond the app's limit: refused, named
+        c.set_value(widget_id(kp_x), 2e6)  # beyond the app's limit: refused, named
         wait_for(lambda: s.error is not None and "Kp x" in s.error, 20)
         assert kp_x.value == 100.0
     finally:

@@ -12,10 +12,10 @@ import urllib.request
 import numpy as np
 import pytest
 from apphelpers import new_session, settle, wait_for
-from viser import _messages
 
 import quadsim
 from app.testing import HeadlessClient
+from app.viser_internals import message
 from quadsim.compare import scenarios as compare_scenarios
 from quadsim.controllers import REGISTRY, label_of
 from quadsim.io import gains_file_from_toml
@@ -44,10 +44,10 @@ def drag(client, s, i: int, position) -> None:
     """What the browser sends for a drag of handle i to `position`: start, pose update, end."""
     name = s.scene.waypoint_handles[i].name
     owner = str(s.client.client_id)  # the client-scoped scene's owner id, echoed by the browser
-    client.send(_messages.TransformControlsDragStartMessage(name=name, owner=owner))
-    client.send(_messages.TransformControlsUpdateMessage(name=name, wxyz=(1.0, 0.0, 0.0, 0.0),
+    client.send(message("TransformControlsDragStartMessage", name=name, owner=owner))
+    client.send(message("TransformControlsUpdateMessage", name=name, wxyz=(1.0, 0.0, 0.0, 0.0),
                                                          position=tuple(position), owner=owner))
-    client.send(_messages.TransformControlsDragEndMessage(name=name, owner=owner))
+    client.send(message("TransformControlsDragEndMessage", name=name, owner=owner))
 
 
 def handle_positions(s):

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, wait_for
+from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, settled_box, wait_for
 
 import quadsim
 from app.plots import fmt_mse
 from app.server import create_app
+from app.viser_internals import widget_id
 
 pytestmark = [
     pytest.mark.browser,
@@ -104,7 +105,7 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
     before = mse_text(page)
     assert before == f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
     slider = session.panel.pd_sliders[("kp_pos", 0)]  # Kp x, 0..60, report 6.19
-    root = page.locator(f'[id="{slider._impl.uuid}"]')
+    root = page.locator(f'[id="{widget_id(slider)}"]')
     thumb = root.locator('[role="slider"]')
     thumb.scroll_into_view_if_needed()
     track = root.bounding_box()
@@ -137,7 +138,7 @@ def test_switching_to_lqr_shows_weights_typed_as_weights(tab):
     page, session = tab
     assert page.get_by_text("Kp x", exact=True).is_visible()
     assert not page.get_by_text("log₁₀ Q x", exact=True).is_visible()
-    page.locator(f'[id="{session.panel.controller._impl.uuid}"]').click()
+    page.locator(f'[id="{widget_id(session.panel.controller)}"]').click()
     page.get_by_role("option", name="LQR", exact=True).click()
     page.get_by_text("log₁₀ Q x", exact=True).wait_for(state="visible", timeout=30000)
     page.get_by_text("Kp x", exact=True).wait_for(state="hidden", timeout=30000)
@@ -149,7 +150,7 @@ def test_switching_to_lqr_shows_weights_typed_as_weights(tab):
     box.fill("2000")  # typed as a weight
     wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
              and session.shown.scenario.controller.q_diag[0] == 2000.0, 30.0, "Q x = 2000 on the server")
-    slider = page.locator(f'[id="{session.panel.q_sliders[0]._impl.uuid}"]').locator('[role="slider"]')
+    slider = page.locator(f'[id="{widget_id(session.panel.q_sliders[0])}"]').locator('[role="slider"]')
     wait_for(lambda: abs(float(slider.get_attribute("aria-valuenow")) - 3.30103) < 0.01, 10.0, "the log slider")
     expected = f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
     wait_for(lambda: mse_text(page) == expected, 30.0, "the LQR MSE in the readout")
@@ -180,7 +181,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
     page, session = tab
     p = session.panel
     for key in (("kd_att", 0), ("kd_att", 2)):  # Kd roll (pitch follows: linked) and Kd yaw to 0
-        box = page.locator(f'[id="{p.pd_sliders[key]._impl.uuid}"]').locator("xpath=..").locator("input[type=text]")
+        box = page.locator(f'[id="{widget_id(p.pd_sliders[key])}"]').locator("xpath=..").locator("input[type=text]")
         box.fill("0")
         box.press("Tab")
     wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
@@ -203,7 +204,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
 def test_arrow_keys_on_a_focused_slider_leave_the_camera_still(tab):
     page, session = tab
     slider = session.panel.pd_sliders[("kp_pos", 1)]  # Kp y
-    thumb = page.locator(f'[id="{slider._impl.uuid}"]').locator('[role="slider"]')
+    thumb = page.locator(f'[id="{widget_id(slider)}"]').locator('[role="slider"]')
     thumb.scroll_into_view_if_needed()
     time.sleep(1.0)
     cam = session.client.camera
@@ -223,9 +224,7 @@ def test_arrow_keys_on_a_focused_slider_leave_the_camera_still(tab):
 def test_the_plots_follow_a_change(tab):
     page, session = tab
     plot = page.get_by_text("Position error p − p_des [mm]").locator("xpath=ancestor::*[.//canvas][1]")
-    plot.scroll_into_view_if_needed()
-    time.sleep(1.0)
-    box = plot.bounding_box()
+    box = settled_box(plot)
     before = screenshot_rgb(page, box).astype(int)
     session.panel.pd_sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
     wait_for(lambda: session.runner.wait_idle(1) and session.shown.scenario.controller.kp_pos[1] == 40.0, 30.0,
@@ -240,7 +239,7 @@ def test_the_plots_follow_a_change(tab):
 def test_a_disturbance_preset_brings_the_monte_carlo_bundle(tab):
     page, session = tab
     page.get_by_text("Disturbances: calm").click()  # open the folder
-    dropdown = page.locator(f'[id="{session.panel.world.preset._impl.uuid}"]')
+    dropdown = page.locator(f'[id="{widget_id(session.panel.world.preset)}"]')
     dropdown.scroll_into_view_if_needed()
     dropdown.click()
     page.get_by_role("option", name="indoor", exact=True).click()

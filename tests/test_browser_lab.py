@@ -17,6 +17,7 @@ from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, wait_f
 
 import quadsim
 from app.server import create_app
+from app.viser_internals import widget_id
 from quadsim.controllers import label_of
 
 MSE_RE = re.compile(r"MSE (\S+) m²")
@@ -72,7 +73,7 @@ def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
                 n0 = gizmo_pixels(page, box)  # the diamond: no handles (a few path or propeller pixels)
 
                 # switch to the minimum-snap trajectory: one handle per waypoint, drawn
-                dropdown = page.locator(f'[id="{s.panel.trajectory._impl.uuid}"]')
+                dropdown = page.locator(f'[id="{widget_id(s.panel.trajectory)}"]')
                 dropdown.scroll_into_view_if_needed()
                 dropdown.click()
                 page.get_by_role("option", name="Minimum-snap", exact=True).click()

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from numerics import lqr_gain_tolerance
 from scipy.linalg import solve_continuous_are
 
 from quadsim.controllers import LQRGains, PDGains, controller_inner, controller_outer, hover_linearization, lqr_gain
@@ -47,7 +48,7 @@ def test_lqr_gain_matches_riccati_and_is_stable(gains):
     R = np.diag(gains.r_diag)
     P = solve_continuous_are(d.A, Bs, np.diag(gains.q_diag), R)
     K = S_u[:, None] * np.linalg.solve(R, Bs.T @ P)
-    np.testing.assert_allclose(d.K, K, rtol=1e-6, atol=1e-9 * np.abs(K).max())
+    assert np.abs(d.K - K).max() <= lqr_gain_tolerance(gains, VEH)  # tests/numerics.py
     eig = np.linalg.eigvals(d.A - d.B @ d.K)
     assert np.all(eig.real < 0)
     np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(d.eigenvalues), rtol=1e-6)
@@ -65,6 +66,7 @@ def _ref_row(pos, vel, acc, yaw):
                        np.zeros(1)).packed()
 
 
+@pytest.mark.slow
 def test_lqr_law_honours_A_of_reference_yaw():
     """With a reference yaw ψ_T, the kernel law (gain designed at ψ0 = 0, errors rotated) equals
     u = K(ψ_T)·(q_des - q) of a design on A(ψ_T) — the Q here weights x and y alike."""

@@ -70,6 +70,7 @@ def test_mix_inverts_allocation_and_clamps_like_the_course():
     assert hit and all(fi == lo for fi in f)
 
 
+@pytest.mark.slow
 def test_quaternion_stays_unit_in_a_tumble():
     x = initial_state(VEH, (0, 0, 0), omega_b=(20.0, -13.0, 7.0))
     wr = np.array([MG, 1e-5, -2e-5, 1e-6])

@@ -38,7 +38,7 @@ def installed(tmp_path_factory):
     src = tmp / "src"  # a copy of what the package is built from: the build leaves no build/ in the checkout
     for name in ("quadsim", "app", "assets"):
         shutil.copytree(REPO / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(REPO / name, src / name)
     dist = tmp / "dist"
     run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist), str(src)],
@@ -109,6 +109,6 @@ def test_scripts_use_the_active_environment():
         pytest.skip("this environment was not set up by scripts/test or scripts/app")
     env = {k: v for k, v in os.environ.items() if k not in ("CONDA_PREFIX", "CONDA_DEFAULT_ENV")}
     env["VIRTUAL_ENV"] = sys.prefix
-    p = run(["bash", "-c", '. scripts/_env.sh && quadsim_env test && echo "PY=$PY"'], cwd=REPO, env=env)
+    p = run(["bash", "-c", '. scripts/_env.sh && quadsim_env all,test && echo "PY=$PY"'], cwd=REPO, env=env)
     assert p.stdout.strip().splitlines()[-1] == f"PY={sys.prefix}/bin/python"
     assert "installing" not in p.stderr and "creating" not in p.stderr, p.stderr

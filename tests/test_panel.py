@@ -16,6 +16,7 @@ from apphelpers import new_session, settle
 import quadsim
 from app.panel import OPTIONAL, POINT_MAX_M, Panel, controller_label
 from app.testing import HeadlessClient
+from app.viser_internals import widget_id
 from quadsim.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
 from quadsim.controllers.registry import gain
 from quadsim.io import gains_file_from_toml, gains_to_toml
@@ -100,11 +101,11 @@ def test_every_generated_slider_steps_by_about_one_two_hundredth_and_has_app_lim
             for h in gi.handles:
                 if gi.kind in ("vector", "scalar", "log"):
                     assert 1 / 250 <= h.step / (h.max - h.min) <= 1 / 150, (h.label, h.step, h.min, h.max)
-                    assert h._impl.uuid in p.limits
+                    assert widget_id(h) in p.limits
     for name, inputs in p.inputs.items():
         for key, h in inputs.items():
             if type(h).__name__ in ("GuiNumberHandle", "GuiVector3Handle"):
-                assert h._impl.uuid in p.limits, (name, key)
+                assert widget_id(h) in p.limits, (name, key)
                 assert (h.min is None or h.min == (None,) * 3) and (h.max is None or h.max == (None,) * 3)
 
 
@@ -331,14 +332,14 @@ def test_the_guard_refuses_a_generated_input_beyond_its_app_limit(app):
     try:
         s = new_session(app, before)
         laps = s.panel.input("laps", "figure8")
-        assert s.panel.limits[laps._impl.uuid] == (0.0, 100.0)
-        c.set_value(laps._impl.uuid, 500.0)
+        assert s.panel.limits[widget_id(laps)] == (0.0, 100.0)
+        c.set_value(widget_id(laps), 500.0)
         deadline = time.monotonic() + 20
         while not (s.error and "Laps" in s.error):
             assert time.monotonic() < deadline, s.error
             time.sleep(0.02)
         assert laps.value == 1.0 and "rejected" in s.error
-        c.set_value(laps._impl.uuid, 3.0)  # within the limit: taken as typed
+        c.set_value(widget_id(laps), 3.0)  # within the limit: taken as typed
         deadline = time.monotonic() + 20
         while laps.value != 3.0:
             assert time.monotonic() < deadline

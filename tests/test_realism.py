@@ -45,6 +45,7 @@ def test_a_perfect_model_is_the_plant_itself():
     assert q.Scenario().controller_vehicle == nominal
 
 
+@pytest.mark.slow
 def test_plant_model_mismatch_agrees_with_the_reference_integrator():
     nominal = q.Vehicle()
     plant = nominal.with_errors(mass_pct=8.0, inertia_pct=-15.0, k_f_pct=5.0, arm_pct=4.0)

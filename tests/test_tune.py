@@ -131,6 +131,7 @@ def test_sweep_grid_rows_and_files(tmp_path):
         sweep(sc, huge[:1], random=10**11)
 
 
+@pytest.mark.cluster
 def test_a_local_dask_cluster_gives_the_in_process_results():
     sc = q.Scenario(config=SHORT, disturbance=q.Disturbance.preset("indoor"))
     vary = [parse_vary("pd.kp_pos[1]=5:13:5"), parse_vary("pd.kd_pos[1]=4:10:4")]
@@ -153,6 +154,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.cluster
 def test_sweep_through_a_separate_scheduler_and_worker(tmp_path):
     port = _free_port()
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
