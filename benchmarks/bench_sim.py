@@ -42,6 +42,48 @@ def cpu_ms(sc: q.Scenario, n: int = 31) -> tuple[float, float, int]:
     return 1e3 * statistics.median(ts), 1e3 * min(ts), steps
 
 
+def median_thread_ms(fn, n: int = 31, clock=time.thread_time) -> float:
+    """Median CPU time [ms] of fn() on this thread (clock=time.process_time: of the process, for
+    work on numba's worker threads) over n calls, after one warm call."""
+    fn()
+    ts = []
+    for _ in range(n):
+        t0 = clock()
+        fn()
+        ts.append(clock() - t0)
+    return 1e3 * statistics.median(ts)
+
+
+def floor_figures(out: dict) -> None:
+    """The floor kernel (benchmarks/floor_kernel.py) on the 30 s circle, checked to fly quadsim's
+    trajectory bit for bit, and quadsim's simulate, kernel (no recorder) and batch (1 thread, per
+    run) per step beside it, all in this run."""
+    from floor_kernel import floor_case, fly
+
+    from quadsim.kernel import N_ACC, no_recorder, run_one
+    from quadsim.simulate import kernel_args
+
+    args, cap = floor_case(CIRCLE)
+    r = q.simulate(CIRCLE)
+    mse, n, steps, pos = fly(args, cap)
+    out["floor_same_trajectory"] = bool(np.array_equal(pos, r.pos_m) and mse == r.metrics.mse_m2)
+    out["floor_max_pos_diff_m"] = float(np.abs(pos - r.pos_m).max())
+    floor = median_thread_ms(lambda: fly(args, cap)) * 1e6 / steps
+    out["floor_ns_per_step"] = floor
+    sim = median_thread_ms(lambda: q.simulate(CIRCLE)) * 1e6 / steps
+    out["simulate_ns_per_step"] = sim
+    kargs = kernel_args(CIRCLE)
+    rec, acc, x0 = no_recorder(), np.zeros(N_ACC), CIRCLE.initial_state()
+    kern = median_thread_ms(lambda: run_one(x0.copy(), **kargs, rec=rec, acc=acc)) * 1e6 / steps
+    out["kernel_ns_per_step"] = kern
+    runs = 32
+    batch = median_thread_ms(lambda: simulate_batch(CIRCLE, starts=np.zeros((runs, 3)), threads=1), n=7,
+                             clock=time.process_time)
+    out["batch_ns_per_step"] = batch * 1e6 / (steps * runs)
+    for key in ("simulate", "kernel", "batch"):
+        out[f"{key}_vs_floor"] = out[f"{key}_ns_per_step"] / floor
+
+
 def batch_rate(threads: int, n: int = 400) -> float:
     gains = [q.PDGains(kp_pos=(k, 9.0, 18.5)) for k in np.linspace(4.0, 9.0, n)]
     simulate_batch(DIAMOND, gains=gains[:4], threads=threads)
@@ -121,6 +163,7 @@ t0 = time.process_time(); quadsim.simulate(sc); print(json.dumps({'s': time.proc
 def main() -> None:
     from quadsim.reference import simulate_reference
     out: dict = {}
+    floor_figures(out)
     out["circle_1khz_cpu_ms"], out["circle_1khz_cpu_ms_min"], circle_steps = cpu_ms(CIRCLE)
     cfg500 = q.SimConfig(physics_rate_hz=500.0, outer_rate_hz=500.0, inner_rate_hz=500.0)
     out["circle_500hz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(config=cfg500))
