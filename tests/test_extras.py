@@ -150,3 +150,11 @@ def test_core_sweep_in_process_to_csv_needs_no_extra(core_env):
     assert p.returncode == 0, p.stderr[-2000:]
     rows = (tmp / "rows.csv").read_text().strip().splitlines()
     assert len(rows) == 3  # header and two runs
+
+
+def test_the_all_extra_is_every_other_extra():
+    import tomllib
+
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]["optional-dependencies"]
+    union = set().union(*(set(v) for k, v in extras.items() if k not in ("all", "test")))
+    assert set(extras["all"]) == union
