@@ -158,3 +158,10 @@ def test_the_all_extra_is_every_other_extra():
     extras = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]["optional-dependencies"]
     union = set().union(*(set(v) for k, v in extras.items() if k not in ("all", "test")))
     assert set(extras["all"]) == union
+
+
+def test_the_lock_pins_every_package_but_quadsim():
+    lines = [ln for ln in (REPO / "requirements" / "lock.txt").read_text().splitlines() if ln and ln[0] != "#"]
+    assert lines and all("==" in ln and " @ " not in ln for ln in lines), [ln for ln in lines if "==" not in ln]
+    names = {ln.split("==")[0].lower() for ln in lines}
+    assert "quadsim" not in names and {"numpy", "scipy", "control", "numba", "viser", "pytest"} <= names
