@@ -817,17 +817,19 @@ class Session:
         with self._lock:
             if self.closed or job is not self.big_run:
                 return
-            self.big_run = None
-            self.big_progress.visible = self.big_cancel.visible = False
-            self.big_button.disabled = False
-            if error is not None:
-                self.big_md.content = f"{BIG_RUNS}-run job {html.escape(error)}."
-                return
-            self.big_result = mc
-            nominal = self.shown.metrics.mse_m2 if self.shown is not None else float("nan")
-            self.big_md.content = summary_markdown(mc, nominal)
-            self.mc_hist.data = histogram_series(mc.mse_m2)
-            self.mc_hist.visible = True
+            try:
+                self.big_progress.visible = self.big_cancel.visible = False
+                self.big_button.disabled = False
+                if error is not None:
+                    self.big_md.content = f"{BIG_RUNS}-run job {html.escape(error)}."
+                    return
+                self.big_result = mc
+                nominal = self.shown.metrics.mse_m2 if self.shown is not None else float("nan")
+                self.big_md.content = summary_markdown(mc, nominal)
+                self.mc_hist.data = histogram_series(mc.mse_m2)
+                self.mc_hist.visible = True
+            finally:
+                self.big_run = None  # last: whoever sees the job gone sees what it left on the panel
 
     # ---- playback --------------------------------------------------------------------------------
 
