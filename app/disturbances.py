@@ -13,14 +13,11 @@ import math
 from collections.abc import Callable
 
 import quadsim
+from app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
 from app.viser_internals import widget_id
 from quadsim.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
 
 TURBULENCE = ("none", *W20_KT)
-WIND_MAX_MPS = 30.0
-NOISE_MAX = {"noise_pos_m": 1.0, "noise_vel_mps": 5.0, "noise_att_rad": 0.5, "noise_rate_rps": 5.0}
-LATENCY_MAX_MS = 200.0
-ERROR_MAX_PCT = 90.0
 CUSTOM = "custom"
 
 
@@ -76,8 +73,6 @@ class DisturbancePanel:
 
     def disturbance(self) -> Disturbance:
         """The Disturbance the widgets describe (ValueError naming the field otherwise)."""
-        from app.panel import check_limit
-
         for i, w in enumerate(self.wind.value):
             check_limit(f"disturbance.wind_mps[{i}]", w, -WIND_MAX_MPS, WIND_MAX_MPS, "m/s")
         gust = None
@@ -105,8 +100,6 @@ class DisturbancePanel:
     def vehicles(self, nominal: quadsim.Vehicle) -> tuple[quadsim.Vehicle, quadsim.Vehicle | None]:
         """(plant, model): the plant with the parameter errors, the model the nominal vehicle (None:
         no errors, a perfect model)."""
-        from app.panel import check_limit
-
         m, i = self.mass_error.value, self.inertia_error.value
         check_limit("errors.mass_pct", m, -ERROR_MAX_PCT, ERROR_MAX_PCT, "%")
         check_limit("errors.inertia_pct", i, -ERROR_MAX_PCT, ERROR_MAX_PCT, "%")

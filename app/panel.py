@@ -55,6 +55,18 @@ import quadsim
 from app.disturbances import CUSTOM as CUSTOM_WORLD
 from app.disturbances import DisturbancePanel
 from app.guard import TYPING_PAUSE_S, short
+from app.limits import (  # noqa: F401  (re-exported: the panel's limits as tests and the session read them)
+    ANGLE_MAX_RAD,
+    COUNT_MAX,
+    DURATION_RANGE_S,
+    GAIN_MAX,
+    POINT_MAX_M,
+    SIZE_MAX_M,
+    SPEED_MAX_MPS,
+    UNIT_MAX,
+    WEIGHT_MAX,
+    check_limit,
+)
 from app.viser_internals import widget_id
 from quadsim import Scenario, Vehicle
 from quadsim.controllers import REGISTRY, ControllerSpec, gain_fields, spec_of
@@ -68,17 +80,6 @@ START_STOP_CUSTOM = "custom"
 START_STOP = (START_STOP_OWN, START_STOP_REPORT, START_STOP_CUSTOM)
 REPORT_START, REPORT_STOP = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)
 
-WEIGHT_MAX = 1e12  # weights in (1e-12, 1e12): Q ≥ 0, R ≥ 1e-12 (a smaller R is numerically singular)
-GAIN_MAX = 1e6  # linear gains: typed or loaded values beyond are refused
-
-# App limits of the number inputs: (min, max). Checked by the guard and by scenario().
-DURATION_RANGE_S = (0.5, 120.0)
-SIZE_MAX_M = 20.0  # radius, height, length, corner magnitudes, step sizes
-POINT_MAX_M = 50.0  # custom start / stop, hover points, waypoints
-SPEED_MAX_MPS = 20.0
-ANGLE_MAX_RAD = 2.0 * math.pi
-COUNT_MAX = 100.0  # unitless parameters (turns, laps)
-UNIT_MAX = {"m": SIZE_MAX_M, "s": DURATION_RANGE_S[1], "m/s": SPEED_MAX_MPS, "rad": ANGLE_MAX_RAD}
 UNIT_STEP = {"m": 0.01, "s": 0.1, "m/s": 0.01, "rad": 0.01}  # number-input steps (others: 0.05)
 
 DEFAULT_CONTROLLER = "pd"
@@ -117,24 +118,6 @@ def nice_step(span: float) -> float:
     if ok:
         return min(ok, key=lambda v: abs(math.log(v / target)))
     return float(f"{target:.2g}")
-
-
-def check_limit(name: str, value, lo: float, hi: float, unit: str) -> None:
-    """ValueError naming `name` if value is a finite number outside [lo, hi] (anything else is
-    left to quadsim's own checks, which also name the field)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return
-    if not math.isfinite(v):
-        return
-    unit = f" {unit}" if unit else ""
-    if lo == -hi and not -hi <= v <= hi:
-        raise ValueError(f"{name}: must be within ±{hi:g}{unit} in the app, got {v:g}")
-    if v > hi:
-        raise ValueError(f"{name}: must be ≤ {hi:g}{unit} in the app, got {v:g}")
-    if v < lo:
-        raise ValueError(f"{name}: must be ≥ {lo:g}{unit} in the app, got {v:g}")
 
 
 def sig3(x: float) -> float:

@@ -60,7 +60,8 @@ def floor_figures(out: dict) -> None:
     run) per step beside it, all in this run."""
     from floor_kernel import floor_case, fly
 
-    from quadsim.kernel import N_ACC, no_recorder, run_one
+    from quadsim.kernel.layout import N_ACC, no_recorder
+    from quadsim.kernel.loop import run_one
     from quadsim.simulate import kernel_args
 
     args, cap = floor_case(CIRCLE)

@@ -16,8 +16,8 @@ import math
 import numba
 import numpy as np
 
-from quadsim.controllers.base import _pd_inner, _pd_outer
-from quadsim.dynamics import mix, rk4_rigid
+from quadsim.kernel.dynamics import mix, rk4_rigid
+from quadsim.kernel.laws import _pd_inner, _pd_outer
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

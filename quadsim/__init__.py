@@ -6,6 +6,7 @@ SE(3) trajectory-tracking controllers (headless; see `app` for the browser UI).
     >>> r.metrics.iterations, r.status
 """
 
+from quadsim._version import __version__  # noqa: F401  (the one version source)
 from quadsim.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains
 from quadsim.disturbance import Disturbance, Gust, Turbulence
 from quadsim.io import FileErrors
@@ -30,4 +31,3 @@ __all__ = [
     "SimConfig", "Step", "Turbulence", "Vehicle", "crazyflie", "default_gains", "make_trajectory", "montecarlo",
     "simulate",
 ]
-__version__ = "0.1.0"

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim._jit import JIT_ENABLED
+from quadsim import kernel
 from quadsim.disturbance import rng_stream
-from quadsim.dynamics import N_STATE
-from quadsim.kernel import N_ACC, no_recorder, run_batch
+from quadsim.kernel.jit import worker_threads
+from quadsim.kernel.layout import N_ACC, N_STATE, no_recorder
 from quadsim.metrics import Metrics
 from quadsim.simulate import Scenario, check_start, kernel_args
 
@@ -90,18 +90,10 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     streams = np.array([rng_stream(base.disturbance.seed, i) for i in idx], dtype=np.int64).reshape(n, 2)
     x_final = np.empty((n, N_STATE))
     accs = np.empty((n, N_ACC))
-    if JIT_ENABLED:
-        import numba
-
-        prev = numba.get_num_threads()
-        numba.set_num_threads(max(1, min(threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
-    try:
-        del args["gains"], args["stop"], args["stream"]
-        run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, streams=streams, rec=no_recorder(),
-                  x_final=x_final, accs=accs)
-    finally:
-        if JIT_ENABLED:
-            numba.set_num_threads(prev)
+    del args["gains"], args["stop"], args["stream"]
+    with worker_threads(threads):
+        kernel.load().run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, streams=streams,
+                                rec=no_recorder(), x_final=x_final, accs=accs)
     metrics = tuple(Metrics.from_accumulators(accs[b], final_pos_m=x_final[b, 0:3], stop_m=stop_rows[b])
                     for b in range(n))
     return BatchResult(metrics=metrics, final_state=x_final)

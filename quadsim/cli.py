@@ -337,7 +337,7 @@ def _scenario(ns):
 def _trajectory(ns, base):
     """The trajectory of --trajectory, --waypoints and --traj-param, over the gains file's
     [trajectory] (`base`, used when --trajectory is not given)."""
-    from quadsim.io import _fields_dict
+    from quadsim.serialize import fields_dict
     from quadsim.trajectories import make_trajectory
 
     name = ns.trajectory
@@ -348,7 +348,7 @@ def _trajectory(ns, base):
     params = {}
     if base is not None and name in (None, base.name):
         name = base.name
-        params = _fields_dict(base)
+        params = fields_dict(base)
     params.update(dict(ns.traj_param))
     if ns.waypoints is not None:
         params["waypoints"] = ns.waypoints

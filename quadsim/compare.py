@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from quadsim.controllers import REGISTRY, label_of, spec_of
+from quadsim.serialize import scenario_to_dict
 from quadsim.simulate import Result, Scenario, simulate
 
 COLUMNS = (("controller", "controller", ""), ("status", "status", ""), ("mse_m2", "MSE", "m²"),
@@ -41,10 +42,8 @@ class Comparison:
 
     def to_dict(self) -> dict:
         """JSON-ready: the rows and the shared scenario (with the first controller's gains)."""
-        from quadsim import io
-
         first = next(iter(self.results.values()))
-        return {"rows": self.rows(), "scenario": io.scenario_to_dict(first.scenario),
+        return {"rows": self.rows(), "scenario": scenario_to_dict(first.scenario),
                 "gains": {name: r.scenario.controller.to_dict() for name, r in self.results.items()}}
 
     def markdown(self) -> str:

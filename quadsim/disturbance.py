@@ -30,11 +30,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from quadsim import _validate as v
+from quadsim.kernel.layout import N_TURB
 
 FT = 0.3048  # m
 KT = 0.514444  # m/s
 W20_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
-N_TURB = 5  # filter states: u (1), v (2), w (2)
 
 
 @dataclass(frozen=True)

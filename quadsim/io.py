@@ -40,6 +40,11 @@ import numpy as np
 
 from quadsim import _validate as v
 from quadsim.controllers import CONTROLLERS, REGISTRY, gain_fields
+from quadsim.disturbance import Disturbance, Gust, Turbulence
+from quadsim.params import SimConfig, Vehicle
+from quadsim.serialize import SCENARIO_KEYS, disturbance_to_dict, fields_dict, scenario_to_dict
+from quadsim.simulate import Scenario, scenario_rule_errors
+from quadsim.trajectories import TRAJECTORIES, DiamondHelix
 
 _UNITS = {
     "kp_pos": "x, y, z [1/s²]", "kd_pos": "x, y, z [1/s]", "kp_att": "roll, pitch, yaw [1/s²] (times I)",
@@ -230,7 +235,7 @@ def gains_to_toml(gains, *, trajectory=None, disturbance=None) -> str:
         lines.append(f"{key} = {_toml_value(val)}  # {_unit_note(gains, key)}".rstrip(" #"))
     if trajectory is not None:
         lines += ["", "[trajectory]", f"name = {json.dumps(trajectory.name)}"]
-        for key, val in _fields_dict(trajectory).items():
+        for key, val in fields_dict(trajectory).items():
             if val is not None:
                 lines.append(f"{key} = {_toml_value(val)}")
     if disturbance is not None and not disturbance.calm:
@@ -316,57 +321,8 @@ def load_gains_file(path: str | Path, *, controller: str | None = None):
     return gains_file_from_toml(_read_text(path, "gains"), controller=controller)
 
 
-def quadsim_version() -> str:
-    """quadsim.__version__ (set before any of this module's functions can run)."""
-    from quadsim import __version__
-
-    return __version__
-
-
-SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model",
-                 "disturbance", "initial_euler_rad", "initial_velocity_mps")
-
-
-def _fields_dict(rec) -> dict:
-    """Every constructor field of a record, tuples as lists."""
-    return {f.name: _listed(getattr(rec, f.name)) for f in fields(rec) if f.init}
-
-
-def _listed(val):
-    """Tuples (nested too) as lists."""
-    return [_listed(x) for x in val] if isinstance(val, tuple) else val
-
-
-def scenario_to_dict(sc) -> dict:
-    """Everything a Scenario holds, as a JSON-ready dict (SCENARIO_KEYS; see the module docstring);
-    `scenario_from_dict` of it gives an equal Scenario."""
-    return {
-        "quadsim_version": quadsim_version(),
-        "trajectory": {"name": sc.trajectory.name, **_fields_dict(sc.trajectory)},
-        "controller": {"name": sc.controller.name, **sc.controller.to_dict()},
-        "vehicle": _fields_dict(sc.vehicle),
-        "config": _fields_dict(sc.config),
-        "start_m": None if sc.start_m is None else list(sc.start_m),
-        "stop_m": None if sc.stop_m is None else list(sc.stop_m),
-        "model": None if sc.model is None else _fields_dict(sc.model),
-        "disturbance": disturbance_to_dict(sc.disturbance),
-        "initial_euler_rad": None if sc.initial_euler_rad is None else list(sc.initial_euler_rad),
-        "initial_velocity_mps": None if sc.initial_velocity_mps is None else list(sc.initial_velocity_mps),
-    }
-
-
-def disturbance_to_dict(d) -> dict:
-    """A Disturbance as a JSON/TOML-ready dict (gust and turbulence as nested tables or null)."""
-    out = _fields_dict(d)
-    out["gust"] = None if d.gust is None else _fields_dict(d.gust)
-    out["turbulence"] = None if d.turbulence is None else _fields_dict(d.turbulence)
-    return out
-
-
 def disturbance_from_dict(section, file_prefix: str, errors: list[str]):
     """The Disturbance of a table (missing keys: defaults); problems appended to `errors`."""
-    from quadsim.disturbance import Disturbance, Gust, Turbulence
-
     if not isinstance(section, dict):
         errors.append(f"{file_prefix.rstrip('.')}: expected a table, got {_show(section)}")
         return None
@@ -405,8 +361,6 @@ def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[
 def trajectory_from_dict(d: dict, errors: list[str], *, where: str = "scenario."):
     """The Trajectory of d["trajectory"] (a table with its name and parameters; missing parameters
     take their defaults), or None with the problems appended to `errors`, each named where + field."""
-    from quadsim.trajectories import TRAJECTORIES, DiamondHelix
-
     return _named_record(d, "trajectory", TRAJECTORIES, lambda name: "trajectory.", errors, DiamondHelix, scope=where)
 
 
@@ -431,8 +385,6 @@ def scenario_from_dict(d: dict):
     default (so a hand-written file may name only what differs); an unknown one is an error.
     Raises FileErrors listing every problem found, each naming its field
     (e.g. "scenario.vehicle.foo: unknown field; expected mass_kg, ...")."""
-    from quadsim.params import SimConfig, Vehicle
-    from quadsim.simulate import Scenario, scenario_rule_errors
     if not isinstance(d, dict):
         raise FileErrors([f"scenario: expected a table (JSON object), got {_show(d)}"])
     errors: list[str] = []

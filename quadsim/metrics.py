@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from quadsim.kernel import (
+from quadsim.kernel.layout import (
     A_EFFORT,
     A_FINAL_ERR,
     A_ITER,
@@ -186,3 +186,98 @@ def classify_failure(nonfinite: bool, *, t_s: np.ndarray, error_m: np.ndarray, e
     if window and share >= SATURATED_SHARE:
         return Failure("saturated", share, window, None)
     return Failure("drift", share, window, None)
+
+
+def step_metrics(t_s, y, *, y_from: float, y_to: float, t_step_s: float, band: float = 0.02,
+                 tail: float = 0.05) -> dict:
+    """Metrics of a step response y (N,) at the increasing times t_s (N,) [s], the reference going
+    from y_from to y_to at t_step_s; any sign of step (the response is normalised by y_to − y_from).
+
+    Only samples at t ≥ t_step_s count; times are after t_step_s, crossings interpolated linearly.
+    - rise_time_s: 10 % → 90 % of the step (first reaching of each); NaN if 90 % is never reached.
+    - overshoot_pct: the peak beyond y_to in % of |y_to − y_from| (≥ 0; 0 without overshoot).
+    - peak_time_s: time of that peak (the extreme in the step's direction); NaN without overshoot.
+    - settling_time_s: from t_step_s to when |y − y_to| enters, for good, the band·|y_to − y_from|
+      band (2 %); NaN if the last sample is outside it (not settled within the data).
+    - steady_state_error: y_to − the mean of y over the last `tail` (5 %) of the samples after the
+      step (at least one sample), in y's units: positive when y ends short of a rising step.
+    ValueError on arrays of different lengths, fewer than 2 samples after the step, non-finite or
+    non-increasing times, NaN in y, or y_to == y_from."""
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    yy = np.asarray(y, dtype=float).reshape(-1)
+    if t.shape != yy.shape:
+        raise ValueError(f"step_metrics: t_s and y differ in length ({t.size} and {yy.size})")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
+        raise ValueError("step_metrics: t_s must be finite and strictly increasing")
+    if np.any(np.isnan(yy)):
+        raise ValueError("step_metrics: y contains NaN")
+    y0, y1, ts = (float(v) for v in (y_from, y_to, t_step_s))
+    if not (math.isfinite(y0) and math.isfinite(y1) and math.isfinite(ts)):
+        raise ValueError("step_metrics: y_from, y_to and t_step_s must be finite")
+    if y1 == y0:
+        raise ValueError("step_metrics: y_to equals y_from (no step)")
+    if not 0.0 < band < 1.0 or not 0.0 < tail <= 1.0:
+        raise ValueError("step_metrics: band must be in (0, 1) and tail in (0, 1]")
+    after = t >= ts
+    if after.sum() < 2:
+        raise ValueError(f"step_metrics: fewer than 2 samples at or after t_step_s = {ts:g} s")
+    ta, n = t[after], (yy[after] - y0) / (y1 - y0)
+
+    def first_reach(level: float) -> float:
+        hit = np.nonzero(n >= level)[0]
+        if not len(hit):
+            return math.nan
+        k = int(hit[0])
+        if k == 0:
+            return float(ta[0])
+        return float(ta[k - 1] + (level - n[k - 1]) / (n[k] - n[k - 1]) * (ta[k] - ta[k - 1]))
+
+    rise = first_reach(0.9) - first_reach(0.1)
+    k_peak = int(np.argmax(n))
+    err = np.abs(n - 1.0)
+    out = np.nonzero(err > band)[0]
+    if not len(out):
+        settle = float(ta[0] - ts)
+    elif out[-1] == len(n) - 1:
+        settle = math.nan
+    else:
+        k = int(out[-1])
+        settle = float(ta[k] + (err[k] - band) / (err[k] - err[k + 1]) * (ta[k + 1] - ta[k]) - ts)
+    m = max(1, int(math.ceil(tail * len(n))))
+    return {
+        "rise_time_s": float(rise),
+        "overshoot_pct": float(max(0.0, 100.0 * (n[k_peak] - 1.0))),
+        "peak_time_s": float(ta[k_peak] - ts) if n[k_peak] > 1.0 else math.nan,
+        "settling_time_s": settle,
+        "steady_state_error": float(y1 - np.mean(yy[after][-m:])),
+    }
+
+
+def step_response(result) -> dict | None:
+    """Step metrics (`step_metrics`) of a simulated one-axis step test (a Step trajectory with
+    `step_axis`: x, y, z [m] or yaw [rad]), plus "axis" and "size"; None for any other run or a
+    run too short to measure."""
+    traj = result.scenario.trajectory
+    axis, size = getattr(traj, "step_axis", ("", 0.0))
+    if not axis:
+        return None
+    if axis == "yaw":
+        # the laws wrap the yaw error and turn the short way: the step is wrap(size), |·| ≤ π
+        y = np.unwrap(result.euler_rad[:, 2])
+        y_from = traj.yaw_rad
+        y_to = y_from + math.remainder(traj.yaw_to_rad - traj.yaw_rad, 2.0 * math.pi)
+        if y_to == y_from:
+            return None
+    else:
+        i = "xyz".index(axis)
+        y, y_from, y_to = result.pos_m[:, i], traj.from_m[i], traj.to_m[i]
+    try:
+        m = step_metrics(result.t_s, y, y_from=y_from, y_to=y_to, t_step_s=traj.step_time_s)
+    except ValueError:
+        return None
+    return {"axis": axis, "size": size, **m}
+
+
+# ---------------------------------------------------------------------------------------------
+# margins of a loop transfer function
+# ---------------------------------------------------------------------------------------------

@@ -12,13 +12,32 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadsim import _validate as v
-
-# Index layout of the packed vehicle vector handed to the compiled kernel (one place).
-P_MASS, P_G, P_IXX, P_IYY, P_IZZ, P_L, P_KF, P_KM = range(8)
-P_FMIN, P_FMAX, P_DX, P_DY, P_DZ, P_MOTOR_K, P_YAW_ROTORS = range(8, 15)
-P_INV_MASS, P_INV_IXX, P_INV_IYY, P_INV_IZZ = range(15, 19)  # reciprocals: multiplies in the hot loop
-P_GAMMA, P_INV_2L, P_INV_4GAMMA, P_INV_G = range(19, 23)  # γ = kM/kF [m], 1/(2L), 1/(4γ), 1/g
-N_VEHICLE = 23
+from quadsim.kernel.layout import (  # the packed vehicle vector's slots
+    N_VEHICLE,
+    P_DX,
+    P_DY,
+    P_DZ,
+    P_FMAX,
+    P_FMIN,
+    P_G,
+    P_GAMMA,
+    P_INV_2L,
+    P_INV_4GAMMA,
+    P_INV_G,
+    P_INV_IXX,
+    P_INV_IYY,
+    P_INV_IZZ,
+    P_INV_MASS,
+    P_IXX,
+    P_IYY,
+    P_IZZ,
+    P_KF,
+    P_KM,
+    P_L,
+    P_MASS,
+    P_MOTOR_K,
+    P_YAW_ROTORS,
+)
 
 
 @dataclass(frozen=True)

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, actuate, derivative, rotor_speed, same_vehicle
-from quadsim.kernel import goal_reached, measurement
+from quadsim.kernel.dynamics import actuate, derivative, rotor_speed, same_vehicle
+from quadsim.kernel.laws import controller_inner, controller_outer
+from quadsim.kernel.layout import N_STATE
+from quadsim.kernel.loop import goal_reached, measurement
 from quadsim.simulate import Scenario
 
 

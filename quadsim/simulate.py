@@ -9,22 +9,23 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from quadsim import _validate as v
+from quadsim import kernel
 from quadsim.controllers import GAINS_TYPES, REGISTRY, LQRGains, PDGains, SE3Gains
 from quadsim.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
-from quadsim.dynamics import N_STATE, initial_state
-from quadsim.kernel import (
+from quadsim.kernel.layout import (
     A_STATUS,
     DIVERGED_ERROR,
     DIVERGED_NONFINITE,
     N_ACC,
+    N_STATE,
     Loop,
     Recorder,
     World,
     calm_world,
-    run_one,
 )
-from quadsim.metrics import SATURATED_SHARE, SATURATED_WINDOW_S, Failure, Metrics, classify_failure
+from quadsim.metrics import SATURATED_SHARE, SATURATED_WINDOW_S, Failure, Metrics, classify_failure, step_response
 from quadsim.params import SimConfig, Vehicle
+from quadsim.serialize import quadsim_version, scenario_to_dict
 from quadsim.trajectories import DiamondHelix, FlatOutputs, Trajectory
 
 Gains = PDGains | LQRGains | SE3Gains
@@ -62,6 +63,23 @@ def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance:
             out.append(f"disturbance.turbulence.update_s: must be a whole number (≥ 1) of physics steps of "
                        f"{config.dt_s:g} s, got {t.update_s:g}")
     return out
+
+
+def initial_state(
+    vehicle: Vehicle, position_m, *, velocity_mps=(0.0, 0.0, 0.0), quat_wb=(1.0, 0.0, 0.0, 0.0), omega_b=(0.0, 0.0, 0.0)
+) -> np.ndarray:
+    """(N_STATE,) state at position_m (3,) [m]; at rest and level by default, rotors at hover speed."""
+    x = np.zeros(N_STATE)
+    x[0:3] = v.vector("start", position_m, 3)
+    x[3:6] = v.vector("velocity_mps", velocity_mps, 3)
+    q = np.asarray(v.vector("quat_wb", quat_wb, 4))
+    nq = float(np.linalg.norm(q))
+    if nq == 0.0:
+        raise ValueError("quat_wb: must be non-zero")
+    x[6:10] = q / nq
+    x[10:13] = v.vector("omega_b", omega_b, 3)
+    x[13:17] = vehicle.rotor_speed_rpm(vehicle.hover_thrust_N / 4.0)
+    return x
 
 
 @dataclass(frozen=True)
@@ -128,10 +146,10 @@ class Scenario:
     def initial_state(self, start_m=None) -> np.ndarray:
         """(N_STATE,) state at t = 0: at start_m (default: `start`) with the initial attitude and
         velocity, body rates 0, rotors at hover speed."""
-        from quadsim.rotation import euler_zxy_to_rot, rot_to_quat
-
         quat = (1.0, 0.0, 0.0, 0.0)
         if self.initial_euler_rad is not None:
+            from quadsim.kernel.rotation import euler_zxy_to_rot, rot_to_quat  # compiled: loaded when used
+
             quat = tuple(rot_to_quat(euler_zxy_to_rot(*self.initial_euler_rad)))
         vel = self.initial_velocity_mps if self.initial_velocity_mps is not None else (0.0, 0.0, 0.0)
         return initial_state(self.vehicle, self.start if start_m is None else start_m, velocity_mps=vel, quat_wb=quat)
@@ -183,22 +201,18 @@ class Result:
         return self.pos_m - self.ref.pos_m
 
     def summary(self) -> dict:
-        """Metrics plus identity of the run, JSON-ready; "scenario" (`io.scenario_to_dict`) is the
+        """Metrics plus identity of the run, JSON-ready; "scenario" (`serialize.scenario_to_dict`) is the
         whole scenario, so `io.load_scenario` of this summary flies the same run again. A one-axis
-        step test adds "step": rise, overshoot, settling, steady-state error (`analysis.step_response`)."""
-        from quadsim import io
-
+        step test adds "step": rise, overshoot, settling, steady-state error (`metrics.step_response`)."""
         sc = self.scenario
         d = {"controller": sc.controller.name, "trajectory": sc.trajectory.name,
              "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason, "failure": self.failure}
         d.update(self.metrics.to_dict())
-        from quadsim.analysis import step_response
-
         step = step_response(self)
         if step is not None:
             d["step"] = step
-        d["quadsim_version"] = io.quadsim_version()
-        d["scenario"] = io.scenario_to_dict(sc)
+        d["quadsim_version"] = quadsim_version()
+        d["scenario"] = scenario_to_dict(sc)
         return d
 
 
@@ -305,7 +319,7 @@ def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
     out_x, out_s, out_w, out_f, out_sat = rec.x, rec.s, rec.wrench, rec.thrust, rec.sat
     acc = np.zeros(N_ACC)
     x = sc.initial_state()
-    run_one(x, **args, rec=rec, acc=acc)
+    kernel.load().run_one(x, **args, rec=rec, acc=acc)
     metrics = Metrics.from_accumulators(acc, final_pos_m=x[0:3], stop_m=args["stop"])
     n = metrics.n_samples
     t = np.arange(n) * cfg.sample_s

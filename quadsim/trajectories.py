@@ -23,10 +23,6 @@ import numpy as np
 
 from quadsim import _validate as v
 
-# Columns of the packed reference table handed to the kernel: (N, REF_COLS); sin and cos of the
-# yaw are precomputed so that the hot loop needs no trigonometry for them.
-REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP = 0, 3, 6, 9, 12
-REF_YAW, REF_YAW_RATE, REF_YAW_ACC, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 15, 16, 17, 18, 19, 20
 YAW_MODES = ("constant", "velocity")
 _MOVING_MPS = 0.05  # below this horizontal speed the "velocity" yaw holds the last moving heading
 

@@ -375,8 +375,8 @@ def test_se3_hover_linearisation_is_the_compiled_laws_jacobian():
     Jacobian of the compiled se3_law at hover, in the report's 12-state (p, v, Z-X-Y angles, ω);
     and the law runs at the inner rate, so with a slower outer rate only the PD's position path
     carries the outer loop's hold."""
-    from quadsim.controllers.se3_law import se3_law
-    from quadsim.rotation import euler_zxy_to_rot, rot_to_quat
+    from quadsim.kernel.rotation import euler_zxy_to_rot, rot_to_quat
+    from quadsim.kernel.se3_law import se3_law
 
     veh, g = q.Vehicle(), q.default_gains("se3")
     hover = q.Hover(position_m=(0.0, 0.0, 1.0))

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from quadsim.dynamics import N_STATE, derivative, initial_state, mix, rk4_step, state_derivative
+from quadsim.kernel.dynamics import derivative, mix, rk4_step, state_derivative
+from quadsim.kernel.layout import N_STATE
+from quadsim.kernel.rotation import euler_zxy_to_rot, rot_to_quat
 from quadsim.params import Vehicle
-from quadsim.rotation import euler_zxy_to_rot, rot_to_quat
+from quadsim.simulate import initial_state
 
 VEH = Vehicle()
 MG = VEH.mass_kg * VEH.gravity_mps2
@@ -86,7 +88,7 @@ def test_torque_free_rotation_conserves_energy_and_momentum():
     I = np.diag(veh.inertia_kgm2)
 
     def invariants(x):
-        from quadsim.rotation import quat_to_rot
+        from quadsim.kernel.rotation import quat_to_rot
         w = x[10:13]
         return 0.5 * w @ I @ w, quat_to_rot(x[6:10]) @ I @ w
 

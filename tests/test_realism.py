@@ -122,7 +122,7 @@ def test_gust_is_the_one_minus_cosine_bump():
 
 def test_latency_delays_what_the_controller_sees_exactly():
     lat = q.simulate(q.Scenario(disturbance=Disturbance(latency_s=0.02)))
-    from quadsim.rotation import euler_zxy_from_quat
+    from quadsim.kernel.rotation import euler_zxy_from_quat
 
     # with no noise, the measured view at sample n is the true state two samples (20 ms) earlier
     view = np.column_stack([lat.pos_m, lat.vel_mps, np.array([euler_zxy_from_quat(*qq) for qq in lat.quat_wb]),
@@ -137,7 +137,7 @@ def test_sensor_noise_has_the_given_sigma_and_is_seeded():
     d = Disturbance(noise_pos_m=0.01, noise_att_rad=0.002, seed=7)
     sc = q.Scenario(trajectory=HOVER, config=q.SimConfig(max_time_s=20.0), disturbance=d)
     r = q.simulate(sc)
-    from quadsim.rotation import euler_zxy_from_quat
+    from quadsim.kernel.rotation import euler_zxy_from_quat
 
     # the controller updates at every physics step, so each sample's measurement is a fresh draw
     e_pos = r.measured[:, 0:3] - r.pos_m
@@ -156,7 +156,7 @@ def test_sensor_noise_has_the_given_sigma_and_is_seeded():
 def test_rng_streams_differ_per_seed_and_run():
     streams = {rng_stream(s, i) for s in range(20) for i in range(50)}
     assert len(streams) == 1000 and all(inc % 2 == 1 for _, inc in streams)
-    from quadsim.rng import normals
+    from quadsim.kernel.rng import normals
 
     z = normals(rng_stream(0, 0), 400_000)
     assert abs(z.mean()) < 0.01 and z.std() == pytest.approx(1.0, abs=0.01)
@@ -286,7 +286,7 @@ def test_actuate_turns_the_models_commands_into_the_plants_thrust_and_moments():
     """Hand-computed: the mixer of the model (arm L_m, kM/kF of the model, its limits) gives the
     commanded rotor thrusts f; the ESCs spin the rotors at ω = √(f/kF_model); the plant makes
     kF_plant·ω² per rotor and, with its own arm and kM/kF, the moments."""
-    from quadsim.dynamics import actuate, mix
+    from quadsim.kernel.dynamics import actuate, mix
 
     model = q.Vehicle()
     plant = model.with_errors(mass_pct=5.0, k_f_pct=-10.0, arm_pct=4.0)

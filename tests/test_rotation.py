@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quadsim.rotation import (
+from quadsim.kernel.rotation import (
     body_rates_to_euler_rates,
     euler_rates_to_body_rates,
     euler_zxy_from_quat,

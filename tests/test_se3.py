@@ -9,8 +9,8 @@ import pytest
 
 import quadsim as q
 from quadsim.controllers import SE3Gains
-from quadsim.controllers.se3_law import attitude_errors, desired_attitude, se3_law
-from quadsim.rotation import quat_to_rot, rot_to_quat
+from quadsim.kernel.rotation import quat_to_rot, rot_to_quat
+from quadsim.kernel.se3_law import attitude_errors, desired_attitude, se3_law
 
 VEH = q.Vehicle()
 

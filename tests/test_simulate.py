@@ -14,10 +14,10 @@ import pytest
 import quadsim as q
 from quadsim.batch import simulate_batch
 from quadsim.io import CSV_COLUMNS, result_table
+from quadsim.kernel.rotation import euler_zxy_from_quat
 from quadsim.metrics import mse_from_series
 from quadsim.reference import simulate_reference
 from quadsim.report import case_scenario
-from quadsim.rotation import euler_zxy_from_quat
 
 REPORT_START = dict(start=(0.0, 0.0, 0.0), stop=(1.0, 0.0, 0.0))
 
@@ -312,22 +312,57 @@ def test_bad_scenarios_name_the_field():
         q.default_gains("mpc")
 
 
-def test_kernel_cache_is_keyed_on_every_source_file(tmp_path):
+def test_kernel_cache_is_keyed_on_the_kernel_package_alone(tmp_path):
     """numba keys its cache on the jitted function's own file only; an edit of an inlined callee
-    elsewhere must still land in a new cache directory (else a stale kernel runs silently)."""
-    from quadsim._jit import PACKAGE_DIR, source_digest
+    in another kernel file must still land in a new cache directory (else a stale kernel runs
+    silently), while an edit outside the kernel package (a CLI help text) reuses the compiled one."""
+    import shutil
 
-    pkg = tmp_path / "pkg"
-    (pkg / "controllers").mkdir(parents=True)
-    (pkg / "kernel.py").write_text("x = 1\n")
-    (pkg / "controllers" / "base.py").write_text("G = 49\n")
-    before = source_digest(pkg)
-    (pkg / "controllers" / "base.py").write_text("G = 50\n")
-    assert source_digest(pkg) != before
-    (pkg / "controllers" / "base.py").write_text("G = 49\n")
-    assert source_digest(pkg) == before  # contents, not timestamps: an unchanged tree reuses its cache
-    (pkg / "controllers" / "base.py").rename(pkg / "controllers" / "pd.py")
-    assert source_digest(pkg) != before  # file names count too
-    from quadsim._jit import cache_dir
+    from quadsim.kernel.jit import KERNEL_DIR, cache_dir, source_digest
 
-    assert cache_dir().endswith(f"numba-{source_digest(PACKAGE_DIR)}")
+    tree = tmp_path / "quadsim"
+    shutil.copytree(KERNEL_DIR.parent, tree, ignore=shutil.ignore_patterns("__pycache__"))
+    kernel = tree / "kernel"
+    before = source_digest(kernel)
+    assert before == source_digest(KERNEL_DIR)
+    cli = tree / "cli.py"
+    cli.write_text(cli.read_text().replace("compile and cache the simulation kernel", "compile the kernel"))
+    assert source_digest(kernel) == before  # outside the kernel: the same cache
+    laws = kernel / "laws.py"
+    text = laws.read_text()
+    laws.write_text(text + "\n# an edit\n")
+    assert source_digest(kernel) != before  # an inlined callee's file
+    laws.write_text(text)
+    assert source_digest(kernel) == before  # contents, not timestamps: an unchanged tree reuses its cache
+    laws.rename(kernel / "laws2.py")
+    assert source_digest(kernel) != before  # file names count too
+    assert cache_dir().endswith(f"numba-{source_digest(KERNEL_DIR)}")
+
+
+def test_compiled_code_reads_nothing_outside_the_kernel_package():
+    """What the cache key covers is all the compiled code can see: the kernel's modules import
+    from quadsim.kernel only (at module level and inside functions)."""
+    import ast
+
+    from quadsim.kernel.jit import KERNEL_DIR
+
+    outside = []
+    for path in sorted(KERNEL_DIR.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("quadsim"):
+                if not node.module.startswith("quadsim.kernel"):
+                    outside.append(f"{path.name}: from {node.module}")
+            elif isinstance(node, ast.Import):
+                outside += [f"{path.name}: import {a.name}" for a in node.names if a.name.startswith("quadsim")
+                            and not a.name.startswith("quadsim.kernel")]
+    assert not outside, outside
+
+
+def test_importing_quadsim_and_building_records_loads_no_numba():
+    code = ("import sys, quadsim; quadsim.Scenario(); quadsim.PDGains(); quadsim.LQRGains.preset('tuned'); "
+            "quadsim.SE3Gains(); quadsim.Vehicle().packed(); quadsim.Disturbance.preset('outdoor-light'); "
+            "quadsim.MinimumSnap(); quadsim.Scenario().initial_state(); import quadsim.io, quadsim.cli; "
+            "assert 'numba' not in sys.modules, 'numba loaded'; quadsim.simulate(); "
+            "assert 'numba' in sys.modules; print('ok')")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]

@@ -1,12 +1,11 @@
 """Trajectory-tracking controllers: gains as frozen records, laws as pure compiled functions.
 
 Every controller is one registry entry (`registry.ControllerSpec`): a gains record whose fields
-carry units and ranges, with an integer id for the compiled dispatch (`base`), `packed()` (the
+carry units and ranges, with an integer id for the compiled dispatch (`quadsim.kernel.laws`), `packed()` (the
 kernel's flat gain vector), `to_dict()` (the TOML gains format; `quadsim.io` reads it back,
 checking every field) and its presets. Registered here: pd, lqr, se3.
 """
 
-from quadsim.controllers.base import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS, controller_inner, controller_outer
 from quadsim.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.controllers.pd import PDGains
 from quadsim.controllers.registry import (
@@ -19,6 +18,7 @@ from quadsim.controllers.registry import (
     with_entries,
 )
 from quadsim.controllers.se3 import SE3Gains
+from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS
 
 register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"), label="PD",
                         link=(("kp_att", (0, 1)), ("kd_att", (0, 1)))))
@@ -40,6 +40,6 @@ def default_gains(name: str, preset: str | None = None):
 
 __all__ = [
     "CONTROLLERS", "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "ControllerSpec", "GAINS_TYPES", "LQRDesign", "LQRGains",
-    "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "controller_inner", "controller_outer", "default_gains",
+    "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "default_gains",
     "gain_fields", "hover_linearization", "label_of", "lqr_gain", "register", "spec_of", "with_entries",
 ]

@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim import _validate as v
-from quadsim.controllers.base import CTRL_SE3, N_GAINS
 from quadsim.controllers.registry import gain
-from quadsim.controllers.se3_law import G_DRAG, G_FF, G_KR, G_KV, G_KW, G_KX
+from quadsim.kernel.layout import CTRL_SE3, G_DRAG, G_FF, G_KR, G_KV, G_KW, G_KX, N_GAINS
 
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
 _FIELDS = ("kx", "kv", "kr", "kw")

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from quadsim._jit import jit
+from quadsim.kernel.jit import jit
 
 
 @jit(inline=True)

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from quadsim._jit import jit
+from quadsim.kernel.jit import jit
 
 MASK32 = 0xFFFFFFFF
 _INV_2_32 = 1.0 / 4294967296.0

@@ -12,90 +12,36 @@ beyond diverge_m) is checked at every sample and stops the run at once.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
-from quadsim._jit import jit, prange
-from quadsim.controllers.base import controller_inner, controller_outer
-from quadsim.dynamics import N_STATE, actuate, as_tuple, rk4, rk4_rigid, rotor_speed, rotor_wrench, same_vehicle
-from quadsim.params import P_G, P_KF, P_MASS, P_MOTOR_K
-from quadsim.rng import normal_pair
-from quadsim.rotation import euler_zxy_from_quat
-
-RUNNING, REACHED_GOAL, TIMEOUT, DIVERGED_NONFINITE, DIVERGED_ERROR = 0, 1, 2, 3, 4
-STATUS_NAMES = {REACHED_GOAL: "reached_goal", TIMEOUT: "timeout",
-                DIVERGED_NONFINITE: "diverged", DIVERGED_ERROR: "diverged"}
-
-# accumulator layout (N_ACC,)
-A_SSE, A_MAX_ERR, A_N_SAT, A_EFFORT, A_FINAL_ERR, A_T_END, A_N_SAMPLES, A_ITER, A_STATUS = 0, 3, 4, 5, 6, 7, 8, 9, 10
-N_ACC = 11
-
-
-class Loop(NamedTuple):
-    """A run's timing and termination settings (`simulate.loop_of` builds it from SimConfig and the
-    trajectory): physics steps per 0.01 s sample, samples per 0.05 s iteration, physics steps per
-    outer (position) and inner (attitude) controller update, the iteration limit, the first
-    iteration after which the goal test runs, the physics step dt [s], the goal tolerances
-    [m, m/s] and the divergence bound [m]."""
-
-    steps_per_sample: int
-    samples_per_iter: int
-    steps_per_outer: int
-    steps_per_inner: int
-    max_iter: int
-    goal_from_iter: int
-    dt: float
-    pos_tol: float
-    vel_tol: float
-    diverge_m: float
-
-
-class Recorder(NamedTuple):
-    """Where a run writes its samples (store=False: nowhere; the arrays are then 1-row dummies):
-    x (N, N_STATE) state, s (N, 12) true controller view, wrench (N, 4) applied (F, M), thrust
-    (N, 4) rotor thrusts [N], sat (N,) a rotor at a limit, wind (N, 3) the wind [m/s], meas (N, 12)
-    what the controller last measured (noise and latency included)."""
-
-    store: bool
-    x: np.ndarray
-    s: np.ndarray
-    wrench: np.ndarray
-    thrust: np.ndarray
-    sat: np.ndarray
-    wind: np.ndarray
-    meas: np.ndarray
-
-
-def no_recorder() -> Recorder:
-    """A Recorder that stores nothing (metrics-only runs)."""
-    d2 = np.zeros((1, 1))
-    return Recorder(False, d2, d2, d2, d2, np.zeros(1, dtype=np.bool_), d2, d2)
-
-
-class World(NamedTuple):
-    """The disturbances as the kernel reads them (`simulate.world_of` builds it from a
-    quadsim.Disturbance): wind (3,) constant [m/s]; gust (5,) amplitude x, y, z [m/s], start [s],
-    length [s] (length 0: none); turbulence: on, physics steps per update, the exact discrete
-    filter z ← ad·z + ld·n, wind = c·z (5 states) and p_chol, the Cholesky factor of its stationary
-    covariance (the filter starts there); noise (4,) σ of position [m], velocity [m/s], attitude
-    [rad], rates [rad/s]; latency in physics steps."""
-
-    wind: np.ndarray
-    gust: np.ndarray
-    turb_on: bool
-    turb_every: int
-    turb_ad: np.ndarray
-    turb_ld: np.ndarray
-    turb_c: np.ndarray
-    turb_p_chol: np.ndarray
-    noise: np.ndarray
-    latency_steps: int
-
-
-def calm_world() -> World:
-    z5 = np.zeros((5, 5))
-    return World(np.zeros(3), np.zeros(5), False, 1, z5, z5, np.zeros((3, 5)), z5, np.zeros(4), 0)
+from quadsim.kernel.dynamics import actuate, as_tuple, rk4, rk4_rigid, rotor_speed, rotor_wrench, same_vehicle
+from quadsim.kernel.jit import jit, prange
+from quadsim.kernel.laws import controller_inner, controller_outer
+from quadsim.kernel.layout import (
+    A_EFFORT,
+    A_FINAL_ERR,
+    A_ITER,
+    A_MAX_ERR,
+    A_N_SAMPLES,
+    A_N_SAT,
+    A_SSE,
+    A_STATUS,
+    A_T_END,
+    DIVERGED_ERROR,
+    DIVERGED_NONFINITE,
+    N_ACC,
+    N_STATE,
+    P_G,
+    P_KF,
+    P_MASS,
+    P_MOTOR_K,
+    REACHED_GOAL,
+    RUNNING,
+    TIMEOUT,
+)
+from quadsim.kernel.rng import normal_pair
+from quadsim.kernel.rotation import euler_zxy_from_quat
 
 
 @jit(inline=True)

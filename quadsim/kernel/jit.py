@@ -3,15 +3,17 @@
 Set QUADSIM_NO_JIT=1 before importing quadsim to run every kernel function as ordinary Python
 (same source, no second copy of the physics); numba is then never imported.
 
-The compiled code is cached in `<cache root>/numba-<digest of quadsim's sources>` (cache root:
-$NUMBA_CACHE_DIR if set, else $XDG_CACHE_HOME/quadsim or ~/.cache/quadsim). numba alone keys its
-cache on the timestamp of the file that holds the jitted function, so an edit of an inlined callee
-in another module (a controller in base.py, say) would silently keep running the stale kernel;
-keying the directory on every source file makes any edit a recompile.
+The compiled code is cached in `<cache root>/numba-<digest of the kernel package's sources>` (cache
+root: $NUMBA_CACHE_DIR if set, else $XDG_CACHE_HOME/quadsim or ~/.cache/quadsim). numba alone keys
+its cache on the timestamp of the file that holds the jitted function, so an edit of an inlined
+callee in another file would silently keep running the stale kernel; keying the directory on
+every source file of this package makes any kernel edit a recompile, and nothing outside it
+(compiled code reads only this package: its functions and the layout's constants) does.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -20,10 +22,10 @@ from pathlib import Path
 JIT_ENABLED = os.environ.get("QUADSIM_NO_JIT", "").strip().lower() in ("", "0", "false", "no")
 
 
-PACKAGE_DIR = Path(__file__).resolve().parent
+KERNEL_DIR = Path(__file__).resolve().parent  # the quadsim.kernel package
 
 
-def source_digest(package_dir: Path = PACKAGE_DIR) -> str:
+def source_digest(package_dir: Path = KERNEL_DIR) -> str:
     """16 hex digits of a SHA-256 over the names and contents of every .py file below package_dir."""
     h = hashlib.sha256()
     for path in sorted(package_dir.rglob("*.py")):
@@ -63,7 +65,29 @@ def jit(fn=None, *, parallel: bool = False, inline: bool = False):
     return wrap if fn is None else wrap(fn)
 
 
-if JIT_ENABLED:
-    from numba import prange  # noqa: F401  (numba recognises this object inside compiled code)
-else:
-    prange = range
+@contextlib.contextmanager
+def worker_threads(n: int | None):
+    """Run the parallel kernel on n worker threads (None: all of numba's) inside the block."""
+    if not JIT_ENABLED:
+        yield
+        return
+    import numba
+
+    prev = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(n or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(prev)
+
+
+def __getattr__(name: str):
+    """`prange`: numba's parallel range when compiling (numba recognises that object inside
+    compiled code), else `range`; looked up on first use, so importing this module loads no numba."""
+    if name == "prange":
+        if not JIT_ENABLED:
+            return range
+        from numba import prange
+
+        return prange
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

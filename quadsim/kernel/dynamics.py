@@ -19,8 +19,9 @@ import math
 
 import numpy as np
 
-from quadsim._jit import jit
-from quadsim.params import (
+from quadsim.kernel.jit import jit
+from quadsim.kernel.layout import (
+    N_STATE,
     P_DX,
     P_DY,
     P_DZ,
@@ -41,11 +42,9 @@ from quadsim.params import (
     P_L,
     P_MOTOR_K,
     P_YAW_ROTORS,
-    Vehicle,
 )
-from quadsim.rotation import quat_to_rot_tuple
+from quadsim.kernel.rotation import quat_to_rot_tuple
 
-N_STATE = 17
 QUAT_GAIN = 2.0  # [1/s] the course simulator's pull of |q| back to 1: q̇ += K(1 - |q|²)q
 
 
@@ -314,30 +313,11 @@ def rk4_step(x, wrench, omega_des, veh, dt) -> None:
         x[i] = y[i]
 
 
-def initial_state(
-    vehicle: Vehicle, position_m, *, velocity_mps=(0.0, 0.0, 0.0), quat_wb=(1.0, 0.0, 0.0, 0.0), omega_b=(0.0, 0.0, 0.0)
-) -> np.ndarray:
-    """(N_STATE,) state at position_m (3,) [m]; at rest and level by default, rotors at hover speed."""
-    from quadsim import _validate as v
-
-    x = np.zeros(N_STATE)
-    x[0:3] = v.vector("start", position_m, 3)
-    x[3:6] = v.vector("velocity_mps", velocity_mps, 3)
-    q = np.asarray(v.vector("quat_wb", quat_wb, 4))
-    nq = float(np.linalg.norm(q))
-    if nq == 0.0:
-        raise ValueError("quat_wb: must be non-zero")
-    x[6:10] = q / nq
-    x[10:13] = v.vector("omega_b", omega_b, 3)
-    x[13:17] = vehicle.rotor_speed_rpm(vehicle.hover_thrust_N / 4.0)
-    return x
-
-
 def state_derivative(
-    x: np.ndarray, wrench: np.ndarray, vehicle: Vehicle, *, omega_des_rpm: np.ndarray | None = None,
+    x: np.ndarray, wrench: np.ndarray, vehicle, *, omega_des_rpm: np.ndarray | None = None,
     wind_mps=(0.0, 0.0, 0.0),
 ) -> np.ndarray:
-    """ẋ (N_STATE,) of state x (N_STATE,) under an applied wrench (4,) = (F [N], M [N·m]) in the
+    """ẋ (N_STATE,) of state x (N_STATE,) for a quadsim.Vehicle under an applied wrench (4,) = (F [N], M [N·m]) in the
     wind wind_mps (3,) [m/s] — no rotor limits applied here (see `mix`)."""
     out = np.empty(N_STATE)
     od = np.zeros(4) if omega_des_rpm is None else np.asarray(omega_des_rpm, dtype=float)

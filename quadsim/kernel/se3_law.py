@@ -31,15 +31,35 @@ from __future__ import annotations
 
 import math
 
-from quadsim._jit import jit
-from quadsim.params import P_DX, P_DY, P_DZ, P_G, P_IXX, P_IYY, P_IZZ, P_MASS
-from quadsim.rotation import quat_to_rot_tuple
-from quadsim.trajectories import REF_ACC, REF_JERK, REF_POS, REF_SNAP, REF_VEL, REF_YAW, REF_YAW_ACC, REF_YAW_RATE
+from quadsim.kernel.jit import jit
+from quadsim.kernel.layout import (
+    G_DRAG,
+    G_FF,
+    G_KR,
+    G_KV,
+    G_KW,
+    G_KX,
+    P_DX,
+    P_DY,
+    P_DZ,
+    P_G,
+    P_IXX,
+    P_IYY,
+    P_IZZ,
+    P_MASS,
+    REF_ACC,
+    REF_JERK,
+    REF_POS,
+    REF_SNAP,
+    REF_VEL,
+    REF_YAW,
+    REF_YAW_ACC,
+    REF_YAW_RATE,
+)
+from quadsim.kernel.rotation import quat_to_rot_tuple
 
 THRUST_FLOOR = 0.25  # f ≥ THRUST_FLOOR·m·g: rotors that can still turn the vehicle when b3 points away from F
 
-# SE(3) gain layout in the packed gain vector: gains, then the feed-forward and drag flags
-G_KX, G_KV, G_KR, G_KW, G_FF, G_DRAG = 0, 3, 6, 9, 12, 13
 
 
 @jit(inline=True)

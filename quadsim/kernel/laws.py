@@ -14,20 +14,35 @@ from __future__ import annotations
 
 import math
 
-from quadsim._jit import jit
-from quadsim.controllers.se3_law import se3_law
-from quadsim.params import P_G, P_INV_G, P_IXX, P_IYY, P_IZZ, P_MASS
-from quadsim.rotation import euler_zxy_from_quat, wrap_angle
-from quadsim.trajectories import REF_ACC, REF_COS_YAW, REF_POS, REF_SIN_YAW, REF_VEL, REF_YAW, REF_YAW_RATE
-
-CTRL_PD, CTRL_LQR, CTRL_SE3 = 0, 1, 2
-N_GAINS = 64  # length of every packed gain vector
-N_CMD = 5  # outer-loop command: (F [N], φ_des, θ_des, ψ_des [rad], r_des [rad/s])
-
-# PD gain layout
-G_KP_POS, G_KD_POS, G_KP_ATT, G_KD_ATT = 0, 3, 6, 9
-# LQR gain layout: K (4, 12) row-major, the feedforward flag, sin and cos of the design yaw ψ0
-G_K, G_FEEDFORWARD, G_SIN_YAW0, G_COS_YAW0 = 0, 48, 49, 50
+from quadsim.kernel.jit import jit
+from quadsim.kernel.layout import (
+    CTRL_LQR,
+    CTRL_PD,
+    CTRL_SE3,
+    G_COS_YAW0,
+    G_FEEDFORWARD,
+    G_K,
+    G_KD_ATT,
+    G_KD_POS,
+    G_KP_ATT,
+    G_KP_POS,
+    G_SIN_YAW0,
+    P_G,
+    P_INV_G,
+    P_IXX,
+    P_IYY,
+    P_IZZ,
+    P_MASS,
+    REF_ACC,
+    REF_COS_YAW,
+    REF_POS,
+    REF_SIN_YAW,
+    REF_VEL,
+    REF_YAW,
+    REF_YAW_RATE,
+)
+from quadsim.kernel.rotation import euler_zxy_from_quat, wrap_angle
+from quadsim.kernel.se3_law import se3_law
 
 
 @jit(inline=True)

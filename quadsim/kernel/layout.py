@@ -1,0 +1,121 @@
+"""The kernel's data layout, in one place: the slots of every array the compiled loop reads and
+writes, and the records (named tuples) it takes. Plain Python: importing it loads no numba, so the
+model's records (vehicle, gains, trajectories) pack themselves with these constants without
+loading the compiler.
+
+Arrays:
+    vehicle  (N_VEHICLE,)              `Vehicle.packed()`: P_* slots
+    gains    (N_GAINS,)                a gains record's `packed()`: G_* slots of its controller
+    ref      (n_steps + 1, REF_COLS)   the reference at every physics step: REF_* columns
+    state    (N_STATE,)                p_w, v_w, q_wb (w, x, y, z), ω_b, rotor speeds [rpm]
+    acc      (N_ACC,)                  a run's accumulators: A_* slots
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+# ---- vehicle (Vehicle.packed) ----------------------------------------------------------------
+P_MASS, P_G, P_IXX, P_IYY, P_IZZ, P_L, P_KF, P_KM = range(8)
+P_FMIN, P_FMAX, P_DX, P_DY, P_DZ, P_MOTOR_K, P_YAW_ROTORS = range(8, 15)
+P_INV_MASS, P_INV_IXX, P_INV_IYY, P_INV_IZZ = range(15, 19)  # reciprocals: multiplies in the hot loop
+P_GAMMA, P_INV_2L, P_INV_4GAMMA, P_INV_G = range(19, 23)  # γ = kM/kF [m], 1/(2L), 1/(4γ), 1/g
+N_VEHICLE = 23
+
+# ---- state --------------------------------------------------------------------------------------
+N_STATE = 17
+
+# ---- reference table: sin and cos of the yaw precomputed (no trigonometry in the hot loop) -------
+REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP = 0, 3, 6, 9, 12
+REF_YAW, REF_YAW_RATE, REF_YAW_ACC, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 15, 16, 17, 18, 19, 20
+
+# ---- controllers: ids, the packed gain vector, the outer loop's command --------------------------
+CTRL_PD, CTRL_LQR, CTRL_SE3 = 0, 1, 2
+N_GAINS = 64  # length of every packed gain vector
+N_CMD = 5  # outer-loop command: (F [N], φ_des, θ_des, ψ_des [rad], r_des [rad/s])
+# PD
+G_KP_POS, G_KD_POS, G_KP_ATT, G_KD_ATT = 0, 3, 6, 9
+# LQR: K (4, 12) row-major, the feedforward flag, sin and cos of the design yaw ψ0
+G_K, G_FEEDFORWARD, G_SIN_YAW0, G_COS_YAW0 = 0, 48, 49, 50
+# SE(3): gains, then the feed-forward and drag flags
+G_KX, G_KV, G_KR, G_KW, G_FF, G_DRAG = 0, 3, 6, 9, 12, 13
+
+# ---- turbulence filter ----------------------------------------------------------------------------
+N_TURB = 5  # filter states: u (1), v (2), w (2)
+
+# ---- a run's outcome --------------------------------------------------------------------------------
+RUNNING, REACHED_GOAL, TIMEOUT, DIVERGED_NONFINITE, DIVERGED_ERROR = 0, 1, 2, 3, 4
+STATUS_NAMES = {REACHED_GOAL: "reached_goal", TIMEOUT: "timeout",
+                DIVERGED_NONFINITE: "diverged", DIVERGED_ERROR: "diverged"}
+A_SSE, A_MAX_ERR, A_N_SAT, A_EFFORT, A_FINAL_ERR, A_T_END, A_N_SAMPLES, A_ITER, A_STATUS = 0, 3, 4, 5, 6, 7, 8, 9, 10
+N_ACC = 11
+
+
+# ---- the records the loop takes ------------------------------------------------------------------
+
+class Loop(NamedTuple):
+    """A run's timing and termination settings (`simulate.loop_of` builds it from SimConfig and the
+    trajectory): physics steps per 0.01 s sample, samples per 0.05 s iteration, physics steps per
+    outer (position) and inner (attitude) controller update, the iteration limit, the first
+    iteration after which the goal test runs, the physics step dt [s], the goal tolerances
+    [m, m/s] and the divergence bound [m]."""
+
+    steps_per_sample: int
+    samples_per_iter: int
+    steps_per_outer: int
+    steps_per_inner: int
+    max_iter: int
+    goal_from_iter: int
+    dt: float
+    pos_tol: float
+    vel_tol: float
+    diverge_m: float
+
+
+class Recorder(NamedTuple):
+    """Where a run writes its samples (store=False: nowhere; the arrays are then 1-row dummies):
+    x (N, N_STATE) state, s (N, 12) true controller view, wrench (N, 4) applied (F, M), thrust
+    (N, 4) rotor thrusts [N], sat (N,) a rotor at a limit, wind (N, 3) the wind [m/s], meas (N, 12)
+    what the controller last measured (noise and latency included)."""
+
+    store: bool
+    x: np.ndarray
+    s: np.ndarray
+    wrench: np.ndarray
+    thrust: np.ndarray
+    sat: np.ndarray
+    wind: np.ndarray
+    meas: np.ndarray
+
+
+def no_recorder() -> Recorder:
+    """A Recorder that stores nothing (metrics-only runs)."""
+    d2 = np.zeros((1, 1))
+    return Recorder(False, d2, d2, d2, d2, np.zeros(1, dtype=np.bool_), d2, d2)
+
+
+class World(NamedTuple):
+    """The disturbances as the kernel reads them (`simulate.world_of` builds it from a
+    quadsim.Disturbance): wind (3,) constant [m/s]; gust (5,) amplitude x, y, z [m/s], start [s],
+    length [s] (length 0: none); turbulence: on, physics steps per update, the exact discrete
+    filter z ← ad·z + ld·n, wind = c·z (5 states) and p_chol, the Cholesky factor of its stationary
+    covariance (the filter starts there); noise (4,) σ of position [m], velocity [m/s], attitude
+    [rad], rates [rad/s]; latency in physics steps."""
+
+    wind: np.ndarray
+    gust: np.ndarray
+    turb_on: bool
+    turb_every: int
+    turb_ad: np.ndarray
+    turb_ld: np.ndarray
+    turb_c: np.ndarray
+    turb_p_chol: np.ndarray
+    noise: np.ndarray
+    latency_steps: int
+
+
+def calm_world() -> World:
+    z5 = np.zeros((5, 5))
+    return World(np.zeros(3), np.zeros(5), False, 1, z5, z5, np.zeros((3, 5)), z5, np.zeros(4), 0)

@@ -1,0 +1,54 @@
+"""Records as plain, JSON-ready dicts: the writing half of the scenario files (`quadsim.io` reads
+them back, checking every field). Below `simulate` in the import graph, so that a Result can
+describe itself (`Result.summary`) without the file layer."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from quadsim._version import __version__
+
+
+def quadsim_version() -> str:
+    """quadsim.__version__."""
+    return __version__
+
+
+SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model",
+                 "disturbance", "initial_euler_rad", "initial_velocity_mps")
+
+
+def fields_dict(rec) -> dict:
+    """Every constructor field of a record, tuples as lists."""
+    return {f.name: listed(getattr(rec, f.name)) for f in fields(rec) if f.init}
+
+
+def listed(val):
+    """Tuples (nested too) as lists."""
+    return [listed(x) for x in val] if isinstance(val, tuple) else val
+
+
+def scenario_to_dict(sc) -> dict:
+    """Everything a Scenario holds, as a JSON-ready dict (SCENARIO_KEYS; quadsim.io documents the format);
+    `quadsim.io.scenario_from_dict` of it gives an equal Scenario."""
+    return {
+        "quadsim_version": quadsim_version(),
+        "trajectory": {"name": sc.trajectory.name, **fields_dict(sc.trajectory)},
+        "controller": {"name": sc.controller.name, **sc.controller.to_dict()},
+        "vehicle": fields_dict(sc.vehicle),
+        "config": fields_dict(sc.config),
+        "start_m": None if sc.start_m is None else list(sc.start_m),
+        "stop_m": None if sc.stop_m is None else list(sc.stop_m),
+        "model": None if sc.model is None else fields_dict(sc.model),
+        "disturbance": disturbance_to_dict(sc.disturbance),
+        "initial_euler_rad": None if sc.initial_euler_rad is None else list(sc.initial_euler_rad),
+        "initial_velocity_mps": None if sc.initial_velocity_mps is None else list(sc.initial_velocity_mps),
+    }
+
+
+def disturbance_to_dict(d) -> dict:
+    """A Disturbance as a JSON/TOML-ready dict (gust and turbulence as nested tables or null)."""
+    out = fields_dict(d)
+    out["gust"] = None if d.gust is None else fields_dict(d.gust)
+    out["turbulence"] = None if d.turbulence is None else fields_dict(d.turbulence)
+    return out

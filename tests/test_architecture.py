@@ -1,0 +1,34 @@
+"""The shape of the code, checked from its own imports (tests/importgraph.py reads every import,
+at module level and inside functions)."""
+
+from __future__ import annotations
+
+import ast
+
+from importgraph import REPO, cycles, graph, modules
+
+
+def test_no_import_cycles_in_quadsim_and_app():
+    assert cycles(graph()) == []
+
+
+def test_quadsim_never_imports_the_app_or_viser():
+    for mod, targets in graph().items():
+        if mod.startswith("quadsim"):
+            assert not [t for t in targets if t.startswith("app")], mod
+    for mod, path in modules().items():
+        if mod.startswith("quadsim"):
+            text = path.read_text(encoding="utf-8")
+            assert "import viser" not in text and "from viser" not in text, mod
+
+
+def test_numba_only_in_the_kernel_package():
+    users = []
+    for mod, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n == "numba" or n.startswith("numba.") for n in names):
+                users.append(mod)
+    assert users and all(m.startswith("quadsim.kernel") for m in users), sorted(set(users))
+    assert (REPO / "quadsim" / "kernel" / "layout.py").exists()
