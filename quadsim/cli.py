@@ -118,6 +118,13 @@ def _add_scenario_args(run) -> None:
                             ("--noise-rate", "RAD/S", "body rates")):
         d.add_argument(opt, type=float, default=None, metavar=unit, help=f"σ of the noise on the measured {what}")
     d.add_argument("--latency-ms", type=float, default=None, metavar="MS", help="measurement latency [ms]")
+    from quadsim.disturbance import Turbulence
+    from quadsim.fields import describe, specs
+
+    d.add_argument("--turbulence-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+                   help="a field of the Dryden turbulence (repeatable; 'none' unsets an optional one; without "
+                        "--turbulence or a preset's turbulence it starts from light): "
+                        + "; ".join(describe(f) for f in specs(Turbulence)))
     for opt, what in (("--mass-error", "mass"), ("--inertia-error", "inertia (all three axes)"),
                       ("--kf-error", "rotor thrust coefficient kF (kM with it)"), ("--arm-error", "arm length")):
         run.add_argument(opt, type=float, default=None, metavar="PCT",
@@ -136,6 +143,7 @@ _SCENARIO_OPTIONS = (
     ("arm_error", "--arm-error"), ("disturbance", "--disturbance"), ("seed", "--seed"), ("wind", "--wind"),
     ("gust", "--gust"), ("turbulence", "--turbulence"), ("noise_pos", "--noise-pos"), ("noise_vel", "--noise-vel"),
     ("noise_att", "--noise-att"), ("noise_rate", "--noise-rate"), ("latency_ms", "--latency-ms"),
+    ("turbulence_param", "--turbulence-param"),
 )
 
 
@@ -190,6 +198,24 @@ def _gust(text: str):
     return vals
 
 
+def _turbulence_params(turbulence, pairs):
+    """turbulence with the --turbulence-param KEY=VALUE pairs applied (the fields of its `spec`s)."""
+    import dataclasses
+
+    from quadsim.fields import parse_value, specs
+
+    known = {f.name: f for f in specs(turbulence)}
+    changes = {}
+    for key, value in pairs:
+        if key not in known:
+            raise _UsageError(f"--turbulence-param: unknown field {key!r}; expected {', '.join(known)}")
+        try:
+            changes[key] = parse_value(known[key], value)
+        except ValueError as exc:
+            raise _UsageError(f"--turbulence-param {exc}") from None
+    return dataclasses.replace(turbulence, **changes)
+
+
 def _disturbance(ns, base):
     """The Disturbance of the options over `base` (the gains file's table, or calm)."""
     from quadsim.disturbance import Disturbance, Gust, Turbulence
@@ -204,6 +230,9 @@ def _disturbance(ns, base):
         changes["gust"] = Gust(amplitude_mps=tuple(ns.gust[:3]), start_s=ns.gust[3], length_s=ns.gust[4])
     if ns.turbulence is not None:
         changes["turbulence"] = Turbulence(ns.turbulence)
+    if ns.turbulence_param:
+        changes["turbulence"] = _turbulence_params(changes.get("turbulence") or d.turbulence or Turbulence(),
+                                                   ns.turbulence_param)
     for attr, field in (("noise_pos", "noise_pos_m"), ("noise_vel", "noise_vel_mps"), ("noise_att", "noise_att_rad"),
                         ("noise_rate", "noise_rate_rps")):
         if getattr(ns, attr) is not None:

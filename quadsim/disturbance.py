@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from quadsim import _validate as v
+from quadsim.fields import spec
 from quadsim.kernel.layout import N_TURB
 
 FT = 0.3048  # m
@@ -58,14 +59,18 @@ class Turbulence:
     length_m (L_u, L_v, L_w) override the spec's values; altitude_m None = the trajectory's start
     altitude; airspeed_mps None = constant wind speed + the trajectory's mean ground speed."""
 
-    severity: str = "light"
-    w20_mps: float | None = None
-    sigma_mps: tuple[float, float, float] | None = None
-    length_m: tuple[float, float, float] | None = None
-    altitude_m: float | None = None
-    airspeed_mps: float | None = None
-    airspeed_floor_mps: float = 1.0
-    update_s: float = 0.01
+    severity: str = spec("light", kind="word", choices=tuple(W20_KT),
+                         doc="MIL-F-8785C light / moderate / severe: sets W20")
+    w20_mps: float | None = spec(None, unit="m/s", doc="the wind at 20 ft, instead of the severity's")
+    sigma_mps: tuple[float, float, float] | None = spec(None, unit="m/s", kind="vec3",
+                                                        doc="σ of u, v, w, instead of the spec's")
+    length_m: tuple[float, float, float] | None = spec(None, unit="m", kind="vec3",
+                                                       doc="scale lengths L_u, L_v, L_w, instead of the spec's")
+    altitude_m: float | None = spec(None, unit="m", doc="the altitude of σ and L (default: the trajectory's start)")
+    airspeed_mps: float | None = spec(None, unit="m/s", doc="the frozen-turbulence speed (default: wind speed + "
+                                                            "the trajectory's mean ground speed)")
+    airspeed_floor_mps: float = spec(1.0, unit="m/s", doc="the least frozen-turbulence speed")
+    update_s: float = spec(0.01, unit="s", doc="the filter's update period (whole physics steps)")
 
     def __post_init__(self):
         if self.severity not in W20_KT:
@@ -196,10 +201,20 @@ def _discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.
 
 
 def psd_cholesky(m: np.ndarray) -> np.ndarray:
-    """L with L·Lᵀ = m for a positive semi-definite m (zero where m is zero: an axis with σ = 0)."""
+    """L with L·Lᵀ = m for a positive semi-definite m (zero where m is zero: an axis with σ = 0):
+    the Cholesky factor, or, where round-off leaves m a hair short of definite (a filter updated far
+    slower than its time constant), the symmetric square root of m with its round-off negative
+    eigenvalues set to 0. Any square root serves: the kernel only draws L·n with n ~ N(0, I)."""
     if not np.any(m):
         return np.zeros_like(m)
-    return np.linalg.cholesky(m + 1e-300 * np.eye(m.shape[0]))  # the nudge only lifts exact-zero blocks
+    try:
+        return np.linalg.cholesky(m + 1e-300 * np.eye(m.shape[0]))  # the nudge only lifts exact-zero blocks
+    except np.linalg.LinAlgError:
+        sym = 0.5 * (m + m.T)
+        w, V = np.linalg.eigh(sym)
+        if w.min() < -1e-9 * max(w.max(), 0.0):
+            raise ValueError(f"not positive semi-definite (smallest eigenvalue {w.min():.3g})") from None
+        return V * np.sqrt(np.clip(w, 0.0, None))
 
 
 def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_s: float):
@@ -229,7 +244,12 @@ def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_
         sl = slice(i0, i0 + order)
         Ad[sl, sl], Qd[sl, sl], P[sl, sl] = a, q, Pc * gain * gain
         C[axis, sl] = c
-    Ld = psd_cholesky(Qd)
+    try:
+        Ld = psd_cholesky(Qd)
+    except ValueError:
+        tau = float(np.min(np.asarray(length, dtype=float))) / airspeed
+        raise ValueError(f"disturbance.turbulence.update_s: {step_s:g} s is too long to discretise the Dryden "
+                         f"filters, whose shortest time constant L/V is {tau:.3g} s; use a shorter update") from None
     return Ad, Ld, C, P
 
 

@@ -305,3 +305,72 @@ def test_run_csv_has_the_wind_and_a_gains_file_carries_a_disturbance_table(tmp_p
     p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--gains", str(gains)], capture_output=True, text=True,
                        timeout=60)
     assert p.returncode == 2 and "disturbance.noise_pos_m" in p.stderr and "disturbance.foo" in p.stderr
+
+
+# every field of the world from the command line: the option of each Disturbance field, and
+# --turbulence-param for each Turbulence field (generated from the field metadata)
+DISTURBANCE_OPTIONS = {
+    "wind_mps": (["--wind", "0.5,-0.25,0.1"], (0.5, -0.25, 0.1)),
+    "gust": (["--gust", "0,1,0,2,1.5"], q.Gust(amplitude_mps=(0.0, 1.0, 0.0), start_s=2.0, length_s=1.5)),
+    "turbulence": (["--turbulence", "moderate"], q.Turbulence("moderate")),
+    "noise_pos_m": (["--noise-pos", "0.002"], 0.002),
+    "noise_vel_mps": (["--noise-vel", "0.01"], 0.01),
+    "noise_att_rad": (["--noise-att", "0.003"], 0.003),
+    "noise_rate_rps": (["--noise-rate", "0.004"], 0.004),
+    "latency_s": (["--latency-ms", "5"], 0.005),
+    "seed": (["--seed", "7"], 7),
+}
+SAMPLE = {"number": ("0.02", 0.02), "vec3": ("0.4,0.5,0.25", (0.4, 0.5, 0.25)), "word": ("severe", "severe")}
+NUMBERS = {"w20_mps": 3.5, "altitude_m": 2.5, "airspeed_mps": 2.0, "airspeed_floor_mps": 1.5, "update_s": 0.02}
+
+
+def _scenario_of(*args) -> q.Scenario:
+    p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--max-time", "0.1", *args, "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, (args, p.stderr)
+    return io.scenario_from_dict(json.loads(p.stdout)["scenario"])
+
+
+def test_every_disturbance_and_turbulence_field_is_set_from_the_command_line():
+    import dataclasses
+
+    from quadsim.fields import specs
+
+    args, want = [], {}
+    assert set(DISTURBANCE_OPTIONS) == {f.name for f in dataclasses.fields(q.Disturbance)}
+    for name, (opts, value) in DISTURBANCE_OPTIONS.items():
+        if name != "turbulence":
+            args += opts
+            want[name] = value
+    turb = {}
+    for f in specs(q.Turbulence):
+        text, value = SAMPLE[f.metadata["kind"]]
+        if f.name in NUMBERS:
+            text, value = str(NUMBERS[f.name]), NUMBERS[f.name]
+        args += ["--turbulence-param", f"{f.name}={text}"]
+        turb[f.name] = value
+    assert set(turb) == {f.name for f in dataclasses.fields(q.Turbulence)}
+    d = _scenario_of(*args).disturbance
+    for name, value in want.items():
+        assert getattr(d, name) == value, name
+    for name, value in turb.items():
+        assert getattr(d.turbulence, name) == value, name
+    # --turbulence severity, then a field over it; 'none' unsets an optional one
+    d = _scenario_of(*DISTURBANCE_OPTIONS["turbulence"][0], "--turbulence-param", "sigma_mps=1,1,0.5",
+                     "--disturbance", "outdoor-light").disturbance
+    assert d.turbulence == q.Turbulence("moderate", sigma_mps=(1.0, 1.0, 0.5))
+    d = _scenario_of("--turbulence", "light", "--turbulence-param", "w20_mps=3", "--turbulence-param",
+                     "w20_mps=none").disturbance
+    assert d.turbulence == q.Turbulence("light")
+
+
+def test_bad_turbulence_params_name_the_field():
+    for bad, words in ((["--turbulence-param", "gusty=1"], "unknown field 'gusty'; expected severity, w20_mps"),
+                       (["--turbulence-param", "sigma_mps=1"], "sigma_mps: expected X,Y,Z"),
+                       (["--turbulence-param", "severity=storm"], "severity: expected one of light, moderate"),
+                       (["--turbulence-param", "update_s=-1"], "disturbance.turbulence.update_s"),
+                       (["--turbulence-param", "altitude_m=high"], "altitude_m: expected a number"),
+                       (["--turbulence-param", "length_m=0.4,0.5,0.25", "--turbulence-param", "airspeed_mps=2.5",
+                         "--turbulence-param", "update_s=2.5"], "disturbance.turbulence.update_s: 2.5 s is too long")):
+        p = subprocess.run([sys.executable, "-m", "quadsim", "run", *bad], capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and words in p.stderr, (bad, p.stderr)
