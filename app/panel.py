@@ -127,14 +127,6 @@ def sig3(x: float) -> float:
     return float(f"{x:.3g}")
 
 
-def fmt_weight(x: float) -> str:
-    """A weight for display: 3 significant digits, short exponent form outside [0.01, 1e5)."""
-    if x == 0.0 or not math.isfinite(x) or 0.01 <= abs(x) < 1e5:
-        return f"{sig3(x):g}"
-    mant, exp = f"{x:.2e}".split("e")
-    return f"{mant.rstrip('0').rstrip('.')}e{int(exp)}"
-
-
 def weight_text(x: float) -> str:
     """A weight for its text box: exact for the numbers people type (2000, 1e-5, 0.333)."""
     return f"{x:.12g}"
@@ -521,7 +513,7 @@ class Panel:
         return w
 
     def _build_step(self, gui) -> dict:
-        """The step test (issue 12): axis, size, step time, duration and hover point → Step.along."""
+        """The step test: axis, size, step time, duration and hover point → Step.along."""
         s = STEP_DEFAULT
         axis, size = s.step_axis
         fields = {f.name: f for f in parameters(Step)}

@@ -17,7 +17,7 @@ The ghost ("previous") is the last non-diverged run that stayed on screen for at
 `ghost_settle_s` (while a slider is dragged it keeps showing the run from before the drag), drawn
 only when it flew the same trajectory; otherwise the readout names its trajectory.
 
-The lab (issue 9 parts 4-5, issue 12 part 3):
+The lab:
 
 - Waypoints: for the minimum-snap trajectory one 3D translation handle per waypoint
   (`SceneView.show_waypoints`, redrawn on the panel's `on_shape`). Releasing a handle reads every

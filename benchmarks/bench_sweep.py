@@ -1,4 +1,4 @@
-"""Sweep benchmark (issue 10; never asserted in tests): runs/s of the same sweep in this process,
+"""Sweep benchmark (never asserted in tests): runs/s of the same sweep in this process,
 on a dask LocalCluster of 2 worker processes, and through a scheduler address (a `dask scheduler`
 and two `dask worker` processes started here on loopback); the per-task overhead from the same
 sweep cut into small and large chunks. Prints one JSON object.

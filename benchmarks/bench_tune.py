@@ -1,4 +1,4 @@
-"""Auto-tuning benchmark (issue 10 targets; never asserted in tests): prints one JSON object.
+"""Auto-tuning benchmark (never asserted in tests): prints one JSON object.
 
     python benchmarks/bench_tune.py          # ~3-5 minutes on the 2-core machine
 

@@ -146,9 +146,6 @@ def crazyflie(**overrides) -> Vehicle:
     return Vehicle(**overrides)
 
 
-VEHICLE_PRESETS = {"crazyflie": crazyflie}
-
-
 MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference table and samples
 
 

@@ -479,7 +479,7 @@ def test_cli_serves_page_and_stops_on_ctrl_c(tmp_path):
             proc.kill()
 
 
-# ---- presets, resets, labels (issue: the app tells the truth) --------------------------------------
+# ---- presets, resets, labels (the app tells the truth) ---------------------------------------------
 
 
 def test_table1_is_always_table1_and_a_loaded_file_has_its_own_revert(tab):

@@ -1,4 +1,4 @@
-"""The lab parts of the app in-process (issue 9 parts 4-5, issue 12 part 3): minimum-snap waypoint
+"""The lab parts of the app in-process: minimum-snap waypoint
 handles in 3D, pinned runs and the controller comparison, the analysis section, step metrics, gains
 files with the trajectory. A real viser server on 127.0.0.1 and app.testing.HeadlessClient as the
 tab; a handle drag is sent as the browser sends it (drag start, pose update, drag end over the
