@@ -113,10 +113,14 @@ def _add_scenario_args(run) -> None:
     d.add_argument("--gust", type=_gust, metavar="AX,AY,AZ,START,LENGTH",
                    help="a 1−cos gust: amplitude [m/s], start [s], length [s]")
     d.add_argument("--turbulence", choices=list(W20_KT), default=None, help="Dryden turbulence (MIL-F-8785C)")
-    for opt, unit, what in (("--noise-pos", "M", "position"), ("--noise-vel", "M/S", "velocity"),
-                            ("--noise-att", "RAD", "attitude (a body-frame rotation, σ per axis)"),
-                            ("--noise-rate", "RAD/S", "body rates")):
-        d.add_argument(opt, type=float, default=None, metavar=unit, help=f"σ of the noise on the measured {what}")
+    from quadsim.disturbance import Disturbance
+    from quadsim.fields import specs as _specs
+
+    meta = {f.name: f.metadata for f in _specs(Disturbance)}
+    for opt, name in (("--noise-pos", "noise_pos_m"), ("--noise-vel", "noise_vel_mps"),
+                      ("--noise-att", "noise_att_rad"), ("--noise-rate", "noise_rate_rps")):
+        d.add_argument(opt, type=float, default=None, metavar=meta[name]["unit"].upper(),
+                       help=f"{meta[name]['doc']} [{meta[name]['unit']}]")
     d.add_argument("--latency-ms", type=float, default=None, metavar="MS", help="measurement latency [ms]")
     from quadsim.disturbance import Turbulence
     from quadsim.fields import describe, specs

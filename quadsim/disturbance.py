@@ -43,9 +43,10 @@ class Gust:
     """A discrete 1−cos gust: wind amplitude_mps·½(1 − cos(2π(t − start_s)/length_s)) for
     start_s ≤ t ≤ start_s + length_s (peak amplitude at mid-gust), zero otherwise."""
 
-    amplitude_mps: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    start_s: float = 1.0
-    length_s: float = 1.0
+    amplitude_mps: tuple[float, float, float] = spec((1.0, 0.0, 0.0), unit="m/s", kind="vec3",
+                                                     doc="peak wind of the gust in W")
+    start_s: float = spec(1.0, unit="s", doc="when the gust begins")
+    length_s: float = spec(1.0, unit="s", doc="how long it lasts")
 
     def __post_init__(self):
         object.__setattr__(self, "amplitude_mps", v.vector("disturbance.gust.amplitude_mps", self.amplitude_mps, 3))
@@ -111,15 +112,16 @@ class Disturbance:
     randomness. Drag acts on the velocity relative to the air. Motor lag is a property of the
     plant (`Vehicle.motor_lag_per_s`)."""
 
-    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    gust: Gust | None = None
-    turbulence: Turbulence | None = None
-    noise_pos_m: float = 0.0
-    noise_vel_mps: float = 0.0
-    noise_att_rad: float = 0.0
-    noise_rate_rps: float = 0.0
-    latency_s: float = 0.0
-    seed: int = 0
+    wind_mps: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="m/s", kind="vec3", doc="constant wind in W")
+    gust: Gust | None = spec(None, kind="record", doc="a discrete 1−cos gust (Gust)")
+    turbulence: Turbulence | None = spec(None, kind="record", doc="Dryden turbulence (Turbulence)")
+    noise_pos_m: float = spec(0.0, unit="m", doc="σ of the noise on the measured position")
+    noise_vel_mps: float = spec(0.0, unit="m/s", doc="σ of the noise on the measured velocity")
+    noise_att_rad: float = spec(0.0, unit="rad", doc="σ of the noise on the measured attitude (a body-frame "
+                                                     "rotation, per axis)")
+    noise_rate_rps: float = spec(0.0, unit="rad/s", doc="σ of the noise on the measured body rates")
+    latency_s: float = spec(0.0, unit="s", doc="the controller sees the state this long ago (whole physics steps)")
+    seed: int = spec(0, kind="integer", doc="with the run index, all the randomness")
 
     def __post_init__(self):
         object.__setattr__(self, "wind_mps", v.vector("disturbance.wind_mps", self.wind_mps, 3))

@@ -8,8 +8,9 @@ import dataclasses
 
 
 def spec(default, *, doc: str, unit: str = "", kind: str = "number", choices: tuple = ()):
-    """A record field with its metadata. kind: 'number', 'vec3' (three numbers), 'word' (one of
-    `choices`); a default of None means "not set" (the record then uses its own rule)."""
+    """A record field with its metadata. kind: 'number', 'integer', 'vec3' (three numbers), 'word'
+    (one of `choices`), 'record' (a nested record); a default of None means "not set" (the record
+    then uses its own rule, or has none of it)."""
     meta = {"doc": doc, "unit": unit, "kind": kind, "choices": tuple(choices), "optional": default is None}
     return dataclasses.field(default=default, metadata=meta)
 

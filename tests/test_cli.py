@@ -374,3 +374,14 @@ def test_bad_turbulence_params_name_the_field():
                          "--turbulence-param", "update_s=2.5"], "disturbance.turbulence.update_s: 2.5 s is too long")):
         p = subprocess.run([sys.executable, "-m", "quadsim", "run", *bad], capture_output=True, text=True, timeout=60)
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and words in p.stderr, (bad, p.stderr)
+
+
+def test_every_field_of_the_world_carries_its_metadata():
+    import dataclasses
+
+    from quadsim.fields import describe, specs
+
+    for cls in (q.Disturbance, q.Gust, q.Turbulence):
+        assert [f.name for f in specs(cls)] == [f.name for f in dataclasses.fields(cls)], cls.__name__
+        for f in specs(cls):
+            assert f.metadata["doc"] and describe(f).startswith(f.name), (cls.__name__, f.name)
