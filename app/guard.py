@@ -29,7 +29,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import viser
 
-from app.viser_internals import intercept_gui_updates, widget_id, widget_removed
+from app.viser_internals import intercept_gui_updates, widget_id
 
 log = logging.getLogger(__name__)
 
@@ -140,8 +140,8 @@ def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[st
 
     def make_guarded(updates):
         def write_back(handle, uuid: str, n: int) -> None:
-            if seq.get(uuid) == n and not widget_removed(handle):
-                updates.send_value(handle)
+            if seq.get(uuid) == n:
+                updates.send_value(handle)  # skipped for a widget removed meanwhile
 
         async def guarded(client_id, message) -> None:
             uuid = message.uuid

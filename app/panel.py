@@ -55,14 +55,13 @@ import quadsim
 from app.disturbances import CUSTOM as CUSTOM_WORLD
 from app.disturbances import DisturbancePanel
 from app.guard import TYPING_PAUSE_S, short
-from app.limits import (  # noqa: F401  (re-exported: the panel's limits as tests and the session read them)
+from app.limits import (
     ANGLE_MAX_RAD,
     COUNT_MAX,
     DURATION_RANGE_S,
     GAIN_MAX,
     POINT_MAX_M,
     SIZE_MAX_M,
-    SPEED_MAX_MPS,
     UNIT_MAX,
     WEIGHT_MAX,
     check_limit,

@@ -58,7 +58,7 @@ def _num(x, fmt: str) -> str:
 
 
 def step_markdown(step: dict | None) -> str:
-    """The step-test metrics (`quadsim.analysis.step_response`) as one readout line ("" for None)."""
+    """The step-test metrics (`quadsim.metrics.step_response`) as one readout line ("" for None)."""
     if not step:
         return ""
     unit = "rad" if step["axis"] == "yaw" else "m"
@@ -87,7 +87,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
                      step: dict | None = None) -> str:
     """Markdown describing the drawn run `result` (diverged ones marked, with their partial
     metrics), with the previous run's MSE beside it (labelled when it flew another trajectory) and,
-    for a step test, its step metrics (`step`, from `quadsim.analysis.step_response`)."""
+    for a step test, its step metrics (`step`, from `quadsim.metrics.step_response`)."""
     if result is None:
         return "*simulating…*"
     m, sc = result.metrics, result.scenario

@@ -81,11 +81,12 @@ from app.runner import Job, Runner
 from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points, load_assets
 from app.tuning import TunePanel
 from app.viser_internals import connection_closed, widget_id
-from quadsim.analysis import analyze, depends_on, margins_under_errors, step_response
+from quadsim.analysis import analyze, depends_on, margins_under_errors
 from quadsim.compare import Comparison
 from quadsim.compare import scenarios as compare_scenarios
 from quadsim.controllers import REGISTRY, label_of
 from quadsim.io import gains_file_from_toml, scenario_from_json
+from quadsim.metrics import step_response
 
 log = logging.getLogger(__name__)
 

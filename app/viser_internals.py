@@ -23,9 +23,6 @@ from typing import Any
 import viser
 from viser import _messages
 
-#: viser's message classes (for the headless test client).
-messages = _messages
-
 
 def widget_id(handle) -> str:
     """The id viser gives a GUI widget (also its element id in the page)."""

@@ -87,7 +87,6 @@ from scipy.optimize import brentq
 from quadsim.controllers import PDGains
 from quadsim.controllers.lqr import hover_linearization
 from quadsim.controllers.registry import label_of
-from quadsim.metrics import step_metrics, step_response  # noqa: F401  (step tests: re-exported here)
 from quadsim.params import Vehicle
 from quadsim.simulate import Scenario
 

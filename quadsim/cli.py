@@ -102,7 +102,8 @@ def _add_scenario_args(run) -> None:
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
-    from quadsim.disturbance import PRESETS, W20_KT
+    from quadsim.disturbance import PRESETS, W20_KT, Disturbance, Turbulence
+    from quadsim.fields import describe, specs
 
     d = run.add_argument_group("disturbances (default: calm; options override the preset and the gains file's "
                                "[disturbance] table)")
@@ -113,18 +114,12 @@ def _add_scenario_args(run) -> None:
     d.add_argument("--gust", type=_gust, metavar="AX,AY,AZ,START,LENGTH",
                    help="a 1−cos gust: amplitude [m/s], start [s], length [s]")
     d.add_argument("--turbulence", choices=list(W20_KT), default=None, help="Dryden turbulence (MIL-F-8785C)")
-    from quadsim.disturbance import Disturbance
-    from quadsim.fields import specs as _specs
-
-    meta = {f.name: f.metadata for f in _specs(Disturbance)}
+    meta = {f.name: f.metadata for f in specs(Disturbance)}
     for opt, name in (("--noise-pos", "noise_pos_m"), ("--noise-vel", "noise_vel_mps"),
                       ("--noise-att", "noise_att_rad"), ("--noise-rate", "noise_rate_rps")):
         d.add_argument(opt, type=float, default=None, metavar=meta[name]["unit"].upper(),
                        help=f"{meta[name]['doc']} [{meta[name]['unit']}]")
     d.add_argument("--latency-ms", type=float, default=None, metavar="MS", help="measurement latency [ms]")
-    from quadsim.disturbance import Turbulence
-    from quadsim.fields import describe, specs
-
     d.add_argument("--turbulence-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
                    help="a field of the Dryden turbulence (repeatable; 'none' unsets an optional one; without "
                         "--turbulence or a preset's turbulence it starts from light): "
@@ -165,8 +160,6 @@ def _runner(ns):
 
     if ns.workers == 0 or ns.chunk == 0:
         raise _UsageError("--workers and --chunk: must be ≥ 1")
-    if ns.workers is not None or ns.scheduler is not None:
-        require("distributed", "sweep", "--workers and --scheduler (a dask cluster)")
     return runner_of(scheduler=ns.scheduler, workers=ns.workers, chunk=ns.chunk)
 
 
@@ -510,8 +503,6 @@ def _cmd_tune(ns) -> int:
     from quadsim import io
     from quadsim.tune import tune
 
-    if ns.method == "cma-es":
-        require("cmaes", "tune", "quadsim tune --method cma-es (--method random needs no extra)")
     sc = _scenario(ns)
     if ns.objective != "nominal" and sc.disturbance.calm:
         raise _UsageError(f"--objective {ns.objective}: needs a disturbance (--disturbance PRESET or its options); "

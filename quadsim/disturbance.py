@@ -203,20 +203,10 @@ def _discretise(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.
 
 
 def psd_cholesky(m: np.ndarray) -> np.ndarray:
-    """L with L·Lᵀ = m for a positive semi-definite m (zero where m is zero: an axis with σ = 0):
-    the Cholesky factor, or, where round-off leaves m a hair short of definite (a filter updated far
-    slower than its time constant), the symmetric square root of m with its round-off negative
-    eigenvalues set to 0. Any square root serves: the kernel only draws L·n with n ~ N(0, I)."""
+    """L with L·Lᵀ = m for a positive semi-definite m (zero where m is zero: an axis with σ = 0)."""
     if not np.any(m):
         return np.zeros_like(m)
-    try:
-        return np.linalg.cholesky(m + 1e-300 * np.eye(m.shape[0]))  # the nudge only lifts exact-zero blocks
-    except np.linalg.LinAlgError:
-        sym = 0.5 * (m + m.T)
-        w, V = np.linalg.eigh(sym)
-        if w.min() < -1e-9 * max(w.max(), 0.0):
-            raise ValueError(f"not positive semi-definite (smallest eigenvalue {w.min():.3g})") from None
-        return V * np.sqrt(np.clip(w, 0.0, None))
+    return np.linalg.cholesky(m + 1e-300 * np.eye(m.shape[0]))  # the nudge only lifts exact-zero blocks
 
 
 def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_s: float):
@@ -248,7 +238,7 @@ def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_
         C[axis, sl] = c
     try:
         Ld = psd_cholesky(Qd)
-    except ValueError:
+    except np.linalg.LinAlgError:  # the discretisation broke down: an update far slower than the filters
         tau = float(np.min(np.asarray(length, dtype=float))) / airspeed
         raise ValueError(f"disturbance.turbulence.update_s: {step_s:g} s is too long to discretise the Dryden "
                          f"filters, whose shortest time constant L/V is {tau:.3g} s; use a shorter update") from None

@@ -27,11 +27,7 @@ class MissingExtra(ImportError):
 
 def require(module: str, extra: str, what: str):
     """Import and return `module`, or raise MissingExtra naming `extra` (`what` needs it)."""
-    try:
-        found = importlib.util.find_spec(module) is not None
-    except (ImportError, ValueError):  # a parent package is missing
-        found = False
-    if not found:
+    if not available(module):
         raise MissingExtra(f"{what} needs {module.split('.')[0]}, which is not installed: "
                            f"pip install 'quadsim[{extra}]'")
     return importlib.import_module(module)
@@ -39,7 +35,7 @@ def require(module: str, extra: str, what: str):
 
 def available(module: str) -> bool:
     """True when `module` can be imported."""
-    try:
+    try:  # find_spec of a submodule raises when its parent package is missing
         return importlib.util.find_spec(module) is not None
     except (ImportError, ValueError):
         return False

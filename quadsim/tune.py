@@ -203,6 +203,9 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     base = scenario.controller
     dims = search_space(base)
     bounds = _bounds(dims)
+    CMA = None
+    if method == "cma-es":  # a missing extra is named before anything is flown
+        CMA = require("cmaes", "tune", "auto-tuning with CMA-ES (--method random needs no extra)").CMA
     n_runs = 1 if objective == "nominal" else int(runs)
     t0 = time.perf_counter()
     c0, m0 = _costs_and_mse(scenario, [base], objective, n_runs, threads, runner)
@@ -213,8 +216,6 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     lam = popsize or 2 * (4 + int(3 * math.log(len(dims))))
     opt = None
     if method == "cma-es":
-        CMA = require("cmaes", "tune", "auto-tuning with CMA-ES").CMA
-
         width = bounds[:, 1] - bounds[:, 0]
         x0 = np.clip(_to_search(dims, base), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)
         # a per-dimension scale through the bounds: CMA's sigma is relative to the box

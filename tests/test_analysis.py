@@ -14,6 +14,7 @@ from scipy.optimize import brentq
 
 import quadsim as q
 from quadsim import analysis as an
+from quadsim.metrics import step_metrics
 
 T_HALF = 0.5e-3  # half a period of the default 1 kHz loops [s]
 
@@ -217,7 +218,7 @@ def second_order(t, zeta=0.5, wn=2.0):
 def test_step_metrics_of_the_second_order_step():
     zeta = 0.5
     t = np.arange(0.0, 12.0, 1e-3)
-    m = an.step_metrics(t, second_order(t), y_from=0.0, y_to=1.0, t_step_s=0.0)
+    m = step_metrics(t, second_order(t), y_from=0.0, y_to=1.0, t_step_s=0.0)
     assert m["overshoot_pct"] == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)), abs=1e-3)
     assert m["overshoot_pct"] == pytest.approx(16.30, abs=0.01)
     t10 = brentq(lambda x: second_order(np.array([x]))[0] - 0.1, 0.0, 1.0)
@@ -231,7 +232,7 @@ def test_step_metrics_of_the_second_order_step():
     # the same step downwards, from 3 to 1 at t = 1 s, samples before the step ignored
     t2 = np.arange(0.0, 13.0, 1e-3)
     y2 = np.where(t2 < 1.0, 3.0, 3.0 - 2.0 * second_order(np.maximum(t2 - 1.0, 0.0)))
-    m2 = an.step_metrics(t2, y2, y_from=3.0, y_to=1.0, t_step_s=1.0)
+    m2 = step_metrics(t2, y2, y_from=3.0, y_to=1.0, t_step_s=1.0)
     for k in ("overshoot_pct", "rise_time_s", "settling_time_s", "peak_time_s"):
         assert m2[k] == pytest.approx(m[k], abs=2e-3), k
     assert abs(m2["steady_state_error"]) < 2e-4
@@ -239,9 +240,9 @@ def test_step_metrics_of_the_second_order_step():
 
 def test_step_metrics_undefined_values_are_nan():
     t = np.linspace(0.0, 5.0, 501)
-    osc = an.step_metrics(t, 1.0 - np.cos(3.0 * t), y_from=0.0, y_to=1.0, t_step_s=0.0)
+    osc = step_metrics(t, 1.0 - np.cos(3.0 * t), y_from=0.0, y_to=1.0, t_step_s=0.0)
     assert math.isnan(osc["settling_time_s"]) and osc["overshoot_pct"] == pytest.approx(100.0, abs=0.1)
-    slow = an.step_metrics(t, 0.5 * (1 - np.exp(-t)), y_from=0.0, y_to=1.0, t_step_s=0.0)
+    slow = step_metrics(t, 0.5 * (1 - np.exp(-t)), y_from=0.0, y_to=1.0, t_step_s=0.0)
     assert math.isnan(slow["rise_time_s"]) and math.isnan(slow["settling_time_s"])
     assert slow["overshoot_pct"] == 0.0 and math.isnan(slow["peak_time_s"])
     assert slow["steady_state_error"] == pytest.approx(0.5, abs=0.01)
@@ -263,8 +264,8 @@ def test_linear_pd_model_matches_the_simulator_on_a_small_step(pd, axis):
     lin = control.forced_response(pd.closed_loop_ss(), t, ref).outputs[axis]
     y = r.pos_m[:, axis] - (1.0 if axis == 2 else 0.0)
     assert np.max(np.abs(y - lin)) < 0.01 * 0.01  # within 1 % of the step (0.35 % measured)
-    ms = an.step_metrics(t, y, y_from=0.0, y_to=0.01, t_step_s=0.2)
-    ml = an.step_metrics(t, lin, y_from=0.0, y_to=0.01, t_step_s=0.2)
+    ms = step_metrics(t, y, y_from=0.0, y_to=0.01, t_step_s=0.2)
+    ml = step_metrics(t, lin, y_from=0.0, y_to=0.01, t_step_s=0.2)
     for k in ("rise_time_s", "settling_time_s"):
         assert math.isfinite(ml[k]) and ms[k] == pytest.approx(ml[k], rel=0.01), k
 
@@ -323,11 +324,11 @@ def test_bad_inputs_raise_value_error(pd):
                           ({"t_step_s": math.nan}, "finite")):
         args = {"y_from": 0.0, "y_to": 1.0, "t_step_s": 0.0, **kwargs}
         with pytest.raises(ValueError, match=match):
-            an.step_metrics(t, t, **args)
+            step_metrics(t, t, **args)
     with pytest.raises(ValueError, match="length"):
-        an.step_metrics(t, t[:-1], y_from=0.0, y_to=1.0, t_step_s=0.0)
+        step_metrics(t, t[:-1], y_from=0.0, y_to=1.0, t_step_s=0.0)
     with pytest.raises(ValueError, match="increasing"):
-        an.step_metrics(t[::-1], t, y_from=0.0, y_to=1.0, t_step_s=0.0)
+        step_metrics(t[::-1], t, y_from=0.0, y_to=1.0, t_step_s=0.0)
 
 
 def test_bode_is_the_loop_on_a_log_grid(pd):

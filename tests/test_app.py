@@ -692,7 +692,7 @@ def test_hundreds_of_updates_from_several_threads_end_on_the_last_values(app):
         keys = [("kp_pos", 0), ("kp_pos", 1), ("kd_pos", 2), ("kp_att", 2)]
         sliders = [s.panel.pd_sliders[k] for k in keys]
         ids = [widget_id(h) for h in sliders]
-        finals = [7.75, 8.5, 21.0, 310.0]
+        finals = [7.75, 8.45, 21.0, 310.0]  # none of them a value the senders send on the way
         lows = [h.min for h in sliders]
         send_lock = threading.Lock()  # one websocket: whole frames, in some order between threads
 

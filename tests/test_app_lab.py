@@ -19,6 +19,7 @@ from app.viser_internals import message
 from quadsim.compare import scenarios as compare_scenarios
 from quadsim.controllers import REGISTRY, label_of
 from quadsim.io import gains_file_from_toml
+from quadsim.metrics import step_response
 from quadsim.trajectories import MinimumSnap, Step
 
 MINSNAP = "Minimum-snap"
@@ -322,7 +323,7 @@ def test_a_step_test_shows_its_step_metrics(tab):
     settle(s)
     r = s.shown
     assert isinstance(r.scenario.trajectory, Step)
-    m = quadsim.analysis.step_response(r)
+    m = step_response(r)
     assert m is not None and m["axis"] == "z"
     assert f"step z +{m['size']:g} m: rise **{m['rise_time_s']:.3g} s**" in s.readout.content
     assert f"overshoot **{m['overshoot_pct']:.3g} %**" in s.readout.content

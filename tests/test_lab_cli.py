@@ -109,7 +109,7 @@ def test_step_run_reports_step_metrics_end_to_end():
 
 def test_a_yaw_step_beyond_half_a_turn_is_measured_the_short_way(capsys):
     """The laws wrap the yaw error: a 4 rad step turns −2.28 rad; the metrics measure that step."""
-    from quadsim.analysis import step_response
+    from quadsim.metrics import step_response
 
     r = q.simulate(q.Scenario(trajectory=q.Step.along("yaw", 4.0), controller=q.default_gains("se3")))
     st = step_response(r)

@@ -14,7 +14,8 @@ import pytest
 from apphelpers import new_session, settle
 
 import quadsim
-from app.panel import OPTIONAL, POINT_MAX_M, Panel, controller_label
+from app.limits import POINT_MAX_M
+from app.panel import OPTIONAL, Panel, controller_label
 from app.testing import HeadlessClient
 from app.viser_internals import widget_id
 from quadsim.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
