@@ -21,7 +21,7 @@ import numpy as np
 
 from app.plots import _series
 from quadsim.analysis import GM_WARN_DB, PD_LOOPS, PM_WARN_DEG, W_MIN_RPS, Analysis
-from quadsim.controllers import label_of
+from quadsim.model.controllers import label_of
 
 BODE_POINTS = 400
 TITLE = "Analysis"

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import quadsim
 from app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
 from app.viser_internals import widget_id
-from quadsim.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
+from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
 
 TURBULENCE = ("none", *W20_KT)
 CUSTOM = "custom"

@@ -2,7 +2,7 @@
 headless), the run's JSON summary, CSV samples and gains TOML, into `<exports>/<timestamp>/`; the session then
 offers them as one zip download.
 
-Plot PNGs come from `quadsim.figures.save_report_figures`. gains.toml (and the app's "Save gains")
+Plot PNGs come from `quadsim.files.figures.save_report_figures`. gains.toml (and the app's "Save gains")
 carries the trajectory too when it is data the gains were tuned on (minimum-snap waypoints:
 `gains_text`). summary.json is strict JSON: non-finite numbers (a metric without a value, e.g. the
 final error of a run that became non-finite) are written as null.
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import quadsim
-from quadsim.io import json_safe, write_csv
+from quadsim.files import json_safe, write_csv
 
 TRAJECTORIES_SAVED_WITH_GAINS = ("minsnap",)  # trajectories written into gains files ([trajectory] table)
 
@@ -29,7 +29,7 @@ def gains_text(gains, trajectory=None) -> str:
     """The gains file of `gains`; with a [trajectory] table when `trajectory` is one whose shape is
     data (a minimum-snap path: its waypoints), so loading the file flies the same path."""
     keep = trajectory is not None and getattr(trajectory, "name", None) in TRAJECTORIES_SAVED_WITH_GAINS
-    return quadsim.io.gains_to_toml(gains, trajectory=trajectory if keep else None)
+    return quadsim.files.gains_to_toml(gains, trajectory=trajectory if keep else None)
 
 
 @dataclass
@@ -93,13 +93,13 @@ def export_run(result: quadsim.Result, folder: Path, *, scene_png: bytes | None 
     out.files.append(summary)
     out.files.append(write_csv(result, out.folder / "samples.csv"))
     gains = out.folder / "gains.toml"
-    gains.write_text(gains_text(result.scenario.controller, result.scenario.trajectory), encoding="utf-8")
+    gains.write_text(gains_text(result.scenario.gains, result.scenario.trajectory), encoding="utf-8")
     out.files.append(gains)
     return out
 
 
 def _figures(result, folder: Path, previous) -> list[Path]:
-    from quadsim.figures import save_report_figures  # matplotlib (Agg) is imported on first export only
+    from quadsim.files.figures import save_report_figures  # matplotlib (Agg) is imported on first export only
 
     return save_report_figures(result, folder, ghost=previous)
 

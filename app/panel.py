@@ -7,14 +7,14 @@ runner); `scenario()` reads the widgets and raises `ValueError` naming the bad f
 The widgets are generated from the library's metadata, so a new controller or trajectory needs no
 edit here:
 
-- Controllers: one dropdown entry and one folder per `quadsim.controllers.REGISTRY` entry, whose
+- Controllers: one dropdown entry and one folder per `quadsim.model.controllers.REGISTRY` entry, whose
   widgets come from `gain_fields` metadata. A 'lin' vector field is one slider per entry (range
   lo…hi), a 'log' field a text box holding the weight and a log₁₀ slider per entry, a bool a
   checkbox, a str with choices a dropdown. Presets: "Reset to …" when the controller's presets are
   one set of gains (PD: "Reset to Table 1"), else a "Preset" button group; "Revert to loaded file"
   after a load. One "Link a & b" checkbox per link set of the spec (PD: roll & pitch), on by
   default. The folder heading names the preset the gains equal, the loaded file, or says "modified".
-- Trajectories: a dropdown of `quadsim.trajectories.TRAJECTORIES` (label: the title) and, for the
+- Trajectories: a dropdown of `quadsim.model.trajectories.TRAJECTORIES` (label: the title) and, for the
   selected one, its `parameters()`: number inputs (float), vector inputs (vec3), dropdowns
   (choice), a "Set …" checkbox and a number (optional). Minimum-snap waypoints (kind 'points') are
   data (`waypoints`, `set_waypoints`, "Add waypoint" / "Remove waypoint"; the session draws their
@@ -68,8 +68,8 @@ from app.limits import (
 )
 from app.viser_internals import widget_id
 from quadsim import Scenario, Vehicle
-from quadsim.controllers import REGISTRY, ControllerSpec, gain_fields, spec_of
-from quadsim.trajectories import TRAJECTORIES, YAW_MODES, Step, parameters
+from quadsim.model.controllers import REGISTRY, ControllerSpec, gain_fields, spec_of
+from quadsim.model.trajectories import TRAJECTORIES, YAW_MODES, Step, parameters
 
 log = logging.getLogger(__name__)
 
@@ -771,7 +771,8 @@ class Panel:
                 start = stop = None
             disturbance = self.world.disturbance()
             plant, model = self.world.vehicles(self.vehicle)
-        return Scenario(trajectory=traj, controller=gains, vehicle=plant, model=model, start_m=start, stop_m=stop,
+        return Scenario(trajectory=traj, gains=gains, vehicle=plant, controller_vehicle=model, start_m=start,
+                        stop_m=stop,
                         disturbance=disturbance)
 
     def preset_name(self, controller: str | None = None) -> str:
@@ -889,11 +890,12 @@ class Panel:
         and gains, then rerun once. ValueError naming the field if the app cannot show it exactly
         (it flies the default vehicle and configuration)."""
         errors = {"mass_pct": 0.0, "inertia_pct": 0.0}
-        if sc.model is not None:
-            errors = {"mass_pct": round(100.0 * (sc.vehicle.mass_kg / sc.model.mass_kg - 1.0), 9),
-                      "inertia_pct": round(100.0 * (sc.vehicle.inertia_kgm2[0] / sc.model.inertia_kgm2[0] - 1.0), 9)}
-        nominal = sc.model if sc.model is not None else sc.vehicle
-        if nominal != self.vehicle or (sc.model is not None and sc.vehicle != nominal.with_errors(**errors)):
+        believed = sc.controller_vehicle
+        if believed is not None:
+            errors = {"mass_pct": round(100.0 * (sc.vehicle.mass_kg / believed.mass_kg - 1.0), 9),
+                      "inertia_pct": round(100.0 * (sc.vehicle.inertia_kgm2[0] / believed.inertia_kgm2[0] - 1.0), 9)}
+        nominal = sc.design_vehicle
+        if nominal != self.vehicle or (believed is not None and sc.vehicle != nominal.with_errors(**errors)):
             raise ValueError("scenario.vehicle: the app flies the default Crazyflie (with mass and inertia errors at "
                              "most); fly this vehicle with `quadsim run --scenario`")
         if sc.config != quadsim.SimConfig():
@@ -904,9 +906,9 @@ class Panel:
                 raise ValueError(f"scenario.{f}: the app starts level and at rest; fly this initial state with "
                                  "`quadsim run --scenario`")
         self._check_trajectory(sc.trajectory, "scenario.trajectory")
-        check_gains(sc.controller)
-        if sc.controller.name not in self.controllers:
-            raise ValueError(f"scenario.controller: {sc.controller.name!r} was registered after this tab was built")
+        check_gains(sc.gains)
+        if sc.gains.name not in self.controllers:
+            raise ValueError(f"scenario.gains: {sc.gains.name!r} was registered after this tab was built")
         d = sc.disturbance
         self._check_disturbance(d, "scenario.disturbance")
         if sc.start_m is None and sc.stop_m is None:
@@ -931,8 +933,8 @@ class Panel:
                 self.world.inertia_error.value = errors["inertia_pct"]
                 self.world.preset.value = CUSTOM_WORLD
                 self.world.refresh_label()
-            self._register_load(sc.controller, name)
-            self.set_gains(sc.controller, notify=False)
+            self._register_load(sc.gains, name)
+            self.set_gains(sc.gains, notify=False)
         self._after_load(shape)
 
     @staticmethod

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 import quadsim
-from quadsim.controllers import label_of
+from quadsim.model.controllers import label_of
 
 MAX_POINTS = 400
 HEIGHT_PX = 170
@@ -58,7 +58,7 @@ def _num(x, fmt: str) -> str:
 
 
 def step_markdown(step: dict | None) -> str:
-    """The step-test metrics (`quadsim.metrics.step_response`) as one readout line ("" for None)."""
+    """The step-test metrics (`quadsim.simulation.metrics.step_response`) as one readout line ("" for None)."""
     if not step:
         return ""
     unit = "rad" if step["axis"] == "yaw" else "m"
@@ -87,7 +87,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
                      step: dict | None = None) -> str:
     """Markdown describing the drawn run `result` (diverged ones marked, with their partial
     metrics), with the previous run's MSE beside it (labelled when it flew another trajectory) and,
-    for a step test, its step metrics (`step`, from `quadsim.metrics.step_response`)."""
+    for a step test, its step metrics (`step`, from `quadsim.simulation.metrics.step_response`)."""
     if result is None:
         return "*simulating…*"
     m, sc = result.metrics, result.scenario
@@ -119,7 +119,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         lines += ["", step_markdown(step)]
     for w in warnings_of(result):
         lines += ["", f'<span style="color:#b26a00">⚠ {html.escape(w)}</span>']
-    lines += ["", f"<small>{label_of(sc.controller.name)} · {html.escape(course_name(result))} · "
+    lines += ["", f"<small>{label_of(sc.gains.name)} · {html.escape(course_name(result))} · "
                   f"start {_pt(sc.start)} → goal {_pt(sc.stop)}</small>"]
     return "\n".join(lines)
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import quadsim
-from quadsim.batch import simulate_batch
+from quadsim.simulation.batch import simulate_batch
 
 DEFAULT_RUNS = 50
 MAX_RUNS = 200
@@ -42,7 +42,7 @@ class Bundle:
 
     @property
     def mc(self) -> quadsim.MonteCarloResult:
-        """The runs as a MonteCarloResult (the statistics of `quadsim.montecarlo`, one source)."""
+        """The runs as a MonteCarloResult (the statistics of `quadsim.studies.montecarlo`, one source)."""
         return quadsim.MonteCarloResult(scenario=self.scenario, metrics=tuple(r.metrics for r in self.results),
                                         wall_s=self.wall_s)
 

@@ -25,7 +25,7 @@ import quadsim
 from app.scene import bbox_camera
 from app.session import Session
 from quadsim.runtime import limit_blas_threads
-from quadsim.warmup import warm_up_in_background
+from quadsim.simulation.warmup import warm_up_in_background
 
 log = logging.getLogger(__name__)
 

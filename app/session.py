@@ -82,11 +82,11 @@ from app.scene import SPIN_VISUAL_SCALE, SceneView, bbox_camera, framing_points,
 from app.tuning import TunePanel
 from app.viser_internals import connection_closed, widget_id
 from quadsim.analysis import analyze, depends_on, margins_under_errors
-from quadsim.compare import Comparison
-from quadsim.compare import scenarios as compare_scenarios
-from quadsim.controllers import REGISTRY, label_of
-from quadsim.io import gains_file_from_toml, scenario_from_json
-from quadsim.metrics import step_response
+from quadsim.files import gains_file_from_toml, scenario_from_json
+from quadsim.model.controllers import REGISTRY, label_of
+from quadsim.simulation.metrics import step_response
+from quadsim.studies.compare import Comparison
+from quadsim.studies.compare import scenarios as compare_scenarios
 
 log = logging.getLogger(__name__)
 
@@ -142,7 +142,7 @@ def _no_run_markdown(last: quadsim.Result | None) -> str:
     grey = ""
     if last is not None:
         sc = last.scenario
-        grey = (f" Grey in the 3D view: the last run ({label_of(sc.controller.name)}, "
+        grey = (f" Grey in the 3D view: the last run ({label_of(sc.gains.name)}, "
                 f"{html.escape(course_name(last))}), for comparison.")
     return f"**No run**: the controls describe no valid flight (see the error below).{grey}"
 
@@ -586,10 +586,10 @@ class Session:
         plan = self._compare_plan
         if plan is None or self.compare_stale or self.closed:
             return
-        stale = scenario is None or plan.get(scenario.controller.name) != scenario
+        stale = scenario is None or plan.get(scenario.gains.name) != scenario
         if not stale:
             try:
-                stale = any(plan[name].controller != self.panel.gains_of(name) for name in plan)
+                stale = any(plan[name].gains != self.panel.gains_of(name) for name in plan)
             except ValueError:
                 stale = True
         if not stale:
@@ -651,9 +651,9 @@ class Session:
                 self.compare_md.content = "Nothing to pin: the controls describe no valid run." + self._pins_markdown()
                 self.compare_md.visible = True
             return False
-        name = shown.scenario.controller.name
+        name = shown.scenario.gains.name
         try:  # the preset the pinned gains are, if the panel still holds them
-            preset = self.panel.preset_name(name) if self.panel.gains_of(name) == shown.scenario.controller else ""
+            preset = self.panel.preset_name(name) if self.panel.gains_of(name) == shown.scenario.gains else ""
         except ValueError:
             preset = ""
         with self._lock:
@@ -719,7 +719,7 @@ class Session:
         if self.comparison_fresh:
             series = [(label_of(n), controller_color(n), r) for n, r in self.comparison.results.items()]
         elif self.pins and self.shown is not None:
-            series = [(f"drawn run ({label_of(self.shown.scenario.controller.name)})", CURRENT_COLOR, self.shown)]
+            series = [(f"drawn run ({label_of(self.shown.scenario.gains.name)})", CURRENT_COLOR, self.shown)]
         series += [(label, color, r) for label, color, r in self.pins]
         if series or self.overlay.plot is not None:
             self.overlay.show(series, self._t)
@@ -974,7 +974,7 @@ class Session:
                 scenario = scenario_from_json(text, source=name)
                 self.panel.load_scenario(scenario, name)
                 title = getattr(scenario.trajectory, "title", "") or scenario.trajectory.name
-                what = (f"the run: {label_of(scenario.controller.name)}, {title}, "
+                what = (f"the run: {label_of(scenario.gains.name)}, {title}, "
                         f"start {tuple(scenario.start)} → goal {tuple(scenario.stop)}")
             else:
                 gf = gains_file_from_toml(text)

@@ -1,4 +1,4 @@
-"""The Auto-tune folder of a tab: CMA-ES on the current scenario (quadsim.tune), on a thread of its
+"""The Auto-tune folder of a tab: CMA-ES on the current scenario (quadsim.studies.tune), on a thread of its
 own, with a progress bar, a cancel and an undo.
 
 "Auto-tune" freezes the scenario the controls describe (trajectory, world, start, the selected
@@ -24,8 +24,8 @@ import time
 from collections.abc import Callable
 
 import quadsim
-from quadsim.controllers import label_of
-from quadsim.tune import OBJECTIVES, TuneResult, tune
+from quadsim.model.controllers import label_of
+from quadsim.studies.tune import OBJECTIVES, TuneResult, tune
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +107,7 @@ class TunePanel:
                 self.status.content = (f"⚠ **{objective}** needs a disturbance: pick a world in the Disturbances "
                                        "folder (in a calm world every run is the nominal one)")
                 return
-            self.before = sc.controller
+            self.before = sc.gains
             self.last, self._last_flown = None, 0.0  # the new job's own best-so-far
             self.job = TuneJob(sc, objective, int(self.budget.value), on_generation=self._generation,
                                on_done=self._done)
@@ -115,7 +115,7 @@ class TunePanel:
             self.progress.visible = self.cancel_button.visible = True
             self.start_button.disabled = True
             self.undo_button.visible = False
-            self.status.content = (f"tuning **{label_of(sc.controller.name)}** on the {sc.trajectory.title} for "
+            self.status.content = (f"tuning **{label_of(sc.gains.name)}** on the {sc.trajectory.title} for "
                                    f"**{objective}**, {self.budget.value} candidates …")
             self.job.start()
 
@@ -154,7 +154,7 @@ class TunePanel:
             if due:
                 self._last_flown = now
         if due:
-            flown = quadsim.simulate(job.scenario.with_(controller=r.best_gains))
+            flown = quadsim.simulate(job.scenario.with_(gains=r.best_gains))
             self._on_best(flown, r)
 
     def _done(self, job: TuneJob, res: TuneResult | None, error: str | None) -> None:

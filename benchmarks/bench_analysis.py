@@ -37,8 +37,8 @@ def timed(fn, n: int) -> tuple[float, float]:
 def main() -> None:
     cases = {
         "pd_report": q.Scenario(),
-        "lqr_tuned": q.Scenario(controller=q.LQRGains.preset("tuned")),
-        "lqr_report": q.Scenario(controller=q.LQRGains.preset("report")),
+        "lqr_tuned": q.Scenario(gains=q.LQRGains.preset("tuned")),
+        "lqr_report": q.Scenario(gains=q.LQRGains.preset("report")),
         "pd_report_motor_lag": q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=50.0)),
     }
     for name, sc in cases.items():

@@ -22,8 +22,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import quadsim as q  # noqa: E402
-from quadsim.batch import simulate_batch  # noqa: E402
-from quadsim.report import case_scenario  # noqa: E402
+from quadsim.simulation.batch import simulate_batch  # noqa: E402
+from quadsim.studies.report import case_scenario  # noqa: E402
 
 CIRCLE = case_scenario("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 30 s, timeout
 DIAMOND = case_scenario("pd", "report", "diamond", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))  # 9 s
@@ -62,7 +62,7 @@ def floor_figures(out: dict) -> None:
 
     from quadsim.kernel.layout import N_ACC, no_recorder
     from quadsim.kernel.loop import run_one
-    from quadsim.simulate import kernel_args
+    from quadsim.simulation.simulate import kernel_args
 
     args, cap = floor_case(CIRCLE)
     r = q.simulate(CIRCLE)
@@ -106,7 +106,7 @@ COLD = """
 import json, time
 t0 = time.perf_counter()
 import quadsim
-from quadsim.report import case_scenario
+from quadsim.studies.report import case_scenario
 quadsim.simulate(case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
 print(json.dumps({'s': time.perf_counter() - t0}))
 """
@@ -125,7 +125,7 @@ def hwm_mb():
 PEAK_RUN = HWM + """
 import json, tracemalloc
 import quadsim
-from quadsim.report import case_scenario
+from quadsim.studies.report import case_scenario
 sc = case_scenario('pd', 'report', 'circle', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 quadsim.simulate(sc.with_(config=quadsim.SimConfig(max_time_s=0.05)))  # load the compiled kernel
 base = hwm_mb()
@@ -139,8 +139,8 @@ print(json.dumps({'mb': peak, 'base': base, 'alloc': alloc}))
 PEAK_BATCH = HWM + """
 import json, tracemalloc
 import numpy as np, quadsim
-from quadsim.batch import simulate_batch
-from quadsim.report import case_scenario
+from quadsim.simulation.batch import simulate_batch
+from quadsim.studies.report import case_scenario
 sc = case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 simulate_batch(sc.with_(config=quadsim.SimConfig(max_time_s=0.05)), starts=np.zeros((2, 3)))  # load kernel
 base = hwm_mb()
@@ -155,21 +155,21 @@ print(json.dumps({'mb': peak, 'base': base, 'alloc': alloc}))
 
 PLAIN = """
 import json, time, quadsim
-from quadsim.report import case_scenario
+from quadsim.studies.report import case_scenario
 sc = case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 t0 = time.process_time(); quadsim.simulate(sc); print(json.dumps({'s': time.process_time() - t0}))
 """
 
 
 def main() -> None:
-    from quadsim.reference import simulate_reference
+    from quadsim.simulation.reference import simulate_reference
     out: dict = {}
     floor_figures(out)
     out["circle_1khz_cpu_ms"], out["circle_1khz_cpu_ms_min"], circle_steps = cpu_ms(CIRCLE)
     cfg500 = q.SimConfig(physics_rate_hz=500.0, outer_rate_hz=500.0, inner_rate_hz=500.0)
     out["circle_500hz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(config=cfg500))
     out["diamond_1khz_cpu_ms"], out["diamond_1khz_cpu_ms_min"], _ = cpu_ms(DIAMOND)
-    out["lqr_circle_1khz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(controller=q.LQRGains.preset("tuned")))
+    out["lqr_circle_1khz_cpu_ms"], _, _ = cpu_ms(CIRCLE.with_(gains=q.LQRGains.preset("tuned")))
     out["ns_per_step"] = out["circle_1khz_cpu_ms"] * 1e6 / circle_steps
     # the same 30 s circle under moderate Dryden turbulence plus indoor sensor noise and latency
     disturbed_ms, _, _ = cpu_ms(CIRCLE.with_(disturbance=MODERATE_INDOOR))

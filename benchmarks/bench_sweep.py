@@ -18,17 +18,17 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import quadsim as q  # noqa: E402
-from quadsim.sweep import DaskRunner, LocalRunner, parse_vary, sweep  # noqa: E402
-from quadsim.warmup import warm_up  # noqa: E402
+from quadsim.simulation.warmup import warm_up  # noqa: E402
+from quadsim.studies.sweep import DaskBackend, LocalBackend, parse_vary, sweep  # noqa: E402
 
 SC = q.Scenario(trajectory=q.DiamondHelix())  # 9 s flights
 VARY = [parse_vary("pd.kp_pos[0]=2:20:20"), parse_vary("pd.kd_pos[0]=2:20:20")]  # 400 points
 SEEDS = 5  # 2000 runs
 
 
-def timed(runner) -> dict:
-    sweep(SC, VARY[:1], runner=runner)  # warm path
-    r = sweep(SC, VARY, seeds=SEEDS, runner=runner)
+def timed(backend) -> dict:
+    sweep(SC, VARY[:1], backend=backend)  # warm path
+    r = sweep(SC, VARY, seeds=SEEDS, backend=backend)
     return {"runs": r.runs, "wall_s": r.wall_s, "runs_per_s": r.runs / r.wall_s}
 
 
@@ -41,11 +41,11 @@ def _port() -> int:
 def main() -> None:
     warm_up()
     doc = {"cores": os.cpu_count(), "sweep": "PD diamond, 20 × 20 grid × 5 seeds"}
-    doc["in_process"] = timed(LocalRunner())
-    local = DaskRunner(workers=2, chunk=256)
+    doc["in_process"] = timed(LocalBackend())
+    local = DaskBackend(workers=2, chunk=256)
     try:
         doc["local_cluster_2_workers"] = timed(local)
-        small = DaskRunner(local.client, chunk=8)
+        small = DaskBackend(local.client, chunk=8)
         t8 = timed(small)
         t256 = doc["local_cluster_2_workers"]
         tasks8, tasks256 = -(-t8["runs"] // 8), -(-t256["runs"] // 256)
@@ -65,7 +65,7 @@ def main() -> None:
             procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1",
                                            "--no-dashboard", "--host", "127.0.0.1"], stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL))
-        remote = DaskRunner(scheduler=addr, chunk=256)
+        remote = DaskBackend(scheduler=addr, chunk=256)
         try:
             remote.client.wait_for_workers(2, timeout=60)
             remote.warm()

@@ -23,9 +23,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import quadsim as q  # noqa: E402
-from quadsim.batch import simulate_batch  # noqa: E402
-from quadsim.tune import tune  # noqa: E402
-from quadsim.warmup import warm_up  # noqa: E402
+from quadsim.simulation.batch import simulate_batch  # noqa: E402
+from quadsim.simulation.warmup import warm_up  # noqa: E402
+from quadsim.studies.tune import tune  # noqa: E402
 
 ROBUST_RUNS, ROBUST_BUDGET, FRESH_RUNS = 32, 600, 400
 
@@ -36,7 +36,7 @@ def nominal(traj) -> dict:
     out = {"report_mse_m2": report}
     for method in ("cma-es", "random"):
         r = tune(sc, budget=2000, method=method, seed=0)
-        mse = q.simulate(sc.with_(controller=r.best_gains)).metrics
+        mse = q.simulate(sc.with_(gains=r.best_gains)).metrics
         out[method] = {"best_mse_m2": mse.mse_m2, "ratio_to_report": report / mse.mse_m2, "wall_s": r.wall_s,
                        "evaluations": r.evaluations, "rotor_limit_fraction": mse.rotor_limit_fraction}
     return out
@@ -50,8 +50,8 @@ def robust() -> dict:
     fresh = sc.with_(disturbance=d.with_(seed=987654))
     out = {"robust_tuning_wall_s": rob.wall_s, "robust_runs_per_candidate": ROBUST_RUNS,
            "robust_budget": ROBUST_BUDGET, "fresh_runs": FRESH_RUNS, "fresh_seed": 987654}
-    for name, g in (("report", sc.controller), ("nominal_tuned", nom.best_gains), ("robust_tuned", rob.best_gains)):
-        b = simulate_batch(fresh.with_(controller=g), run_indices=range(FRESH_RUNS))
+    for name, g in (("report", sc.gains), ("nominal_tuned", nom.best_gains), ("robust_tuned", rob.best_gains)):
+        b = simulate_batch(fresh.with_(gains=g), run_indices=range(FRESH_RUNS))
         st = b.status
         out[name] = {"mean_mse_m2": float(np.mean(b.mse_m2)), "median_mse_m2": float(np.median(b.mse_m2)),
                      "diverged_share": float(np.mean(st == "diverged")),

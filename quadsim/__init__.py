@@ -7,14 +7,11 @@ SE(3) trajectory-tracking controllers (headless; see `app` for the browser UI).
 """
 
 from quadsim._version import __version__  # noqa: F401  (the one version source)
-from quadsim.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains
-from quadsim.disturbance import Disturbance, Gust, Turbulence
-from quadsim.io import FileErrors
-from quadsim.metrics import Metrics
-from quadsim.montecarlo import MonteCarloResult, montecarlo
-from quadsim.params import SimConfig, Vehicle, crazyflie
-from quadsim.simulate import Result, Scenario, simulate
-from quadsim.trajectories import (
+from quadsim.files import FileErrors
+from quadsim.model.config import SimConfig
+from quadsim.model.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains
+from quadsim.model.disturbance import Disturbance, Gust, Turbulence
+from quadsim.model.trajectories import (
     CircleHelix,
     DiamondHelix,
     FigureEight,
@@ -24,6 +21,10 @@ from quadsim.trajectories import (
     Step,
     make_trajectory,
 )
+from quadsim.model.vehicle import Vehicle, crazyflie
+from quadsim.simulation.metrics import Metrics
+from quadsim.simulation.simulate import Result, Scenario, simulate
+from quadsim.studies.montecarlo import MonteCarloResult, montecarlo
 
 __all__ = [
     "REGISTRY", "CircleHelix", "DiamondHelix", "Disturbance", "FigureEight", "FileErrors", "FlatOutputs", "Gust",

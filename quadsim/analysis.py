@@ -12,7 +12,7 @@ q = (r, ṙ, (φ, θ, ψ), (p, q, r)), inputs u = (F − m·g, M1, M2, M3)) of t
 - its linear drag −D·v/m (body axes, rotated by the yaw; `drag=False` drops it: the textbook and
   LQR-design model, whose closed forms the docstrings quote);
 - the actuator chain from the commanded to the applied wrench: the mixer is the controller's model
-  (`scenario.controller_vehicle`), the plant's kF, arm and kM/kF make the wrench, so the gains are
+  (`scenario.design_vehicle`), the plant's kF, arm and kM/kF make the wrench, so the gains are
   r = kF_plant/kF_model on F, r·L_plant/L_model on M1, M2, r·γ_plant/γ_model on M3 (γ = kM/kF; 1 with
   the course simulator's pass-through yaw, `yaw_through_rotors=False`);
 - the motor lag 1/(τs + 1), τ = 1/`motor_lag_per_s` of the plant, on F, M1, M2 and on M3 when the
@@ -84,11 +84,11 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy.optimize import brentq
 
-from quadsim.controllers import PDGains
-from quadsim.controllers.lqr import hover_linearization
-from quadsim.controllers.registry import label_of
-from quadsim.params import Vehicle
-from quadsim.simulate import Scenario
+from quadsim.model.controllers import PDGains
+from quadsim.model.controllers.lqr import hover_linearization
+from quadsim.model.controllers.registry import label_of
+from quadsim.model.vehicle import Vehicle
+from quadsim.simulation.simulate import Scenario
 
 PM_WARN_DEG = 30.0
 GM_WARN_DB = 6.0
@@ -637,12 +637,12 @@ def _ctx_of(scenario, drag: bool) -> _Ctx:
 def _parts_of(scenario, plant: Vehicle | None, drag: bool) -> tuple[_Parts, _Ctx, str]:
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
-    name = getattr(scenario.controller, "name", type(scenario.controller).__name__)
+    name = getattr(scenario.gains, "name", type(scenario.gains).__name__)
     if name not in _LOOPS:
         raise ValueError(f"analysis: no linear analysis for controller {name!r}; available: {', '.join(_LOOPS)}")
     ctx = _ctx_of(scenario, drag)
     plant = scenario.vehicle if plant is None else plant
-    return _LOOPS[name](scenario.controller, scenario.controller_vehicle, plant, ctx), ctx, name
+    return _LOOPS[name](scenario.gains, scenario.design_vehicle, plant, ctx), ctx, name
 
 
 def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
@@ -665,14 +665,14 @@ def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
 def depends_on(scenario) -> tuple:
     """What `analyze` and `margins_under_errors` read of a scenario (hashable): equal keys give
     equal analyses, so a caller may reuse one (the app does, across trajectory or world edits)."""
-    return (scenario.controller, scenario.controller_vehicle, scenario.vehicle, scenario.config,
+    return (scenario.gains, scenario.design_vehicle, scenario.vehicle, scenario.config,
             scenario.disturbance.latency_s, scenario.trajectory.initial_yaw_rad)
 
 
 def analyze(scenario, *, drag: bool = True) -> Analysis:
     """The linear analysis of `scenario` at hover (module docstring): the controller's gains
-    (`scenario.controller`, dispatched on its name through `_LOOPS`), the model the controller
-    believes in (`scenario.controller_vehicle`), the plant (`scenario.vehicle`), the loop rates
+    (`scenario.gains`, dispatched on its name through `_LOOPS`), the model the controller
+    believes in (`scenario.design_vehicle`), the plant (`scenario.vehicle`), the loop rates
     (`scenario.config`) and the measurement latency (`scenario.disturbance.latency_s`).
     drag: include the plant's linear drag. ValueError for a controller without a linear analysis."""
     parts, ctx, name = _parts_of(scenario, None, drag)
@@ -737,7 +737,7 @@ def margins_under_errors(scenario, n: int = 200, seed: int = 0, *, mass_error: f
     plant: each relative error [%] (the representation of `Vehicle.with_errors` and the CLI's
     --mass-error …) is normal with the given standard deviation [%] (inertia: one draw for all
     three axes; kM follows kF), clipped to ±90 %; numpy Generator(PCG64(seed)). The controller keeps
-    `scenario.controller_vehicle`. Returns per loop the min and 5th percentile of PM, GM and DM."""
+    `scenario.design_vehicle`. Returns per loop the min and 5th percentile of PM, GM and DM."""
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= 100_000:
         raise ValueError(f"n: expected an integer in [1, 100000], got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:

@@ -70,7 +70,7 @@ def wait_for_run_of_the_controls(session, check, timeout: float = 60.0, hold_s: 
     def shown() -> bool:
         s = session
         return bool(s.runner.wait_idle(1) and s.shown is not None and s.shown.scenario == s.panel.scenario()
-                    and check(s.shown.scenario.controller))
+                    and check(s.shown.scenario.gains))
 
     wait_for(shown, timeout, "the run of the final values")
     time.sleep(hold_s)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import quadsim
-from quadsim.controllers import REGISTRY
+from quadsim.model.controllers import REGISTRY
 
 PATH = Path(__file__).resolve().parent / "data" / "pinned_results.json"
 CONTROLLERS = {"pd": "report", "lqr": "tuned", "se3": None}  # None: the default preset
@@ -80,13 +80,13 @@ def flight_cases() -> dict[str, quadsim.Scenario]:
         for traj in TRAJECTORIES:
             for world in WORLDS:
                 cases[f"{ctrl}/{traj}/{world}"] = quadsim.Scenario(
-                    trajectory=quadsim.make_trajectory(traj), controller=gains,
+                    trajectory=quadsim.make_trajectory(traj), gains=gains,
                     disturbance=quadsim.Disturbance.preset(world))
     return cases
 
 
 def montecarlo_case() -> dict:
-    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), controller=quadsim.PDGains(),
+    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
                           disturbance=quadsim.Disturbance.preset("outdoor-light"))
     mc = quadsim.montecarlo(sc, runs=16, seed=5, keep=2)
     return {"metrics": [_metrics_dict(m) for m in mc.metrics],
@@ -94,9 +94,9 @@ def montecarlo_case() -> dict:
 
 
 def sweep_case() -> dict:
-    from quadsim.sweep import Vary, sweep
+    from quadsim.studies.sweep import Vary, sweep
 
-    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), controller=quadsim.PDGains(),
+    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
                           disturbance=quadsim.Disturbance.preset("indoor"))
     table = sweep(sc, [Vary("pd.kp_pos[0]", 4.0, 8.0, 3)], seeds=2)
     cols = {k: np.asarray(v) for k, v in sorted(table.columns.items())}

@@ -14,7 +14,7 @@ from scipy.optimize import brentq
 
 import quadsim as q
 from quadsim import analysis as an
-from quadsim.metrics import step_metrics
+from quadsim.simulation.metrics import step_metrics
 
 T_HALF = 0.5e-3  # half a period of the default 1 kHz loops [s]
 
@@ -26,7 +26,7 @@ def pd():
 
 @pytest.fixture(scope="module")
 def lqr():
-    return an.analyze(q.Scenario(controller=q.LQRGains.preset("report")), drag=False)
+    return an.analyze(q.Scenario(gains=q.LQRGains.preset("report")), drag=False)
 
 
 def pd_closed_form(kp: float, kd: float) -> tuple[float, float]:
@@ -102,7 +102,7 @@ def test_margins_match_python_control_on_delay_free_loops(lqr):
     assert a.loops["x"].gm_db_no_delay == pytest.approx(20 * math.log10(gm), abs=1e-7)
     # the LQR channels, loop at a time, as state space: K_i (sI − A + B_o K_o)⁻¹ B_i
     for gains in (q.LQRGains.preset("tuned"), q.LQRGains.preset("report")):
-        a = an.analyze(q.Scenario(controller=gains), drag=False)
+        a = an.analyze(q.Scenario(gains=gains), drag=False)
         d = gains.design(q.Vehicle(), 0.0)
         for i, name in enumerate(an.LQR_LOOPS):
             o = [j for j in range(4) if j != i]
@@ -118,7 +118,7 @@ def test_margins_match_python_control_on_delay_free_loops(lqr):
 
 
 def test_a_delay_equal_to_the_delay_margin_puts_the_loop_on_the_boundary(pd):
-    a = an.analyze(q.Scenario(controller=q.LQRGains.preset("tuned")))
+    a = an.analyze(q.Scenario(gains=q.LQRGains.preset("tuned")))
     for res, names in ((pd, ("x", "z", "roll", "yaw")), (a, an.LQR_LOOPS)):
         for name in names:
             m = res.loops[name]
@@ -141,7 +141,7 @@ def test_report_pd_has_comfortable_margins_and_no_warnings(pd):
 
 
 def test_report_lqr_is_unstable_at_1_khz_and_says_so():
-    a = an.analyze(q.Scenario(controller=q.LQRGains.preset("report")))
+    a = an.analyze(q.Scenario(gains=q.LQRGains.preset("report")))
     assert a.loops["thrust"].pm_deg < 0.0
     for name in an.LQR_LOOPS:
         m = a.loops[name]
@@ -171,7 +171,7 @@ def test_lqr_poles_are_eig_of_a_minus_bk_in_the_left_half_plane(lqr):
     assert_same_poles(lqr.poles, d.eigenvalues)
     assert np.all(lqr.poles.real < 0.0)
     # with the plant's drag, the plant matrix differs from the design's
-    a = an.analyze(q.Scenario(controller=gains))
+    a = an.analyze(q.Scenario(gains=gains))
     A = d.A.copy()
     A[3, 3] = A[4, 4] = -0.05 / 0.030
     assert_same_poles(a.poles, np.linalg.eigvals(A - d.B @ d.K))
@@ -197,7 +197,7 @@ def test_motor_lag_and_parameter_errors_enter_the_loops(pd):
     assert len(lag.poles) == 16 and np.all(lag.poles.real < 0) and lag.settings["motor_tau_s"] == 1.0 / 40.0
     assert lag.loops["roll"].pm_deg < pd.loops["roll"].pm_deg
     plant = nominal.with_errors(mass_pct=20.0, inertia_pct=10.0, k_f_pct=-10.0, arm_pct=5.0)
-    err = an.analyze(q.Scenario(vehicle=plant, model=nominal))
+    err = an.analyze(q.Scenario(vehicle=plant, controller_vehicle=nominal))
     assert np.allclose(err.loop_fn("z")(s), pd.loop_fn("z")(s) * 0.9 / 1.2, rtol=1e-12)
     assert np.allclose(err.loop_fn("roll")(s), pd.loop_fn("roll")(s) * 0.9 * 1.05 / 1.1, rtol=1e-12)
     assert np.allclose(err.loop_fn("yaw")(s), pd.loop_fn("yaw")(s) * 0.9 / 1.1, rtol=1e-12)
@@ -285,7 +285,7 @@ def test_margins_under_errors_is_seeded_and_brackets_the_nominal(pd):
     # each draw is the analysis of that plant under the nominal model (an independent call)
     m, i, k, arm = e1.errors_pct[0]
     plant = sc.vehicle.with_errors(mass_pct=m, inertia_pct=i, k_f_pct=k, arm_pct=arm)
-    one = an.analyze(q.Scenario(vehicle=plant, model=sc.vehicle))
+    one = an.analyze(q.Scenario(vehicle=plant, controller_vehicle=sc.vehicle))
     for name in e1.loops:
         assert e1.pm_deg[name][0] == pytest.approx(one.loops[name].pm_deg, rel=1e-9)
     zero = an.margins_under_errors(sc, n=3, mass_error=0.0, inertia_error=0.0, kf_error=0.0)
@@ -294,7 +294,7 @@ def test_margins_under_errors_is_seeded_and_brackets_the_nominal(pd):
         assert d["gm_db_p5"] == pytest.approx(pd.loops[name].gm_db, abs=1e-9)
     json.dumps(e1.to_dict(), allow_nan=False)
     assert "roll" in e1.format_table()
-    lq = an.margins_under_errors(q.Scenario(controller=q.LQRGains.preset("tuned")), n=5, seed=1)
+    lq = an.margins_under_errors(q.Scenario(gains=q.LQRGains.preset("tuned")), n=5, seed=1)
     assert set(lq.loops) == set(an.LQR_LOOPS)
 
 
@@ -308,7 +308,7 @@ def test_bad_inputs_raise_value_error(pd):
     with pytest.raises(ValueError, match="scenario"):
         an.analyze("not a scenario")
     sc = q.Scenario()
-    object.__setattr__(sc, "controller", _OtherGains())  # any controller without a registered analysis
+    object.__setattr__(sc, "gains", _OtherGains())  # any controller without a registered analysis
     with pytest.raises(ValueError, match="analysis: no linear analysis for controller 'mpc'"):
         an.analyze(sc)
     with pytest.raises(ValueError, match="analysis: no linear analysis"):
@@ -358,7 +358,7 @@ def test_analysis_panel_shows_switches_and_clears(pd):
         after = np.array(panel.magnitude.data[1])
         assert len({len(a) for a in panel.magnitude.data}) == 1 and not np.array_equal(before, after)
         assert len({len(a) for a in panel.poles.data}) == 1
-        lq = an.analyze(q.Scenario(controller=q.LQRGains.preset("report")))
+        lq = an.analyze(q.Scenario(gains=q.LQRGains.preset("report")))
         panel.show(lq)
         assert panel.loop.options == an.LQR_LOOPS and panel.warning.visible
         panel.loop.value = "M3"
@@ -390,11 +390,11 @@ def test_se3_hover_linearisation_is_the_compiled_laws_jacobian():
 
     h = 1e-7
     J = np.column_stack([(u(e) - u(-e)) / (2 * h) for e in h * np.eye(12)])
-    K = an.analyze(q.Scenario(controller=g, trajectory=hover)).K_law
+    K = an.analyze(q.Scenario(gains=g, trajectory=hover)).K_law
     np.testing.assert_allclose(-J, K, atol=1e-7 * np.abs(K).max())
     cfg = q.SimConfig(outer_rate_hz=100.0)
-    se3 = an.analyze(q.Scenario(controller=g, trajectory=hover, config=cfg))
-    pd = an.analyze(q.Scenario(controller=q.PDGains(kp_pos=g.kx, kd_pos=g.kv, kp_att=g.kr, kd_att=g.kw),
+    se3 = an.analyze(q.Scenario(gains=g, trajectory=hover, config=cfg))
+    pd = an.analyze(q.Scenario(gains=q.PDGains(kp_pos=g.kx, kd_pos=g.kv, kp_att=g.kr, kd_att=g.kw),
                                trajectory=hover, config=cfg))
     assert se3.loops["x"].pm_deg > pd.loops["x"].pm_deg + 1.0  # 0.5 ms of hold, not the PD's 5 ms
     assert se3.loops["roll"].pm_deg == pytest.approx(pd.loops["roll"].pm_deg, rel=1e-12)

@@ -25,7 +25,7 @@ from app.export import export_run
 from app.plots import MAX_POINTS, fmt_mse
 from app.testing import REPO, HeadlessClient, app_env, start_app_process
 from app.viser_internals import widget_id
-from quadsim.io import gains_from_toml, gains_to_toml
+from quadsim.files import gains_from_toml, gains_to_toml
 
 
 def shown_mse_text(session) -> str:
@@ -65,7 +65,7 @@ def test_slider_change_updates_result_plots_and_ghost(tab):
     s.panel.pd_sliders[("kp_pos", 0)].value = 8.0
     settle(s)
     sc = s.panel.scenario()
-    assert sc.controller.kp_pos == (8.0, 9.0, 18.5)
+    assert sc.gains.kp_pos == (8.0, 9.0, 18.5)
     ref = quadsim.simulate(sc)
     assert s.shown.scenario == sc
     assert shown_mse_text(s) == fmt_mse(ref.metrics.mse_m2)
@@ -103,7 +103,7 @@ def test_burst_latest_wins(tab):
     settle(s)
     ran = s.runner.n_simulated - n0
     last = s.panel.scenario()
-    assert last.controller.kd_pos[1] == values[-1]
+    assert last.gains.kd_pos[1] == values[-1]
     assert s.shown.scenario == last
     assert s.shown.metrics.mse_m2 == quadsim.simulate(last).metrics.mse_m2
     assert shown_mse_text(s) == fmt_mse(s.shown.metrics.mse_m2)
@@ -216,8 +216,8 @@ def test_loaded_gains_beyond_slider_range_widen_the_slider(tab):
     p = s.panel
     text = "controller = 'pd'\n[pd]\nkp_att = [9000, 9000, 300]\n"
     client.upload(s.load_button, "stiff.toml", text.encode())
-    wait_for(lambda: s.shown.scenario.controller.kp_att == (9000.0, 9000.0, 300.0))
-    assert p.scenario().controller.kp_att == (9000.0, 9000.0, 300.0)
+    wait_for(lambda: s.shown.scenario.gains.kp_att == (9000.0, 9000.0, 300.0))
+    assert p.scenario().gains.kp_att == (9000.0, 9000.0, 300.0)
     assert p.pd_sliders[("kp_att", 0)].max >= 9000.0 and p.pd_sliders[("kp_att", 1)].max >= 9000.0
     assert p.pd_sliders[("kp_att", 0)].value == 9000.0
     assert p.pd_sliders[("kp_att", 2)].max == 5000.0  # in range: unchanged
@@ -226,14 +226,14 @@ def test_loaded_gains_beyond_slider_range_widen_the_slider(tab):
     g = quadsim.LQRGains(q_diag=(1e7,) + report.q_diag[1:], r_diag=(1e-9,) + report.r_diag[1:])
     p.load_gains(g)
     settle(s)
-    assert s.shown.scenario.controller == g
+    assert s.shown.scenario.gains == g
     assert p.q_sliders[0].max >= 7.0 and p.q_sliders[0].value == pytest.approx(7.0)
     assert p.r_sliders[0].min <= -9.0 and p.r_sliders[0].value == pytest.approx(-9.0)
     assert p.q_sliders[1].max == 6.0  # in range: unchanged
-    assert p.scenario().controller.q_diag[0] == 1e7  # a later read does not adopt a rounded slider value
+    assert p.scenario().gains.q_diag[0] == 1e7  # a later read does not adopt a rounded slider value
     p.pd_reset.value = True  # "Reset to Table 1": Table 1, and no slider range changes
     settle(s)
-    assert s.shown.scenario.controller == quadsim.PDGains()
+    assert s.shown.scenario.gains == quadsim.PDGains()
     assert p.pd_sliders[("kp_att", 0)].max == 10000.0 and p.pd_sliders[("kp_att", 2)].max == 5000.0
 
 
@@ -258,7 +258,7 @@ def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
         t.join(5.0)
     assert seen and all(x.q_diag[0] == 1e7 for x in seen), seen
     settle(s)
-    assert s.shown.scenario.controller == g
+    assert s.shown.scenario.gains == g
 
 
 def test_failed_session_build_closes_its_runner():
@@ -295,39 +295,39 @@ def test_lqr_weights_are_entered_as_weights(tab):
     p.controller.value = "LQR"
     settle(s)
     assert p.lqr_folder.visible and not p.pd_folder.visible
-    assert s.shown.scenario.controller == quadsim.LQRGains()  # report Table 2
+    assert s.shown.scenario.gains == quadsim.LQRGains()  # report Table 2
     assert p.lqr_folder.label == "LQR weights: report (Table 2)"
     assert p.q_texts[0].value == "500" and p.r_texts[0].value == "1e-05"  # the weight itself
     p.lqr_preset.value = "tuned"
     settle(s)
     tuned = quadsim.LQRGains.preset("tuned")
-    assert s.shown.scenario.controller == tuned and p.lqr_folder.label == "LQR weights: tuned"
+    assert s.shown.scenario.gains == tuned and p.lqr_folder.label == "LQR weights: tuned"
     assert shown_mse_text(s) == fmt_mse(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
     assert p.q_texts[0].value == "2000" and p.r_texts[1].value == "0.0001"
     # typing the weight: runs with exactly it, moves the log slider
     p.q_texts[0].value = "500"
     settle(s)
-    assert s.shown.scenario.controller.q_diag[0] == 500.0 and p.q_sliders[0].value == pytest.approx(math.log10(500))
+    assert s.shown.scenario.gains.q_diag[0] == 500.0 and p.q_sliders[0].value == pytest.approx(math.log10(500))
     assert p.lqr_folder.label == "LQR weights: modified"
     p.r_texts[0].value = "2.5e-3"
     settle(s)
-    assert s.shown.scenario.controller.r_diag[0] == 2.5e-3
+    assert s.shown.scenario.gains.r_diag[0] == 2.5e-3
     # dragging the log slider: 3 significant digits, shown in the box
     p.q_sliders[0].value = 3.0
     settle(s)
-    assert s.shown.scenario.controller.q_diag[0] == 1000.0 and p.q_texts[0].value == "1000"
+    assert s.shown.scenario.gains.q_diag[0] == 1000.0 and p.q_texts[0].value == "1000"
     p.r_sliders[0].value = -4.5
     settle(s)
-    assert s.shown.scenario.controller.r_diag[0] == 3.16e-5 and p.r_texts[0].value == "3.16e-05"
+    assert s.shown.scenario.gains.r_diag[0] == 3.16e-5 and p.r_texts[0].value == "3.16e-05"
     # a box holding no weight: refused with the field named, nothing reruns
     n = s.runner.n_submitted
     for bad in ("abc", "-1", "0", "inf", "1e"):
         p.r_texts[1].value = bad
         assert s.error is not None and s.error.startswith("R M1: rejected"), s.error
-    assert s.runner.n_submitted == n and s.panel.scenario().controller.r_diag[1] == 1e-4
+    assert s.runner.n_submitted == n and s.panel.scenario().gains.r_diag[1] == 1e-4
     p.lqr_preset.value = "report (Table 2)"
     settle(s)
-    assert s.shown.scenario.controller == quadsim.LQRGains()
+    assert s.shown.scenario.gains == quadsim.LQRGains()
     p.controller.value = "PD"
     settle(s)
     assert p.pd_folder.visible and not p.lqr_folder.visible
@@ -339,11 +339,11 @@ def test_switching_input_units_keeps_the_design(tab):
     p.controller.value = "LQR"
     settle(s)
     veh = quadsim.Vehicle()
-    before = s.shown.scenario.controller
+    before = s.shown.scenario.gains
     k_before = before.design(veh, 0.0).K
     p.input_units.value = "acceleration"
     settle(s)
-    after = s.shown.scenario.controller
+    after = s.shown.scenario.gains
     assert after.input_units == "acceleration" and after.r_diag[0] == pytest.approx(before.r_diag[0] * veh.mass_kg**2)
     # the same design up to what the Riccati solver resolves for these weights (tests/numerics.py)
     tol = lqr_gain_tolerance(before, veh)
@@ -351,7 +351,7 @@ def test_switching_input_units_keeps_the_design(tab):
     assert s.shown.metrics.mse_m2 == pytest.approx(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
     p.input_units.value = "physical"
     settle(s)
-    assert s.shown.scenario.controller == before  # switched back without an edit: exactly the weights from before
+    assert s.shown.scenario.gains == before  # switched back without an edit: exactly the weights from before
     assert p.lqr_folder.label == "LQR weights: report (Table 2)"
 
 
@@ -365,15 +365,15 @@ def test_gains_save_and_load(tab):
     s.save_button.value = True  # a click
     (name, content), = sent
     assert name.endswith(".toml")
-    assert gains_from_toml(content.decode()) == s.panel.gains() == s.shown.scenario.controller
+    assert gains_from_toml(content.decode()) == s.panel.gains() == s.shown.scenario.gains
     tuned = quadsim.LQRGains.preset("tuned")
     client.upload(s.load_button, "tuned.toml", gains_to_toml(tuned).encode())
-    wait_for(lambda: s.shown.scenario.controller == tuned)
+    wait_for(lambda: s.shown.scenario.gains == tuned)
     assert s.panel.controller.value == "LQR" and s.panel.lqr_folder.visible
     client.upload(s.load_button, "bad.toml", b"controller = 'pd'\n[pd]\nkp_pos = [1, 2]\n")
-    wait_for(lambda: s.error is not None)
+    wait_for(lambda: s.error is not None and s.error_md.visible)
     assert "kp_pos" in s.error and "bad.toml" in s.error and s.error_md.visible
-    assert s.shown.scenario.controller == tuned
+    assert s.shown.scenario.gains == tuned
 
 
 def test_export_writes_files_without_a_browser(tab):
@@ -423,9 +423,9 @@ def test_two_tabs_are_independent_and_disconnect_frees_the_session(app, tab):
     settle(s2)
     s2.panel.pd_sliders[("kp_pos", 2)].value = 25.0
     settle(s2)
-    assert s2.shown.scenario.controller.kp_pos[2] == 25.0
+    assert s2.shown.scenario.gains.kp_pos[2] == 25.0
     assert s1.panel.pd_sliders[("kp_pos", 2)].value == 18.5
-    assert s1.shown.scenario.controller.kp_pos[2] == 18.5
+    assert s1.shown.scenario.gains.kp_pos[2] == 18.5
     c2.close()
     deadline = time.monotonic() + 10
     while s2.client.client_id in app.sessions:
@@ -493,17 +493,17 @@ def test_table1_is_always_table1_and_a_loaded_file_has_its_own_revert(tab):
     assert p.pd_folder.label == "PD gains: modified"
     mine = quadsim.PDGains(kp_pos=(7.0, 9.0, 18.5), kd_pos=(6.9, 7.0, 33.0))
     client.upload(s.load_button, "mine.toml", gains_to_toml(mine).encode())
-    wait_for(lambda: s.shown is not None and s.shown.scenario.controller == mine)
+    wait_for(lambda: s.shown is not None and s.shown.scenario.gains == mine)
     assert p.pd_folder.label == "PD gains: loaded mine.toml" and p.pd_revert.visible
     assert "Loaded PD gains from mine.toml" in s.file_md.content and s.file_md.visible
     p.pd_reset.value = True  # "Reset to Table 1" after a load: Table 1, not the file
     settle(s)
-    assert s.shown.scenario.controller == quadsim.PDGains() and p.pd_folder.label == "PD gains: report Table 1"
+    assert s.shown.scenario.gains == quadsim.PDGains() and p.pd_folder.label == "PD gains: report Table 1"
     assert {k: (h.min, h.max) for k, h in p.pd_sliders.items()} == ranges  # no range changed (Kd z stays 40)
     assert kd_z.max == 40.0
     p.pd_revert.value = True
     settle(s)
-    assert s.shown.scenario.controller == mine and p.pd_folder.label == "PD gains: loaded mine.toml"
+    assert s.shown.scenario.gains == mine and p.pd_folder.label == "PD gains: loaded mine.toml"
 
 
 def test_link_roll_and_pitch(tab):
@@ -512,17 +512,17 @@ def test_link_roll_and_pitch(tab):
     assert p.link.value
     p.pd_sliders[("kp_att", 0)].value = 1500.0
     settle(s)
-    assert s.shown.scenario.controller.kp_att[:2] == (1500.0, 1500.0)
+    assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1500.0)
     p.pd_sliders[("kd_att", 1)].value = 90.0
     settle(s)
-    assert s.shown.scenario.controller.kd_att[:2] == (90.0, 90.0)
+    assert s.shown.scenario.gains.kd_att[:2] == (90.0, 90.0)
     p.link.value = False
     p.pd_sliders[("kp_att", 1)].value = 1200.0
     settle(s)
-    assert s.shown.scenario.controller.kp_att[:2] == (1500.0, 1200.0)
+    assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1200.0)
     p.link.value = True  # linking copies roll onto pitch
     settle(s)
-    assert s.shown.scenario.controller.kp_att[:2] == (1500.0, 1500.0)
+    assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1500.0)
 
 
 def test_slider_steps_are_about_one_two_hundredth_of_the_range(tab):
@@ -611,7 +611,7 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
     p.q_texts[2].value = "1234.5"
     settle(s)
     r = s.shown
-    assert r.scenario.controller.q_diag[2] == 1234.5 and r.scenario.trajectory.radius_m == 1.5
+    assert r.scenario.gains.q_diag[2] == 1234.5 and r.scenario.trajectory.radius_m == 1.5
     res = s._export()
     summary = res.folder / "summary.json"
     doc = json.loads(summary.read_text())
@@ -619,7 +619,7 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
         "radius_m", "height_m", "duration_s", "turns", "yaw_rad", "yaw_mode")}}
     assert doc["quadsim_version"] and doc["scenario"]["start_m"] == [1.2, 0.1, 0.0]
     # the library and the CLI fly exactly that run
-    assert quadsim.io.load_scenario(summary) == r.scenario
+    assert quadsim.files.load_scenario(summary) == r.scenario
     out = subprocess.run([sys.executable, "-m", "quadsim", "run", "--scenario", str(summary), "--json"],
                          capture_output=True, text=True, timeout=120, cwd=REPO, env=app_env())
     assert out.returncode == 0, out.stderr
@@ -724,7 +724,7 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
         c.set_value(widget_id(kp_x), 100.0)  # what the number box beside the slider sends for a typed 100
         wait_for(lambda: kp_x.value == 100.0 and kp_x.max == 100.0, 20)
         # flown as typed, never clamped (the rerun is submitted from viser's callback thread)
-        wait_for(lambda: s.shown is not None and s.shown.scenario.controller.kp_pos[0] == 100.0, 20)
+        wait_for(lambda: s.shown is not None and s.shown.scenario.gains.kp_pos[0] == 100.0, 20)
         c.set_value(widget_id(kp_x), 2e6)  # beyond the app's limit: refused, named
         wait_for(lambda: s.error is not None and "Kp x" in s.error, 20)
         assert kp_x.value == 100.0
@@ -743,7 +743,7 @@ def settle_mc(session, timeout: float = 60.0) -> None:
 def test_disturbances_default_to_calm_and_feed_the_scenario(tab):
     _, s = tab
     w = s.panel.world
-    assert s.shown.scenario.disturbance == quadsim.Disturbance() and s.shown.scenario.model is None
+    assert s.shown.scenario.disturbance == quadsim.Disturbance() and s.shown.scenario.controller_vehicle is None
     assert w.folder.label == "Disturbances: calm"
     assert "deterministic" in s.mc_md.content and s.bundle is None  # calm: nothing to sample
     w.preset.value = "indoor"
@@ -757,7 +757,7 @@ def test_disturbances_default_to_calm_and_feed_the_scenario(tab):
     w.mass_error.value = 10.0
     settle(s)
     sc = s.shown.scenario
-    assert sc.model == quadsim.Vehicle() and sc.vehicle == quadsim.Vehicle().with_errors(mass_pct=10.0)
+    assert sc.controller_vehicle == quadsim.Vehicle() and sc.vehicle == quadsim.Vehicle().with_errors(mass_pct=10.0)
     assert "plant ≠ model" in w.folder.label
     w.latency.value = 2.5
     settle(s)
@@ -780,7 +780,7 @@ def test_monte_carlo_bundle_follows_the_nominal_result(tab):
     # latest wins: after a change the bundle on screen is the new scenario's, never the old one's
     s.panel.pd_sliders[("kp_pos", 0)].value = 7.0
     settle_mc(s)
-    assert s.bundle.scenario == s.shown.scenario and s.bundle.scenario.controller.kp_pos[0] == 7.0
+    assert s.bundle.scenario == s.shown.scenario and s.bundle.scenario.gains.kp_pos[0] == 7.0
     s.mc_on.value = False
     settle_mc(s)
     assert not s.scene.bundle.visible and not s.mc_md.visible

@@ -16,11 +16,11 @@ from apphelpers import new_session, settle, wait_for
 import quadsim
 from app.testing import HeadlessClient
 from app.viser_internals import message
-from quadsim.compare import scenarios as compare_scenarios
-from quadsim.controllers import REGISTRY, label_of
-from quadsim.io import gains_file_from_toml
-from quadsim.metrics import step_response
-from quadsim.trajectories import MinimumSnap, Step
+from quadsim.files import gains_file_from_toml
+from quadsim.model.controllers import REGISTRY, label_of
+from quadsim.model.trajectories import MinimumSnap, Step
+from quadsim.simulation.metrics import step_response
+from quadsim.studies.compare import scenarios as compare_scenarios
 
 MINSNAP = "Minimum-snap"
 
@@ -176,7 +176,7 @@ def test_compare_flies_every_controller_and_a_change_marks_it_stale(tab):
     assert "Stale" in s.compare_md.content and s.scene._run_nodes.get("compare") is None
     assert s.overlay.plot is None
     # back to the compared gains: still stale (another controller's gains could have changed meanwhile)
-    s.panel.pd_sliders[("kp_pos", 0)].value = plan["pd"].controller.kp_pos[0]
+    s.panel.pd_sliders[("kp_pos", 0)].value = plan["pd"].gains.kp_pos[0]
     settle(s)
     assert s.compare_stale
     s.clear_comparison()
@@ -370,11 +370,11 @@ def test_saved_gains_carry_the_minimum_snap_trajectory_and_load_it(app, tab):
 def test_a_run_with_an_initial_state_is_refused_by_name(tab):
     """The app starts level and at rest: an exported run with an initial attitude or velocity is
     refused with the field named (never loaded without it)."""
-    from quadsim import io
+    from quadsim import files
 
     client, s = tab
     before = s.shown.scenario
-    sc = quadsim.Scenario(controller=quadsim.SE3Gains(), initial_euler_rad=(0.5, 0.0, 0.0))
-    client.upload(s.load_button, "tilted.json", io.dumps_json(io.scenario_to_dict(sc)).encode())
+    sc = quadsim.Scenario(gains=quadsim.SE3Gains(), initial_euler_rad=(0.5, 0.0, 0.0))
+    client.upload(s.load_button, "tilted.json", files.dumps_json(files.scenario_to_dict(sc)).encode())
     wait_for(lambda: s.error is not None and "scenario.initial_euler_rad" in s.error, 30)
     assert s.panel.scenario() == before

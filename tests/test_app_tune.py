@@ -27,14 +27,14 @@ def test_auto_tune_shows_progress_holds_the_result_and_undoes(tab):
     res = t.last
     assert 200 - 22 < res.evaluations <= 200 and res.best_cost < res.start_cost
     wait_for(lambda: s.panel.gains() == res.best_gains)  # the sliders hold the result
-    wait_for(lambda: s.shown is not None and s.shown.scenario.controller == res.best_gains)
+    wait_for(lambda: s.shown is not None and s.shown.scenario.gains == res.best_gains)
     assert s.shown.metrics.mse_m2 == pytest.approx(res.best_mse_m2, rel=1e-12)
     assert seen and all(drawn) and seen[-1].metrics.mse_m2 >= res.best_mse_m2  # live, at most 4 per second
     assert "autotune" not in s.scene._run_nodes  # the result replaces the live path
     assert t.undo_button.visible and "Undo goes back" in t.status.content
     t.undo()
     wait_for(lambda: s.panel.gains() == before)
-    wait_for(lambda: s.shown.scenario.controller == before)
+    wait_for(lambda: s.shown.scenario.gains == before)
 
 
 def test_cancel_keeps_the_best_so_far_and_robust_needs_a_world(tab):
@@ -57,13 +57,13 @@ def test_cancel_keeps_the_best_so_far_and_robust_needs_a_world(tab):
 def test_a_tuned_gains_file_brings_its_world(tab):
     """`quadsim tune -o` writes the [disturbance] it tuned under; loading the file in the app sets
     the Disturbances folder to it (and a world the folder cannot show is refused, named)."""
-    from quadsim.io import gains_to_toml
+    from quadsim.files import gains_to_toml
 
     client, s = tab
     world = q.Disturbance.preset("indoor").with_(seed=5)
     gains = q.PDGains(kp_pos=(7.0, 9.0, 18.5))
     client.upload(s.load_button, "robust.toml", gains_to_toml(gains, disturbance=world).encode())
-    wait_for(lambda: s.shown is not None and s.shown.scenario.controller == gains, 30)
+    wait_for(lambda: s.shown is not None and s.shown.scenario.gains == gains, 30)
     assert s.panel.scenario().disturbance == world and s.shown.scenario.disturbance == world
     odd = world.with_(turbulence=q.Turbulence("light", update_s=0.02))
     client.upload(s.load_button, "odd.toml", gains_to_toml(q.PDGains(), disturbance=odd).encode())

@@ -115,9 +115,9 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
     page.mouse.down()
     page.mouse.move(track["x"] + 0.2 * track["width"], tb["y"] + tb["height"] / 2, steps=8)
     page.mouse.up()
-    wait_for(lambda: session.shown.scenario.controller.kp_pos[0] > 9.0, 30.0, "the dragged gain on the server")
+    wait_for(lambda: session.shown.scenario.gains.kp_pos[0] > 9.0, 30.0, "the dragged gain on the server")
     session.runner.wait_idle(10)
-    dragged = session.shown.scenario.controller.kp_pos[0]
+    dragged = session.shown.scenario.gains.kp_pos[0]
     # keyboard arrows on the focused thumb also work
     thumb.focus()
     for _ in range(5):
@@ -125,10 +125,10 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
 
     def synced():  # the thumb's value has reached the server and been simulated
         shown = round(float(thumb.get_attribute("aria-valuenow")), 2)
-        return session.runner.wait_idle(1) and session.shown.scenario.controller.kp_pos[0] == shown
+        return session.runner.wait_idle(1) and session.shown.scenario.gains.kp_pos[0] == shown
 
     wait_for(synced, 30.0, "the arrow-key value on the server")
-    assert session.shown.scenario.controller.kp_pos[0] > dragged
+    assert session.shown.scenario.gains.kp_pos[0] > dragged
     expected = f"MSE {fmt_mse(quadsim.simulate(session.panel.scenario()).metrics.mse_m2)} m²"
     wait_for(lambda: mse_text(page) == expected, 30.0, f"the readout to show {expected}")
     assert expected != before
@@ -142,14 +142,14 @@ def test_switching_to_lqr_shows_weights_typed_as_weights(tab):
     page.get_by_role("option", name="LQR", exact=True).click()
     page.get_by_text("log₁₀ Q x", exact=True).wait_for(state="visible", timeout=30000)
     page.get_by_text("Kp x", exact=True).wait_for(state="hidden", timeout=30000)
-    wait_for(lambda: session.runner.wait_idle(1) and isinstance(session.shown.scenario.controller,
+    wait_for(lambda: session.runner.wait_idle(1) and isinstance(session.shown.scenario.gains,
                                                                 quadsim.LQRGains), 30.0, "an LQR result")
     # viser's text input has no id: the <input> in the row of its label
     box = page.locator("xpath=//*[normalize-space(text())='Q x']/ancestor::*[.//input][1]//input").first
     assert box.input_value() == "500"  # the weight itself, not its log10
     box.fill("2000")  # typed as a weight
     wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
-             and session.shown.scenario.controller.q_diag[0] == 2000.0, 30.0, "Q x = 2000 on the server")
+             and session.shown.scenario.gains.q_diag[0] == 2000.0, 30.0, "Q x = 2000 on the server")
     slider = page.locator(f'[id="{widget_id(session.panel.q_sliders[0])}"]').locator('[role="slider"]')
     wait_for(lambda: abs(float(slider.get_attribute("aria-valuenow")) - 3.30103) < 0.01, 10.0, "the log slider")
     expected = f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
@@ -185,7 +185,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
         box.fill("0")
         box.press("Tab")
     wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
-             and session.shown.scenario.controller.kd_att == (0.0, 0.0, 0.0), 30.0, "the diverging gains")
+             and session.shown.scenario.gains.kd_att == (0.0, 0.0, 0.0), 30.0, "the diverging gains")
     r = session.shown
     assert r.status == "diverged" and r.scenario == p.scenario()  # the drawn run is the panel's
     page.get_by_text(re.compile("DIVERGED")).first.wait_for(timeout=30000)
@@ -196,7 +196,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
     assert t[-1] == r.t_s[-1] < 9.0 and session.scene.diverge_marker.visible
     page.get_by_role("button", name="Reset to Table 1").click()
     wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
-             and session.shown.scenario.controller == quadsim.PDGains(), 30.0, "Table 1 again")
+             and session.shown.scenario.gains == quadsim.PDGains(), 30.0, "Table 1 again")
     page.get_by_text("PD gains: report Table 1").wait_for(timeout=10000)
     page.get_by_text(re.compile("DIVERGED")).first.wait_for(state="hidden", timeout=30000)
 
@@ -227,7 +227,7 @@ def test_the_plots_follow_a_change(tab):
     box = settled_box(plot)
     before = screenshot_rgb(page, box).astype(int)
     session.panel.pd_sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
-    wait_for(lambda: session.runner.wait_idle(1) and session.shown.scenario.controller.kp_pos[1] == 40.0, 30.0,
+    wait_for(lambda: session.runner.wait_idle(1) and session.shown.scenario.gains.kp_pos[1] == 40.0, 30.0,
              "the new run")
 
     def changed():

@@ -18,7 +18,7 @@ from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, wait_f
 import quadsim
 from app.server import create_app
 from app.viser_internals import widget_id
-from quadsim.controllers import label_of
+from quadsim.model.controllers import label_of
 
 MSE_RE = re.compile(r"MSE (\S+) m²")
 GIZMO_RED = np.array([255, 32, 96])  # drei PivotControls' x-axis colour (nothing else in the scene is near it)

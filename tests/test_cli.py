@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim import io
+from quadsim import files
 from quadsim.cli import main
 
 
@@ -38,17 +38,17 @@ def test_run_json_reproduces_the_report_diamond(tmp_path):
 def test_gains_file_round_trip_and_use(tmp_path, capsys):
     for ctrl, preset in (("pd", "report"), ("lqr", "report"), ("lqr", "tuned")):
         g = q.default_gains(ctrl, preset)
-        assert io.gains_from_toml(io.gains_to_toml(g)) == g
+        assert files.gains_from_toml(files.gains_to_toml(g)) == g
     path = tmp_path / "g.toml"
     assert main(["gains", "--controller", "lqr", "--preset", "tuned", "-o", str(path)]) == 0
     text = path.read_text().replace("feedforward = true", "feedforward = false")
     path.write_text(text)
-    assert io.load_gains(path).feedforward is False
+    assert files.load_gains(path).feedforward is False
     capsys.readouterr()
     assert main(["run", "--gains", str(path), "--trajectory", "circle", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["controller"] == "lqr" and d["status"] == "reached_goal"
-    ff = q.simulate(q.Scenario(trajectory=q.CircleHelix(), controller=q.LQRGains.preset("tuned")))
+    ff = q.simulate(q.Scenario(trajectory=q.CircleHelix(), gains=q.LQRGains.preset("tuned")))
     assert d["mse_m2"] > ff.metrics.mse_m2  # the edit took effect: no feedforward tracks worse
 
 
@@ -104,9 +104,9 @@ def test_a_start_beyond_the_divergence_bound_exits_2(capsys):
 
 
 def test_gains_file_sections_are_all_checked():
-    text = io.gains_to_toml(q.PDGains()) + "\n[lqr]\nq_diag = [1.0]\n"
+    text = files.gains_to_toml(q.PDGains()) + "\n[lqr]\nq_diag = [1.0]\n"
     with pytest.raises(ValueError, match=r"gains\.lqr\.q_diag: expected 12 numbers"):
-        io.gains_from_toml(text)
+        files.gains_from_toml(text)
 
 
 MANY_ERRORS = """controller = "pd"
@@ -124,8 +124,8 @@ feedforward = "yes"
 
 
 def test_a_gains_file_reports_every_error_at_once(tmp_path, capsys):
-    with pytest.raises(io.FileErrors) as exc:
-        io.gains_from_toml(MANY_ERRORS)
+    with pytest.raises(files.FileErrors) as exc:
+        files.gains_from_toml(MANY_ERRORS)
     expected = [
         "gains.extra: unknown key",
         "gains.pd.kp: unknown field; expected kp_pos, kd_pos, kp_att, kd_att",
@@ -140,10 +140,10 @@ def test_a_gains_file_reports_every_error_at_once(tmp_path, capsys):
     ]
     assert sorted(exc.value.errors) == sorted(expected)
     assert str(exc.value) == f"{len(expected)} errors: " + "; ".join(exc.value.errors)
-    assert isinstance(exc.value, ValueError) and q.FileErrors is io.FileErrors
+    assert isinstance(exc.value, ValueError) and q.FileErrors is files.FileErrors
     # one error: the message alone, as before
-    with pytest.raises(io.FileErrors) as one:
-        io.gains_from_toml("[pd]\nkp_pos = [1, -2, 3]\n")
+    with pytest.raises(files.FileErrors) as one:
+        files.gains_from_toml("[pd]\nkp_pos = [1, -2, 3]\n")
     assert one.value.errors == ["gains.pd.kp_pos[1]: must be >= 0, got -2.0"] and str(one.value) == one.value.errors[0]
     path = tmp_path / "bad.toml"
     path.write_text(MANY_ERRORS)
@@ -175,14 +175,14 @@ def test_run_scenario_reproduces_its_own_json_output(tmp_path, capsys, args):
     d2 = json.loads(again)
     assert (d2["mse_m2"], d2["iterations"], d2["mse_axis_m2"]) == (d["mse_m2"], d["iterations"], d["mse_axis_m2"])
     # and the file's scenario is the one the options describe
-    sc = io.load_scenario(path)
+    sc = files.load_scenario(path)
     if "pd" in args:
         assert sc.trajectory == q.DiamondHelix(corner_m=1.2, duration_s=7.5)
         assert sc.config == q.SimConfig(outer_rate_hz=500.0, max_time_s=20.0) and sc.start_m is None
     else:
-        assert sc.controller == q.LQRGains.preset("tuned") and sc.vehicle == q.Vehicle(motor_lag_per_s=900.0)
+        assert sc.gains == q.LQRGains.preset("tuned") and sc.vehicle == q.Vehicle(motor_lag_per_s=900.0)
         assert (sc.start_m, sc.stop_m) == ((0.1, -0.2, 0.05), (1.0, 0.0, 0.5))
-    assert d["scenario"] == io.scenario_to_dict(sc)
+    assert d["scenario"] == files.scenario_to_dict(sc)
 
 
 @pytest.mark.parametrize("extra,names", [
@@ -193,7 +193,7 @@ def test_run_scenario_reproduces_its_own_json_output(tmp_path, capsys, args):
     (["--gains", "g.toml"], "--gains"), (["--inner-rate", "500", "--outer-rate", "500"], "--outer-rate, --inner-rate"),
 ])
 def test_scenario_conflicts_with_options_that_define_a_scenario(tmp_path, capsys, extra, names):
-    path = io.save_scenario(tmp_path / "s.json", q.Scenario())
+    path = files.save_scenario(tmp_path / "s.json", q.Scenario())
     assert main(["run", "--scenario", str(path), *extra]) == 2
     assert capsys.readouterr().err == (f"quadsim: error: --scenario: cannot be combined with {names} "
                                        "(the file defines the whole scenario)\n")
@@ -238,13 +238,13 @@ def test_export_writes_figures_json_and_csv(tmp_path, capsys):
 
 
 def test_export_scenario_flies_the_file(tmp_path, capsys):
-    sc = q.Scenario(trajectory=q.CircleHelix(radius_m=0.8), controller=q.LQRGains.preset("tuned"),
+    sc = q.Scenario(trajectory=q.CircleHelix(radius_m=0.8), gains=q.LQRGains.preset("tuned"),
                     start_m=(0.5, 0.0, 0.0))
-    path = io.save_scenario(tmp_path / "s.json", sc)
+    path = files.save_scenario(tmp_path / "s.json", sc)
     out = tmp_path / "exp"
     assert main(["export", "--scenario", str(path), "--out", str(out), "--dpi", "40"]) == 0
     d = json.loads((out / "run.json").read_text())
-    assert d["scenario"] == io.scenario_to_dict(sc) and io.load_scenario(out / "run.json") == sc
+    assert d["scenario"] == files.scenario_to_dict(sc) and files.load_scenario(out / "run.json") == sc
     assert d["mse_m2"] == q.simulate(sc).metrics.mse_m2
 
 
@@ -328,13 +328,13 @@ def _scenario_of(*args) -> q.Scenario:
     p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--max-time", "0.1", *args, "--json"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, (args, p.stderr)
-    return io.scenario_from_dict(json.loads(p.stdout)["scenario"])
+    return files.scenario_from_dict(json.loads(p.stdout)["scenario"])
 
 
 def test_every_disturbance_and_turbulence_field_is_set_from_the_command_line():
     import dataclasses
 
-    from quadsim.fields import specs
+    from quadsim.model.fields import specs
 
     args, want = [], {}
     assert set(DISTURBANCE_OPTIONS) == {f.name for f in dataclasses.fields(q.Disturbance)}
@@ -379,7 +379,7 @@ def test_bad_turbulence_params_name_the_field():
 def test_every_field_of_the_world_carries_its_metadata():
     import dataclasses
 
-    from quadsim.fields import describe, specs
+    from quadsim.model.fields import describe, specs
 
     for cls in (q.Disturbance, q.Gust, q.Turbulence):
         assert [f.name for f in specs(cls)] == [f.name for f in dataclasses.fields(cls)], cls.__name__

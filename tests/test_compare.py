@@ -1,10 +1,10 @@
-"""quadsim.compare: one scenario, several controllers, nothing else different."""
+"""quadsim.studies.compare: one scenario, several controllers, nothing else different."""
 
 import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim.compare import compare, scenarios
+from quadsim.studies.compare import compare, scenarios
 
 
 def test_each_controller_flies_the_same_scenario():
@@ -13,9 +13,9 @@ def test_each_controller_flies_the_same_scenario():
     scs = scenarios(base)
     assert list(scs) == ["pd", "lqr", "se3"]
     for name, sc in scs.items():
-        assert sc.controller.name == name and sc.with_(controller=base.controller) == base
-    assert scs["pd"].controller == base.controller  # the scenario's own gains for its controller
-    assert scs["lqr"].controller == q.LQRGains.preset("tuned")  # the best tuned preset for the others
+        assert sc.gains.name == name and sc.with_(gains=base.gains) == base
+    assert scs["pd"].gains == base.gains  # the scenario's own gains for its controller
+    assert scs["lqr"].gains == q.LQRGains.preset("tuned")  # the best tuned preset for the others
     c = compare(base, controllers=["se3", "pd"])
     assert list(c.results) == ["se3", "pd"]
     np.testing.assert_array_equal(c.results["pd"].pos_m, q.simulate(base).pos_m)

@@ -8,14 +8,14 @@ import pytest
 from numerics import lqr_gain_tolerance
 from scipy.linalg import solve_continuous_are
 
-from quadsim.controllers import LQRGains, PDGains, hover_linearization, lqr_gain
 from quadsim.kernel.dynamics import state_derivative
 from quadsim.kernel.laws import controller_inner, controller_outer
 from quadsim.kernel.loop import controller_view, measurement
 from quadsim.kernel.rotation import body_rates_to_euler_rates, euler_zxy_from_quat, euler_zxy_to_rot, rot_to_quat
-from quadsim.params import Vehicle
-from quadsim.simulate import initial_state
-from quadsim.trajectories import FlatOutputs
+from quadsim.model.controllers import LQRGains, PDGains, hover_linearization, lqr_gain
+from quadsim.model.trajectories import FlatOutputs
+from quadsim.model.vehicle import Vehicle
+from quadsim.simulation.simulate import initial_state
 
 VEH = Vehicle(drag_Nspm=(0.0, 0.0, 0.0))  # the report's linear model has no drag
 

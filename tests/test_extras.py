@@ -33,7 +33,7 @@ def test_require_names_the_extra():
 
 
 def test_importing_quadsim_leaves_the_environment_alone():
-    code = ("import os; before = dict(os.environ); import quadsim, quadsim.cli, quadsim.batch; "
+    code = ("import os; before = dict(os.environ); import quadsim, quadsim.cli, quadsim.simulation.batch; "
             "import sys; sys.exit(0 if dict(os.environ) == before else 1)")
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     assert subprocess.run([sys.executable, "-c", code], env=env, timeout=300).returncode == 0

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import quadsim
-from quadsim.figures import (
+from quadsim.files.figures import (
     FIGURE_NAMES,
     figure_attitude,
     figure_errors,
@@ -37,7 +37,7 @@ def result() -> quadsim.Result:
 
 @pytest.fixture(scope="module")
 def ghost() -> quadsim.Result:
-    return quadsim.simulate(quadsim.Scenario(controller=quadsim.default_gains("lqr", "tuned")))
+    return quadsim.simulate(quadsim.Scenario(gains=quadsim.default_gains("lqr", "tuned")))
 
 
 def _lines(ax) -> dict:
@@ -243,7 +243,7 @@ def test_threads_render_the_same_pixels_as_the_main_thread(result):
 
 
 def test_module_never_touches_pyplot():
-    code = ("import sys, quadsim, quadsim.figures as f; r = quadsim.simulate(quadsim.Scenario()); "
+    code = ("import sys, quadsim, quadsim.files.figures as f; r = quadsim.simulate(quadsim.Scenario()); "
             "import io; f.figure_xyz(r).savefig(io.BytesIO(), format='png'); "
             "f.figure_path_3d(r).savefig(io.BytesIO(), format='png'); "
             "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'")

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim import io
+from quadsim import files
 from quadsim.cli import main
-from quadsim.trajectories import MinimumSnap
+from quadsim.model.trajectories import MinimumSnap
 
 
 def run_json(capsys, *args):
@@ -25,9 +25,9 @@ def test_waypoints_and_traj_params_fly_the_library_min_snap(capsys):
     d = run_json(capsys, "--controller", "se3", "--waypoints", "0,0,1;1,0,1.5;1,1,1", "--traj-param", "duration_s=5",
                  "--traj-param", "yaw_mode=velocity")
     traj = MinimumSnap(waypoints=((0, 0, 1), (1, 0, 1.5), (1, 1, 1)), duration_s=5.0, yaw_mode="velocity")
-    r = q.simulate(q.Scenario(trajectory=traj, controller=q.default_gains("se3")))
+    r = q.simulate(q.Scenario(trajectory=traj, gains=q.default_gains("se3")))
     assert d["trajectory"] == "minsnap" and d["mse_m2"] == r.metrics.mse_m2 and d["status"] == "reached_goal"
-    assert io.scenario_from_dict(d["scenario"]) == r.scenario
+    assert files.scenario_from_dict(d["scenario"]) == r.scenario
 
 
 def test_bad_trajectory_input_exits_2_with_the_field(capsys):
@@ -48,23 +48,23 @@ def test_initial_state_options(capsys):
     assert d["status"] == "reached_goal"
     assert d["scenario"]["initial_euler_rad"] == pytest.approx([math.radians(170), 0, 0])
     assert d["scenario"]["initial_velocity_mps"] == [0.5, 0.0, 0.0]
-    sc = io.scenario_from_dict(d["scenario"])
+    sc = files.scenario_from_dict(d["scenario"])
     np.testing.assert_allclose(sc.initial_state()[3:6], (0.5, 0, 0))
 
 
 def test_gains_file_with_a_trajectory_table(tmp_path, capsys):
     traj = MinimumSnap(waypoints=((0, 0, 1), (1, 1, 1), (2, 0, 1)), speed_mps=0.8)
-    text = io.gains_to_toml(q.default_gains("se3"), trajectory=traj)
+    text = files.gains_to_toml(q.default_gains("se3"), trajectory=traj)
     assert "[trajectory]" in text and 'name = "minsnap"' in text
     f = tmp_path / "g.toml"
     f.write_text(text)
-    back = io.load_gains_file(f)
+    back = files.load_gains_file(f)
     assert back.gains == q.default_gains("se3") and back.trajectory == traj and back.disturbance is None
     d = run_json(capsys, "--gains", str(f))
     assert d["trajectory"] == "minsnap" and d["controller"] == "se3"
     f.write_text(text.replace("speed_mps = 0.8", "speed_mps = -1.0"))
-    with pytest.raises(io.FileErrors, match="trajectory.speed_mps"):
-        io.load_gains_file(f)
+    with pytest.raises(files.FileErrors, match="trajectory.speed_mps"):
+        files.load_gains_file(f)
 
 
 def test_compare_prints_the_table_and_writes_the_figure(tmp_path, capsys):
@@ -109,9 +109,9 @@ def test_step_run_reports_step_metrics_end_to_end():
 
 def test_a_yaw_step_beyond_half_a_turn_is_measured_the_short_way(capsys):
     """The laws wrap the yaw error: a 4 rad step turns −2.28 rad; the metrics measure that step."""
-    from quadsim.metrics import step_response
+    from quadsim.simulation.metrics import step_response
 
-    r = q.simulate(q.Scenario(trajectory=q.Step.along("yaw", 4.0), controller=q.default_gains("se3")))
+    r = q.simulate(q.Scenario(trajectory=q.Step.along("yaw", 4.0), gains=q.default_gains("se3")))
     st = step_response(r)
     assert st["axis"] == "yaw" and math.isfinite(st["rise_time_s"]) and math.isfinite(st["settling_time_s"])
     assert abs(st["steady_state_error"]) < 1e-3

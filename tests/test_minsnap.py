@@ -9,7 +9,7 @@ import pytest
 from numpy.polynomial import polynomial as P
 from scipy.linalg import null_space
 
-from quadsim.minsnap import allocate_times, evaluate, solve
+from quadsim.model.minsnap import allocate_times, evaluate, solve
 
 
 def _random_case(seed: int, n: int, tmin: float = 0.5, tmax: float = 2.0):

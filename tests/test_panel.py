@@ -18,10 +18,10 @@ from app.limits import POINT_MAX_M
 from app.panel import OPTIONAL, Panel, controller_label
 from app.testing import HeadlessClient
 from app.viser_internals import widget_id
-from quadsim.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
-from quadsim.controllers.registry import gain
-from quadsim.io import gains_file_from_toml, gains_to_toml
-from quadsim.trajectories import CircleHelix, DiamondHelix, FigureEight, Hover, MinimumSnap, Step
+from quadsim.files import gains_file_from_toml, gains_to_toml
+from quadsim.model.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
+from quadsim.model.controllers.registry import gain
+from quadsim.model.trajectories import CircleHelix, DiamondHelix, FigureEight, Hover, MinimumSnap, Step
 
 
 @pytest.fixture(scope="module")
@@ -56,12 +56,12 @@ def test_every_registered_controller_gets_widgets_and_flies(tab):
         settle(s)
         assert cw.folder.visible and all(not c.folder.visible for n, c in p.controllers.items() if n != name)
         sc = s.shown.scenario
-        assert sc.controller == spec.preset() and p.gains_of(name) == spec.preset()
+        assert sc.gains == spec.preset() and p.gains_of(name) == spec.preset()
         assert s.shown.metrics.mse_m2 == quadsim.simulate(sc).metrics.mse_m2
     # SE(3) picked in the dropdown: the scenario flies its preset
     p.controller.value = "SE(3)"
     settle(s)
-    assert s.shown.scenario.controller == SE3Gains.preset("crazyflie")
+    assert s.shown.scenario.gains == SE3Gains.preset("crazyflie")
     assert s.shown.status == "reached_goal"
     assert p.controllers["se3"].folder.label == "SE(3) gains: crazyflie"
 
@@ -75,23 +75,23 @@ def test_a_generated_slider_moves_its_gains_field_and_links_work(tab):
     assert sliders[("kv", 2)].label == "Kv z" and sliders[("kr", 0)].label == "Kr roll"
     sliders[("kv", 2)].value = 10.0
     settle(s)
-    assert s.shown.scenario.controller.kv == (8.0, 8.0, 10.0)
+    assert s.shown.scenario.gains.kv == (8.0, 8.0, 10.0)
     assert cw.folder.label == "SE(3) gains: modified"
     (link, pairs), = cw.links
     assert link.label == "Link roll & pitch" and link.value and {n for n, _, _ in pairs} == {"kr", "kw"}
     sliders[("kr", 1)].value = 500.0  # pitch moves roll too
     settle(s)
-    assert s.shown.scenario.controller.kr == (500.0, 500.0, 100.0)
+    assert s.shown.scenario.gains.kr == (500.0, 500.0, 100.0)
     cw.inputs["drag_compensation"].handles[0].value = False
     settle(s)
-    assert s.shown.scenario.controller.drag_compensation is False
+    assert s.shown.scenario.gains.drag_compensation is False
     # typed beyond the slider's range: the slider widens, the gain flies as typed
     sliders[("kx", 0)].value = 75.0
     settle(s)
-    assert sliders[("kx", 0)].max == 100.0 and s.shown.scenario.controller.kx[0] == 75.0
+    assert sliders[("kx", 0)].max == 100.0 and s.shown.scenario.gains.kx[0] == 75.0
     cw.preset.value = True  # "Reset to crazyflie"
     settle(s)
-    assert s.shown.scenario.controller == SE3Gains.preset() and cw.folder.label == "SE(3) gains: crazyflie"
+    assert s.shown.scenario.gains == SE3Gains.preset() and cw.folder.label == "SE(3) gains: crazyflie"
 
 
 def test_every_generated_slider_steps_by_about_one_two_hundredth_and_has_app_limits(tab):
@@ -153,14 +153,14 @@ def test_a_newly_registered_controller_gets_widgets_without_a_panel_change(app):
         assert not link.value  # the default preset's Kd x and Kd y differ (6.9, 7): not linked
         p.controller.value = "Fake PD"
         settle(s)
-        assert s.shown.scenario.controller == FakeGains() and s.shown.status == "reached_goal"
+        assert s.shown.scenario.gains == FakeGains() and s.shown.status == "reached_goal"
         cw.preset.value = "stiff"
         settle(s)
-        assert s.shown.scenario.controller == FakeGains.preset("stiff") and cw.folder.label == "Fake PD gains: stiff"
+        assert s.shown.scenario.gains == FakeGains.preset("stiff") and cw.folder.label == "Fake PD gains: stiff"
         link.value = True
         cw.sliders[("kd_pos", 0)].value = 9.0  # linked: y follows
         settle(s)
-        assert s.shown.scenario.controller.kd_pos == (9.0, 9.0, 22.0)
+        assert s.shown.scenario.gains.kd_pos == (9.0, 9.0, 22.0)
         assert s.shown.metrics.mse_m2 == quadsim.simulate(s.shown.scenario).metrics.mse_m2
     finally:
         REGISTRY.pop("fake", None)
@@ -362,7 +362,7 @@ def test_a_gains_file_with_a_trajectory_table_shows_that_trajectory(tab):
     p.load_gains(gf.gains, "fig8.toml", trajectory=gf.trajectory)
     settle(s)
     sc = s.shown.scenario
-    assert sc.trajectory == FigureEight(laps=2.0, height_m=1.5) and sc.controller == mine
+    assert sc.trajectory == FigureEight(laps=2.0, height_m=1.5) and sc.gains == mine
     assert p.trajectory.value == "Figure-8" and p.controller.value == "SE(3)"
     assert p.controllers["se3"].folder.label == "SE(3) gains: loaded fig8.toml" and p.controllers["se3"].revert.visible
     # a trajectory the panel cannot show: refused, named, nothing changes
@@ -381,7 +381,7 @@ def test_a_gains_file_with_a_trajectory_table_shows_that_trajectory(tab):
 ])
 def test_load_scenario_shows_every_trajectory_type(bare, traj):
     p, events = bare
-    sc = quadsim.Scenario(trajectory=traj, controller=SE3Gains.preset())
+    sc = quadsim.Scenario(trajectory=traj, gains=SE3Gains.preset())
     p.load_scenario(sc, "run.json")
     assert p.scenario() == sc and events[-1] == "change" and events.count("change") == 1
     assert ("shape" in events) == (traj.name != "diamond")  # the diamond was already selected

@@ -18,16 +18,20 @@ def today():
     return json.loads(json.dumps(compute()))  # as the file holds it (tuples as lists)
 
 
+def _near(x, y) -> bool:
+    """Two recorded values equal, numbers to a relative 1e-6 (hex strings are exact floats; a JSON
+    list and a tuple are the same sequence)."""
+    if isinstance(x, str) and isinstance(y, str) and x.startswith(("0x", "-0x")):
+        x, y = float.fromhex(x), float.fromhex(y)
+    if isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
+        return len(x) == len(y) and all(_near(u, w) for u, w in zip(x, y, strict=True))
+    if isinstance(x, float) and isinstance(y, float):
+        return x == y or abs(x - y) <= 1e-6 * max(abs(x), abs(y))
+    return x == y
+
+
 def _close(a: dict, b: dict) -> bool:
-    for k, va in a.items():
-        vb = b[k]
-        if isinstance(va, str) and isinstance(vb, str) and va.startswith(("0x", "-0x")):
-            x, y = float.fromhex(va), float.fromhex(vb)
-            if not (x == y or abs(x - y) <= 1e-6 * max(abs(x), abs(y))):
-                return False
-        elif va != vb:
-            return False
-    return True
+    return a.keys() == b.keys() and all(_near(va, b[k]) for k, va in a.items())
 
 
 def test_flights_are_unchanged(today):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim.reference import simulate_reference
+from quadsim.simulation.reference import simulate_reference
 
 HOVER = q.Hover(position_m=(0.0, 0.0, 1.0), duration_s=20.0)
 LONG = q.SimConfig(max_time_s=20.0)
@@ -21,7 +21,7 @@ def test_heavier_plant_settles_below_the_reference_by_the_closed_form():
     """PD hover, plant 10 % heavier than the model: m_model(g + kp·e) = m_plant·g, so the vehicle
     settles e = (m_plant/m_model − 1)·g/kp_z below the reference: 0.0530 m for Table 1."""
     nominal = q.Vehicle()
-    r = hover(vehicle=nominal.with_errors(mass_pct=10.0), model=nominal)
+    r = hover(vehicle=nominal.with_errors(mass_pct=10.0), controller_vehicle=nominal)
     expected = 0.1 * nominal.gravity_mps2 / q.PDGains().kp_pos[2]
     assert expected == pytest.approx(0.0530, abs=1e-4)
     assert 1.0 - r.pos_m[-1, 2] == pytest.approx(expected, rel=0.02)
@@ -32,24 +32,24 @@ def test_weaker_rotors_settle_by_the_thrust_ratio():
     """kF of the plant 10 % low: the delivered thrust is 0.9 × the commanded one, so
     0.9·m(g + kp·e) = m·g and e = (1/0.9 − 1)·g/kp_z."""
     nominal = q.Vehicle()
-    r = hover(vehicle=nominal.with_errors(k_f_pct=-10.0), model=nominal)
+    r = hover(vehicle=nominal.with_errors(k_f_pct=-10.0), controller_vehicle=nominal)
     assert 1.0 - r.pos_m[-1, 2] == pytest.approx((1 / 0.9 - 1) * nominal.gravity_mps2 / 18.5, rel=0.02)
 
 
 def test_a_perfect_model_is_the_plant_itself():
     nominal = q.Vehicle()
     a = q.simulate(q.Scenario())
-    b = q.simulate(q.Scenario(model=q.Vehicle()))
+    b = q.simulate(q.Scenario(controller_vehicle=q.Vehicle()))
     np.testing.assert_array_equal(a.pos_m, b.pos_m)
-    assert q.Scenario(model=nominal).controller_vehicle is nominal
-    assert q.Scenario().controller_vehicle == nominal
+    assert q.Scenario(controller_vehicle=nominal).design_vehicle is nominal
+    assert q.Scenario().design_vehicle == nominal
 
 
 @pytest.mark.slow
 def test_plant_model_mismatch_agrees_with_the_reference_integrator():
     nominal = q.Vehicle()
     plant = nominal.with_errors(mass_pct=8.0, inertia_pct=-15.0, k_f_pct=5.0, arm_pct=4.0)
-    sc = q.Scenario(vehicle=plant, model=nominal)
+    sc = q.Scenario(vehicle=plant, controller_vehicle=nominal)
     r = q.simulate(sc)
     ref = simulate_reference(sc)
     assert ref.status == r.status and ref.iterations == r.metrics.iterations
@@ -61,8 +61,8 @@ def test_the_lqr_is_designed_on_the_model():
     nominal = q.Vehicle()
     heavy = nominal.with_errors(mass_pct=20.0)
     g = q.LQRGains.preset("tuned")
-    sc = q.Scenario(controller=g, vehicle=heavy, model=nominal)
-    from quadsim.simulate import kernel_args
+    sc = q.Scenario(gains=g, vehicle=heavy, controller_vehicle=nominal)
+    from quadsim.simulation.simulate import kernel_args
 
     np.testing.assert_array_equal(kernel_args(sc)["gains"], g.packed(nominal))
     assert not np.array_equal(kernel_args(sc)["gains"], g.packed(heavy))
@@ -78,7 +78,7 @@ def test_relative_errors_are_checked(field):
 
 # ---- wind, turbulence, noise, latency ---------------------------------------------------------------
 
-from quadsim.disturbance import (  # noqa: E402
+from quadsim.model.disturbance import (  # noqa: E402
     Disturbance,
     Gust,
     Turbulence,
@@ -247,7 +247,7 @@ def test_montecarlo_runs_are_the_seeded_single_runs_whatever_the_threads_and_bat
     two = q.montecarlo(sc, runs=12, threads=2)
     np.testing.assert_array_equal(one.mse_m2, two.mse_m2)
     assert len(set(one.mse_m2)) == 12  # every run its own stream
-    from quadsim.batch import simulate_batch
+    from quadsim.simulation.batch import simulate_batch
 
     subset = simulate_batch(sc, run_indices=[9, 3])  # another batch composition and order
     assert subset.mse_m2.tolist() == [one.mse_m2[9], one.mse_m2[3]]

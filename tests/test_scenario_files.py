@@ -1,4 +1,4 @@
-"""Whole-scenario files (quadsim.io): exact round trips, every error reported, runs reproduced."""
+"""Whole-scenario files (quadsim.files): exact round trips, every error reported, runs reproduced."""
 
 import json
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim import io
+from quadsim import files
 
 # Non-default values everywhere, with floats whose decimal form is long (0.1 + 0.2, 1/3, π/7).
 TRAJECTORIES = [
@@ -35,19 +35,19 @@ CONFIG_KEYS = {"physics_rate_hz", "outer_rate_hz", "inner_rate_hz", "iteration_s
 
 
 def through_json(d: dict) -> dict:
-    return json.loads(io.dumps_json(d))
+    return json.loads(files.dumps_json(d))
 
 
 @pytest.mark.parametrize("ctrl", CONTROLLERS, ids=["pd", "lqr"])
 @pytest.mark.parametrize("traj", TRAJECTORIES, ids=[t.name for t in TRAJECTORIES])
 def test_round_trip_is_exact_for_every_trajectory_and_controller(traj, ctrl):
-    for sc in (q.Scenario(trajectory=traj, controller=ctrl),
-               q.Scenario(trajectory=traj, controller=ctrl, vehicle=VEHICLE, config=CONFIG,
+    for sc in (q.Scenario(trajectory=traj, gains=ctrl),
+               q.Scenario(trajectory=traj, gains=ctrl, vehicle=VEHICLE, config=CONFIG,
                           start_m=tuple(np.add(traj.start_m, (0.1, -1.0 / 3.0, 0.2))), stop_m=(1.0 / 9.0, 2.0, 0.5))):
-        d = io.scenario_to_dict(sc)
-        back = io.scenario_from_dict(through_json(d))
+        d = files.scenario_to_dict(sc)
+        back = files.scenario_from_dict(through_json(d))
         assert back == sc and hash(back) == hash(sc)
-        assert io.scenario_to_dict(back) == d
+        assert files.scenario_to_dict(back) == d
         assert d["trajectory"]["name"] == traj.name and d["controller"]["name"] == ctrl.name
         assert set(d["vehicle"]) == VEHICLE_KEYS and set(d["config"]) == CONFIG_KEYS
         assert d["quadsim_version"] == q.__version__
@@ -56,24 +56,24 @@ def test_round_trip_is_exact_for_every_trajectory_and_controller(traj, ctrl):
 def test_a_hand_written_file_names_only_what_differs(tmp_path):
     path = tmp_path / "s.json"
     path.write_text('{"trajectory": {"name": "circle", "radius_m": 1.5}, "controller": {"name": "lqr"}}')
-    sc = io.load_scenario(path)
-    assert sc == q.Scenario(trajectory=q.CircleHelix(radius_m=1.5), controller=q.LQRGains())
-    assert io.scenario_from_dict({}) == q.Scenario()
+    sc = files.load_scenario(path)
+    assert sc == q.Scenario(trajectory=q.CircleHelix(radius_m=1.5), gains=q.LQRGains())
+    assert files.scenario_from_dict({}) == q.Scenario()
 
 
 def test_save_load_and_the_summary_wrapper_reproduce_the_run(tmp_path):
-    sc = q.Scenario(trajectory=q.DiamondHelix(corner_m=1.1), controller=q.LQRGains.preset("tuned"),
+    sc = q.Scenario(trajectory=q.DiamondHelix(corner_m=1.1), gains=q.LQRGains.preset("tuned"),
                     config=q.SimConfig(outer_rate_hz=500.0), start_m=(0.05, 0.0, 0.0), stop_m=(1.0, 0.0, 0.0))
-    saved = io.save_scenario(tmp_path / "s.json", sc)
-    assert io.load_scenario(saved) == sc
+    saved = files.save_scenario(tmp_path / "s.json", sc)
+    assert files.load_scenario(saved) == sc
     r = q.simulate(sc)
     summary = r.summary()
     for key in ("controller", "trajectory", "start_m", "stop_m", "reason", "mse_m2", "iterations", "status"):
         assert key in summary  # the keys summaries always had
-    assert summary["quadsim_version"] == q.__version__ and summary["scenario"] == io.scenario_to_dict(sc)
+    assert summary["quadsim_version"] == q.__version__ and summary["scenario"] == files.scenario_to_dict(sc)
     wrapped = tmp_path / "summary.json"
-    wrapped.write_text(io.dumps_json(summary, indent=2))
-    again = q.simulate(io.load_scenario(wrapped))
+    wrapped.write_text(files.dumps_json(summary, indent=2))
+    again = q.simulate(files.load_scenario(wrapped))
     assert again.metrics == r.metrics and again.reason == r.reason
     np.testing.assert_array_equal(again.pos_m, r.pos_m)
 
@@ -114,8 +114,8 @@ BAD = [
 
 @pytest.mark.parametrize("d,message", BAD, ids=[m.split(":")[0] for _, m in BAD])
 def test_bad_fields_are_named(d, message):
-    with pytest.raises(io.FileErrors) as exc:
-        io.scenario_from_dict(d)
+    with pytest.raises(files.FileErrors) as exc:
+        files.scenario_from_dict(d)
     assert exc.value.errors == [message] and str(exc.value) == message
 
 
@@ -124,12 +124,12 @@ def test_a_consistent_pair_of_fields_is_not_an_error():
     d = {"config": {"physics_rate_hz": 2000.0, "sample_s": 0.0125, "outer_rate_hz": 500.0, "inner_rate_hz": 2000.0},
          "trajectory": {"name": "step", "step_time_s": 6.0, "duration_s": 8.0},
          "vehicle": {"thrust_min_frac": 0.5, "thrust_max_frac": 3.0}}
-    sc = io.scenario_from_dict(d)
+    sc = files.scenario_from_dict(d)
     assert sc.config.steps_per_sample == 25 and sc.trajectory.step_time_s == 6.0 and sc.vehicle.thrust_min_frac == 0.5
 
 
 def test_a_file_with_many_errors_lists_them_all(tmp_path, capsys):
-    good = io.scenario_to_dict(q.Scenario(controller=q.LQRGains()))
+    good = files.scenario_to_dict(q.Scenario(gains=q.LQRGains()))
     bad = dict(good, extra=1, start_m=[0.0, float("nan"), 0.0])
     bad["trajectory"] = dict(good["trajectory"], corner_m=-1.0, duration_s="8", foo=2)
     bad["controller"] = dict(good["controller"], q_diag=[1.0] * 11, r_diag=[1.0, -1.0, 1.0, 0.0], input_units="si")
@@ -153,22 +153,22 @@ def test_a_file_with_many_errors_lists_them_all(tmp_path, capsys):
         "scenario.config.max_time_s: must be <= 3600 s, got 1e+09",
         "scenario.start_m[1]: must be finite, got nan",
     ]
-    with pytest.raises(io.FileErrors) as exc:
-        io.scenario_from_dict(bad)
+    with pytest.raises(files.FileErrors) as exc:
+        files.scenario_from_dict(bad)
     assert exc.value.errors == expected
     assert str(exc.value) == f"{len(expected)} errors: " + "; ".join(expected)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"scenario": bad}))  # a summary-like wrapper is read the same way
     with pytest.raises(ValueError) as via_file:
-        io.load_scenario(path)
+        files.load_scenario(path)
     assert via_file.value.errors == expected
 
 
 def test_the_scenario_wide_rules_are_listed_with_the_other_errors():
     d = {"disturbance": {"latency_s": 0.0005, "turbulence": {"update_s": 0.0015}}, "start_m": [30, 0, 0],
          "vehicle": {"foo": 1}}
-    with pytest.raises(io.FileErrors) as e:
-        io.scenario_from_dict(d)
+    with pytest.raises(files.FileErrors) as e:
+        files.scenario_from_dict(d)
     errs = e.value.errors
     assert any(x.startswith("scenario.vehicle.foo: unknown field") for x in errs)
     assert any(x.startswith("scenario.start_m: (30, 0, 0) is 30 m from the reference") for x in errs)

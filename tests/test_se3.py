@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim.controllers import SE3Gains
 from quadsim.kernel.rotation import quat_to_rot, rot_to_quat
 from quadsim.kernel.se3_law import attitude_errors, desired_attitude, se3_law
+from quadsim.model.controllers import SE3Gains
 
 VEH = q.Vehicle()
 
@@ -68,7 +68,7 @@ def test_attitude_error_is_the_papers():
 
 
 def test_e_R_is_exactly_zero_in_a_hover():
-    r = q.simulate(q.Scenario(trajectory=q.Hover(duration_s=2.0), controller=SE3Gains(),
+    r = q.simulate(q.Scenario(trajectory=q.Hover(duration_s=2.0), gains=SE3Gains(),
                               config=q.SimConfig(max_time_s=3.0)))
     assert r.status == "reached_goal"
     for qq in r.quat_wb:
@@ -79,7 +79,7 @@ def test_e_R_is_exactly_zero_in_a_hover():
 
 
 def test_recovers_from_a_170_degree_roll_and_returns_to_its_hover_point():
-    sc = q.Scenario(trajectory=q.Hover(position_m=(0, 0, 1), duration_s=5.0), controller=SE3Gains(),
+    sc = q.Scenario(trajectory=q.Hover(position_m=(0, 0, 1), duration_s=5.0), gains=SE3Gains(),
                     initial_euler_rad=(math.radians(170.0), 0.0, 0.0), config=q.SimConfig(max_time_s=10.0))
     r = q.simulate(sc)
     assert r.status == "reached_goal", r.reason
@@ -96,7 +96,7 @@ def test_tracking_errors_decay_exponentially_from_an_offset_start():
     closed loop s² + kv s + kx predicts for the slower pole (a drag-free vehicle: drag would add
     damping the law does not cancel in a hover)."""
     g = SE3Gains(kx=(4.0, 4.0, 4.0), kv=(5.0, 5.0, 5.0))  # real poles: −1, −4
-    sc = q.Scenario(trajectory=q.Hover(position_m=(0, 0, 1), duration_s=8.0), controller=g, start_m=(0.3, 0, 1),
+    sc = q.Scenario(trajectory=q.Hover(position_m=(0, 0, 1), duration_s=8.0), gains=g, start_m=(0.3, 0, 1),
                     vehicle=q.Vehicle(drag_Nspm=(0.0, 0.0, 0.0)), config=q.SimConfig(max_time_s=8.0))
     r = q.simulate(sc)
     e = np.linalg.norm(r.error_m, axis=1)
@@ -110,7 +110,7 @@ def test_tracking_errors_decay_exponentially_from_an_offset_start():
 def test_preset_beats_the_report_pd_five_times_with_no_rotor_at_a_limit(traj):
     """The issue's target, on the report's diamond and on the circle from its own start."""
     pd = q.simulate(q.Scenario(trajectory=traj)).metrics
-    se3 = q.simulate(q.Scenario(trajectory=traj, controller=SE3Gains.preset("crazyflie"))).metrics
+    se3 = q.simulate(q.Scenario(trajectory=traj, gains=SE3Gains.preset("crazyflie"))).metrics
     assert se3.status == "reached_goal" and se3.rotor_limit_fraction == 0.0
     assert se3.mse_m2 <= pd.mse_m2 / 5.0
 

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim.batch import simulate_batch
-from quadsim.io import CSV_COLUMNS, result_table
+from quadsim.files import CSV_COLUMNS, result_table
 from quadsim.kernel.rotation import euler_zxy_from_quat
-from quadsim.metrics import mse_from_series
-from quadsim.reference import simulate_reference
-from quadsim.report import case_scenario
+from quadsim.simulation.batch import simulate_batch
+from quadsim.simulation.metrics import mse_from_series
+from quadsim.simulation.reference import simulate_reference
+from quadsim.studies.report import case_scenario
 
 REPORT_START = dict(start=(0.0, 0.0, 0.0), stop=(1.0, 0.0, 0.0))
 
@@ -117,7 +117,7 @@ def _extrema(s):
 
 def test_divergence_is_detected_and_keeps_the_partial_result():
     gains = q.PDGains(kp_pos=(60.0, 60.0, 18.5), kd_pos=(0.0, 0.0, 22.0))  # undamped, fast: unstable
-    r = q.simulate(q.Scenario(controller=gains, config=q.SimConfig(diverge_error_m=0.5)))
+    r = q.simulate(q.Scenario(gains=gains, config=q.SimConfig(diverge_error_m=0.5)))
     assert r.status == "diverged"
     assert 0 < len(r.t_s) < 900 and np.linalg.norm(r.error_m, axis=1).max() <= 0.5
     assert r.metrics.flight_time_s < 9.0
@@ -142,7 +142,7 @@ def test_divergence_is_detected_and_keeps_the_partial_result():
 
 def test_a_relay_lqr_on_a_9_m_step_diverges_saturated():
     """Table 2's LQR asks for ~7e3 N/m: a 9 m step drives every rotor to a limit, and it overshoots."""
-    r = q.simulate(q.Scenario(trajectory=q.Step(to_m=(9.0, 0.0, 0.0), step_time_s=1.0), controller=q.LQRGains()))
+    r = q.simulate(q.Scenario(trajectory=q.Step(to_m=(9.0, 0.0, 0.0), step_time_s=1.0), gains=q.LQRGains()))
     assert r.status == "diverged" and r.failure == "saturated"
     m = re.fullmatch(r"diverged at t = (\S+) s: rotors saturated \(at a limit in (\d+) % of the last second's "
                      r"samples\): the gains ask for more than the rotors can give; the tracking error then passed "
@@ -160,7 +160,7 @@ def test_no_position_feedback_on_x_drifts_out_of_the_bound():
     """x gains 0: the feedforward alone flies a 20 m diamond, drag holds the vehicle back, the x error
     grows steadily (no oscillation, rotors within limits) until it passes 10 m."""
     gains = q.PDGains(kp_pos=(0.0, 9.0, 18.5), kd_pos=(0.0, 7.0, 22.0))
-    r = q.simulate(q.Scenario(trajectory=q.DiamondHelix(length_m=20.0), controller=gains))
+    r = q.simulate(q.Scenario(trajectory=q.DiamondHelix(length_m=20.0), gains=gains))
     assert r.status == "diverged" and r.failure == "drift"
     t = r.metrics.n_samples * 0.01
     assert r.reason == (f"diverged at t = {t:.2f} s: left the 10 m bound around the reference "
@@ -173,7 +173,7 @@ def test_no_position_feedback_on_x_drifts_out_of_the_bound():
 def test_growing_oscillation_criterion_on_known_signals():
     """metrics.growing_oscillation: found in a growing sine (with seeded noise) at its period, never in
     a decaying or steady sine, a ramp or noise alone."""
-    from quadsim.metrics import growing_oscillation
+    from quadsim.simulation.metrics import growing_oscillation
 
     t = np.arange(0.0, 6.0, 0.01)
     rng = np.random.default_rng(7)
@@ -245,7 +245,7 @@ def test_a_yawed_reference_is_tracked_like_the_unyawed_one(ctrl, preset):
     """Yaw is a symmetry of the model: flying the diamond with ψ_T = 0.7 rad must track about as
     well as with ψ_T = 0 (the start is level at yaw 0, so the run first turns to 0.7 rad)."""
     yaw = 0.7
-    sc = q.Scenario(trajectory=q.DiamondHelix(yaw_rad=yaw), controller=q.default_gains(ctrl, preset))
+    sc = q.Scenario(trajectory=q.DiamondHelix(yaw_rad=yaw), gains=q.default_gains(ctrl, preset))
     r0 = q.simulate(sc.with_(trajectory=q.DiamondHelix()))
     r = q.simulate(sc)  # starts level at yaw 0: turns to 0.7 rad first
     assert r.status == "reached_goal"
@@ -266,7 +266,7 @@ def test_batch_equals_single_runs():
     starts = [(0.0, 0.0, 0.0), (0.1, -0.1, 0.0), (0.0, 0.2, 0.1)]
     b = simulate_batch(base, gains=gains, starts=starts)
     for g, s, m in zip(gains, starts, b.metrics, strict=True):
-        single = q.simulate(base.with_(controller=g, start_m=s)).metrics
+        single = q.simulate(base.with_(gains=g, start_m=s)).metrics
         assert m == single
     lq = simulate_batch(case_scenario("lqr", "tuned", "circle", None, None), gains=[q.LQRGains.preset("tuned")] * 2)
     assert lq.metrics[0] == lq.metrics[1] == run("lqr", "tuned", "circle").metrics
@@ -278,7 +278,7 @@ def test_batch_equals_single_runs():
 
 def test_compiled_and_plain_python_paths_agree(tmp_path, pd_diamond):
     code = ("import json, quadsim as q\n"
-            "from quadsim.report import case_scenario\n"
+            "from quadsim.studies.report import case_scenario\n"
             "r = q.simulate(case_scenario('pd', 'report', 'diamond', (0.0, 0.0, 0.0), (1.0, 0.0, 0.0)))\n"
             "print(json.dumps({'pos': r.pos_m.tolist(), 'mse': r.metrics.mse_m2, 'it': r.metrics.iterations}))\n")
     env = dict(os.environ, QUADSIM_NO_JIT="1")
@@ -306,8 +306,8 @@ def test_bad_scenarios_name_the_field():
         q.Scenario(start_m=(0.0, float("nan"), 0.0))
     with pytest.raises(ValueError, match="stop: expected 3 numbers"):
         q.Scenario(stop_m=(1.0, 2.0))
-    with pytest.raises(ValueError, match="controller: expected PDGains or LQRGains"):
-        q.Scenario(controller="pd")
+    with pytest.raises(ValueError, match="gains: expected PDGains or LQRGains"):
+        q.Scenario(gains="pd")
     with pytest.raises(ValueError, match="controller: unknown 'mpc'"):
         q.default_gains("mpc")
 
@@ -325,7 +325,7 @@ def test_kernel_cache_is_keyed_on_the_kernel_package_alone(tmp_path):
     kernel = tree / "kernel"
     before = source_digest(kernel)
     assert before == source_digest(KERNEL_DIR)
-    cli = tree / "cli.py"
+    cli = tree / "cli" / "main.py"
     cli.write_text(cli.read_text().replace("compile and cache the simulation kernel", "compile the kernel"))
     assert source_digest(kernel) == before  # outside the kernel: the same cache
     laws = kernel / "laws.py"
@@ -361,7 +361,7 @@ def test_compiled_code_reads_nothing_outside_the_kernel_package():
 def test_importing_quadsim_and_building_records_loads_no_numba():
     code = ("import sys, quadsim; quadsim.Scenario(); quadsim.PDGains(); quadsim.LQRGains.preset('tuned'); "
             "quadsim.SE3Gains(); quadsim.Vehicle().packed(); quadsim.Disturbance.preset('outdoor-light'); "
-            "quadsim.MinimumSnap(); quadsim.Scenario().initial_state(); import quadsim.io, quadsim.cli; "
+            "quadsim.MinimumSnap(); quadsim.Scenario().initial_state(); import quadsim.files, quadsim.cli; "
             "assert 'numba' not in sys.modules, 'numba loaded'; quadsim.simulate(); "
             "assert 'numba' in sys.modules; print('ok')")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)

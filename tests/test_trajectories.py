@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from quadsim.trajectories import (
+from quadsim.model.trajectories import (
     TRAJECTORIES,
     CircleHelix,
     DiamondHelix,

@@ -1,4 +1,4 @@
-"""Auto-tuning (quadsim.tune, `quadsim tune`) and sweeps on dask (quadsim.sweep, `quadsim sweep`):
+"""Auto-tuning (quadsim.studies.tune, `quadsim tune`) and sweeps on dask (quadsim.studies.sweep, `quadsim sweep`):
 seeded, reproducible, and identical wherever the runs go."""
 
 import json
@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import quadsim as q
-from quadsim import io
-from quadsim.batch import simulate_batch
+from quadsim import files
 from quadsim.cli import main
-from quadsim.sweep import DaskRunner, LocalRunner, parse_vary, sweep
-from quadsim.tune import DIVERGED_COST, costs, run_cost, search_space, tune
+from quadsim.simulation.batch import simulate_batch
+from quadsim.studies.sweep import DaskBackend, LocalBackend, parse_vary, sweep
+from quadsim.studies.tune import DIVERGED_COST, costs, run_cost, search_space, tune
 
 SHORT = q.SimConfig(max_time_s=12.0)
 
@@ -36,7 +36,7 @@ def test_cost_penalises_divergence_and_saturation():
     assert run_cost(good) == good.mse_m2
     lat = q.simulate(q.Scenario(disturbance=q.Disturbance(latency_s=0.02))).metrics  # saturating limit cycle
     assert run_cost(lat) == pytest.approx(lat.mse_m2 * (1 + 20 * lat.rotor_limit_fraction))
-    bad = q.simulate(q.Scenario(controller=q.PDGains(kd_att=(0.0, 0.0, 60.0)), config=SHORT)).metrics  # undamped
+    bad = q.simulate(q.Scenario(gains=q.PDGains(kd_att=(0.0, 0.0, 60.0)), config=SHORT)).metrics  # undamped
     assert bad.status == "diverged" and run_cost(bad) == DIVERGED_COST
 
 
@@ -46,7 +46,7 @@ def test_tune_improves_is_seeded_and_reports_a_reproducible_mse():
     b = tune(sc, budget=120, seed=3)
     assert a.best_gains == b.best_gains and a.history == b.history  # seeded: the same search
     assert 120 - 22 < a.evaluations <= 120 and a.best_cost < a.start_cost / 3  # whole generations of 22
-    assert a.best_mse_m2 == q.simulate(sc.with_(controller=a.best_gains)).metrics.mse_m2
+    assert a.best_mse_m2 == q.simulate(sc.with_(gains=a.best_gains)).metrics.mse_m2
     assert [h[1] for h in a.history] == sorted((h[1] for h in a.history), reverse=True)  # best so far
     r = tune(sc, budget=60, method="random", seed=3)
     assert r.evaluations == 60 and r.method == "random"  # random search uses the budget to the last run
@@ -63,7 +63,7 @@ def test_robust_objective_uses_common_random_numbers_and_stops_on_request():
                on_generation=calls.append)
     assert res.stopped and res.evaluations < 1000 and len(calls) == 2
     assert res.best_mse_m2 == pytest.approx(np.percentile(
-        simulate_batch(sc.with_(controller=res.best_gains), run_indices=range(4)).mse_m2, 95), rel=1e-12)
+        simulate_batch(sc.with_(gains=res.best_gains), run_indices=range(4)).mse_m2, 95), rel=1e-12)
 
 
 def test_bad_tuning_requests_name_the_field():
@@ -110,7 +110,7 @@ def test_sweep_grid_rows_and_files(tmp_path):
     assert list(res.columns["pd.kp_pos[0]"][::4]) == [4.0, 6.0, 8.0]
     g = q.PDGains(kp_pos=(6.0, 9.0, 18.5), kd_pos=(7.0, 7.0, 22.0))
     i = 6  # kp 6, kd 7, seed 0
-    assert res.columns["mse_m2"][i] == q.simulate(sc.with_(controller=g)).metrics.mse_m2
+    assert res.columns["mse_m2"][i] == q.simulate(sc.with_(gains=g)).metrics.mse_m2
     res.write(tmp_path / "r.parquet")
     import pyarrow.parquet as pq
 
@@ -135,14 +135,14 @@ def test_sweep_grid_rows_and_files(tmp_path):
 def test_a_local_dask_cluster_gives_the_in_process_results():
     sc = q.Scenario(config=SHORT, disturbance=q.Disturbance.preset("indoor"))
     vary = [parse_vary("pd.kp_pos[1]=5:13:5"), parse_vary("pd.kd_pos[1]=4:10:4")]
-    local = sweep(sc, vary, seeds=3, runner=LocalRunner())
-    runner = DaskRunner(workers=2, chunk=7)
+    local = sweep(sc, vary, seeds=3, backend=LocalBackend())
+    backend = DaskBackend(workers=2, chunk=7)
     try:
-        assert len(runner.client.scheduler_info()["workers"]) == 2
-        remote = sweep(sc, vary, seeds=3, runner=runner)
-        mc = q.montecarlo(sc, runs=10, runner=runner)
+        assert len(backend.client.scheduler_info()["workers"]) == 2
+        remote = sweep(sc, vary, seeds=3, backend=backend)
+        mc = q.montecarlo(sc, runs=10, backend=backend)
     finally:
-        runner.close()
+        backend.close()
     for k in local.columns:
         np.testing.assert_array_equal(local.columns[k], remote.columns[k])
     np.testing.assert_array_equal(mc.mse_m2, q.montecarlo(sc, runs=10).mse_m2)
@@ -181,7 +181,7 @@ def test_sweep_through_a_separate_scheduler_and_worker(tmp_path):
         head, row = rows[0].split(","), rows[4].split(",")  # kp 7, seed 1
         assert row[head.index("pd.kp_pos[0]")] == "7.0" and row[head.index("seed")] == "1"
         gains = tmp_path / "g.toml"
-        gains.write_text(io.gains_to_toml(q.PDGains(kp_pos=(7.0, 9.0, 18.5))))
+        gains.write_text(files.gains_to_toml(q.PDGains(kp_pos=(7.0, 9.0, 18.5))))
         p = subprocess.run([sys.executable, "-m", "quadsim", "run", "--gains", str(gains), "--disturbance", "indoor",
                             "--max-time", "12", "--run-index", "1", "--json"], capture_output=True, text=True,
                            timeout=300)

@@ -1,5 +1,5 @@
 """Compiled controller dispatch: the one place where the kernel's integer controller id meets the
-laws (every other layer reads the registry in `quadsim.controllers`).
+laws (every other layer reads the registry in `quadsim.model.controllers`).
 
 The controller sees the measured rigid-body state m (13-tuple) = (p_w [m], v_w [m/s], q_wb
 (w, x, y, z), ω_b = (p, q, r) [rad/s]) and the reference table ref (N, REF_COLS) of

@@ -104,7 +104,7 @@ def _noisy(m, noise, state, inc):
 @jit(inline=True)
 def goal_reached(x, stop, pos_tol, vel_tol) -> bool:
     """The goal test (after an iteration): ‖p − stop‖ < pos_tol [m] and ‖v‖ < vel_tol [m/s], for a
-    state x (array or tuple). Shared by the kernel and quadsim.reference."""
+    state x (array or tuple). Shared by the kernel and quadsim.simulation.reference."""
     dx, dy, dz = x[0] - stop[0], x[1] - stop[1], x[2] - stop[2]
     speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
     return math.sqrt(dx * dx + dy * dy + dz * dz) < pos_tol and speed < vel_tol

@@ -1,6 +1,6 @@
 """Field metadata for the model's records: what a field means, in which unit, within which range,
 from which choices. The CLI's options and the help texts are generated from it (see
-`quadsim.disturbance.Turbulence`, whose every field `quadsim run --turbulence-param` sets)."""
+`quadsim.model.disturbance.Turbulence`, whose every field `quadsim run --turbulence-param` sets)."""
 
 from __future__ import annotations
 

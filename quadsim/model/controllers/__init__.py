@@ -2,13 +2,14 @@
 
 Every controller is one registry entry (`registry.ControllerSpec`): a gains record whose fields
 carry units and ranges, with an integer id for the compiled dispatch (`quadsim.kernel.laws`), `packed()` (the
-kernel's flat gain vector), `to_dict()` (the TOML gains format; `quadsim.io` reads it back,
+kernel's flat gain vector), `to_dict()` (the TOML gains format; `quadsim.files` reads it back,
 checking every field) and its presets. Registered here: pd, lqr, se3.
 """
 
-from quadsim.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
-from quadsim.controllers.pd import PDGains
-from quadsim.controllers.registry import (
+from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS
+from quadsim.model.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
+from quadsim.model.controllers.pd import PDGains
+from quadsim.model.controllers.registry import (
     REGISTRY,
     ControllerSpec,
     gain_fields,
@@ -17,8 +18,7 @@ from quadsim.controllers.registry import (
     spec_of,
     with_entries,
 )
-from quadsim.controllers.se3 import SE3Gains
-from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS
+from quadsim.model.controllers.se3 import SE3Gains
 
 register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"), label="PD",
                         link=(("kp_att", (0, 1)), ("kd_att", (0, 1)))))

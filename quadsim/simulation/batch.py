@@ -9,11 +9,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim import kernel
-from quadsim.disturbance import rng_stream
 from quadsim.kernel.jit import worker_threads
 from quadsim.kernel.layout import N_ACC, N_STATE, no_recorder
-from quadsim.metrics import Metrics
-from quadsim.simulate import Scenario, check_start, kernel_args
+from quadsim.model.disturbance import rng_stream
+from quadsim.simulation.metrics import Metrics
+from quadsim.simulation.simulate import Scenario, check_start, kernel_args
 
 
 class RunArrays:
@@ -73,13 +73,13 @@ def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None
     n = lengths.pop() if lengths else 1
     if n == 0:
         raise ValueError("batch: no runs given")
-    gains_list = list(gains) if gains is not None else [base.controller] * n
+    gains_list = list(gains) if gains is not None else [base.gains] * n
     if any(type(g) is not type(gains_list[0]) for g in gains_list):
         raise ValueError("gains: every run of a batch must use the same controller type")
-    first = base.with_(controller=gains_list[0])
+    first = base.with_(gains=gains_list[0])
     args = kernel_args(first)
     psi0 = first.trajectory.initial_yaw_rad
-    gains_rows = np.array([g.packed(base.controller_vehicle, design_yaw_rad=psi0) for g in gains_list])
+    gains_rows = np.array([g.packed(base.design_vehicle, design_yaw_rad=psi0) for g in gains_list])
     start_rows = _points("starts", starts, n, base.start)
     if starts is not None:  # as Scenario.start_m: a start beyond the divergence bound would end at once
         for i, p in enumerate(start_rows):

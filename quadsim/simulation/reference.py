@@ -20,7 +20,7 @@ from quadsim.kernel.dynamics import actuate, derivative, rotor_speed, same_vehic
 from quadsim.kernel.laws import controller_inner, controller_outer
 from quadsim.kernel.layout import N_STATE
 from quadsim.kernel.loop import goal_reached, measurement
-from quadsim.simulate import Scenario
+from quadsim.simulation.simulate import Scenario
 
 
 @dataclass(frozen=True)
@@ -39,11 +39,11 @@ class ReferenceRun:
 def continuous_rhs(scenario: Scenario):
     """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
     veh = scenario.vehicle.packed()
-    veh_model = scenario.controller_vehicle.packed()
+    veh_model = scenario.design_vehicle.packed()
     same = same_vehicle(veh, veh_model)  # the kernel's test
     psi0 = scenario.trajectory.initial_yaw_rad
-    gains = scenario.controller.packed(scenario.controller_vehicle, design_yaw_rad=psi0)
-    ctrl = scenario.controller.ctrl_id
+    gains = scenario.gains.packed(scenario.design_vehicle, design_yaw_rad=psi0)
+    ctrl = scenario.gains.ctrl_id
     traj = scenario.trajectory
     lag = scenario.vehicle.motor_lag_per_s is not None
     out = np.empty(N_STATE)

@@ -29,9 +29,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from quadsim import _validate as v
-from quadsim.fields import spec
 from quadsim.kernel.layout import N_TURB
+from quadsim.model import _validate as v
+from quadsim.model.fields import spec
 
 FT = 0.3048  # m
 KT = 0.514444  # m/s

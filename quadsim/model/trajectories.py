@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadsim import _validate as v
+from quadsim.model import _validate as v
 
 YAW_MODES = ("constant", "velocity")
 _MOVING_MPS = 0.05  # below this horizontal speed the "velocity" yaw holds the last moving heading
@@ -311,7 +311,7 @@ class FigureEight(Trajectory):
 @dataclass(frozen=True)
 class MinimumSnap(Trajectory):
     """Minimum-snap path through waypoints (k, 3) [m]: 7th-order polynomial pieces, continuous to
-    snap, passing waypoint i at its knot time (quadsim.minsnap). Segment times are allocated by
+    snap, passing waypoint i at its knot time (quadsim.model.minsnap). Segment times are allocated by
     distance from a total duration_s, or from an average speed_mps when that is given (it then
     overrides duration_s). The ends have the given velocities [m/s] (rest to rest by default)
     with zero acceleration and jerk."""
@@ -329,7 +329,7 @@ class MinimumSnap(Trajectory):
     title = "minimum-snap"
 
     def __post_init__(self):
-        from quadsim import minsnap
+        from quadsim.model import minsnap
 
         pts = minsnap.check_waypoints(self.waypoints)
         object.__setattr__(self, "waypoints", tuple(tuple(float(c) for c in p) for p in pts))
@@ -353,7 +353,7 @@ class MinimumSnap(Trajectory):
         return np.concatenate([[0.0], np.cumsum(self._pieces[1])])
 
     def _flat(self, t):
-        from quadsim import minsnap
+        from quadsim.model import minsnap
 
         coeffs, times = self._pieces
         d = minsnap.evaluate(coeffs, times, t, order=4)

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadsim.batch import RunArrays, simulate_batch
-from quadsim.metrics import Metrics
-from quadsim.simulate import Result, Scenario, simulate
+from quadsim.simulation.batch import RunArrays, simulate_batch
+from quadsim.simulation.metrics import Metrics
+from quadsim.simulation.simulate import Result, Scenario, simulate
 
 MAX_RUNS = 1_000_000
 
@@ -67,11 +67,11 @@ class MonteCarloResult(RunArrays):
 
 
 def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, keep: int = 0,
-               threads: int | None = None, runner=None) -> MonteCarloResult:
+               threads: int | None = None, backend=None) -> MonteCarloResult:
     """Fly `scenario` `runs` times (run indices 0 … runs−1) under the random streams of `seed`
     (default: the scenario's disturbance seed). keep: how many runs (the first ones) to re-fly with
-    their full paths. threads: worker threads (default: all cores). runner: where the runs go
-    (quadsim.sweep: e.g. a DaskRunner; default: this process)."""
+    their full paths. threads: worker threads (default: all cores). backend: where the runs go
+    (quadsim.studies.sweep: e.g. a DaskBackend; default: this process)."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     for name, value, lo in (("runs", runs, 1), ("keep", keep, 0)):
@@ -81,10 +81,10 @@ def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, 
         raise ValueError(f"keep: at most runs ({runs}), got {keep}")
     sc = scenario if seed is None else scenario.with_(disturbance=scenario.disturbance.with_(seed=seed))
     t0 = time.perf_counter()
-    if runner is None:
+    if backend is None:
         metrics = simulate_batch(sc, run_indices=range(int(runs)), threads=threads).metrics
     else:
-        metrics = tuple(runner.metrics(sc, [sc.controller] * int(runs), list(range(int(runs)))))
+        metrics = tuple(backend.metrics(sc, [sc.gains] * int(runs), list(range(int(runs)))))
     wall = time.perf_counter() - t0
     paths = {i: simulate(sc, run_index=i) for i in range(int(keep))}
     return MonteCarloResult(scenario=sc, metrics=metrics, paths=paths, wall_s=wall)

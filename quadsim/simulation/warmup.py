@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import threading
 
-from quadsim.params import SimConfig
+from quadsim.model.config import SimConfig
 
 _lock = threading.Lock()
 _done: set[str] = set()
@@ -18,13 +18,13 @@ def warm_up(*, batch: bool = True) -> None:
     with _lock:
         if _done.issuperset(parts):
             return
-        from quadsim.batch import simulate_batch
-        from quadsim.controllers import LQRGains, PDGains
-        from quadsim.simulate import Scenario, simulate
+        from quadsim.model.controllers import LQRGains, PDGains
+        from quadsim.simulation.batch import simulate_batch
+        from quadsim.simulation.simulate import Scenario, simulate
 
         cfg = SimConfig(max_time_s=0.05)
         for gains in (PDGains(), LQRGains.preset("tuned")):
-            sc = Scenario(controller=gains, config=cfg)
+            sc = Scenario(gains=gains, config=cfg)
             simulate(sc)
             if batch:
                 simulate_batch(sc, gains=[gains])

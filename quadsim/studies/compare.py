@@ -3,7 +3,7 @@ comparison): the same trajectory, vehicle, world, start and random streams; only
 and its gains differ.
 
     >>> import quadsim
-    >>> from quadsim.compare import compare
+    >>> from quadsim.studies.compare import compare
     >>> c = compare(quadsim.Scenario(trajectory=quadsim.DiamondHelix()))
     >>> print(c.markdown())
 """
@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from quadsim.controllers import REGISTRY, label_of, spec_of
-from quadsim.serialize import scenario_to_dict
-from quadsim.simulate import Result, Scenario, simulate
+from quadsim.model.controllers import REGISTRY, label_of, spec_of
+from quadsim.simulation.serialize import scenario_to_dict
+from quadsim.simulation.simulate import Result, Scenario, simulate
 
 COLUMNS = (("controller", "controller", ""), ("status", "status", ""), ("mse_m2", "MSE", "m²"),
            ("max_error_m", "max error", "m"), ("rotor_limit_pct", "rotor at limit", "%"),
@@ -44,7 +44,7 @@ class Comparison:
         """JSON-ready: the rows and the shared scenario (with the first controller's gains)."""
         first = next(iter(self.results.values()))
         return {"rows": self.rows(), "scenario": scenario_to_dict(first.scenario),
-                "gains": {name: r.scenario.controller.to_dict() for name, r in self.results.items()}}
+                "gains": {name: r.scenario.gains.to_dict() for name, r in self.results.items()}}
 
     def markdown(self) -> str:
         """The metrics table as Markdown (the CLI and the app print it)."""
@@ -77,10 +77,10 @@ def scenarios(scenario: Scenario, controllers=None, gains: dict | None = None) -
             raise ValueError(f"controllers: {name!r} is given twice")
         g = gains.get(name)
         if g is None:
-            g = scenario.controller if scenario.controller.name == name else spec.preset(spec.presets[-1])
+            g = scenario.gains if scenario.gains.name == name else spec.preset(spec.presets[-1])
         elif not isinstance(g, spec.gains):
             raise ValueError(f"gains.{name}: expected {spec.gains.__name__}, got {type(g).__name__}")
-        out[name] = scenario.with_(controller=g)
+        out[name] = scenario.with_(gains=g)
     return out
 
 

@@ -67,8 +67,8 @@ def _angles_deg(text: str):
 
 
 def _add_scenario_args(run) -> None:
-    from quadsim.controllers import CONTROLLERS, REGISTRY
-    from quadsim.trajectories import TRAJECTORIES
+    from quadsim.model.controllers import CONTROLLERS, REGISTRY
+    from quadsim.model.trajectories import TRAJECTORIES
 
     run.add_argument("--scenario", metavar="FILE",
                      help="fly the scenario of a JSON file (a scenario file, `run --json` output, run.json or the "
@@ -102,8 +102,8 @@ def _add_scenario_args(run) -> None:
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
-    from quadsim.disturbance import PRESETS, W20_KT, Disturbance, Turbulence
-    from quadsim.fields import describe, specs
+    from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Turbulence
+    from quadsim.model.fields import describe, specs
 
     d = run.add_argument_group("disturbances (default: calm; options override the preset and the gains file's "
                                "[disturbance] table)")
@@ -155,16 +155,16 @@ def _add_cluster_args(p) -> None:
     p.add_argument("--chunk", type=_nonneg_int, default=256, metavar="RUNS", help="runs per dask task (default 256)")
 
 
-def _runner(ns):
-    from quadsim.sweep import runner_of
+def _backend(ns):
+    from quadsim.studies.sweep import backend_of
 
     if ns.workers == 0 or ns.chunk == 0:
         raise _UsageError("--workers and --chunk: must be ≥ 1")
-    return runner_of(scheduler=ns.scheduler, workers=ns.workers, chunk=ns.chunk)
+    return backend_of(scheduler=ns.scheduler, workers=ns.workers, chunk=ns.chunk)
 
 
 def _names(text: str) -> list[str]:
-    from quadsim.controllers import REGISTRY
+    from quadsim.model.controllers import REGISTRY
 
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in REGISTRY]
@@ -199,7 +199,7 @@ def _turbulence_params(turbulence, pairs):
     """turbulence with the --turbulence-param KEY=VALUE pairs applied (the fields of its `spec`s)."""
     import dataclasses
 
-    from quadsim.fields import parse_value, specs
+    from quadsim.model.fields import parse_value, specs
 
     known = {f.name: f for f in specs(turbulence)}
     changes = {}
@@ -215,7 +215,7 @@ def _turbulence_params(turbulence, pairs):
 
 def _disturbance(ns, base):
     """The Disturbance of the options over `base` (the gains file's table, or calm)."""
-    from quadsim.disturbance import Disturbance, Gust, Turbulence
+    from quadsim.model.disturbance import Disturbance, Gust, Turbulence
 
     d = Disturbance.preset(ns.disturbance) if ns.disturbance else base
     changes = {}
@@ -240,8 +240,8 @@ def _disturbance(ns, base):
 
 
 def _build_parser() -> _Parser:
-    from quadsim.controllers import CONTROLLERS
-    from quadsim.tune import METHODS, OBJECTIVES
+    from quadsim.model.controllers import CONTROLLERS
+    from quadsim.studies.tune import METHODS, OBJECTIVES
 
     p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR, SE(3)).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -326,20 +326,21 @@ def _build_parser() -> _Parser:
 
 
 def _scenario(ns):
-    from quadsim import io
-    from quadsim.controllers import default_gains
-    from quadsim.params import SimConfig, Vehicle
-    from quadsim.simulate import Scenario
+    from quadsim import files
+    from quadsim.model.config import SimConfig
+    from quadsim.model.controllers import default_gains
+    from quadsim.model.vehicle import Vehicle
+    from quadsim.simulation.simulate import Scenario
 
     if ns.scenario:
         given = [opt for attr, opt in _SCENARIO_OPTIONS if getattr(ns, attr) not in (None, False, [])]
         if given:
             raise _UsageError(f"--scenario: cannot be combined with {', '.join(given)} "
                               "(the file defines the whole scenario)")
-        return io.load_scenario(ns.scenario)
+        return files.load_scenario(ns.scenario)
     base_disturbance = base_traj = None
     if ns.gains:
-        gains, base_disturbance, base_traj = io.load_gains_file(ns.gains, controller=ns.controller)
+        gains, base_disturbance, base_traj = files.load_gains_file(ns.gains, controller=ns.controller)
     else:
         gains = default_gains(ns.controller or "pd", ns.preset)
     rate = 1000.0 if ns.physics_rate is None else ns.physics_rate
@@ -352,19 +353,19 @@ def _scenario(ns):
     if any(e is not None for e in errors.values()):  # the model is the nominal vehicle, the plant differs
         model, vehicle = vehicle, vehicle.with_errors(**{k: e or 0.0 for k, e in errors.items()})
     traj = _trajectory(ns, base_traj)
-    from quadsim.disturbance import Disturbance
+    from quadsim.model.disturbance import Disturbance
 
     dist = _disturbance(ns, base_disturbance or Disturbance())
-    return Scenario(trajectory=traj, controller=gains, vehicle=vehicle, config=cfg,
-                    start_m=ns.start, stop_m=ns.stop, model=model, disturbance=dist,
+    return Scenario(trajectory=traj, gains=gains, vehicle=vehicle, config=cfg,
+                    start_m=ns.start, stop_m=ns.stop, controller_vehicle=model, disturbance=dist,
                     initial_euler_rad=ns.initial_euler_deg, initial_velocity_mps=ns.initial_velocity)
 
 
 def _trajectory(ns, base):
     """The trajectory of --trajectory, --waypoints and --traj-param, over the gains file's
     [trajectory] (`base`, used when --trajectory is not given)."""
-    from quadsim.serialize import fields_dict
-    from quadsim.trajectories import make_trajectory
+    from quadsim.model.trajectories import make_trajectory
+    from quadsim.simulation.serialize import fields_dict
 
     name = ns.trajectory
     if ns.waypoints is not None:
@@ -382,15 +383,15 @@ def _trajectory(ns, base):
 
 
 def _cmd_run(ns) -> int:
-    from quadsim import io
-    from quadsim.simulate import simulate
+    from quadsim import files
+    from quadsim.simulation.simulate import simulate
 
     result = simulate(_scenario(ns), run_index=ns.run_index)
     if ns.csv:
-        io.write_csv(result, ns.csv)
+        files.write_csv(result, ns.csv)
     s = result.summary()
     if ns.json:
-        print(io.dumps_json(s))
+        print(files.dumps_json(s))
     else:
         m = result.metrics
         print(f"{s['controller']} on {s['trajectory']}: {result.reason}")
@@ -407,23 +408,23 @@ def _cmd_run(ns) -> int:
 
 
 def _cmd_montecarlo(ns) -> int:
-    from quadsim import io
-    from quadsim.montecarlo import montecarlo
+    from quadsim import files
+    from quadsim.studies.montecarlo import montecarlo
 
     if ns.threads is not None and ns.threads < 1:
         raise ValueError(f"threads: must be ≥ 1, got {ns.threads}")
-    from quadsim.sweep import LocalRunner
+    from quadsim.studies.sweep import LocalBackend
 
     sc = _scenario(ns)
-    runner = _runner(ns)
+    backend = _backend(ns)
     try:
         mc = montecarlo(sc, runs=ns.runs, threads=ns.threads,
-                        runner=None if isinstance(runner, LocalRunner) else runner)
+                        backend=None if isinstance(backend, LocalBackend) else backend)
     finally:
-        runner.close()
+        backend.close()
     s = mc.summary()
     if ns.json:
-        print(io.dumps_json(s))
+        print(files.dumps_json(s))
     else:
         print(f"{s['runs']} runs, seed {s['seed']}: MSE mean {s['mse_m2_mean']:.5f}, median {s['mse_m2_median']:.5f}, "
               f"p95 {s['mse_m2_p95']:.5f}, max {s['mse_m2_max']:.5f} m²")
@@ -435,15 +436,15 @@ def _cmd_montecarlo(ns) -> int:
 def _cmd_export(ns) -> int:
     from pathlib import Path
 
-    from quadsim import io
-    from quadsim.figures import save_report_figures
-    from quadsim.simulate import simulate
+    from quadsim import files
+    from quadsim.files.figures import save_report_figures
+    from quadsim.simulation.simulate import simulate
 
     result = simulate(_scenario(ns))
     out = Path(ns.out)
     paths = save_report_figures(result, out, dpi=ns.dpi)
-    (out / "run.json").write_text(io.dumps_json(result.summary(), indent=1) + "\n", encoding="utf-8")
-    paths += [out / "run.json", io.write_csv(result, out / "run.csv")]
+    (out / "run.json").write_text(files.dumps_json(result.summary(), indent=1) + "\n", encoding="utf-8")
+    paths += [out / "run.json", files.write_csv(result, out / "run.csv")]
     print(f"{result.reason}; MSE {result.metrics.mse_m2:.5f} m²")
     for p in paths:
         print(f"  wrote {p}")
@@ -453,26 +454,26 @@ def _cmd_export(ns) -> int:
 def _cmd_compare(ns) -> int:
     from pathlib import Path
 
-    from quadsim import io
-    from quadsim.compare import compare
+    from quadsim import files
+    from quadsim.studies.compare import compare
 
     if ns.controller is not None:
         raise _UsageError("--controller: compare flies --controllers (a list); give the gains with --gains")
     c = compare(_scenario(ns), controllers=ns.controllers)
     doc = c.to_dict()
     if ns.out:
-        from quadsim.figures import figure_comparison
+        from quadsim.files.figures import figure_comparison
 
         out = Path(ns.out)
         try:
             out.mkdir(parents=True, exist_ok=True)
             figure_comparison(c).savefig(out / "comparison.png", dpi=ns.dpi, format="png")
-            (out / "comparison.json").write_text(io.dumps_json(doc, indent=1) + "\n", encoding="utf-8")
+            (out / "comparison.json").write_text(files.dumps_json(doc, indent=1) + "\n", encoding="utf-8")
         except OSError as exc:
             raise ValueError(f"out: cannot write into {ns.out}: {exc.strerror or exc}") from None
         doc["files"] = [str(out / "comparison.png"), str(out / "comparison.json")]
     if ns.json:
-        print(io.dumps_json(doc))
+        print(files.dumps_json(doc))
     else:
         print(c.markdown())
         for f in doc.get("files", []):
@@ -481,7 +482,7 @@ def _cmd_compare(ns) -> int:
 
 
 def _cmd_analyze(ns) -> int:
-    from quadsim import io
+    from quadsim import files
     from quadsim.analysis import analyze, margins_under_errors
 
     sc = _scenario(ns)
@@ -491,7 +492,7 @@ def _cmd_analyze(ns) -> int:
     if em is not None:
         doc["under_errors"] = em.to_dict()
     if ns.json:
-        print(io.dumps_json(doc))
+        print(files.dumps_json(doc))
     else:
         print(a.format_table())
         if em is not None:
@@ -500,8 +501,8 @@ def _cmd_analyze(ns) -> int:
 
 
 def _cmd_tune(ns) -> int:
-    from quadsim import io
-    from quadsim.tune import tune
+    from quadsim import files
+    from quadsim.studies.tune import tune
 
     sc = _scenario(ns)
     if ns.objective != "nominal" and sc.disturbance.calm:
@@ -525,26 +526,26 @@ def _cmd_tune(ns) -> int:
 
     import signal
 
-    runner = _runner(ns)
+    backend = _backend(ns)
     old = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))  # Ctrl-C: stop, keep the best so far
     try:
         res = tune(sc, objective=ns.objective, budget=ns.budget, runs=ns.runs, seed=ns.tune_seed, method=ns.method,
-                   on_generation=progress, should_stop=stop, runner=runner)
+                   on_generation=progress, should_stop=stop, backend=backend)
     finally:
         signal.signal(signal.SIGINT, old)
-        runner.close()
+        backend.close()
         if bar is not None:
             bar.close()
     doc = res.summary()
     if ns.output:
         from pathlib import Path
 
-        io.save_gains(res.best_gains, ns.output, trajectory=sc.trajectory, disturbance=sc.disturbance)
+        files.save_gains(res.best_gains, ns.output, trajectory=sc.trajectory, disturbance=sc.disturbance)
         whole = Path(ns.output).with_suffix(".scenario.json")
-        io.save_scenario(whole, sc.with_(controller=res.best_gains))
+        files.save_scenario(whole, sc.with_(gains=res.best_gains))
         doc["output"], doc["scenario_file"] = ns.output, str(whole)
     if ns.json:
-        print(io.dumps_json(doc))
+        print(files.dumps_json(doc))
     else:
         how = " (stopped early)" if res.stopped else ""
         print(f"{res.method} {res.objective}: best {res.best_cost:.4e} m² (start {res.start_cost:.4e}), "
@@ -559,8 +560,8 @@ def _cmd_tune(ns) -> int:
 def _cmd_sweep(ns) -> int:
     import signal
 
-    from quadsim import io
-    from quadsim.sweep import parse_vary, sweep
+    from quadsim import files
+    from quadsim.studies.sweep import parse_vary, sweep
 
     if not ns.vary:
         raise _UsageError("--vary: give at least one FIELD=LO:HI:N")
@@ -584,21 +585,21 @@ def _cmd_sweep(ns) -> int:
             bar.update(done - bar.n)
 
     interrupted = []
-    runner = _runner(ns)
+    backend = _backend(ns)
     old = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))  # Ctrl-C: cancel, keep the runs done
     try:
-        res = sweep(sc, vary, seeds=ns.seeds, random=ns.random, sample_seed=ns.sample_seed, runner=runner,
+        res = sweep(sc, vary, seeds=ns.seeds, random=ns.random, sample_seed=ns.sample_seed, backend=backend,
                     on_progress=progress, should_stop=lambda: bool(interrupted))
     finally:
         signal.signal(signal.SIGINT, old)
-        runner.close()
+        backend.close()
         if bar is not None:
             bar.close()
     res.write(ns.out)
     doc = res.summary()
     doc["out"] = ns.out
     if ns.json:
-        print(io.dumps_json(doc))
+        print(files.dumps_json(doc))
     else:
         how = " (stopped early)" if res.stopped else ""
         print(f"{res.runs} runs in {res.wall_s:.2f} s ({doc['runs_per_s'] or 0:.0f} runs/s){how}; wrote {ns.out}")
@@ -610,19 +611,19 @@ def _cmd_sweep(ns) -> int:
 
 
 def _cmd_gains(ns) -> int:
-    from quadsim import io
-    from quadsim.controllers import default_gains
+    from quadsim import files
+    from quadsim.model.controllers import default_gains
 
     gains = default_gains(ns.controller, ns.preset)
     if ns.output:
-        io.save_gains(gains, ns.output)
+        files.save_gains(gains, ns.output)
     else:
-        sys.stdout.write(io.gains_to_toml(gains))
+        sys.stdout.write(files.gains_to_toml(gains))
     return 0
 
 
 def _cmd_table(ns) -> int:
-    from quadsim.report import reproduce_table, table_markdown
+    from quadsim.studies.report import reproduce_table, table_markdown
 
     rows = reproduce_table()
     print(json.dumps(rows, indent=1) if ns.json else table_markdown(rows))
@@ -632,7 +633,7 @@ def _cmd_table(ns) -> int:
 def _cmd_warmup(ns) -> int:
     import time
 
-    from quadsim.warmup import warm_up
+    from quadsim.simulation.warmup import warm_up
 
     t0 = time.perf_counter()
     warm_up()

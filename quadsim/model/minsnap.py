@@ -14,7 +14,7 @@ from math import factorial
 
 import numpy as np
 
-from quadsim._validate import _short, positive, vector
+from quadsim.model._validate import _short, positive, vector
 
 DEGREE = 7
 N_COEFF = DEGREE + 1

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from quadsim._validate import declared_fields
+from quadsim.model._validate import declared_fields
 
 
 def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "lin", labels: tuple = (),
@@ -54,7 +54,7 @@ class ControllerSpec:
     gains: type
     presets: tuple[str, ...]
     link: tuple = ()
-    tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.tune)
+    tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.studies.tune)
     label: str = ""  # the short display name (PD, LQR, SE(3)); default: the name in capitals
 
     def preset(self, name: str | None = None):

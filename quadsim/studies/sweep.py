@@ -6,9 +6,9 @@ index) over a product grid of ranges (`Vary`) or random samples inside them, eac
 `seeds` random streams (run indices 0 … seeds−1). Results: one row per run, with the swept
 values, the seed and the metrics (`SweepResult.write` → Parquet or CSV).
 
-Where the runs go (`Runner`):
-    LocalRunner     this process: compiled batches on all cores (numba prange)
-    DaskRunner      a dask.distributed Client: a LocalCluster of worker processes on this machine,
+Where the runs go (the backend):
+    LocalBackend     this process: compiled batches on all cores (numba prange)
+    DaskBackend      a dask.distributed Client: a LocalCluster of worker processes on this machine,
                     or an existing cluster by its scheduler address. Tasks are chunks of
                     `chunk` runs (hundreds: one task costs a few ms of scheduling); each worker
                     runs its chunk single-threaded. Workers warm the numba cache once, one at a
@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.batch import simulate_batch
-from quadsim.controllers import gain_fields, spec_of, with_entries
 from quadsim.extras import require
-from quadsim.metrics import Metrics
-from quadsim.simulate import Scenario
+from quadsim.model.controllers import gain_fields, spec_of, with_entries
+from quadsim.simulation.batch import simulate_batch
+from quadsim.simulation.metrics import Metrics
+from quadsim.simulation.simulate import Scenario
 
 METRIC_COLUMNS = ("status", "mse_m2", "rmse_m", "max_error_m", "final_error_m", "rotor_limit_fraction",
                   "flight_time_s", "iterations", "control_effort_N2s")
@@ -40,10 +40,10 @@ _FIELD = re.compile(r"^(?:(\w+)\.)?(\w+)\[(\d+)\]$")
 MAX_SWEEP_RUNS = 2_000_000
 
 
-# ------------------------------------------------------------------------------------------ runners
+# ------------------------------------------------------------------------------------------ backends
 
 
-class LocalRunner:
+class LocalBackend:
     """Runs batches in this process (all cores unless threads is given)."""
 
     def __init__(self, threads: int | None = None):
@@ -74,7 +74,7 @@ def _warm_worker() -> str:
     """On a dask worker: compile or load the kernel, one worker of the cluster at a time."""
     from distributed import Lock  # on a dask worker: the extra is there
 
-    from quadsim.warmup import warm_up
+    from quadsim.simulation.warmup import warm_up
 
     with Lock("quadsim-numba-cache"):
         warm_up()
@@ -85,7 +85,7 @@ def _run_chunk(scenario: Scenario, gains: list, run_indices: list) -> list[Metri
     return list(simulate_batch(scenario, gains=gains, run_indices=run_indices, threads=1).metrics)
 
 
-class DaskRunner:
+class DaskBackend:
     """Runs chunks of `chunk` runs as dask tasks on `client` (a distributed.Client). With
     `scheduler` (an address, "tcp://host:port") it connects to an existing cluster; with neither,
     it starts a LocalCluster of `workers` single-threaded processes (default: the cores)."""
@@ -131,7 +131,7 @@ class DaskRunner:
     def metrics(self, scenario: Scenario, gains: Sequence, run_indices: Sequence[int], *,
                 on_progress: Callable[[int], None] | None = None,
                 should_stop: Callable[[], bool] | None = None) -> list[Metrics]:
-        """As LocalRunner.metrics, as one task per chunk; a stop request cancels the tasks not yet
+        """As LocalBackend.metrics, as one task per chunk; a stop request cancels the tasks not yet
         done and returns the chunks finished before it, in order, up to the first missing one."""
         from distributed import as_completed
 
@@ -163,12 +163,12 @@ class DaskRunner:
                 self._cluster.close()
 
 
-def runner_of(*, scheduler: str | None = None, workers: int | None = None, threads: int | None = None,
+def backend_of(*, scheduler: str | None = None, workers: int | None = None, threads: int | None = None,
               chunk: int = 256):
-    """LocalRunner unless a scheduler address or a worker count is given (then a DaskRunner)."""
+    """LocalBackend unless a scheduler address or a worker count is given (then a DaskBackend)."""
     if scheduler is None and workers is None:
-        return LocalRunner(threads)
-    return DaskRunner(scheduler=scheduler, workers=workers, chunk=chunk)
+        return LocalBackend(threads)
+    return DaskBackend(scheduler=scheduler, workers=workers, chunk=chunk)
 
 
 # ------------------------------------------------------------------------------------------- sweeps
@@ -280,12 +280,12 @@ class SweepResult:
 
 
 def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: int | None = None,
-          sample_seed: int = 0, runner=None, on_progress: Callable[[int, int], None] | None = None,
+          sample_seed: int = 0, backend=None, on_progress: Callable[[int, int], None] | None = None,
           should_stop: Callable[[], bool] | None = None) -> SweepResult:
     """Fly scenario with its gains changed on the `vary` entries: the product grid of their values,
     or `random` uniform samples inside their [lo, hi] (log-uniform for a log range; numpy
-    Generator seeded by sample_seed), each on `seeds` streams. runner: LocalRunner (default) or a
-    DaskRunner. on_progress(done, total) after each finished chunk."""
+    Generator seeded by sample_seed), each on `seeds` streams. backend: LocalBackend (default) or a
+    DaskBackend. on_progress(done, total) after each finished chunk."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     vary = list(vary)
@@ -293,7 +293,7 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
         raise ValueError("vary: give at least one field to vary")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds: expected an integer ≥ 1, got {seeds!r}")
-    base = scenario.controller
+    base = scenario.gains
     located = [_locate(base, v.field) for v in vary]
     names = [f"{base.name}.{f}[{i}]" for f, i in located]
     if len(set(names)) != len(names):
@@ -320,9 +320,9 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
     cands = [with_entries(base, located, p) for p in points]  # each gains record is checked here
     gains = [g for g in cands for _ in range(seeds)]
     run_indices = list(range(seeds)) * len(cands)
-    runner = runner or LocalRunner()
+    backend = backend or LocalBackend()
     t0 = time.perf_counter()
-    metrics = runner.metrics(scenario, gains, run_indices,
+    metrics = backend.metrics(scenario, gains, run_indices,
                              on_progress=None if on_progress is None else (lambda d: on_progress(d, total)),
                              should_stop=should_stop)
     wall = time.perf_counter() - t0
@@ -334,4 +334,4 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
     return SweepResult(columns=columns, runs=n, wall_s=wall, stopped=n < total)
 
 
-__all__ = ["METRIC_COLUMNS", "DaskRunner", "LocalRunner", "SweepResult", "Vary", "parse_vary", "runner_of", "sweep"]
+__all__ = ["METRIC_COLUMNS", "DaskBackend", "LocalBackend", "SweepResult", "Vary", "parse_vary", "backend_of", "sweep"]

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from quadsim.controllers import default_gains
-from quadsim.simulate import Scenario, simulate
-from quadsim.trajectories import CircleHelix, DiamondHelix
+from quadsim.model.controllers import default_gains
+from quadsim.model.trajectories import CircleHelix, DiamondHelix
+from quadsim.simulation.simulate import Scenario, simulate
 
 # (controller, preset, trajectory, start, stop, report's iterations, flight time [s], MSE [m²])
 CASES = (
@@ -22,7 +22,7 @@ _TRAJ = {"diamond": DiamondHelix, "circle": CircleHelix}
 
 
 def case_scenario(controller: str, preset: str, trajectory: str, start, stop, **overrides) -> Scenario:
-    return Scenario(trajectory=_TRAJ[trajectory](), controller=default_gains(controller, preset),
+    return Scenario(trajectory=_TRAJ[trajectory](), gains=default_gains(controller, preset),
                     start_m=start, stop_m=stop, **overrides)
 
 

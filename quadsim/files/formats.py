@@ -9,7 +9,7 @@ Gains file:
     [trajectory]                 # optional: the path to fly (name and parameters)
     name = "minsnap"
     waypoints = [[0.0, 0.0, 0.0], [1.0, 0.5, 0.5]]
-    [disturbance]                # optional: the world (quadsim.disturbance)
+    [disturbance]                # optional: the world (quadsim.model.disturbance)
 
 Scenario file (`scenario_to_dict`; floats written with repr, so they read back exactly):
     {"quadsim_version": "0.1.0", "trajectory": {"name": "diamond", "length_m": 1.0, ...},
@@ -22,7 +22,7 @@ or null where the default is None); then the record is built, and while it raise
 (which names its field, or one element `field[i]`) is kept and that field (element) is set back to
 its default before building again. So every bad value is reported once, in the context of the
 other fields' values (rules relating two fields included), and the rules themselves live only in
-the records (`quadsim/_validate.py`).
+the records (`quadsim/model/_validate.py`).
 """
 
 from __future__ import annotations
@@ -38,13 +38,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadsim import _validate as v
-from quadsim.controllers import CONTROLLERS, REGISTRY, gain_fields
-from quadsim.disturbance import Disturbance, Gust, Turbulence
-from quadsim.params import SimConfig, Vehicle
-from quadsim.serialize import SCENARIO_KEYS, disturbance_to_dict, fields_dict, scenario_to_dict
-from quadsim.simulate import Scenario, scenario_rule_errors
-from quadsim.trajectories import TRAJECTORIES, DiamondHelix
+from quadsim.model import _validate as v
+from quadsim.model.config import SimConfig
+from quadsim.model.controllers import CONTROLLERS, REGISTRY, gain_fields
+from quadsim.model.disturbance import Disturbance, Gust, Turbulence
+from quadsim.model.trajectories import TRAJECTORIES, DiamondHelix
+from quadsim.model.vehicle import Vehicle
+from quadsim.simulation.serialize import SCENARIO_KEYS, disturbance_to_dict, fields_dict, scenario_to_dict
+from quadsim.simulation.simulate import Scenario, scenario_rule_errors
 
 _UNITS = {
     "kp_pos": "x, y, z [1/s²]", "kd_pos": "x, y, z [1/s]", "kp_att": "roll, pitch, yaw [1/s²] (times I)",
@@ -407,9 +408,9 @@ def scenario_from_dict(d: dict):
         errors += [f"scenario.{e}" for e in scenario_rule_errors(traj, parts["config"], disturbance, start)]
     if errors:
         raise FileErrors(errors)
-    return Scenario(trajectory=traj, controller=ctrl, vehicle=parts["vehicle"], config=parts["config"],
-                    start_m=start, stop_m=stop, model=model, disturbance=disturbance, initial_euler_rad=euler,
-                    initial_velocity_mps=vel0)
+    return Scenario(trajectory=traj, gains=ctrl, vehicle=parts["vehicle"], config=parts["config"],
+                    start_m=start, stop_m=stop, controller_vehicle=model, disturbance=disturbance,
+                    initial_euler_rad=euler, initial_velocity_mps=vel0)
 
 
 def save_scenario(path: str | Path, sc) -> Path:

@@ -1,4 +1,4 @@
-"""Records as plain, JSON-ready dicts: the writing half of the scenario files (`quadsim.io` reads
+"""Records as plain, JSON-ready dicts: the writing half of the scenario files (`quadsim.files` reads
 them back, checking every field). Below `simulate` in the import graph, so that a Result can
 describe itself (`Result.summary`) without the file layer."""
 
@@ -29,17 +29,17 @@ def listed(val):
 
 
 def scenario_to_dict(sc) -> dict:
-    """Everything a Scenario holds, as a JSON-ready dict (SCENARIO_KEYS; quadsim.io documents the format);
-    `quadsim.io.scenario_from_dict` of it gives an equal Scenario."""
+    """Everything a Scenario holds, as a JSON-ready dict (SCENARIO_KEYS; quadsim.files documents the format);
+    `quadsim.files.scenario_from_dict` of it gives an equal Scenario."""
     return {
         "quadsim_version": quadsim_version(),
         "trajectory": {"name": sc.trajectory.name, **fields_dict(sc.trajectory)},
-        "controller": {"name": sc.controller.name, **sc.controller.to_dict()},
+        "controller": {"name": sc.gains.name, **sc.gains.to_dict()},
         "vehicle": fields_dict(sc.vehicle),
         "config": fields_dict(sc.config),
         "start_m": None if sc.start_m is None else list(sc.start_m),
         "stop_m": None if sc.stop_m is None else list(sc.stop_m),
-        "model": None if sc.model is None else fields_dict(sc.model),
+        "model": None if sc.controller_vehicle is None else fields_dict(sc.controller_vehicle),
         "disturbance": disturbance_to_dict(sc.disturbance),
         "initial_euler_rad": None if sc.initial_euler_rad is None else list(sc.initial_euler_rad),
         "initial_velocity_mps": None if sc.initial_velocity_mps is None else list(sc.initial_velocity_mps),

@@ -8,10 +8,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from quadsim import _validate as v
 from quadsim import kernel
-from quadsim.controllers import GAINS_TYPES, REGISTRY, LQRGains, PDGains, SE3Gains
-from quadsim.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
 from quadsim.kernel.layout import (
     A_STATUS,
     DIVERGED_ERROR,
@@ -23,10 +20,21 @@ from quadsim.kernel.layout import (
     World,
     calm_world,
 )
-from quadsim.metrics import SATURATED_SHARE, SATURATED_WINDOW_S, Failure, Metrics, classify_failure, step_response
-from quadsim.params import SimConfig, Vehicle
-from quadsim.serialize import quadsim_version, scenario_to_dict
-from quadsim.trajectories import DiamondHelix, FlatOutputs, Trajectory
+from quadsim.model import _validate as v
+from quadsim.model.config import SimConfig
+from quadsim.model.controllers import GAINS_TYPES, REGISTRY, LQRGains, PDGains, SE3Gains
+from quadsim.model.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
+from quadsim.model.trajectories import DiamondHelix, FlatOutputs, Trajectory
+from quadsim.model.vehicle import Vehicle
+from quadsim.simulation.metrics import (
+    SATURATED_SHARE,
+    SATURATED_WINDOW_S,
+    Failure,
+    Metrics,
+    classify_failure,
+    step_response,
+)
+from quadsim.simulation.serialize import quadsim_version, scenario_to_dict
 
 Gains = PDGains | LQRGains | SE3Gains
 
@@ -84,20 +92,20 @@ def initial_state(
 
 @dataclass(frozen=True)
 class Scenario:
-    """One flight: trajectory, controller gains, vehicle (the plant: the physics), config,
-    start/stop points [m] (3,) in W (None = the trajectory's own start / end point) and model: the
-    vehicle the controller believes in (None = the plant; see `controller_vehicle`), the
-    disturbance: wind, turbulence, sensor noise, latency (quadsim.disturbance), and the initial
-    attitude as Z-X-Y Euler angles (φ, θ, ψ) [rad] and velocity [m/s] in W (None: level, at
-    rest). Immutable and hashable."""
+    """One flight: trajectory, controller gains (their type picks the controller), vehicle (the
+    plant: the physics), config, start/stop points [m] (3,) in W (None = the trajectory's own start
+    / end point) and controller_vehicle: the vehicle the controller believes in (None = the plant;
+    `design_vehicle` resolves it), the disturbance: wind, turbulence, sensor noise, latency
+    (quadsim.model.disturbance), and the initial attitude as Z-X-Y Euler angles (φ, θ, ψ) [rad] and
+    velocity [m/s] in W (None: level, at rest). Immutable and hashable."""
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
-    controller: Gains = field(default_factory=PDGains)
+    gains: Gains = field(default_factory=PDGains)
     vehicle: Vehicle = field(default_factory=Vehicle)
     config: SimConfig = field(default_factory=SimConfig)
     start_m: tuple[float, float, float] | None = None
     stop_m: tuple[float, float, float] | None = None
-    model: Vehicle | None = None
+    controller_vehicle: Vehicle | None = None
     disturbance: Disturbance = field(default_factory=Disturbance)
     initial_euler_rad: tuple[float, float, float] | None = None
     initial_velocity_mps: tuple[float, float, float] | None = None
@@ -105,13 +113,14 @@ class Scenario:
     def __post_init__(self):
         if not isinstance(self.trajectory, Trajectory):
             raise ValueError(f"trajectory: expected a Trajectory, got {type(self.trajectory).__name__}")
-        if not isinstance(self.controller, GAINS_TYPES):
+        if not isinstance(self.gains, GAINS_TYPES):
             names = " or ".join(spec.gains.__name__ for spec in REGISTRY.values())
-            raise ValueError(f"controller: expected {names}, got {type(self.controller).__name__}")
+            raise ValueError(f"gains: expected {names}, got {type(self.gains).__name__}")
         if not isinstance(self.vehicle, Vehicle):
             raise ValueError(f"vehicle: expected a Vehicle, got {type(self.vehicle).__name__}")
-        if self.model is not None and not isinstance(self.model, Vehicle):
-            raise ValueError(f"model: expected a Vehicle or None, got {type(self.model).__name__}")
+        if self.controller_vehicle is not None and not isinstance(self.controller_vehicle, Vehicle):
+            got = type(self.controller_vehicle).__name__
+            raise ValueError(f"controller_vehicle: expected a Vehicle or None, got {got}")
         if not isinstance(self.disturbance, Disturbance):
             raise ValueError(f"disturbance: expected a Disturbance, got {type(self.disturbance).__name__}")
         if not isinstance(self.config, SimConfig):
@@ -129,11 +138,11 @@ class Scenario:
             raise ValueError(problems[0])
 
     @property
-    def controller_vehicle(self) -> Vehicle:
-        """The vehicle the controller believes in (`model`; None: the plant `vehicle` itself). The
+    def design_vehicle(self) -> Vehicle:
+        """The vehicle the controller believes in (`controller_vehicle`; None: the plant itself). The
         control laws, the mixer's allocation and limits and the LQR design use it; the physics
         uses `vehicle`."""
-        return self.vehicle if self.model is None else self.model
+        return self.vehicle if self.controller_vehicle is None else self.controller_vehicle
 
     @property
     def start(self) -> tuple[float, float, float]:
@@ -205,7 +214,7 @@ class Result:
         whole scenario, so `io.load_scenario` of this summary flies the same run again. A one-axis
         step test adds "step": rise, overshoot, settling, steady-state error (`metrics.step_response`)."""
         sc = self.scenario
-        d = {"controller": sc.controller.name, "trajectory": sc.trajectory.name,
+        d = {"controller": sc.gains.name, "trajectory": sc.trajectory.name,
              "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason, "failure": self.failure}
         d.update(self.metrics.to_dict())
         step = step_response(self)
@@ -269,8 +278,9 @@ def kernel_args(scenario: Scenario, run_index: int = 0) -> dict:
     psi0 = sc.trajectory.initial_yaw_rad
     veh = sc.vehicle.packed()
     return dict(
-        veh=veh, veh_model=veh if sc.model is None else sc.model.packed(), ctrl_id=sc.controller.ctrl_id,
-        gains=sc.controller.packed(sc.controller_vehicle, design_yaw_rad=psi0),
+        veh=veh, veh_model=veh if sc.controller_vehicle is None else sc.controller_vehicle.packed(),
+        ctrl_id=sc.gains.ctrl_id,
+        gains=sc.gains.packed(sc.design_vehicle, design_yaw_rad=psi0),
         ref=reference_table(sc.trajectory, sc.config), stop=np.asarray(sc.stop, dtype=float), loop=loop_of(sc),
         world=world_of(sc), stream=np.array(rng_stream(sc.disturbance.seed, run_index), dtype=np.int64),
     )

@@ -6,7 +6,7 @@ figure; matplotlib caches fonts per thread). Inputs are checked and a bad one ra
 naming the field.
 
     >>> import quadsim
-    >>> from quadsim.figures import save_report_figures
+    >>> from quadsim.files.figures import save_report_figures
     >>> paths = save_report_figures(quadsim.simulate(), "out/", prefix="pd_diamond_")
 """
 
@@ -22,8 +22,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
-from quadsim.controllers import label_of
-from quadsim.simulate import Result
+from quadsim.model.controllers import label_of
+from quadsim.simulation.simulate import Result
 
 __all__ = [
     "FIGURE_NAMES", "figure_attitude", "figure_comparison", "figure_errors", "figure_path_3d", "figure_rotors",
@@ -95,7 +95,7 @@ def _bottom_legend(fig: Figure, ncols: int, handles=None) -> None:
 
 def _label(result: Result) -> str:
     sc = result.scenario
-    return f"{label_of(sc.controller.name)} · {sc.trajectory.name or type(sc.trajectory).__name__}"
+    return f"{label_of(sc.gains.name)} · {sc.trajectory.name or type(sc.trajectory).__name__}"
 
 
 def _title(result: Result) -> str:

@@ -16,7 +16,7 @@ with a rotor at a limit); a diverged run costs DIVERGED_COST, more than any run 
 the divergence bound can cost. Each generation is one compiled batch
 (`batch.simulate_batch`) on all cores.
 
-    >>> from quadsim.tune import tune
+    >>> from quadsim.studies.tune import tune
     >>> res = tune(quadsim.Scenario(), budget=2000)
     >>> res.best_gains, res.best_cost
 """
@@ -30,10 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadsim.batch import simulate_batch
-from quadsim.controllers import gain_fields, spec_of, with_entries
 from quadsim.extras import require
-from quadsim.simulate import Scenario
+from quadsim.model.controllers import gain_fields, spec_of, with_entries
+from quadsim.simulation.batch import simulate_batch
+from quadsim.simulation.simulate import Scenario
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
 METHODS = ("cma-es", "random")
@@ -104,26 +104,26 @@ def run_cost(metrics) -> float:
     return metrics.mse_m2 * (1.0 + SAT_WEIGHT * metrics.rotor_limit_fraction)
 
 
-def _metrics(scenario, gains, run_indices, runner, threads):
-    if runner is None:
+def _metrics(scenario, gains, run_indices, backend, threads):
+    if backend is None:
         return simulate_batch(scenario, gains=gains, run_indices=run_indices, threads=threads).metrics
-    return runner.metrics(scenario, gains, run_indices)
+    return backend.metrics(scenario, gains, run_indices)
 
 
 def costs(scenario: Scenario, candidates: list, *, objective: str = "nominal", runs: int = 16,
-          threads: int | None = None, runner=None) -> np.ndarray:
+          threads: int | None = None, backend=None) -> np.ndarray:
     """The objective's cost of each gains record in `candidates` (one batch on all cores, or on
-    `runner`: a quadsim.sweep runner, e.g. a DaskRunner)."""
+    `backend`: a quadsim.studies.sweep backend, e.g. a DaskBackend)."""
     _check_objective(objective)
-    return _costs_and_mse(scenario, candidates, objective, runs, threads, runner)[0]
+    return _costs_and_mse(scenario, candidates, objective, runs, threads, backend)[0]
 
 
-def _costs_and_mse(scenario, candidates, objective, runs, threads, runner):
+def _costs_and_mse(scenario, candidates, objective, runs, threads, backend):
     """(cost, the same statistic of the plain MSE) per candidate, from one batch: nominal flies
     run 0, the robust objectives runs 0 … runs−1 (mean or 95th percentile over them)."""
     n, r = len(candidates), 1 if objective == "nominal" else runs
     gains = [g for g in candidates for _ in range(r)]
-    ms = _metrics(scenario, gains, list(range(r)) * n, runner, threads)
+    ms = _metrics(scenario, gains, list(range(r)) * n, backend, threads)
     c = np.array([run_cost(m) for m in ms]).reshape(n, r)
     mse = np.array([m.mse_m2 for m in ms]).reshape(n, r)
     if objective == "robust-p95":
@@ -188,19 +188,19 @@ def _check(scenario, budget, runs, popsize, seed, sigma):
 def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, runs: int = 16, seed: int = 0,
          popsize: int | None = None, sigma: float | None = None, method: str = "cma-es",
          on_generation: Callable[[TuneResult], None] | None = None,
-         should_stop: Callable[[], bool] | None = None, threads: int | None = None, runner=None) -> TuneResult:
-    """Tune scenario.controller's gains (the start point) for `objective` with at most `budget`
+         should_stop: Callable[[], bool] | None = None, threads: int | None = None, backend=None) -> TuneResult:
+    """Tune scenario.gains's gains (the start point) for `objective` with at most `budget`
     candidate evaluations. method 'cma-es' (seeded CMA-ES, population popsize, default
     4 + ⌊3 ln n⌋ doubled; initial step sigma, default ¼ of the search box) or 'random' (uniform in
     the search box, the same budget: the baseline). on_generation(best so far) is called after
     every generation; should_stop() is polled before each one (Ctrl-C, a cancel button): the result
-    then holds the best so far. runner: where the batches run (quadsim.sweep; default: this
+    then holds the best so far. backend: where the batches run (quadsim.studies.sweep; default: this
     process, `threads` cores)."""
     _check_objective(objective)
     _check(scenario, budget, runs, popsize, seed, sigma)
     if method not in METHODS:
         raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
-    base = scenario.controller
+    base = scenario.gains
     dims = search_space(base)
     bounds = _bounds(dims)
     CMA = None
@@ -208,7 +208,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
         CMA = require("cmaes", "tune", "auto-tuning with CMA-ES (--method random needs no extra)").CMA
     n_runs = 1 if objective == "nominal" else int(runs)
     t0 = time.perf_counter()
-    c0, m0 = _costs_and_mse(scenario, [base], objective, n_runs, threads, runner)
+    c0, m0 = _costs_and_mse(scenario, [base], objective, n_runs, threads, backend)
     start_cost = float(c0[0])
     best_cost, best_gains, best_mse = start_cost, base, float(m0[0])
     evals, history, stopped = 1, [(1, start_cost)], False
@@ -243,7 +243,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
             unit = None
             pts = [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(k)]
         cands = [gains_at(dims, base, p) for p in pts]
-        c, mse = _costs_and_mse(scenario, cands, objective, n_runs, threads, runner)
+        c, mse = _costs_and_mse(scenario, cands, objective, n_runs, threads, backend)
         if opt is not None:
             opt.tell(list(zip(unit, c.tolist(), strict=True)))
         evals += len(cands)

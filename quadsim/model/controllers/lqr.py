@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim import _validate as v
-from quadsim.controllers.registry import gain
 from quadsim.kernel.layout import CTRL_LQR, G_COS_YAW0, G_FEEDFORWARD, G_K, G_SIN_YAW0, N_GAINS
-from quadsim.params import Vehicle
+from quadsim.model import _validate as v
+from quadsim.model.controllers.registry import gain
+from quadsim.model.vehicle import Vehicle
 
 REPORT_Q = (500.0, 500.0, 500.0, 100.0, 100.0, 100.0, 1000.0, 1000.0, 1000.0, 10.0, 10.0, 10.0)
 REPORT_R = (1e-5, 1e-5, 1e-5, 1e-5)

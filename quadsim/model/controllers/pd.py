@@ -6,9 +6,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from quadsim import _validate as v
-from quadsim.controllers.registry import gain
 from quadsim.kernel.layout import CTRL_PD, G_KD_ATT, G_KD_POS, G_KP_ATT, G_KP_POS, N_GAINS
+from quadsim.model import _validate as v
+from quadsim.model.controllers.registry import gain
 
 _FIELDS = ("kp_pos", "kd_pos", "kp_att", "kd_att")
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")

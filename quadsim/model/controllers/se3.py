@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim import _validate as v
-from quadsim.controllers.registry import gain
 from quadsim.kernel.layout import CTRL_SE3, G_DRAG, G_FF, G_KR, G_KV, G_KW, G_KX, N_GAINS
+from quadsim.model import _validate as v
+from quadsim.model.controllers.registry import gain
 
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
 _FIELDS = ("kx", "kv", "kr", "kw")

@@ -1,0 +1,79 @@
+"""Fixed-step simulation settings: rates, the report's iteration, sampling, timeout, goal and
+divergence tests."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadsim.model import _validate as v
+
+MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference table and samples
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Fixed-step simulation settings (defaults: docs/architecture.md §2.1).
+
+    physics_rate_hz: RK4 step rate; must give a whole number of steps per sample.
+    outer_rate_hz: position-loop rate (PD outer loop); inner_rate_hz: attitude-loop rate (PD inner
+        loop; LQR and other single-loop controllers run here). Each must divide physics_rate_hz.
+    iteration_s: the report's "iteration" (termination is checked after each) [s].
+    sample_s: time-series sampling interval [s]; max_time_s: timeout [s] (at most 3600 s).
+    goal_pos_tol_m / goal_vel_tol_mps: reached goal when ‖p - stop‖ < tol and ‖v‖ < tol.
+    diverge_error_m: the run is stopped as diverged when ‖p - p_des‖ exceeds this [m].
+    """
+
+    physics_rate_hz: float = 1000.0
+    outer_rate_hz: float = 1000.0
+    inner_rate_hz: float = 1000.0
+    iteration_s: float = 0.05
+    sample_s: float = 0.01
+    max_time_s: float = 30.0
+    goal_pos_tol_m: float = 0.05
+    goal_vel_tol_mps: float = 0.05
+    diverge_error_m: float = 10.0
+    _derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("physics_rate_hz", "outer_rate_hz", "inner_rate_hz", "iteration_s", "sample_s",
+                     "max_time_s", "goal_pos_tol_m", "goal_vel_tol_mps", "diverge_error_m"):
+            object.__setattr__(self, name, v.positive(f"config.{name}", getattr(self, name)))
+        dt = 1.0 / self.physics_rate_hz
+        d = self._derived
+        d["steps_per_sample"] = v.integer_multiple("config.sample_s", self.sample_s, dt)
+        d["samples_per_iteration"] = v.integer_multiple("config.iteration_s", self.iteration_s, self.sample_s)
+        d["steps_per_outer"] = v.integer_multiple("config.outer_rate_hz", self.physics_rate_hz, self.outer_rate_hz)
+        d["steps_per_inner"] = v.integer_multiple("config.inner_rate_hz", self.physics_rate_hz, self.inner_rate_hz)
+        if d["steps_per_outer"] % d["steps_per_inner"]:
+            raise ValueError("config.outer_rate_hz: must be a whole fraction of config.inner_rate_hz")
+        if self.max_time_s > MAX_TIME_LIMIT_S:
+            raise ValueError(f"config.max_time_s: must be <= {MAX_TIME_LIMIT_S:g} s, got {self.max_time_s:g}")
+        # the run times out after the iteration that reaches max_time_s (30 s: after 600 iterations,
+        # as the course simulator's loop of max_time/0.05 iterations)
+        d["max_iterations"] = max(1, int(np.ceil(self.max_time_s / self.iteration_s - 1e-9)))
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.physics_rate_hz
+
+    @property
+    def steps_per_sample(self) -> int:
+        return self._derived["steps_per_sample"]
+
+    @property
+    def samples_per_iteration(self) -> int:
+        return self._derived["samples_per_iteration"]
+
+    @property
+    def steps_per_outer(self) -> int:
+        return self._derived["steps_per_outer"]
+
+    @property
+    def steps_per_inner(self) -> int:
+        return self._derived["steps_per_inner"]
+
+    @property
+    def max_iterations(self) -> int:
+        return self._derived["max_iterations"]
