@@ -84,7 +84,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy.optimize import brentq
 
-from quadsim.model.controllers import PDGains
+from quadsim.model.controllers import REGISTRY, Cascade, StateFeedback
 from quadsim.model.controllers.lqr import hover_linearization
 from quadsim.model.controllers.registry import label_of
 from quadsim.model.vehicle import Vehicle
@@ -421,8 +421,8 @@ def _schur(G, i: int):
     return G[i][i] - (G[i][o[0]] * x0 + G[i][o[1]] * x1 + G[i][o[2]] * x2)
 
 
-def _lqr_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
-    K = np.asarray(gains.design(model, ctx.yaw_rad).K, dtype=float)
+def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
+    K = law.gain_matrix(model, ctx.yaw_rad)
     p = _pair(model, plant, ctx.yaw_rad, ctx.drag)
     G0, G0_scalar = _loop_gain_fn(p.A, p.B, K)
     act, tau, td = [float(v) for v in p.act], [float(v) for v in p.tau], ctx.inner_delay_s
@@ -469,19 +469,15 @@ def _lqr_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
                   delays={k: ctx.inner_delay_s for k in loops}, grid_values=grid_values, scalars=scalars)
 
 
-# The linear analyses by controller name (the gains record's `name`): f(gains, model, plant, ctx) -> _Parts.
-# Register another controller here (e.g. an SE(3) law linearised at hover).
-def _se3_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
-    """The SE(3) law linearised at hover is the cascaded PD with kp_pos = kx, kd_pos = kv,
-    kp_att = kr, kd_att = kw: F = m(−kx∘e_x − kv∘e_v + g e3) tilts b3d by the PD's (φ_des, θ_des);
-    e_R → (φ − φ_d, θ − θ_d, ψ − ψ_d) and e_Ω → ω_b (Ω_d = 0 at hover); f = F·R e3 → F_z. The
-    drag compensation acts on the reference velocity only (no feedback). The whole law runs at the
-    inner rate, so the position path is held by the inner loop's period."""
-    pd = PDGains(kp_pos=gains.kx, kd_pos=gains.kv, kp_att=gains.kr, kd_att=gains.kw)
-    return _pd_parts(pd, model, plant, dataclasses.replace(ctx, outer_delay_s=ctx.inner_delay_s))
+def _cascade_parts(law: Cascade, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
+    if law.outer_at_inner_rate:  # a single-loop law: the position path is held by the inner period
+        ctx = dataclasses.replace(ctx, outer_delay_s=ctx.inner_delay_s)
+    return _pd_parts(law, model, plant, ctx)
 
 
-_LOOPS: dict[str, Callable[..., _Parts]] = {"pd": _pd_parts, "lqr": _lqr_parts, "se3": _se3_parts}
+# The linear analysis of each form a controller's law takes at hover (its registry entry's
+# `linearised`); no controller is named here.
+_FORMS: dict[type, Callable[..., _Parts]] = {Cascade: _cascade_parts, StateFeedback: _state_feedback_parts}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -638,11 +634,14 @@ def _parts_of(scenario, plant: Vehicle | None, drag: bool) -> tuple[_Parts, _Ctx
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     name = getattr(scenario.gains, "name", type(scenario.gains).__name__)
-    if name not in _LOOPS:
-        raise ValueError(f"analysis: no linear analysis for controller {name!r}; available: {', '.join(_LOOPS)}")
+    spec = REGISTRY.get(name)
+    if spec is None or spec.linearised is None:
+        available = ", ".join(n for n, s in REGISTRY.items() if s.linearised is not None)
+        raise ValueError(f"analysis: no linear analysis for controller {name!r}; available: {available}")
+    law = spec.linearised(scenario.gains)
     ctx = _ctx_of(scenario, drag)
     plant = scenario.vehicle if plant is None else plant
-    return _LOOPS[name](scenario.gains, scenario.design_vehicle, plant, ctx), ctx, name
+    return _FORMS[type(law)](law, scenario.design_vehicle, plant, ctx), ctx, name
 
 
 def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
@@ -671,7 +670,7 @@ def depends_on(scenario) -> tuple:
 
 def analyze(scenario, *, drag: bool = True) -> Analysis:
     """The linear analysis of `scenario` at hover (module docstring): the controller's gains
-    (`scenario.gains`, dispatched on its name through `_LOOPS`), the model the controller
+    (`scenario.gains`, read through its registry entry's `linearised` form), the model the controller
     believes in (`scenario.design_vehicle`), the plant (`scenario.vehicle`), the loop rates
     (`scenario.config`) and the measurement latency (`scenario.disturbance.latency_s`).
     drag: include the plant's linear drag. ValueError for a controller without a linear analysis."""

@@ -320,7 +320,7 @@ DISTURBANCE_OPTIONS = {
     "latency_s": (["--latency-ms", "5"], 0.005),
     "seed": (["--seed", "7"], 7),
 }
-SAMPLE = {"number": ("0.02", 0.02), "vec3": ("0.4,0.5,0.25", (0.4, 0.5, 0.25)), "word": ("severe", "severe")}
+SAMPLE = {"float": ("0.02", 0.02), "vec3": ("0.4,0.5,0.25", (0.4, 0.5, 0.25)), "choice": ("severe", "severe")}
 NUMBERS = {"w20_mps": 3.5, "altitude_m": 2.5, "airspeed_mps": 2.0, "airspeed_floor_mps": 1.5, "update_s": 0.02}
 
 

@@ -163,7 +163,8 @@ def test_a_newly_registered_controller_gets_widgets_without_a_panel_change(app):
         assert s.shown.scenario.gains.kd_pos == (9.0, 9.0, 22.0)
         assert s.shown.metrics.mse_m2 == quadsim.simulate(s.shown.scenario).metrics.mse_m2
     finally:
-        REGISTRY.pop("fake", None)
+        if "fake" in REGISTRY:
+            REGISTRY.unregister("fake")
         if client is not None:
             client.close()
 

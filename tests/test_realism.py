@@ -232,7 +232,7 @@ def test_disturbance_fields_are_checked():
         Disturbance(seed=-1)
     with pytest.raises(ValueError, match="disturbance.gust.length_s"):
         Gust(length_s=0.0)
-    with pytest.raises(ValueError, match="disturbance: unknown preset"):
+    with pytest.raises(ValueError, match="disturbance: unknown .* for the presets"):
         Disturbance.preset("mars")
 
 

@@ -67,13 +67,13 @@ def _angles_deg(text: str):
 
 
 def _add_scenario_args(run) -> None:
-    from quadsim.model.controllers import CONTROLLERS, REGISTRY
+    from quadsim.model.controllers import REGISTRY
     from quadsim.model.trajectories import TRAJECTORIES
 
     run.add_argument("--scenario", metavar="FILE",
                      help="fly the scenario of a JSON file (a scenario file, `run --json` output, run.json or the "
                           "app's summary.json); the options below then may not be given")
-    run.add_argument("--controller", choices=list(CONTROLLERS), default=None,
+    run.add_argument("--controller", choices=list(REGISTRY), default=None,
                      help="controller (default: the gains file's, else pd)")
     run.add_argument("--trajectory", choices=list(TRAJECTORIES), default=None,
                      help="default: the gains file's [trajectory], else diamond (minsnap with --waypoints)")
@@ -240,7 +240,7 @@ def _disturbance(ns, base):
 
 
 def _build_parser() -> _Parser:
-    from quadsim.model.controllers import CONTROLLERS
+    from quadsim.model.controllers import REGISTRY
     from quadsim.studies.tune import METHODS, OBJECTIVES
 
     p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR, SE(3)).")
@@ -259,7 +259,7 @@ def _build_parser() -> _Parser:
     ex.add_argument("--dpi", type=float, default=120.0)
 
     g = sub.add_parser("gains", help="write a controller's gains as TOML")
-    g.add_argument("--controller", choices=list(CONTROLLERS), default="pd")
+    g.add_argument("--controller", choices=list(REGISTRY), default="pd")
     g.add_argument("--preset", default=None, help="the controller's preset (default: its first)")
     g.add_argument("-o", "--output", metavar="FILE", help="file to write (default: stdout)")
 
@@ -273,7 +273,7 @@ def _build_parser() -> _Parser:
     cmp_ = sub.add_parser("compare", help="fly one scenario with several controllers and compare them")
     _add_scenario_args(cmp_)
     cmp_.add_argument("--controllers", type=_names, default=None, metavar="A,B,…",
-                      help=f"controllers to fly (default: all: {','.join(CONTROLLERS)}); each flies the gains "
+                      help=f"controllers to fly (default: all: {','.join(REGISTRY)}); each flies the gains "
                            "file's gains if it is for that controller, else its default preset")
     cmp_.add_argument("--json", action="store_true", help="print one JSON object")
     cmp_.add_argument("--out", metavar="DIR", default=None, help="write comparison.png and comparison.json here")

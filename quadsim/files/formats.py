@@ -40,20 +40,12 @@ import numpy as np
 
 from quadsim.model import _validate as v
 from quadsim.model.config import SimConfig
-from quadsim.model.controllers import CONTROLLERS, REGISTRY, gain_fields
+from quadsim.model.controllers import REGISTRY, gain_fields
 from quadsim.model.disturbance import Disturbance, Gust, Turbulence
 from quadsim.model.trajectories import TRAJECTORIES, DiamondHelix
 from quadsim.model.vehicle import Vehicle
 from quadsim.simulation.serialize import SCENARIO_KEYS, disturbance_to_dict, fields_dict, scenario_to_dict
 from quadsim.simulation.simulate import Scenario, scenario_rule_errors
-
-_UNITS = {
-    "kp_pos": "x, y, z [1/s²]", "kd_pos": "x, y, z [1/s]", "kp_att": "roll, pitch, yaw [1/s²] (times I)",
-    "kd_att": "roll, pitch, yaw [1/s] (times I)",
-    "q_diag": "x y z [1/m²], vx vy vz [s²/m²], roll pitch yaw [1/rad²], p q r [s²/rad²]",
-    "r_diag": "F, M1, M2, M3 in input_units", "input_units": "physical | acceleration",
-    "feedforward": "add the trajectory acceleration to the law",
-}
 
 
 class GainsFile(NamedTuple):
@@ -215,14 +207,14 @@ def _toml_value(x) -> str:
 
 
 def _unit_note(gains, key: str) -> str:
-    """The comment after a gains entry: the report controllers' hand-written notes, else the
-    field metadata (entry labels and unit, or its help text)."""
-    if gains.name in ("pd", "lqr") and key in _UNITS:
-        return _UNITS[key]
+    """The comment after a gains entry, from the field's metadata: its note, else the entry labels
+    and unit, else its doc."""
     meta = {f.name: f.metadata for f in gain_fields(gains)}.get(key, {})
+    if meta.get("note"):
+        return meta["note"]
     labels = ", ".join(meta.get("labels", ()))
     unit = f" [{meta['unit']}]" if meta.get("unit") else ""
-    return (labels + unit).strip() or meta.get("help", "")
+    return (labels + unit).strip() or meta.get("doc", "")
 
 
 def gains_to_toml(gains, *, trajectory=None, disturbance=None) -> str:
@@ -266,19 +258,19 @@ def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFi
         raise FileErrors([f"gains: malformed TOML ({str(exc)[:160]})"]) from None
     errors: list[str] = []
     name = doc.get("controller")
-    sections = [k for k in doc if k in CONTROLLERS]
+    sections = [k for k in doc if k in REGISTRY]
     if name is None:
         if len(sections) != 1:
             errors.append(f"gains.controller: missing; say controller = one of {', '.join(map(json.dumps, REGISTRY))}")
         else:
             name = sections[0]
-    elif not isinstance(name, str) or name not in CONTROLLERS:
-        errors.append(f"gains.controller: unknown {name!r}; choose from {', '.join(CONTROLLERS)}")
+    elif not isinstance(name, str) or name not in REGISTRY:
+        errors.append(f"gains.controller: unknown {name!r}; choose from {', '.join(REGISTRY)}")
         name = None
     if name is not None and controller is not None and controller != name:
         errors.append(f"gains.controller: file is for {name!r} but {controller!r} was asked for")
     known = ("controller", "disturbance", "trajectory")
-    errors += [f"gains.{k}: unknown key" for k in doc if k not in CONTROLLERS and k not in known]
+    errors += [f"gains.{k}: unknown key" for k in doc if k not in REGISTRY and k not in known]
     disturbance = trajectory = None
     if "disturbance" in doc:
         disturbance = disturbance_from_dict(doc["disturbance"], "disturbance.", errors)
@@ -287,7 +279,7 @@ def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFi
     parsed = {}
     for key in sections + ([name] if name is not None and name not in sections else []):
         prefix = f"gains.{key}."
-        parsed[key] = _record(CONTROLLERS[key], doc.get(key, {}), prefix, prefix, errors)
+        parsed[key] = _record(REGISTRY[key].gains, doc.get(key, {}), prefix, prefix, errors)
     if errors:
         raise FileErrors(errors)
     return GainsFile(parsed[name], disturbance, trajectory)
@@ -394,7 +386,8 @@ def scenario_from_dict(d: dict):
     if version is not None and not isinstance(version, str):
         errors.append(f"scenario.quadsim_version: expected a string, got {_show(version)}")
     traj = trajectory_from_dict(d, errors)
-    ctrl = _named_record(d, "controller", CONTROLLERS, lambda name: f"gains.{name}.", errors, REGISTRY["pd"].gains)
+    gains_classes = {n: s.gains for n, s in REGISTRY.items()}
+    ctrl = _named_record(d, "controller", gains_classes, lambda name: f"gains.{name}.", errors, REGISTRY["pd"].gains)
     parts = {}
     for key, cls in (("vehicle", Vehicle), ("config", SimConfig)):
         parts[key] = _record(cls, d.get(key, {}), f"{key}.", f"scenario.{key}.", errors)

@@ -61,9 +61,3 @@ def integer_multiple(name: str, numerator: float, denominator: float) -> int:
         raise ValueError(f"{name}: {numerator:g}/{denominator:g} = {ratio:g} is not a whole number >= 1")
     return int(k)
 
-
-def declared_fields(cls_or_obj) -> list:
-    """The dataclass fields that carry metadata with a unit (gains and trajectory parameters), in order."""
-    import dataclasses
-
-    return [f for f in dataclasses.fields(cls_or_obj) if "unit" in f.metadata]

@@ -32,6 +32,7 @@ import numpy as np
 from quadsim.kernel.layout import N_TURB
 from quadsim.model import _validate as v
 from quadsim.model.fields import spec
+from quadsim.model.registry import Registry
 
 FT = 0.3048  # m
 KT = 0.514444  # m/s
@@ -60,7 +61,7 @@ class Turbulence:
     length_m (L_u, L_v, L_w) override the spec's values; altitude_m None = the trajectory's start
     altitude; airspeed_mps None = constant wind speed + the trajectory's mean ground speed."""
 
-    severity: str = spec("light", kind="word", choices=tuple(W20_KT),
+    severity: str = spec("light", kind="choice", choices=tuple(W20_KT),
                          doc="MIL-F-8785C light / moderate / severe: sets W20")
     w20_mps: float | None = spec(None, unit="m/s", doc="the wind at 20 ft, instead of the severity's")
     sigma_mps: tuple[float, float, float] | None = spec(None, unit="m/s", kind="vec3",
@@ -157,9 +158,7 @@ class Disturbance:
     @staticmethod
     def preset(name: str) -> Disturbance:
         """A named world (PRESETS; each value's source is in the README)."""
-        if name not in PRESETS:
-            raise ValueError(f"disturbance: unknown preset {name!r}; choose {', '.join(PRESETS)}")
-        return PRESETS[name]
+        return PRESETS.entry(name)
 
 
 # Sensor figures (README "Disturbance presets" gives the sources):
@@ -167,15 +166,16 @@ class Disturbance:
 #   fused with the Crazyflie's BMI088 gyro (noise density 0.014 °/s/√Hz: ~0.3 °/s over 500 Hz).
 #   outdoor: an RTK-GNSS + IMU estimate (2 cm, 5 cm/s, 0.6°), 20 ms of latency.
 _GYRO_RPS = math.radians(0.014 * math.sqrt(500.0))
-PRESETS: dict[str, Disturbance] = {
-    "calm": Disturbance(),
-    "indoor": Disturbance(noise_pos_m=0.0005, noise_vel_mps=0.005, noise_att_rad=math.radians(0.2),
-                          noise_rate_rps=_GYRO_RPS, latency_s=0.005),
-    "outdoor-light": Disturbance(turbulence=Turbulence("light"), noise_pos_m=0.02, noise_vel_mps=0.05,
-                                 noise_att_rad=math.radians(0.6), noise_rate_rps=_GYRO_RPS, latency_s=0.02),
-    "outdoor-moderate": Disturbance(turbulence=Turbulence("moderate"), noise_pos_m=0.02, noise_vel_mps=0.05,
-                                    noise_att_rad=math.radians(0.6), noise_rate_rps=_GYRO_RPS, latency_s=0.02),
-}
+PRESETS: Registry[Disturbance] = Registry("disturbance", scope="the presets")
+PRESETS.register("calm", Disturbance())
+PRESETS.register("indoor", Disturbance(noise_pos_m=0.0005, noise_vel_mps=0.005, noise_att_rad=math.radians(0.2),
+                                       noise_rate_rps=_GYRO_RPS, latency_s=0.005))
+PRESETS.register("outdoor-light", Disturbance(turbulence=Turbulence("light"), noise_pos_m=0.02, noise_vel_mps=0.05,
+                                              noise_att_rad=math.radians(0.6), noise_rate_rps=_GYRO_RPS,
+                                              latency_s=0.02))
+PRESETS.register("outdoor-moderate", Disturbance(turbulence=Turbulence("moderate"), noise_pos_m=0.02,
+                                                 noise_vel_mps=0.05, noise_att_rad=math.radians(0.6),
+                                                 noise_rate_rps=_GYRO_RPS, latency_s=0.02))
 
 
 def rng_stream(seed: int, run_index: int) -> tuple[int, int]:

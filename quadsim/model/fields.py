@@ -1,17 +1,68 @@
-"""Field metadata for the model's records: what a field means, in which unit, within which range,
-from which choices. The CLI's options and the help texts are generated from it (see
-`quadsim.model.disturbance.Turbulence`, whose every field `quadsim run --turbulence-param` sets)."""
+"""Field metadata for every record of the model — the vehicle, the simulation settings, the
+disturbance, the gains, the trajectories: what a field means, in which unit, within which range,
+from which choices. One helper, `spec`, declares it; the CLI's options (`--vehicle-param`,
+`--config-param`, `--turbulence-param`, …), their help, the gains files' comments and the app's
+widgets are generated from it.
+
+    >>> from dataclasses import dataclass
+    >>> from quadsim.model.fields import spec, specs, describe
+    >>> @dataclass(frozen=True)
+    ... class Rotor:
+    ...     radius_m: float = spec(0.023, unit="m", doc="blade tip radius", lo=0.01, hi=0.1)
+    >>> [describe(f) for f in specs(Rotor)]
+    ['radius_m [m]: blade tip radius']
+
+Kinds: 'float', 'integer', 'bool', 'vec3' (three numbers), 'vector' (a tuple of numbers),
+'points' (a list of 3-points), 'choice' (one of `choices`), 'text', 'optional' (a float or None),
+'record' (a nested record). A default of None means "not set" (the record then uses its own rule).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 
+KINDS = ("float", "integer", "bool", "vec3", "vector", "points", "choice", "text", "optional", "record")
 
-def spec(default, *, doc: str, unit: str = "", kind: str = "number", choices: tuple = ()):
-    """A record field with its metadata. kind: 'number', 'integer', 'vec3' (three numbers), 'word'
-    (one of `choices`), 'record' (a nested record); a default of None means "not set" (the record
-    then uses its own rule, or has none of it)."""
-    meta = {"doc": doc, "unit": unit, "kind": kind, "choices": tuple(choices), "optional": default is None}
+
+def _kind_of(default, choices) -> str:
+    if isinstance(default, bool):
+        return "bool"
+    if isinstance(default, str):
+        return "choice" if choices else "text"
+    if isinstance(default, int):
+        return "integer"
+    if isinstance(default, (list, tuple)):
+        return "vector"
+    return "float"
+
+
+def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, choices: tuple = (),
+         lo: float | None = None, hi: float | None = None, scale: str = "lin", labels: tuple = (),
+         label: str = "", note: str = "", check: str = "finite"):
+    """A record field with its metadata.
+
+    Parameters
+    ----------
+    default : the field's default (a list becomes a tuple).
+    doc : what the field is, one line (help texts, tooltips).
+    unit : SI unit ("" for none), shown in brackets.
+    kind : one of KINDS; None: from the default (bool, choice/text, integer, vector, float).
+    choices : the allowed words of a 'choice' field.
+    lo, hi : the widget's soft range (a value beyond it is valid where the record's check allows).
+    scale : 'lin' or 'log' (a weight typed as a number, with a log₁₀ slider).
+    labels : the entries' names of a vector field ("x", "y", "z").
+    label : a short display name (default: the field's name).
+    note : the comment a gains file writes after the entry.
+    check : what a trajectory's float must be ('finite', 'positive', 'nonnegative').
+    """
+    kind = kind or _kind_of(default, choices)
+    if kind not in KINDS:
+        raise ValueError(f"spec: unknown kind {kind!r}; choose from {', '.join(KINDS)}")
+    meta = {"doc": doc, "unit": unit, "kind": kind, "choices": tuple(choices), "optional": default is None,
+            "lo": lo, "hi": hi, "scale": scale, "labels": tuple(labels), "label": label, "note": note,
+            "check": check}
+    if isinstance(default, list):
+        default = tuple(default)
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -24,24 +75,32 @@ def describe(f: dataclasses.Field) -> str:
     """One line for help texts: name [unit] (X,Y,Z | one of …): doc."""
     m = f.metadata
     unit = f" [{m['unit']}]" if m["unit"] else ""
-    shape = {"vec3": " (X,Y,Z)", "word": f" ({'|'.join(m['choices'])})"}.get(m["kind"], "")
-    return f"{f.name}{unit}{shape}: {m['doc']}"
+    shape = {"vec3": " (X,Y,Z)", "choice": f" ({'|'.join(m['choices'])})", "bool": " (true|false)"}.get(m["kind"], "")
+    doc = f": {m['doc']}" if m["doc"] else ""
+    return f"{f.name}{unit}{shape}{doc}"
 
 
 def parse_value(f: dataclasses.Field, value):
-    """A value given for field f (a number, a 3-tuple, a word, or 'none' for an optional field),
-    checked for its shape; ValueError naming the field. The record checks its range."""
+    """A value given for field f (a number, a 3-tuple, a word, true/false, or 'none' for an
+    optional field), checked for its shape; ValueError naming the field. The record checks its
+    range."""
     m = f.metadata
     if m["optional"] and isinstance(value, str) and value.lower() == "none":
         return None
-    if m["kind"] == "word":
+    if m["kind"] == "choice":
         if value not in m["choices"]:
             raise ValueError(f"{f.name}: expected one of {', '.join(m['choices'])}, got {value!r}")
         return value
+    if m["kind"] == "bool":
+        words = {"true": True, "false": False, "1": True, "0": False}
+        key = str(value).lower() if not isinstance(value, bool) else str(value).lower()
+        if key not in words:
+            raise ValueError(f"{f.name}: expected true or false, got {value!r}")
+        return words[key]
     if m["kind"] == "vec3":
         if not (isinstance(value, tuple) and len(value) == 3):
             raise ValueError(f"{f.name}: expected X,Y,Z (three numbers), got {value!r}")
         return value
     if not isinstance(value, float | int) or isinstance(value, bool):
         raise ValueError(f"{f.name}: expected a number, got {value!r}")
-    return float(value)
+    return int(value) if m["kind"] == "integer" and float(value).is_integer() else float(value)

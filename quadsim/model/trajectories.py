@@ -17,11 +17,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from quadsim.model import _validate as v
+from quadsim.model.fields import spec, specs
+from quadsim.model.registry import Registry
 
 YAW_MODES = ("constant", "velocity")
 _MOVING_MPS = 0.05  # below this horizontal speed the "velocity" yaw holds the last moving heading
@@ -33,15 +35,12 @@ def param(default, *, unit: str, lo: float | None = None, hi: float | None = Non
     beyond it are valid where the validation allows), label. kind: float, vec3, points, choice
     (yaw_mode), optional (a float or None). check: what a float must be (finite, positive,
     nonnegative); `Trajectory._check_params` applies it, naming trajectory.<field>."""
-    meta = {"unit": unit, "lo": lo, "hi": hi, "label": label, "kind": kind, "check": check}
-    if isinstance(default, (list, tuple)):
-        return field(default=tuple(default), metadata=meta)
-    return field(default=default, metadata=meta)
+    return spec(default, unit=unit, lo=lo, hi=hi, label=label, kind=kind, check=check)
 
 
 def parameters(cls_or_obj) -> list[dataclasses.Field]:
     """The trajectory's parameter fields (those declared with `param`), in order."""
-    return v.declared_fields(cls_or_obj)
+    return specs(cls_or_obj)
 
 
 @dataclass(frozen=True)
@@ -192,6 +191,12 @@ class Trajectory:
             object.__setattr__(self, name, val)
 
 
+# Every trajectory by its name, in registration order (the CLI's choices, the app's dropdown, the
+# files' "name"); a new one registers with `@TRAJECTORIES.named()` beside its class.
+TRAJECTORIES: Registry[type[Trajectory]] = Registry("trajectory")
+
+
+@TRAJECTORIES.named()
 @dataclass(frozen=True)
 class CircleHelix(Trajectory):
     """x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5)."""
@@ -226,6 +231,7 @@ class CircleHelix(Trajectory):
         return pos, vel, acc, jerk, snap
 
 
+@TRAJECTORIES.named()
 @dataclass(frozen=True)
 class DiamondHelix(Trajectory):
     """x = length·s5(t/T); (y, z) round the diamond (0,0) → (a,a) → (0,2a) → (-a,a) → (0,0) in
@@ -267,6 +273,7 @@ class DiamondHelix(Trajectory):
         return pos, vel, acc, jerk, snap
 
 
+@TRAJECTORIES.named()
 @dataclass(frozen=True)
 class FigureEight(Trajectory):
     """A lemniscate of Gerono at constant height: x = a·sin θ, y = (a/2)·sin 2θ, z = height_m, with
@@ -308,6 +315,7 @@ class FigureEight(Trajectory):
         return tuple(np.column_stack([out_x[k], out_y[k], z[k]]) for k in range(5))
 
 
+@TRAJECTORIES.named()
 @dataclass(frozen=True)
 class MinimumSnap(Trajectory):
     """Minimum-snap path through waypoints (k, 3) [m]: 7th-order polynomial pieces, continuous to
@@ -360,6 +368,7 @@ class MinimumSnap(Trajectory):
         return d[0], d[1], d[2], d[3], d[4]
 
 
+@TRAJECTORIES.named()
 @dataclass(frozen=True)
 class Hover(Trajectory):
     """Hold position_m (3,) [m]; the goal test starts after duration_s."""
@@ -384,6 +393,7 @@ class Hover(Trajectory):
         return pos, z, z, z, z
 
 
+@TRAJECTORIES.named()
 @dataclass(frozen=True)
 class Step(Trajectory):
     """Reference jumps from from_m to to_m (3,) [m] at step_time_s, and the yaw from yaw_rad to
@@ -447,18 +457,11 @@ class Step(Trajectory):
         return pos, z, z, z, z
 
 
-TRAJECTORIES: dict[str, type[Trajectory]] = {
-    "circle": CircleHelix, "diamond": DiamondHelix, "figure8": FigureEight, "minsnap": MinimumSnap,
-    "hover": Hover, "step": Step,
-}
 
 
 def make_trajectory(name: str, **params) -> Trajectory:
     """Trajectory by name (TRAJECTORIES: circle, diamond, figure8, minsnap, hover, step) with keyword parameters."""
-    try:
-        cls = TRAJECTORIES[name]
-    except KeyError:
-        raise ValueError(f"trajectory: unknown {name!r}; choose from {', '.join(TRAJECTORIES)}") from None
+    cls = TRAJECTORIES.entry(name)
     try:
         return cls(**params)
     except TypeError as exc:

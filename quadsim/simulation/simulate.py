@@ -22,7 +22,7 @@ from quadsim.kernel.layout import (
 )
 from quadsim.model import _validate as v
 from quadsim.model.config import SimConfig
-from quadsim.model.controllers import GAINS_TYPES, REGISTRY, LQRGains, PDGains, SE3Gains
+from quadsim.model.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, gains_types
 from quadsim.model.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
 from quadsim.model.trajectories import DiamondHelix, FlatOutputs, Trajectory
 from quadsim.model.vehicle import Vehicle
@@ -113,7 +113,7 @@ class Scenario:
     def __post_init__(self):
         if not isinstance(self.trajectory, Trajectory):
             raise ValueError(f"trajectory: expected a Trajectory, got {type(self.trajectory).__name__}")
-        if not isinstance(self.gains, GAINS_TYPES):
+        if not isinstance(self.gains, gains_types()):
             names = " or ".join(spec.gains.__name__ for spec in REGISTRY.values())
             raise ValueError(f"gains: expected {names}, got {type(self.gains).__name__}")
         if not isinstance(self.vehicle, Vehicle):

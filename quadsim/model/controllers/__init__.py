@@ -7,27 +7,31 @@ checking every field) and its presets. Registered here: pd, lqr, se3.
 """
 
 from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS
+from quadsim.model.controllers import lqr, pd, se3
 from quadsim.model.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.model.controllers.pd import PDGains
 from quadsim.model.controllers.registry import (
     REGISTRY,
+    Cascade,
     ControllerSpec,
+    StateFeedback,
     gain_fields,
+    gains_types,
     label_of,
+    presets_of,
     register,
     spec_of,
     with_entries,
 )
 from quadsim.model.controllers.se3 import SE3Gains
 
-register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, ("report", "tuned"), label="PD",
-                        link=(("kp_att", (0, 1)), ("kd_att", (0, 1)))))
-register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, ("report", "tuned"), label="LQR"))
-register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, ("crazyflie",),
-                        link=(("kr", (0, 1)), ("kw", (0, 1))), tune_log=True, label="SE(3)"))
-
-CONTROLLERS = {name: spec.gains for name, spec in REGISTRY.items()}
-GAINS_TYPES = tuple(CONTROLLERS.values())
+register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, tuple(pd.PRESETS), label="PD",
+                        link=(("kp_att", (0, 1)), ("kd_att", (0, 1))), linearised=pd.linearised))
+register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, tuple(lqr.PRESETS), label="LQR",
+                        linearised=lqr.linearised))
+register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, tuple(se3.PRESETS),
+                        link=(("kr", (0, 1)), ("kw", (0, 1))), tune_log=True, label="SE(3)",
+                        linearised=se3.linearised))
 
 
 def default_gains(name: str, preset: str | None = None):
@@ -39,7 +43,7 @@ def default_gains(name: str, preset: str | None = None):
 
 
 __all__ = [
-    "CONTROLLERS", "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "ControllerSpec", "GAINS_TYPES", "LQRDesign", "LQRGains",
-    "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "default_gains",
-    "gain_fields", "hover_linearization", "label_of", "lqr_gain", "register", "spec_of", "with_entries",
+    "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "Cascade", "ControllerSpec", "LQRDesign", "LQRGains", "N_GAINS", "PDGains",
+    "REGISTRY", "SE3Gains", "StateFeedback", "default_gains", "gain_fields", "gains_types", "hover_linearization",
+    "label_of", "lqr_gain", "presets_of", "register", "spec_of", "with_entries",
 ]

@@ -21,7 +21,7 @@ import numpy as np
 
 from quadsim.kernel.layout import CTRL_LQR, G_COS_YAW0, G_FEEDFORWARD, G_K, G_SIN_YAW0, N_GAINS
 from quadsim.model import _validate as v
-from quadsim.model.controllers.registry import gain
+from quadsim.model.controllers.registry import StateFeedback, gain, presets_of
 from quadsim.model.vehicle import Vehicle
 
 REPORT_Q = (500.0, 500.0, 500.0, 100.0, 100.0, 100.0, 1000.0, 1000.0, 1000.0, 10.0, 10.0, 10.0)
@@ -125,11 +125,14 @@ class LQRGains:
     is cut off in the report after "10, 1": we use 10 for each of the last three."""
 
     q_diag: tuple = gain(REPORT_Q, unit="", lo=1e-3, hi=1e6, scale="log",
-                         labels=("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r"))
-    r_diag: tuple = gain(REPORT_R, unit="", lo=1e-8, hi=1e3, scale="log", labels=("F", "M1", "M2", "M3"))
-    input_units: str = gain("physical", unit="", choices=INPUT_UNITS,
+                         labels=("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r"),
+                         note="x y z [1/m²], vx vy vz [s²/m²], roll pitch yaw [1/rad²], p q r [s²/rad²]")
+    r_diag: tuple = gain(REPORT_R, unit="", lo=1e-8, hi=1e3, scale="log", labels=("F", "M1", "M2", "M3"),
+                         note="F, M1, M2, M3 in input_units")
+    input_units: str = gain("physical", unit="", choices=INPUT_UNITS, note="physical | acceleration",
                             help="physical: R weighs N, N·m (report); acceleration: R weighs m/s², rad/s²")
-    feedforward: bool = gain(False, unit="", help="add the trajectory's acceleration to the law")
+    feedforward: bool = gain(False, unit="", help="add the trajectory's acceleration to the law",
+                             note="add the trajectory acceleration to the law")
 
     name = "lqr"
     ctrl_id = CTRL_LQR
@@ -146,11 +149,7 @@ class LQRGains:
     def preset(cls, name: str = "report") -> LQRGains:
         """'report': Table 2 in physical units, no feedforward. 'tuned': acceleration units with
         feedforward, tuned to beat the PD preset on both helices (README)."""
-        if name == "report":
-            return cls()
-        if name == "tuned":
-            return cls(q_diag=TUNED_Q, r_diag=TUNED_R, input_units="acceleration", feedforward=True)
-        raise ValueError(f"preset: unknown {name!r} for lqr; choose report or tuned")
+        return PRESETS.entry(name)
 
     def input_scale(self, vehicle: Vehicle) -> np.ndarray:
         """S (4,): u = S·ũ, with ũ the inputs in which r_diag is expressed."""
@@ -173,3 +172,13 @@ class LQRGains:
     def to_dict(self) -> dict:
         return {"q_diag": list(self.q_diag), "r_diag": list(self.r_diag),
                 "input_units": self.input_units, "feedforward": bool(self.feedforward)}
+
+
+def linearised(g: LQRGains) -> StateFeedback:
+    """The law at hover is its own state feedback, designed on the controller's vehicle."""
+    return StateFeedback(lambda vehicle, yaw_rad: np.asarray(g.design(vehicle, yaw_rad).K, dtype=float))
+
+
+PRESETS = presets_of("lqr")
+PRESETS.register("report", LQRGains())
+PRESETS.register("tuned", LQRGains(q_diag=TUNED_Q, r_diag=TUNED_R, input_units="acceleration", feedforward=True))

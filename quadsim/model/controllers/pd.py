@@ -8,7 +8,7 @@ import numpy as np
 
 from quadsim.kernel.layout import CTRL_PD, G_KD_ATT, G_KD_POS, G_KP_ATT, G_KP_POS, N_GAINS
 from quadsim.model import _validate as v
-from quadsim.model.controllers.registry import gain
+from quadsim.model.controllers.registry import Cascade, gain, presets_of
 
 _FIELDS = ("kp_pos", "kd_pos", "kp_att", "kd_att")
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
@@ -22,8 +22,9 @@ class PDGains:
 
     kp_pos: tuple = gain((6.19, 9.0, 18.5), unit="1/s²", hi=60.0, labels=_XYZ)
     kd_pos: tuple = gain((6.9, 7.0, 22.0), unit="1/s", hi=40.0, labels=_XYZ)
-    kp_att: tuple = gain((1000.0, 1000.0, 300.0), unit="1/s²", hi=5000.0, labels=_RPY)
-    kd_att: tuple = gain((80.0, 80.0, 60.0), unit="1/s", hi=400.0, labels=_RPY)
+    kp_att: tuple = gain((1000.0, 1000.0, 300.0), unit="1/s²", hi=5000.0, labels=_RPY,
+                         note="roll, pitch, yaw [1/s²] (times I)")
+    kd_att: tuple = gain((80.0, 80.0, 60.0), unit="1/s", hi=400.0, labels=_RPY, note="roll, pitch, yaw [1/s] (times I)")
 
     name = "pd"
     ctrl_id = CTRL_PD
@@ -34,10 +35,9 @@ class PDGains:
 
     @classmethod
     def preset(cls, name: str = "report") -> PDGains:
-        """'report' (Table 1) or 'tuned' (Table 1 is already the tuned set of the report)."""
-        if name not in ("report", "tuned"):
-            raise ValueError(f"preset: unknown {name!r} for pd; choose report or tuned")
-        return cls()
+        """A preset by name (PRESETS: 'report', Table 1; 'tuned', the same: Table 1 is already the
+        report's tuned set)."""
+        return PRESETS.entry(name)
 
     def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
         """(N_GAINS,) kernel gain vector."""
@@ -50,3 +50,13 @@ class PDGains:
 
     def to_dict(self) -> dict:
         return {k: list(val) for k, val in asdict(self).items()}
+
+
+def linearised(g: PDGains) -> Cascade:
+    """The law at hover is the cascade itself."""
+    return Cascade(g.kp_pos, g.kd_pos, g.kp_att, g.kd_att)
+
+
+PRESETS = presets_of("pd")
+PRESETS.register("report", PDGains())
+PRESETS.register("tuned", PDGains())

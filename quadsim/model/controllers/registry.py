@@ -1,35 +1,39 @@
 """The controller registry: one entry per control law, read by every layer above the kernel (the
-Scenario's type check, scenario and gains files, the CLI's choices, the app's widgets).
+Scenario's type check, scenario and gains files, the CLI's choices, the app's widgets, the linear
+analysis).
 
 A controller is a frozen gains dataclass whose fields carry their metadata (`gain`: unit, the
-widget's range, scale, axis labels) plus a `ControllerSpec` registered with `register`. The
-compiled law is dispatched by the gains record's `ctrl_id` in `controllers.base`.
+widget's range, scale, axis labels), its presets (a `Registry` beside the record) and a
+`ControllerSpec` registered with `register`, which also says how the law reads at hover
+(`Cascade` or `StateFeedback`) for `quadsim.analysis`. The compiled law is dispatched by the gains
+record's `ctrl_id` in `quadsim.kernel.laws`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 
-from quadsim.model._validate import declared_fields
+import numpy as np
+
+from quadsim.model.fields import spec, specs
+from quadsim.model.registry import Registry
 
 
 def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "lin", labels: tuple = (),
-         help: str = "", choices: tuple = ()):
-    """A gains field with its metadata: unit, the widget's range [lo, hi] (soft: a wider value is
-    valid where the record's check allows, and widens the widget), scale 'lin' or 'log' (a weight
-    typed as a number, with a log₁₀ slider), labels of the vector's entries, choices of a text
-    field (a dropdown); a bool is a checkbox."""
-    meta = {"unit": unit, "lo": lo, "hi": hi, "scale": scale, "labels": tuple(labels), "help": help,
-            "choices": tuple(choices)}
-    if isinstance(default, (list, tuple)):
-        return field(default=tuple(default), metadata=meta)
-    return field(default=default, metadata=meta)
+         help: str = "", choices: tuple = (), note: str = ""):
+    """A gains field with its metadata (`quadsim.model.fields.spec`): unit, the widget's range
+    [lo, hi] (soft: a wider value is valid where the record's check allows, and widens the widget),
+    scale 'lin' or 'log' (a weight typed as a number, with a log₁₀ slider), labels of the vector's
+    entries, choices of a text field (a dropdown); a bool is a checkbox. note: the comment a
+    gains file writes after the entry (default: the labels and the unit, else the help)."""
+    return spec(default, doc=help, unit=unit, lo=lo, hi=hi, scale=scale, labels=labels, choices=choices, note=note)
 
 
 def gain_fields(cls_or_obj) -> list[dataclasses.Field]:
     """The gains fields of a record (declared with `gain`), in order."""
-    return declared_fields(cls_or_obj)
+    return specs(cls_or_obj)
 
 
 def with_entries(gains, entries, values):
@@ -42,12 +46,36 @@ def with_entries(gains, entries, values):
 
 
 @dataclass(frozen=True)
+class Cascade:
+    """The law at hover, linearised, is the report's cascaded PD with these gains (per world axis
+    x, y, z and body axis roll, pitch, yaw; the attitude gains multiply the inertia).
+    outer_at_inner_rate: the position loop runs at the inner (attitude) rate, as a single-loop law."""
+
+    kp_pos: tuple
+    kd_pos: tuple
+    kp_att: tuple
+    kd_att: tuple
+    outer_at_inner_rate: bool = False
+
+
+@dataclass(frozen=True)
+class StateFeedback:
+    """The law at hover, linearised, is u = K(q_des − q) on the 12-state hover model:
+    gain_matrix(model_vehicle, yaw_rad) -> K (4, 12), u = (F − m·g, M1, M2, M3)."""
+
+    gain_matrix: Callable[..., np.ndarray]
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """A registered controller: name (the TOML section, the CLI choice), title, gains record class
     (with ctrl_id, preset(name), packed(vehicle, design_yaw_rad=…), to_dict()), its preset names
-    (the first is the default, the last the best tuned one: comparisons fly it), and link: pairs
-    of (field, (i, j)) the app offers to move together; tune_log: the auto-tuner searches all its
-    gains in log₁₀ (fields of 'log' scale always are)."""
+    (those of the record's PRESETS registry: the first is the default, the last the best tuned
+    one, which comparisons fly), and link:
+    pairs of (field, (i, j)) the app offers to move together; tune_log: the auto-tuner searches
+    all its gains in log₁₀ (fields of 'log' scale always are); linearised: gains -> `Cascade` or
+    `StateFeedback`, the law at hover for the linear analysis (None: the analysis says it has
+    none for this controller)."""
 
     name: str
     title: str
@@ -56,20 +84,30 @@ class ControllerSpec:
     link: tuple = ()
     tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.studies.tune)
     label: str = ""  # the short display name (PD, LQR, SE(3)); default: the name in capitals
+    linearised: Callable[..., Cascade | StateFeedback] | None = None
 
     def preset(self, name: str | None = None):
         """The gains of preset `name` (None: the default preset)."""
         return self.gains.preset(self.presets[0] if name is None else name)
 
 
-REGISTRY: dict[str, ControllerSpec] = {}
+REGISTRY: Registry[ControllerSpec] = Registry("controller")
 
 
 def register(spec: ControllerSpec) -> ControllerSpec:
-    if spec.name in REGISTRY:
-        raise ValueError(f"controller: {spec.name!r} is already registered")
-    REGISTRY[spec.name] = spec
-    return spec
+    """Add a controller (its name must be new)."""
+    return REGISTRY.register(spec.name, spec)
+
+
+def gains_types() -> tuple[type, ...]:
+    """The gains classes of every registered controller."""
+    return tuple(s.gains for s in REGISTRY.values())
+
+
+def presets_of(record: str) -> Registry:
+    """A record's preset registry (a new one): `PRESETS = presets_of("pd")`, then
+    `PRESETS.register(name, gains)` beside the record, the default first."""
+    return Registry("preset", scope=record)
 
 
 def label_of(name: str) -> str:
@@ -83,7 +121,4 @@ def label_of(name: str) -> str:
 
 def spec_of(name: str) -> ControllerSpec:
     """The registered controller `name`; ValueError listing the choices otherwise."""
-    try:
-        return REGISTRY[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"controller: unknown {name!r}; choose from {', '.join(REGISTRY)}") from None
+    return REGISTRY.entry(name)

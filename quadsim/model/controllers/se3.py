@@ -9,16 +9,13 @@ import numpy as np
 
 from quadsim.kernel.layout import CTRL_SE3, G_DRAG, G_FF, G_KR, G_KV, G_KW, G_KX, N_GAINS
 from quadsim.model import _validate as v
-from quadsim.model.controllers.registry import gain
+from quadsim.model.controllers.registry import Cascade, gain, presets_of
 
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
 _FIELDS = ("kx", "kv", "kr", "kw")
 # "crazyflie": chosen by a batch sweep on the report's diamond and circle with the report's
 # Crazyflie (README "SE(3) preset"): rotors off their limits, attitude loop well inside the
 # 1 kHz control rate.
-_PRESETS = {
-    "crazyflie": dict(kx=(16.0, 16.0, 16.0), kv=(8.0, 8.0, 8.0), kr=(400.0, 400.0, 100.0), kw=(40.0, 40.0, 20.0)),
-}
 
 
 @dataclass(frozen=True)
@@ -48,9 +45,8 @@ class SE3Gains:
 
     @classmethod
     def preset(cls, name: str = "crazyflie") -> SE3Gains:
-        if name not in _PRESETS:
-            raise ValueError(f"preset: unknown {name!r} for se3; choose {', '.join(_PRESETS)}")
-        return cls(**_PRESETS[name])
+        """A preset by name (PRESETS: 'crazyflie')."""
+        return PRESETS.entry(name)
 
     def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
         """(N_GAINS,) kernel gain vector."""
@@ -64,3 +60,17 @@ class SE3Gains:
     def to_dict(self) -> dict:
         return {"kx": list(self.kx), "kv": list(self.kv), "kr": list(self.kr), "kw": list(self.kw),
                 "feedforward": bool(self.feedforward), "drag_compensation": bool(self.drag_compensation)}
+
+
+def linearised(g: SE3Gains) -> Cascade:
+    """The SE(3) law linearised at hover is the cascaded PD with kp_pos = kx, kd_pos = kv,
+    kp_att = kr, kd_att = kw: F = m(−kx∘e_x − kv∘e_v + g e3) tilts b3d by the PD's (φ_des, θ_des);
+    e_R → (φ − φ_d, θ − θ_d, ψ − ψ_d) and e_Ω → ω_b (Ω_d = 0 at hover); f = F·R e3 → F_z. The
+    drag compensation acts on the reference velocity only (no feedback). The whole law runs at the
+    inner rate, so the position path is held by the inner loop's period."""
+    return Cascade(g.kx, g.kv, g.kr, g.kw, outer_at_inner_rate=True)
+
+
+PRESETS = presets_of("se3")
+PRESETS.register("crazyflie", SE3Gains(kx=(16.0, 16.0, 16.0), kv=(8.0, 8.0, 8.0), kr=(400.0, 400.0, 100.0),
+                                       kw=(40.0, 40.0, 20.0)))
