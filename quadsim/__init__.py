@@ -8,6 +8,7 @@ SE(3) trajectory-tracking controllers (headless; see `app` for the browser UI).
 
 from quadsim._version import __version__  # noqa: F401  (the one version source)
 from quadsim.files import FileErrors
+from quadsim.model._validate import FieldError
 from quadsim.model.config import SimConfig
 from quadsim.model.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains
 from quadsim.model.disturbance import Disturbance, Gust, Turbulence
@@ -27,8 +28,8 @@ from quadsim.simulation.simulate import Result, Scenario, simulate
 from quadsim.studies.montecarlo import MonteCarloResult, montecarlo
 
 __all__ = [
-    "REGISTRY", "CircleHelix", "DiamondHelix", "Disturbance", "FigureEight", "FileErrors", "FlatOutputs", "Gust",
-    "Hover", "LQRGains", "Metrics", "MinimumSnap", "MonteCarloResult", "PDGains", "Result", "SE3Gains", "Scenario",
-    "SimConfig", "Step", "Turbulence", "Vehicle", "crazyflie", "default_gains", "make_trajectory", "montecarlo",
-    "simulate",
+    "REGISTRY", "CircleHelix", "DiamondHelix", "Disturbance", "FieldError", "FigureEight", "FileErrors",
+    "FlatOutputs", "Gust", "Hover", "LQRGains", "Metrics", "MinimumSnap", "MonteCarloResult", "PDGains", "Result",
+    "SE3Gains", "Scenario", "SimConfig", "Step", "Turbulence", "Vehicle", "crazyflie", "default_gains",
+    "make_trajectory", "montecarlo", "simulate"
 ]

@@ -11,6 +11,7 @@ import pytest
 import quadsim as q
 from quadsim import files
 from quadsim.cli import main
+from quadsim.model.trajectories import TRAJECTORIES
 
 
 def cli(*args, timeout=300):
@@ -376,12 +377,54 @@ def test_bad_turbulence_params_name_the_field():
         assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and words in p.stderr, (bad, p.stderr)
 
 
+VEHICLE_PARAMS = {"mass_kg": ("0.031", 0.031), "gravity_mps2": ("9.8", 9.8),
+                  "inertia_kgm2": ("1.5e-5,1.5e-5,3e-5", (1.5e-5, 1.5e-5, 3e-5)), "arm_length_m": ("0.047", 0.047),
+                  "k_f": ("6.2e-8", 6.2e-8), "k_m": ("1.6e-9", 1.6e-9), "thrust_min_frac": ("0.04", 0.04),
+                  "thrust_max_frac": ("2.4", 2.4), "drag_Nspm": ("0.04,0.04,0.01", (0.04, 0.04, 0.01)),
+                  "motor_lag_per_s": ("50", 50.0), "yaw_through_rotors": ("false", False)}
+CONFIG_PARAMS = {"physics_rate_hz": ("2000", 2000.0), "outer_rate_hz": ("500", 500.0),
+                 "inner_rate_hz": ("1000", 1000.0),
+                 "iteration_s": ("0.1", 0.1), "sample_s": ("0.02", 0.02), "max_time_s": ("0.2", 0.2),
+                 "goal_pos_tol_m": ("0.04", 0.04), "goal_vel_tol_mps": ("0.06", 0.06), "diverge_error_m": ("8", 8.0)}
+
+
+def test_every_vehicle_and_config_field_is_set_from_the_command_line():
+    import dataclasses
+
+    assert set(VEHICLE_PARAMS) == {f.name for f in dataclasses.fields(q.Vehicle)}
+    assert set(CONFIG_PARAMS) == {f.name for f in dataclasses.fields(q.SimConfig) if f.init}
+    args = [a for k, (text, _) in VEHICLE_PARAMS.items() for a in ("--vehicle-param", f"{k}={text}")]
+    args += [a for k, (text, _) in CONFIG_PARAMS.items() for a in ("--config-param", f"{k}={text}")]
+    p = subprocess.run([sys.executable, "-m", "quadsim", "run", *args, "--json"], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    sc = files.scenario_from_dict(doc["scenario"])
+    for name, (_, value) in VEHICLE_PARAMS.items():
+        assert getattr(sc.vehicle, name) == value, name
+    for name, (_, value) in CONFIG_PARAMS.items():
+        assert getattr(sc.config, name) == value, name
+    assert doc["flight_time_s"] == pytest.approx(0.2)  # two 0.1 s iterations
+    # the named options win over a --…-param; the loop rates follow --physics-rate
+    sc = _scenario_of("--vehicle-param", "motor_lag_per_s=50", "--motor-lag", "20", "--physics-rate", "500")
+    assert sc.vehicle.motor_lag_per_s == 20.0 and sc.config.outer_rate_hz == sc.config.inner_rate_hz == 500.0
+    for bad, words in ((["--vehicle-param", "mass=1"], "--vehicle-param: unknown field 'mass'; expected mass_kg"),
+                       (["--vehicle-param", "mass_kg=-1"], "vehicle.mass_kg: must be > 0"),
+                       (["--vehicle-param", "yaw_through_rotors=maybe"], "yaw_through_rotors: expected true or false"),
+                       (["--config-param", "sample_s=0.0015"], "config.sample_s")):
+        p = subprocess.run([sys.executable, "-m", "quadsim", "run", *bad], capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and words in p.stderr, (bad, p.stderr)
+
+
 def test_every_field_of_the_world_carries_its_metadata():
     import dataclasses
 
     from quadsim.model.fields import describe, specs
 
-    for cls in (q.Disturbance, q.Gust, q.Turbulence):
-        assert [f.name for f in specs(cls)] == [f.name for f in dataclasses.fields(cls)], cls.__name__
+    for cls in (q.Disturbance, q.Gust, q.Turbulence, q.Vehicle, q.SimConfig):
+        assert [f.name for f in specs(cls)] == [f.name for f in dataclasses.fields(cls) if f.init], cls.__name__
         for f in specs(cls):
             assert f.metadata["doc"] and describe(f).startswith(f.name), (cls.__name__, f.name)
+    init = lambda cls: [f.name for f in dataclasses.fields(cls) if f.init]  # noqa: E731
+    for cls in [s.gains for s in q.REGISTRY.values()] + list(TRAJECTORIES.values()):  # gains and trajectories too
+        assert [f.name for f in specs(cls)] == init(cls), cls.__name__

@@ -176,3 +176,27 @@ def test_the_scenario_wide_rules_are_listed_with_the_other_errors():
     assert any(x.startswith("scenario.disturbance.turbulence.update_s: must be a whole number") for x in errs)
     with pytest.raises(ValueError, match="config: expected a SimConfig, got str"):
         q.Scenario(config="x")
+
+
+def test_record_errors_are_structured():
+    """Every record refuses a value with a FieldError: the field's path, the element's index, the
+    message; a file re-roots the paths, the message's related fields too, without parsing text."""
+    import pickle
+
+    with pytest.raises(q.FieldError) as e:
+        q.Vehicle(inertia_kgm2=(1e-5, -1.0, 1e-5))
+    assert (e.value.path, e.value.index, e.value.message) == ("vehicle.inertia_kgm2", 1, "must be > 0, got -1.0")
+    assert str(e.value) == "vehicle.inertia_kgm2[1]: must be > 0, got -1.0"
+    back = pickle.loads(pickle.dumps(e.value))  # through a process pool or a dask worker
+    assert (back.path, back.index, str(back)) == (e.value.path, 1, str(e.value))
+    with pytest.raises(q.FieldError) as e:
+        q.SimConfig(outer_rate_hz=300.0, inner_rate_hz=400.0, physics_rate_hz=1200.0)
+    assert e.value.path == "config.outer_rate_hz" and e.value.related == ("config.inner_rate_hz",)
+    moved = e.value.moved("config.", "scenario.config.")
+    assert str(moved) == "scenario.config.outer_rate_hz: must be a whole fraction of scenario.config.inner_rate_hz"
+    for bad in (lambda: q.PDGains(kd_pos=(1.0, 2.0)), lambda: q.CircleHelix(radius_m=-1.0),
+                lambda: q.Disturbance(latency_s=2.0), lambda: q.Turbulence("storm"),
+                lambda: q.Scenario(start_m=(50.0, 0.0, 0.0))):
+        with pytest.raises(q.FieldError) as e:
+            bad()
+        assert str(e.value).startswith(e.value.path), str(e.value)

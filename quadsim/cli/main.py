@@ -92,18 +92,30 @@ def _add_scenario_args(run) -> None:
                      help="initial velocity in W [m/s] (default: at rest)")
     run.add_argument("--start", type=_point, metavar="X,Y,Z", help="start point [m] (default: trajectory start)")
     run.add_argument("--stop", type=_point, metavar="X,Y,Z", help="goal point [m] (default: trajectory end)")
-    run.add_argument("--physics-rate", type=float, default=None, metavar="HZ", help="RK4 rate (default: 1000)")
+    from quadsim.model.config import SimConfig
+    from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Turbulence
+    from quadsim.model.fields import describe, specs
+    from quadsim.model.vehicle import Vehicle
+
+    cfg = {f.name: f for f in specs(SimConfig)}
+    run.add_argument("--physics-rate", type=float, default=None, metavar="HZ",
+                     help=f"{cfg['physics_rate_hz'].metadata['doc']} (default: {cfg['physics_rate_hz'].default:g})")
     run.add_argument("--outer-rate", type=float, default=None, metavar="HZ",
-                     help="position-loop rate (default: physics rate)")
+                     help="position-loop rate (default: the physics rate)")
     run.add_argument("--inner-rate", type=float, default=None, metavar="HZ",
-                     help="attitude-loop rate (default: physics rate)")
-    run.add_argument("--max-time", type=float, default=None, metavar="S", help="timeout [s] (default: 30)")
+                     help="attitude-loop rate (default: the physics rate)")
+    run.add_argument("--max-time", type=float, default=None, metavar="S",
+                     help=f"timeout [s] (default: {cfg['max_time_s'].default:g})")
     run.add_argument("--motor-lag", type=float, default=None, metavar="K",
                      help="first-order motor lag gain k [1/s] (default: ideal motors)")
     run.add_argument("--course-yaw", action="store_true",
                      help="pass the yaw moment through unclamped, as the course simulator did")
-    from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Turbulence
-    from quadsim.model.fields import describe, specs
+    run.add_argument("--vehicle-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+                     help="a field of the vehicle (repeatable; the options above win): "
+                          + "; ".join(describe(f) for f in specs(Vehicle)))
+    run.add_argument("--config-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+                     help="a field of the simulation settings (repeatable; the options above win): "
+                          + "; ".join(describe(f) for f in specs(SimConfig)))
 
     d = run.add_argument_group("disturbances (default: calm; options override the preset and the gains file's "
                                "[disturbance] table)")
@@ -138,6 +150,7 @@ _SCENARIO_OPTIONS = (
     ("gains", "--gains"), ("preset", "--preset"), ("start", "--start"), ("stop", "--stop"),
     ("physics_rate", "--physics-rate"), ("outer_rate", "--outer-rate"), ("inner_rate", "--inner-rate"),
     ("max_time", "--max-time"), ("motor_lag", "--motor-lag"), ("course_yaw", "--course-yaw"),
+    ("vehicle_param", "--vehicle-param"), ("config_param", "--config-param"),
     ("mass_error", "--mass-error"), ("inertia_error", "--inertia-error"), ("kf_error", "--kf-error"),
     ("arm_error", "--arm-error"), ("disturbance", "--disturbance"), ("seed", "--seed"), ("wind", "--wind"),
     ("gust", "--gust"), ("turbulence", "--turbulence"), ("noise_pos", "--noise-pos"), ("noise_vel", "--noise-vel"),
@@ -195,22 +208,28 @@ def _gust(text: str):
     return vals
 
 
-def _turbulence_params(turbulence, pairs):
-    """turbulence with the --turbulence-param KEY=VALUE pairs applied (the fields of its `spec`s)."""
-    import dataclasses
-
+def _field_params(record_cls, pairs, option: str) -> dict:
+    """The KEY=VALUE pairs of a --…-param option as field values of record_cls (its `spec`s),
+    each checked for its shape; the record checks the ranges when it is built."""
     from quadsim.model.fields import parse_value, specs
 
-    known = {f.name: f for f in specs(turbulence)}
+    known = {f.name: f for f in specs(record_cls)}
     changes = {}
     for key, value in pairs:
         if key not in known:
-            raise _UsageError(f"--turbulence-param: unknown field {key!r}; expected {', '.join(known)}")
+            raise _UsageError(f"{option}: unknown field {key!r}; expected {', '.join(known)}")
         try:
             changes[key] = parse_value(known[key], value)
         except ValueError as exc:
-            raise _UsageError(f"--turbulence-param {exc}") from None
-    return dataclasses.replace(turbulence, **changes)
+            raise _UsageError(f"{option} {exc}") from None
+    return changes
+
+
+def _turbulence_params(turbulence, pairs):
+    """turbulence with the --turbulence-param KEY=VALUE pairs applied."""
+    import dataclasses
+
+    return dataclasses.replace(turbulence, **_field_params(type(turbulence), pairs, "--turbulence-param"))
 
 
 def _disturbance(ns, base):
@@ -343,10 +362,20 @@ def _scenario(ns):
         gains, base_disturbance, base_traj = files.load_gains_file(ns.gains, controller=ns.controller)
     else:
         gains = default_gains(ns.controller or "pd", ns.preset)
-    rate = 1000.0 if ns.physics_rate is None else ns.physics_rate
-    cfg = SimConfig(physics_rate_hz=rate, outer_rate_hz=ns.outer_rate or rate,
-                    inner_rate_hz=ns.inner_rate or rate, max_time_s=30.0 if ns.max_time is None else ns.max_time)
-    vehicle = Vehicle(motor_lag_per_s=ns.motor_lag, yaw_through_rotors=not ns.course_yaw)
+    cfg_fields = _field_params(SimConfig, ns.config_param, "--config-param")
+    if ns.physics_rate is not None:  # the loop rates follow the physics rate unless given
+        cfg_fields.update(physics_rate_hz=ns.physics_rate, outer_rate_hz=ns.physics_rate,
+                          inner_rate_hz=ns.physics_rate)
+    for key, val in (("outer_rate_hz", ns.outer_rate), ("inner_rate_hz", ns.inner_rate), ("max_time_s", ns.max_time)):
+        if val is not None:
+            cfg_fields[key] = val
+    cfg = SimConfig(**cfg_fields)
+    veh_fields = _field_params(Vehicle, ns.vehicle_param, "--vehicle-param")
+    if ns.motor_lag is not None:
+        veh_fields["motor_lag_per_s"] = ns.motor_lag
+    if ns.course_yaw:
+        veh_fields["yaw_through_rotors"] = False
+    vehicle = Vehicle(**veh_fields)
     errors = {"mass_pct": ns.mass_error, "inertia_pct": ns.inertia_error, "k_f_pct": ns.kf_error,
               "arm_pct": ns.arm_error}
     model = None

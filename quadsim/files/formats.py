@@ -19,8 +19,8 @@ Scenario file (`scenario_to_dict`; floats written with repr, so they read back e
 Reading either kind reports every problem at once (`FileErrors`). How: each value is first checked
 for its JSON/TOML type against the field's default (number, list of numbers, true/false, string,
 or null where the default is None); then the record is built, and while it raises, the error
-(which names its field, or one element `field[i]`) is kept and that field (element) is set back to
-its default before building again. So every bad value is reported once, in the context of the
+(a `FieldError`: the field's path, the element's index, the message) is kept and that field
+(element) is set back to its default before building again. So every bad value is reported once, in the context of the
 other fields' values (rules relating two fields included), and the rules themselves live only in
 the records (`quadsim/model/_validate.py`).
 """
@@ -30,7 +30,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import re
 import tomllib
 from dataclasses import MISSING, fields
 from pathlib import Path
@@ -39,6 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
 from quadsim.model.config import SimConfig
 from quadsim.model.controllers import REGISTRY, gain_fields
 from quadsim.model.disturbance import Disturbance, Gust, Turbulence
@@ -127,24 +127,6 @@ def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str], l
     return ok
 
 
-def _rename(msg: str, record_prefix: str, file_prefix: str) -> str:
-    """A record's message with its field names spelled as in the file."""
-    if record_prefix == file_prefix:
-        return msg
-    return re.sub(r"(?<![\w.])" + re.escape(record_prefix), file_prefix, msg)
-
-
-def _blame(msg: str, record_prefix: str) -> tuple[str | None, int | None]:
-    """(field, element index or None) that a record's message names."""
-    head = msg.split(":", 1)[0]
-    if not head.startswith(record_prefix):
-        return None, None
-    m = re.fullmatch(r"(\w+)(?:\[(\d+)\])?", head[len(record_prefix):])
-    if m is None:
-        return None, None
-    return m.group(1), (int(m.group(2)) if m.group(2) is not None else None)
-
-
 def _build(cls, values: dict, record_prefix: str, file_prefix: str, errors: list[str]):
     """cls(**values) with every value error collected (see the module docstring); None if any."""
     defaults = _init_defaults(cls)
@@ -154,10 +136,10 @@ def _build(cls, values: dict, record_prefix: str, file_prefix: str, errors: list
     while True:
         try:
             rec = cls(**vals)
-        except ValueError as exc:
-            msg = str(exc)
-            errors.append(_rename(msg, record_prefix, file_prefix))
-            field, index = _blame(msg, record_prefix)
+        except FieldError as exc:
+            errors.append(str(exc.moved(record_prefix, file_prefix)))
+            field = exc.path[len(record_prefix):] if exc.path.startswith(record_prefix) else None
+            index = exc.index
             if field not in vals or (field, index) in blamed:
                 return None  # cannot set the blamed value back to its default: stop here
             blamed.add((field, index))
@@ -398,7 +380,8 @@ def scenario_from_dict(d: dict):
     start, stop = _point(d, "start_m", errors), _point(d, "stop_m", errors)
     euler, vel0 = _point(d, "initial_euler_rad", errors), _point(d, "initial_velocity_mps", errors)
     if traj is not None and parts["config"] is not None and disturbance is not None:
-        errors += [f"scenario.{e}" for e in scenario_rule_errors(traj, parts["config"], disturbance, start)]
+        rules = scenario_rule_errors(traj, parts["config"], disturbance, start)
+        errors += [str(e.moved("", "scenario.")) for e in rules]
     if errors:
         raise FileErrors(errors)
     return Scenario(trajectory=traj, gains=ctrl, vehicle=parts["vehicle"], config=parts["config"],

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
+from quadsim.model.fields import spec
 
 MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference table and samples
 
@@ -25,15 +27,15 @@ class SimConfig:
     diverge_error_m: the run is stopped as diverged when ‖p - p_des‖ exceeds this [m].
     """
 
-    physics_rate_hz: float = 1000.0
-    outer_rate_hz: float = 1000.0
-    inner_rate_hz: float = 1000.0
-    iteration_s: float = 0.05
-    sample_s: float = 0.01
-    max_time_s: float = 30.0
-    goal_pos_tol_m: float = 0.05
-    goal_vel_tol_mps: float = 0.05
-    diverge_error_m: float = 10.0
+    physics_rate_hz: float = spec(1000.0, unit="Hz", doc="RK4 step rate")
+    outer_rate_hz: float = spec(1000.0, unit="Hz", doc="position-loop rate (must divide the physics rate)")
+    inner_rate_hz: float = spec(1000.0, unit="Hz", doc="attitude-loop rate (single-loop laws run here)")
+    iteration_s: float = spec(0.05, unit="s", doc="the report's iteration: termination is checked after each")
+    sample_s: float = spec(0.01, unit="s", doc="time-series sampling interval")
+    max_time_s: float = spec(30.0, unit="s", doc=f"timeout (at most {MAX_TIME_LIMIT_S:g} s)")
+    goal_pos_tol_m: float = spec(0.05, unit="m", doc="goal reached when ‖p - stop‖ is below this …")
+    goal_vel_tol_mps: float = spec(0.05, unit="m/s", doc="… and ‖v‖ below this")
+    diverge_error_m: float = spec(10.0, unit="m", doc="stopped as diverged when ‖p - p_des‖ exceeds this")
     _derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -47,9 +49,10 @@ class SimConfig:
         d["steps_per_outer"] = v.integer_multiple("config.outer_rate_hz", self.physics_rate_hz, self.outer_rate_hz)
         d["steps_per_inner"] = v.integer_multiple("config.inner_rate_hz", self.physics_rate_hz, self.inner_rate_hz)
         if d["steps_per_outer"] % d["steps_per_inner"]:
-            raise ValueError("config.outer_rate_hz: must be a whole fraction of config.inner_rate_hz")
+            raise FieldError("config.outer_rate_hz", "must be a whole fraction of {0}",
+                             related=("config.inner_rate_hz",))
         if self.max_time_s > MAX_TIME_LIMIT_S:
-            raise ValueError(f"config.max_time_s: must be <= {MAX_TIME_LIMIT_S:g} s, got {self.max_time_s:g}")
+            raise FieldError("config.max_time_s", f"must be <= {MAX_TIME_LIMIT_S:g} s, got {self.max_time_s:g}")
         # the run times out after the iteration that reaches max_time_s (30 s: after 600 iterations,
         # as the course simulator's loop of max_time/0.05 iterations)
         d["max_iterations"] = max(1, int(np.ceil(self.max_time_s / self.iteration_s - 1e-9)))

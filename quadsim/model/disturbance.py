@@ -31,6 +31,7 @@ import numpy as np
 
 from quadsim.kernel.layout import N_TURB
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
 from quadsim.model.fields import spec
 from quadsim.model.registry import Registry
 
@@ -76,7 +77,7 @@ class Turbulence:
 
     def __post_init__(self):
         if self.severity not in W20_KT:
-            raise ValueError(f"disturbance.turbulence.severity: {self.severity!r} is not one of "
+            raise FieldError("disturbance.turbulence.severity", f"{self.severity!r} is not one of "
                              f"{', '.join(W20_KT)}")
         for name in ("w20_mps", "altitude_m", "airspeed_mps"):
             if getattr(self, name) is not None:
@@ -127,16 +128,16 @@ class Disturbance:
     def __post_init__(self):
         object.__setattr__(self, "wind_mps", v.vector("disturbance.wind_mps", self.wind_mps, 3))
         if self.gust is not None and not isinstance(self.gust, Gust):
-            raise ValueError(f"disturbance.gust: expected a Gust or None, got {type(self.gust).__name__}")
+            raise FieldError("disturbance.gust", f"expected a Gust or None, got {type(self.gust).__name__}")
         if self.turbulence is not None and not isinstance(self.turbulence, Turbulence):
-            raise ValueError(f"disturbance.turbulence: expected a Turbulence or None, got "
+            raise FieldError("disturbance.turbulence", f"expected a Turbulence or None, got "
                              f"{type(self.turbulence).__name__}")
         for name in ("noise_pos_m", "noise_vel_mps", "noise_att_rad", "noise_rate_rps", "latency_s"):
             object.__setattr__(self, name, v.nonnegative(f"disturbance.{name}", getattr(self, name)))
         if self.latency_s > 1.0:
-            raise ValueError(f"disturbance.latency_s: must be ≤ 1 s, got {self.latency_s:g}")
+            raise FieldError("disturbance.latency_s", f"must be ≤ 1 s, got {self.latency_s:g}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or not 0 <= self.seed < 2**63:
-            raise ValueError(f"disturbance.seed: expected an integer ≥ 0, got {self.seed!r}")
+            raise FieldError("disturbance.seed", f"expected an integer ≥ 0, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
 
     @property
@@ -240,7 +241,7 @@ def dryden_filters(sigma: np.ndarray, length: np.ndarray, airspeed: float, step_
         Ld = psd_cholesky(Qd)
     except np.linalg.LinAlgError:  # the discretisation broke down: an update far slower than the filters
         tau = float(np.min(np.asarray(length, dtype=float))) / airspeed
-        raise ValueError(f"disturbance.turbulence.update_s: {step_s:g} s is too long to discretise the Dryden "
+        raise FieldError("disturbance.turbulence.update_s", f"{step_s:g} s is too long to discretise the Dryden "
                          f"filters, whose shortest time constant L/V is {tau:.3g} s; use a shorter update") from None
     return Ad, Ld, C, P
 

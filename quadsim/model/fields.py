@@ -92,11 +92,13 @@ def parse_value(f: dataclasses.Field, value):
             raise ValueError(f"{f.name}: expected one of {', '.join(m['choices'])}, got {value!r}")
         return value
     if m["kind"] == "bool":
-        words = {"true": True, "false": False, "1": True, "0": False}
-        key = str(value).lower() if not isinstance(value, bool) else str(value).lower()
-        if key not in words:
-            raise ValueError(f"{f.name}: expected true or false, got {value!r}")
-        return words[key]
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, float | int) and value in (0, 1):
+            return bool(value)
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            return value.lower() == "true"
+        raise ValueError(f"{f.name}: expected true or false, got {value!r}")
     if m["kind"] == "vec3":
         if not (isinstance(value, tuple) and len(value) == 3):
             raise ValueError(f"{f.name}: expected X,Y,Z (three numbers), got {value!r}")

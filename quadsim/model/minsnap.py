@@ -14,7 +14,7 @@ from math import factorial
 
 import numpy as np
 
-from quadsim.model._validate import _short, positive, vector
+from quadsim.model._validate import FieldError, _short, positive, vector
 
 DEGREE = 7
 N_COEFF = DEGREE + 1
@@ -53,17 +53,17 @@ def check_waypoints(waypoints) -> np.ndarray:
     try:
         w = np.array(waypoints, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"trajectory.waypoints: expected a list of [x, y, z] points, got {_short(waypoints)}") \
+        raise FieldError("trajectory.waypoints", f"expected a list of [x, y, z] points, got {_short(waypoints)}") \
             from None
     if w.ndim != 2 or w.shape[1] != 3:
-        raise ValueError(f"trajectory.waypoints: expected shape (n, 3), got {w.shape}")
+        raise FieldError("trajectory.waypoints", f"expected shape (n, 3), got {w.shape}")
     if w.shape[0] < 2:
-        raise ValueError(f"trajectory.waypoints: need at least 2 waypoints, got {w.shape[0]}")
+        raise FieldError("trajectory.waypoints", f"need at least 2 waypoints, got {w.shape[0]}")
     if w.shape[0] > MAX_WAYPOINTS:
-        raise ValueError(f"trajectory.waypoints: at most {MAX_WAYPOINTS} waypoints (the dense KKT solve grows with "
+        raise FieldError("trajectory.waypoints", f"at most {MAX_WAYPOINTS} waypoints (the dense KKT solve grows with "
                          f"their cube: 100 take ~0.2 s), got {w.shape[0]}")
     if not np.all(np.isfinite(w)):
-        raise ValueError("trajectory.waypoints: must be finite")
+        raise FieldError("trajectory.waypoints", "must be finite")
     return w
 
 
@@ -71,11 +71,11 @@ def _seg_times(seg_times, m: int) -> np.ndarray:
     try:
         T = np.array(seg_times, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError("trajectory.segment_times_s: expected an array of numbers") from None
+        raise FieldError("trajectory.segment_times_s", "expected an array of numbers") from None
     if T.ndim != 1 or T.shape[0] != m:
-        raise ValueError(f"trajectory.segment_times_s: expected {m} durations (one per segment), got shape {T.shape}")
+        raise FieldError("trajectory.segment_times_s", f"expected {m} durations (one per segment), got shape {T.shape}")
     if not np.all(np.isfinite(T)) or np.any(T <= 0.0):
-        raise ValueError(f"trajectory.segment_times_s: must be positive and finite, got {T.tolist()}")
+        raise FieldError("trajectory.segment_times_s", f"must be positive and finite, got {T.tolist()}")
     return T
 
 
@@ -87,14 +87,14 @@ def allocate_times(waypoints, *, duration_s: float | None = None, speed_mps: flo
     """
     w = check_waypoints(waypoints)
     if (duration_s is None) == (speed_mps is None):
-        raise ValueError("trajectory.duration_s: give exactly one of duration_s and speed_mps")
+        raise FieldError("trajectory.duration_s", "give exactly one of duration_s and speed_mps")
     d = np.linalg.norm(np.diff(w, axis=0), axis=1)
     total = float(d.sum())
     tiny = 1e-12 * max(1.0, float(np.abs(w).max()))
     bad = np.flatnonzero(d <= tiny)
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"trajectory.waypoints: segment {i} has zero length (waypoints {i} and {i + 1} coincide)")
+        raise FieldError("trajectory.waypoints", f"segment {i} has zero length (waypoints {i} and {i + 1} coincide)")
     if duration_s is not None:
         return positive("trajectory.duration_s", duration_s) * d / total
     return d / positive("trajectory.speed_mps", speed_mps)
@@ -198,7 +198,7 @@ def evaluate(coeffs, seg_times, t, *, order: int = 4) -> np.ndarray:
     """
     c = np.asarray(coeffs, dtype=float)
     if c.ndim != 3 or c.shape[1:] != (N_COEFF, 3):
-        raise ValueError(f"trajectory.coeffs: expected shape (m, {N_COEFF}, 3), got {c.shape}")
+        raise FieldError("trajectory.coeffs", f"expected shape (m, {N_COEFF}, 3), got {c.shape}")
     m = c.shape[0]
     T = _seg_times(seg_times, m)
     if isinstance(order, bool) or not isinstance(order, int | np.integer) or not 0 <= order <= SNAP:

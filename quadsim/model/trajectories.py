@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
 from quadsim.model.fields import spec, specs
 from quadsim.model.registry import Registry
 
@@ -185,7 +186,7 @@ class Trajectory:
                 val = v.vector(where, val, 3)
             elif kind == "choice":
                 if val not in YAW_MODES:
-                    raise ValueError(f"{where}: {val!r} is not one of {', '.join(YAW_MODES)}")
+                    raise FieldError(where, f"{val!r} is not one of {', '.join(YAW_MODES)}")
             else:
                 val = checks[f.metadata["check"]](where, val)
             object.__setattr__(self, name, val)
@@ -414,7 +415,7 @@ class Step(Trajectory):
     def __post_init__(self):
         self._check_params()
         if self.step_time_s > self.duration_s:
-            raise ValueError("trajectory.step_time_s: must not exceed trajectory.duration_s")
+            raise FieldError("trajectory.step_time_s", "must not exceed {0}", related=("trajectory.duration_s",))
 
     @classmethod
     def along(cls, axis: str, size: float, *, at=(0.0, 0.0, 1.0), step_time_s: float = 1.0,
@@ -426,7 +427,7 @@ class Step(Trajectory):
         if axis == "yaw":
             return cls(from_m=at, to_m=at, step_time_s=step_time_s, duration_s=duration_s, yaw_to_rad=size)
         if axis not in ("x", "y", "z"):
-            raise ValueError(f"trajectory.axis: {axis!r} is not one of x, y, z, yaw")
+            raise FieldError("trajectory.axis", f"{axis!r} is not one of x, y, z, yaw")
         to = list(at)
         to["xyz".index(axis)] += size
         return cls(from_m=at, to_m=tuple(to), step_time_s=step_time_s, duration_s=duration_s)
@@ -465,4 +466,4 @@ def make_trajectory(name: str, **params) -> Trajectory:
     try:
         return cls(**params)
     except TypeError as exc:
-        raise ValueError(f"trajectory: bad parameter for {name!r}: {exc}") from None
+        raise FieldError("trajectory", f"bad parameter for {name!r}: {exc}") from None

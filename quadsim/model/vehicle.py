@@ -38,6 +38,8 @@ from quadsim.kernel.layout import (  # the packed vehicle vector's slots
     P_YAW_ROTORS,
 )
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
+from quadsim.model.fields import spec
 
 
 @dataclass(frozen=True)
@@ -59,17 +61,21 @@ class Vehicle:
         practical fixed rate, hence the default (README, "Departures").
     """
 
-    mass_kg: float = 0.030
-    gravity_mps2: float = 9.81
-    inertia_kgm2: tuple[float, float, float] = (1.43e-5, 1.43e-5, 2.89e-5)
-    arm_length_m: float = 0.046
-    k_f: float = 6.11e-8
-    k_m: float = 1.5e-9
-    thrust_min_frac: float = 0.05
-    thrust_max_frac: float = 2.5
-    drag_Nspm: tuple[float, float, float] = (0.05, 0.05, 0.0)
-    motor_lag_per_s: float | None = None
-    yaw_through_rotors: bool = True
+    mass_kg: float = spec(0.030, unit="kg", doc="total mass m")
+    gravity_mps2: float = spec(9.81, unit="m/s²", doc="gravity g")
+    inertia_kgm2: tuple[float, float, float] = spec((1.43e-5, 1.43e-5, 2.89e-5), unit="kg·m²", kind="vec3",
+                                                    doc="principal inertia (Ixx, Iyy, Izz) about the body axes")
+    arm_length_m: float = spec(0.046, unit="m", doc="L, centre of mass to each rotor axis")
+    k_f: float = spec(6.11e-8, unit="N/rpm²", doc="thrust coefficient kF: F_i = kF·ω_i²")
+    k_m: float = spec(1.5e-9, unit="N·m/rpm²", doc="yaw-moment coefficient kM: M_i = ±kM·ω_i²")
+    thrust_min_frac: float = spec(0.05, doc="lowest thrust of one rotor, as a fraction of m·g/4")
+    thrust_max_frac: float = spec(2.5, doc="highest thrust of one rotor, as a fraction of m·g/4")
+    drag_Nspm: tuple[float, float, float] = spec((0.05, 0.05, 0.0), unit="N·s/m", kind="vec3",
+                                                 doc="linear drag along b1, b2, b3: f_w = -R·D·Rᵀ·v_w")
+    motor_lag_per_s: float | None = spec(None, unit="1/s", kind="optional",
+                                         doc="first-order motor lag k in ω̇ = k(ω_des - ω); none: ideal motors")
+    yaw_through_rotors: bool = spec(True, doc="the yaw moment is allocated to and limited by the rotors "
+                                              "(false: passed through unclamped, as the course simulator)")
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -82,7 +88,7 @@ class Vehicle:
         set_(self, "thrust_min_frac", v.nonnegative("vehicle.thrust_min_frac", self.thrust_min_frac))
         set_(self, "thrust_max_frac", v.positive("vehicle.thrust_max_frac", self.thrust_max_frac))
         if self.thrust_max_frac <= self.thrust_min_frac:
-            raise ValueError("vehicle.thrust_max_frac: must exceed vehicle.thrust_min_frac")
+            raise FieldError("vehicle.thrust_max_frac", "must exceed {0}", related=("vehicle.thrust_min_frac",))
         set_(self, "drag_Nspm", v.vector("vehicle.drag_Nspm", self.drag_Nspm, 3, sign="nonnegative"))
         if self.motor_lag_per_s is not None:
             set_(self, "motor_lag_per_s", v.positive("vehicle.motor_lag_per_s", self.motor_lag_per_s))
@@ -100,7 +106,7 @@ class Vehicle:
                           ("arm_pct", arm_pct)):
             f = 1.0 + v.finite(f"errors.{name}", pct) / 100.0
             if not f > 0.0:
-                raise ValueError(f"errors.{name}: must be > -100 %, got {pct:g}")
+                raise FieldError(f"errors.{name}", f"must be > -100 %, got {pct:g}")
             scale[name] = f
         return replace(self, mass_kg=self.mass_kg * scale["mass_pct"],
                        inertia_kgm2=tuple(i * scale["inertia_pct"] for i in self.inertia_kgm2),

@@ -21,8 +21,9 @@ from quadsim.kernel.layout import (
     calm_world,
 )
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
 from quadsim.model.config import SimConfig
-from quadsim.model.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, gains_types
+from quadsim.model.controllers import REGISTRY, GainsRecord, PDGains, gains_types
 from quadsim.model.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
 from quadsim.model.trajectories import DiamondHelix, FlatOutputs, Trajectory
 from quadsim.model.vehicle import Vehicle
@@ -36,7 +37,7 @@ from quadsim.simulation.metrics import (
 )
 from quadsim.simulation.serialize import quadsim_version, scenario_to_dict
 
-Gains = PDGains | LQRGains | SE3Gains
+Gains = GainsRecord  # any registered controller's gains
 
 
 def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -> None:
@@ -46,30 +47,31 @@ def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -
     d = float(np.linalg.norm(p - np.asarray(trajectory.start_m)))
     if d >= config.diverge_error_m:
         pt = ", ".join(f"{c:g}" for c in p)
-        raise ValueError(f"{name}: ({pt}) is {d:.4g} m from the reference at t = 0, beyond "
+        raise FieldError(name, f"({pt}) is {d:.4g} m from the reference at t = 0, beyond "
                          f"config.diverge_error_m = {config.diverge_error_m:g} m (the run would end at once)")
 
 
-def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance: Disturbance, start_m) -> list[str]:
-    """The rules that tie a scenario's records together, one message per broken rule (each naming
+def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance: Disturbance,
+                         start_m) -> list[FieldError]:
+    """The rules that tie a scenario's records together, one error per broken rule (each naming
     its field): a start within the divergence bound, latency and the turbulence update step whole
     numbers of physics steps. Scenario raises the first; a scenario file lists them all."""
     out = []
     if start_m is not None:
         try:
             check_start("start_m", start_m, trajectory, config)
-        except ValueError as exc:
-            out.append(str(exc))
+        except FieldError as exc:
+            out.append(exc)
     lat = disturbance.latency_s / config.dt_s
     if abs(lat - round(lat)) > 1e-6:
-        out.append(f"disturbance.latency_s: must be a whole number of physics steps of {config.dt_s:g} s, got "
-                   f"{disturbance.latency_s:g}")
+        out.append(FieldError("disturbance.latency_s", f"must be a whole number of physics steps of "
+                              f"{config.dt_s:g} s, got {disturbance.latency_s:g}"))
     t = disturbance.turbulence
     if t is not None:
         n = t.update_s / config.dt_s
         if abs(n - round(n)) > 1e-6 or round(n) < 1:
-            out.append(f"disturbance.turbulence.update_s: must be a whole number (≥ 1) of physics steps of "
-                       f"{config.dt_s:g} s, got {t.update_s:g}")
+            out.append(FieldError("disturbance.turbulence.update_s", f"must be a whole number (≥ 1) of physics "
+                                  f"steps of {config.dt_s:g} s, got {t.update_s:g}"))
     return out
 
 
@@ -112,19 +114,19 @@ class Scenario:
 
     def __post_init__(self):
         if not isinstance(self.trajectory, Trajectory):
-            raise ValueError(f"trajectory: expected a Trajectory, got {type(self.trajectory).__name__}")
+            raise FieldError("trajectory", f"expected a Trajectory, got {type(self.trajectory).__name__}")
         if not isinstance(self.gains, gains_types()):
             names = " or ".join(spec.gains.__name__ for spec in REGISTRY.values())
-            raise ValueError(f"gains: expected {names}, got {type(self.gains).__name__}")
+            raise FieldError("gains", f"expected {names}, got {type(self.gains).__name__}")
         if not isinstance(self.vehicle, Vehicle):
-            raise ValueError(f"vehicle: expected a Vehicle, got {type(self.vehicle).__name__}")
+            raise FieldError("vehicle", f"expected a Vehicle, got {type(self.vehicle).__name__}")
         if self.controller_vehicle is not None and not isinstance(self.controller_vehicle, Vehicle):
             got = type(self.controller_vehicle).__name__
-            raise ValueError(f"controller_vehicle: expected a Vehicle or None, got {got}")
+            raise FieldError("controller_vehicle", f"expected a Vehicle or None, got {got}")
         if not isinstance(self.disturbance, Disturbance):
-            raise ValueError(f"disturbance: expected a Disturbance, got {type(self.disturbance).__name__}")
+            raise FieldError("disturbance", f"expected a Disturbance, got {type(self.disturbance).__name__}")
         if not isinstance(self.config, SimConfig):
-            raise ValueError(f"config: expected a SimConfig, got {type(self.config).__name__}")
+            raise FieldError("config", f"expected a SimConfig, got {type(self.config).__name__}")
         for name in ("start_m", "stop_m"):
             val = getattr(self, name)
             if val is not None:
@@ -135,7 +137,7 @@ class Scenario:
                 object.__setattr__(self, name, v.vector(name, val, 3))
         problems = scenario_rule_errors(self.trajectory, self.config, self.disturbance, self.start_m)
         if problems:
-            raise ValueError(problems[0])
+            raise problems[0]
 
     @property
     def design_vehicle(self) -> Vehicle:
@@ -318,7 +320,7 @@ def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
     the random stream (with the disturbance's seed): run i of `montecarlo` is simulate(sc, run_index=i)."""
     sc = Scenario() if scenario is None else scenario
     if not isinstance(sc, Scenario):
-        raise ValueError(f"scenario: expected a Scenario, got {type(sc).__name__}")
+        raise FieldError("scenario", f"expected a Scenario, got {type(sc).__name__}")
     if isinstance(run_index, bool) or not isinstance(run_index, int | np.integer) or run_index < 0:
         raise ValueError(f"run_index: expected an integer ≥ 0, got {run_index!r}")
     cfg = sc.config

@@ -7,6 +7,7 @@ checking every field) and its presets. Registered here: pd, lqr, se3.
 """
 
 from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS
+from quadsim.model._validate import FieldError
 from quadsim.model.controllers import lqr, pd, se3
 from quadsim.model.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.model.controllers.pd import PDGains
@@ -14,6 +15,7 @@ from quadsim.model.controllers.registry import (
     REGISTRY,
     Cascade,
     ControllerSpec,
+    GainsRecord,
     StateFeedback,
     gain_fields,
     gains_types,
@@ -38,12 +40,12 @@ def default_gains(name: str, preset: str | None = None):
     """Gains record of controller `name` (REGISTRY) for `preset` (None: the controller's default)."""
     spec = spec_of(name)
     if preset is not None and preset not in spec.presets:
-        raise ValueError(f"preset: unknown {preset!r} for {name}; choose {', '.join(spec.presets)}")
+        raise FieldError("preset", f"unknown {preset!r} for {name}; choose {', '.join(spec.presets)}")
     return spec.preset(preset)
 
 
 __all__ = [
-    "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "Cascade", "ControllerSpec", "LQRDesign", "LQRGains", "N_GAINS", "PDGains",
-    "REGISTRY", "SE3Gains", "StateFeedback", "default_gains", "gain_fields", "gains_types", "hover_linearization",
-    "label_of", "lqr_gain", "presets_of", "register", "spec_of", "with_entries",
+    "CTRL_LQR", "CTRL_PD", "CTRL_SE3", "Cascade", "ControllerSpec", "GainsRecord", "LQRDesign", "LQRGains",
+    "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "StateFeedback", "default_gains", "gain_fields", "gains_types",
+    "hover_linearization", "label_of", "lqr_gain", "presets_of", "register", "spec_of", "with_entries",
 ]

@@ -21,6 +21,7 @@ import numpy as np
 
 from quadsim.kernel.layout import CTRL_LQR, G_COS_YAW0, G_FEEDFORWARD, G_K, G_SIN_YAW0, N_GAINS
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
 from quadsim.model.controllers.registry import StateFeedback, gain, presets_of
 from quadsim.model.vehicle import Vehicle
 
@@ -52,17 +53,17 @@ def hover_linearization(vehicle: Vehicle, yaw_rad: float = 0.0) -> tuple[np.ndar
 def _check_weight(name: str, M: np.ndarray, n: int, *, definite: bool) -> np.ndarray:
     M = np.asarray(M, dtype=float)
     if M.shape != (n, n):
-        raise ValueError(f"{name}: expected a {n}x{n} matrix, got shape {M.shape}")
+        raise FieldError(name, f"expected a {n}x{n} matrix, got shape {M.shape}")
     if not np.all(np.isfinite(M)):
-        raise ValueError(f"{name}: must be finite")
+        raise FieldError(name, "must be finite")
     if not np.allclose(M, M.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(M).max())):
-        raise ValueError(f"{name}: must be symmetric")
+        raise FieldError(name, "must be symmetric")
     lam = np.linalg.eigvalsh(M)
     tol = 1e-12 * max(1.0, np.abs(lam).max())
     if definite and lam.min() <= 0.0:
-        raise ValueError(f"{name}: must be positive definite (smallest eigenvalue {lam.min():.3g})")
+        raise FieldError(name, f"must be positive definite (smallest eigenvalue {lam.min():.3g})")
     if not definite and lam.min() < -tol:
-        raise ValueError(f"{name}: must be positive semi-definite (smallest eigenvalue {lam.min():.3g})")
+        raise FieldError(name, f"must be positive semi-definite (smallest eigenvalue {lam.min():.3g})")
     return M
 
 
@@ -79,7 +80,7 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray):
     try:
         K, S, E = control.lqr(A, B, Q, R)
     except Exception as exc:  # slycot/scipy raise assorted types for unstabilisable designs
-        raise ValueError(f"gains.lqr: no LQR design for these Q and R ({exc}); check for weights near 0 or "
+        raise FieldError("gains.lqr", f"no LQR design for these Q and R ({exc}); check for weights near 0 or "
                          f"very far apart") from None
     return np.asarray(K), np.asarray(S), np.asarray(E)
 
@@ -141,9 +142,9 @@ class LQRGains:
         object.__setattr__(self, "q_diag", v.vector("gains.lqr.q_diag", self.q_diag, 12, sign="nonnegative"))
         object.__setattr__(self, "r_diag", v.vector("gains.lqr.r_diag", self.r_diag, 4, sign="positive"))
         if self.input_units not in INPUT_UNITS:
-            raise ValueError(f"gains.lqr.input_units: {self.input_units!r} is not one of {', '.join(INPUT_UNITS)}")
+            raise FieldError("gains.lqr.input_units", f"{self.input_units!r} is not one of {', '.join(INPUT_UNITS)}")
         if not isinstance(self.feedforward, (bool, np.bool_)):
-            raise ValueError(f"gains.lqr.feedforward: expected true or false, got {self.feedforward!r}")
+            raise FieldError("gains.lqr.feedforward", f"expected true or false, got {self.feedforward!r}")
 
     @classmethod
     def preset(cls, name: str = "report") -> LQRGains:

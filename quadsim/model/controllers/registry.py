@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -43,6 +44,17 @@ def with_entries(gains, entries, values):
     for (name, idx), x in zip(entries, values, strict=True):
         vals.setdefault(name, list(getattr(gains, name)))[idx] = float(x)
     return dataclasses.replace(gains, **{k: tuple(v) for k, v in vals.items()})
+
+
+class GainsRecord(Protocol):
+    """What every controller's gains record provides (beside its `gain` fields and PRESETS)."""
+
+    name: ClassVar[str]  # the registry name, the TOML section
+    ctrl_id: ClassVar[int]  # the compiled law's id (quadsim.kernel.laws)
+
+    def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray: ...
+
+    def to_dict(self) -> dict: ...
 
 
 @dataclass(frozen=True)

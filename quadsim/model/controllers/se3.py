@@ -9,6 +9,7 @@ import numpy as np
 
 from quadsim.kernel.layout import CTRL_SE3, G_DRAG, G_FF, G_KR, G_KV, G_KW, G_KX, N_GAINS
 from quadsim.model import _validate as v
+from quadsim.model._validate import FieldError
 from quadsim.model.controllers.registry import Cascade, gain, presets_of
 
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
@@ -41,7 +42,7 @@ class SE3Gains:
             object.__setattr__(self, f, v.vector(f"gains.se3.{f}", getattr(self, f), 3, sign="nonnegative"))
         for f in ("feedforward", "drag_compensation"):
             if not isinstance(getattr(self, f), (bool, np.bool_)):
-                raise ValueError(f"gains.se3.{f}: expected true or false, got {getattr(self, f)!r}")
+                raise FieldError(f"gains.se3.{f}", f"expected true or false, got {getattr(self, f)!r}")
 
     @classmethod
     def preset(cls, name: str = "crazyflie") -> SE3Gains:
