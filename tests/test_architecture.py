@@ -32,3 +32,39 @@ def test_numba_only_in_the_kernel_package():
                 users.append(mod)
     assert users and all(m.startswith("quadsim.kernel") for m in users), sorted(set(users))
     assert (REPO / "quadsim" / "kernel" / "layout.py").exists()
+
+
+# quadsim's packages from the bottom up; a module may import its own package and those below it
+# (docs/architecture.md §0). The kernel reads nothing of quadsim but itself (test_simulate checks
+# that at the level of names too).
+LAYERS = (
+    ("quadsim._version", "quadsim.extras", "quadsim.runtime"),
+    ("quadsim.kernel",),
+    ("quadsim.model",),
+    ("quadsim.simulation",),
+    ("quadsim.analysis", "quadsim.files"),
+    ("quadsim.studies",),
+    ("quadsim.cli",),
+    ("quadsim.__main__", "quadsim"),
+)
+
+
+def _layer(mod: str) -> tuple[int, str]:
+    for i, layer in enumerate(LAYERS):
+        for pkg in layer:
+            if mod == pkg or (pkg != "quadsim" and mod.startswith(pkg + ".")):
+                return i, pkg
+    raise AssertionError(f"{mod}: in no layer of LAYERS")
+
+
+def test_quadsim_imports_point_down_its_layers():
+    upward = []
+    for mod, targets in graph().items():
+        if not mod.startswith("quadsim"):
+            continue
+        (lm, pm) = _layer(mod)
+        for t in targets:
+            lt, pt = _layer(t)
+            if lt > lm or (lt == lm and pt != pm and lm < len(LAYERS) - 1):
+                upward.append(f"{mod} -> {t}")
+    assert upward == []
