@@ -6,7 +6,7 @@ SE(3) trajectory-tracking controllers (headless; see `app` for the browser UI).
     >>> r.metrics.iterations, r.status
 """
 
-from quadsim._version import __version__  # noqa: F401  (the one version source)
+from quadsim._version import __version__ as __version__  # the one version source
 from quadsim.files import FileErrors
 from quadsim.model._validate import FieldError
 from quadsim.model.config import SimConfig

@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+from types import ModuleType
 
 
 class MissingExtra(ImportError):
     """An optional dependency is not installed; the message names the pip extra to install."""
 
 
-def require(module: str, extra: str, what: str):
+def require(module: str, extra: str, what: str) -> ModuleType:
     """Import and return `module`, or raise MissingExtra naming `extra` (`what` needs it)."""
     if not available(module):
         raise MissingExtra(f"{what} needs {module.split('.')[0]}, which is not installed: "

@@ -14,9 +14,14 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
@@ -24,6 +29,9 @@ from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" proje
 
 from quadsim.model.controllers import label_of
 from quadsim.simulation.simulate import Result
+
+if TYPE_CHECKING:
+    from quadsim.studies.compare import Comparison
 
 __all__ = [
     "FIGURE_NAMES", "figure_attitude", "figure_comparison", "figure_errors", "figure_path_3d", "figure_rotors",
@@ -36,14 +44,14 @@ FIGURE_NAMES = ("path3d", "xyz", "errors", "attitude", "rotors")
 
 AXIS_NAMES = ("x", "y", "z")
 ROTOR_COLOURS = ("C0", "C1", "C2", "C3")
-TARGET_STYLE = dict(color="0.25", linestyle="--", linewidth=1.4)
+TARGET_STYLE: dict[str, Any] = dict(color="0.25", linestyle="--", linewidth=1.4)
 FLOWN_COLOUR = "C0"
 
 
 # ---------------------------------------------------------------------------------------------- checks
 
 
-def _check_result(result, name: str = "result") -> int:
+def _check_result(result: object, name: str = "result") -> int:
     """Number of samples N of a plottable Result; ValueError naming the field otherwise."""
     if not isinstance(result, Result):
         raise ValueError(f"{name}: expected a quadsim Result, got {type(result).__name__}")
@@ -61,7 +69,7 @@ def _check_result(result, name: str = "result") -> int:
     return n
 
 
-def _finite(a: np.ndarray) -> np.ndarray:
+def _finite(a: npt.ArrayLike) -> np.ndarray:
     """float copy with ±inf replaced by NaN (matplotlib leaves a gap at NaN; inf breaks autoscaling)."""
     a = np.array(a, dtype=float)
     a[~np.isfinite(a)] = np.nan
@@ -87,7 +95,7 @@ def _suptitle(fig: Figure, text: str) -> None:
     fig.suptitle(text, fontsize=11, y=1.0 - 0.1 / fig.get_size_inches()[1], va="top")
 
 
-def _bottom_legend(fig: Figure, ncols: int, handles=None) -> None:
+def _bottom_legend(fig: Figure, ncols: int, handles: Sequence[Artist] | None = None) -> None:
     """One row of legend entries centred along the bottom edge of the figure (never over the data)."""
     kw = {} if handles is None else {"handles": handles}
     fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=ncols, fontsize=9, frameon=False, **kw)
@@ -104,7 +112,7 @@ def _title(result: Result) -> str:
     return f"{_label(result)} — MSE {mse}, {m.status.replace('_', ' ')} at {m.flight_time_s:.2f} s"
 
 
-def _time_axes(fig: Figure, rows: int) -> list:
+def _time_axes(fig: Figure, rows: int) -> list[Axes]:
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
     for ax in axes:
         ax.grid(True, alpha=0.3)
@@ -146,9 +154,9 @@ def figure_path_3d(result: Result, *, ghost: Result | None = None) -> Figure:
 
     fig = _new_figure(7.4, 4.4 + 2.2 * aspect[2])
     h = fig.get_size_inches()[1]
-    ax = fig.add_axes((0.02, 0.45 / h, 0.94, 1.0 - 0.85 / h), projection="3d")
+    ax = cast("Axes3D", fig.add_axes((0.02, 0.45 / h, 0.94, 1.0 - 0.85 / h), projection="3d"))
     ax.plot(*target.T, label="target", **TARGET_STYLE)
-    if ghost_pos is not None:
+    if ghost is not None and ghost_pos is not None:
         ax.plot(*ghost_pos.T, color="tab:orange", alpha=0.45, linewidth=1.3,
                 label=f"ghost ({_label(ghost)}, MSE {ghost.metrics.mse_m2:.4f} m²)")
     ax.plot(*flown.T, color=FLOWN_COLOUR, linewidth=1.8, label="flown")
@@ -256,7 +264,7 @@ def figure_rotors(result: Result) -> Figure:
 # ------------------------------------------------------------------------------------------------ save
 
 
-def save_report_figures(result: Result, out_dir, *, prefix: str = "", dpi: float = 120,
+def save_report_figures(result: Result, out_dir: str | os.PathLike[str], *, prefix: str = "", dpi: float = 120,
                         ghost: Result | None = None) -> list[Path]:
     """Write <prefix>path3d.png, xyz.png, errors.png, attitude.png, rotors.png into out_dir (created
     if missing) and return their paths in that order. `ghost` goes to the 3D path figure."""
@@ -299,7 +307,7 @@ def save_report_figures(result: Result, out_dir, *, prefix: str = "", dpi: float
     return paths
 
 
-def figure_comparison(comparison) -> Figure:
+def figure_comparison(comparison: Comparison) -> Figure:
     """Several controllers on one scenario: the 3D paths over the target (left), the error norm
     vs time overlaid (top right) and the MSE per controller (bottom right, log scale)."""
     results = list(comparison.results.items())
@@ -312,7 +320,7 @@ def figure_comparison(comparison) -> Figure:
     sc = first.scenario
     t_end = max(max(float(r.t_s[-1]) for _, r in results), float(getattr(sc.trajectory, "duration_s", 0.0)))
     target = _finite(sc.trajectory.evaluate(np.linspace(0.0, t_end, 801)).pos_m)
-    ax3 = fig.add_axes((0.02, 0.12, 0.46, 0.78), projection="3d")
+    ax3 = cast("Axes3D", fig.add_axes((0.02, 0.12, 0.46, 0.78), projection="3d"))
     ax3.plot(target[:, 0], target[:, 1], target[:, 2], label="target", **TARGET_STYLE)
     ax_e = fig.add_axes((0.58, 0.56, 0.40, 0.34))
     ax_m = fig.add_axes((0.58, 0.12, 0.40, 0.30))

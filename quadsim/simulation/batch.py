@@ -7,13 +7,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from quadsim import kernel
 from quadsim.kernel.jit import worker_threads
 from quadsim.kernel.layout import N_ACC, N_STATE, no_recorder
 from quadsim.model.disturbance import rng_stream
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Scenario, check_start, kernel_args
+from quadsim.simulation.simulate import Gains, Scenario, check_start, kernel_args
 
 
 class RunArrays:
@@ -49,7 +50,7 @@ class BatchResult(RunArrays):
     final_state: np.ndarray  # (B, N_STATE)
 
 
-def _points(name: str, pts, n: int, default) -> np.ndarray:
+def _points(name: str, pts: npt.ArrayLike | None, n: int, default: tuple[float, float, float]) -> np.ndarray:
     if pts is None:
         return np.tile(np.asarray(default, dtype=float), (n, 1))
     arr = np.asarray(pts, dtype=float)
@@ -60,7 +61,9 @@ def _points(name: str, pts, n: int, default) -> np.ndarray:
     return arr
 
 
-def simulate_batch(base: Scenario, *, gains: Sequence | None = None, starts=None, stops=None,
+def simulate_batch(base: Scenario, *, gains: Sequence[Gains] | None = None,
+                   starts: Sequence[Sequence[float]] | np.ndarray | None = None,
+                   stops: Sequence[Sequence[float]] | np.ndarray | None = None,
                    run_indices: Sequence[int] | None = None, threads: int | None = None) -> BatchResult:
     """Fly base with each of `gains` (sequence of gains records of one controller type) and/or
     each start/stop point (B, 3) [m] and/or each run index (the random stream of a disturbed

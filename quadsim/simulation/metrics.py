@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from quadsim.kernel.layout import (
     A_EFFORT,
@@ -51,7 +53,8 @@ class Metrics:
         goal_distance_m = float(np.linalg.norm(p - np.asarray(stop_m))) if np.all(np.isfinite(p)) else math.inf
         n = int(acc[A_N_SAMPLES])
         sse = np.asarray(acc[A_SSE:A_SSE + 3], dtype=float)
-        axis = tuple(float(x) for x in (sse / n if n else np.full(3, np.nan)))
+        ax, ay, az = (float(x) for x in (sse / n if n else np.full(3, np.nan)))
+        axis = (ax, ay, az)
         mse = float(sum(axis))
         return cls(
             mse_m2=mse, mse_axis_m2=axis, rmse_m=float(np.sqrt(mse)), max_error_m=float(acc[A_MAX_ERR]),
@@ -62,7 +65,7 @@ class Metrics:
             control_effort_N2s=float(acc[A_EFFORT]), n_samples=n,
         )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["mse_axis_m2"] = list(self.mse_axis_m2)
         return d
@@ -188,8 +191,8 @@ def classify_failure(nonfinite: bool, *, t_s: np.ndarray, error_m: np.ndarray, e
     return Failure("drift", share, window, None)
 
 
-def step_metrics(t_s, y, *, y_from: float, y_to: float, t_step_s: float, band: float = 0.02,
-                 tail: float = 0.05) -> dict:
+def step_metrics(t_s: npt.ArrayLike, y: npt.ArrayLike, *, y_from: float, y_to: float, t_step_s: float,
+                 band: float = 0.02, tail: float = 0.05) -> dict[str, float]:
     """Metrics of a step response y (N,) at the increasing times t_s (N,) [s], the reference going
     from y_from to y_to at t_step_s; any sign of step (the response is normalised by y_to − y_from).
 
@@ -253,7 +256,7 @@ def step_metrics(t_s, y, *, y_from: float, y_to: float, t_step_s: float, band: f
     }
 
 
-def step_response(result) -> dict | None:
+def step_response(result: Any) -> dict[str, Any] | None:  # a Result (simulate.py imports this module)
     """Step metrics (`step_metrics`) of a simulated one-axis step test (a Step trajectory with
     `step_axis`: x, y, z [m] or yaw [rad]), plus "axis" and "size"; None for any other run or a
     run too short to measure."""

@@ -11,6 +11,7 @@ right-hand side discontinuous and the adaptive steps tiny.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,7 @@ class ReferenceRun:
     nfev: int
 
 
-def continuous_rhs(scenario: Scenario):
+def continuous_rhs(scenario: Scenario) -> Callable[[float, np.ndarray], np.ndarray]:
     """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
     veh = scenario.vehicle.packed()
     veh_model = scenario.design_vehicle.packed()
@@ -50,7 +51,7 @@ def continuous_rhs(scenario: Scenario):
     no_wind = np.zeros(3)  # the reference integrator flies calm scenarios
     cmd0 = (0.0,) * 5
 
-    def f(t, x):
+    def f(t: float, x: np.ndarray) -> np.ndarray:
         ref = traj.evaluate(t).packed()
         s = measurement(x)
         cmd = controller_outer(ctrl, ref, 0, s, gains, veh_model, cmd0)

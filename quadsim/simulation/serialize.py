@@ -5,8 +5,12 @@ describe itself (`Result.summary`) without the file layer."""
 from __future__ import annotations
 
 from dataclasses import fields
+from typing import TYPE_CHECKING, Any
 
 from quadsim._version import __version__
+
+if TYPE_CHECKING:
+    from quadsim.model.disturbance import Disturbance
 
 
 def quadsim_version() -> str:
@@ -18,17 +22,17 @@ SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "conf
                  "disturbance", "initial_euler_rad", "initial_velocity_mps")
 
 
-def fields_dict(rec) -> dict:
+def fields_dict(rec: Any) -> dict[str, Any]:
     """Every constructor field of a record, tuples as lists."""
     return {f.name: listed(getattr(rec, f.name)) for f in fields(rec) if f.init}
 
 
-def listed(val):
+def listed(val: Any) -> Any:
     """Tuples (nested too) as lists."""
     return [listed(x) for x in val] if isinstance(val, tuple) else val
 
 
-def scenario_to_dict(sc) -> dict:
+def scenario_to_dict(sc: Any) -> dict[str, Any]:  # a Scenario (simulate.py imports this module)
     """Everything a Scenario holds, as a JSON-ready dict (SCENARIO_KEYS; quadsim.files documents the format);
     `quadsim.files.scenario_from_dict` of it gives an equal Scenario."""
     return {
@@ -46,7 +50,7 @@ def scenario_to_dict(sc) -> dict:
     }
 
 
-def disturbance_to_dict(d) -> dict:
+def disturbance_to_dict(d: Disturbance) -> dict[str, Any]:
     """A Disturbance as a JSON/TOML-ready dict (gust and turbulence as nested tables or null)."""
     out = fields_dict(d)
     out["gust"] = None if d.gust is None else fields_dict(d.gust)

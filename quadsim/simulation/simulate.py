@@ -5,8 +5,10 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from quadsim import kernel
 from quadsim.kernel.layout import (
@@ -40,7 +42,7 @@ from quadsim.simulation.serialize import quadsim_version, scenario_to_dict
 Gains = GainsRecord  # any registered controller's gains
 
 
-def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -> None:
+def check_start(name: str, start_m: npt.ArrayLike, trajectory: Trajectory, config: SimConfig) -> None:
     """ValueError naming `name` if the start point start_m (3,) [m] is config.diverge_error_m or more
     from the trajectory's position at t = 0: such a run would stop as diverged at its first sample."""
     p = np.asarray(start_m, dtype=float)
@@ -52,7 +54,7 @@ def check_start(name: str, start_m, trajectory: Trajectory, config: SimConfig) -
 
 
 def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance: Disturbance,
-                         start_m) -> list[FieldError]:
+                         start_m: npt.ArrayLike | None) -> list[FieldError]:
     """The rules that tie a scenario's records together, one error per broken rule (each naming
     its field): a start within the divergence bound, latency and the turbulence update step whole
     numbers of physics steps. Scenario raises the first; a scenario file lists them all."""
@@ -76,19 +78,21 @@ def scenario_rule_errors(trajectory: Trajectory, config: SimConfig, disturbance:
 
 
 def initial_state(
-    vehicle: Vehicle, position_m, *, velocity_mps=(0.0, 0.0, 0.0), quat_wb=(1.0, 0.0, 0.0, 0.0), omega_b=(0.0, 0.0, 0.0)
+    vehicle: Vehicle, position_m: npt.ArrayLike, *, velocity_mps: npt.ArrayLike = (0.0, 0.0, 0.0),
+    quat_wb: npt.ArrayLike = (1.0, 0.0, 0.0, 0.0), omega_b: npt.ArrayLike = (0.0, 0.0, 0.0)
 ) -> np.ndarray:
     """(N_STATE,) state at position_m (3,) [m]; at rest and level by default, rotors at hover speed."""
     x = np.zeros(N_STATE)
-    x[0:3] = v.vector("start", position_m, 3)
-    x[3:6] = v.vector("velocity_mps", velocity_mps, 3)
-    q = np.asarray(v.vector("quat_wb", quat_wb, 4))
+    # v.vector converts any array-like (np.asarray), though its hint says Sequence[float]
+    x[0:3] = v.vector("start", position_m, 3)  # type: ignore[arg-type, unused-ignore]  # see above
+    x[3:6] = v.vector("velocity_mps", velocity_mps, 3)  # type: ignore[arg-type, unused-ignore]  # see above
+    q: np.ndarray = np.asarray(v.vector("quat_wb", quat_wb, 4))  # type: ignore[arg-type, unused-ignore]  # see above
     nq = float(np.linalg.norm(q))
     if nq == 0.0:
         raise ValueError("quat_wb: must be non-zero")
     x[6:10] = q / nq
-    x[10:13] = v.vector("omega_b", omega_b, 3)
-    x[13:17] = vehicle.rotor_speed_rpm(vehicle.hover_thrust_N / 4.0)
+    x[10:13] = v.vector("omega_b", omega_b, 3)  # type: ignore[arg-type, unused-ignore]  # see above
+    x[13:17] = vehicle.rotor_speed_rpm(np.asarray(vehicle.hover_thrust_N / 4.0))
     return x
 
 
@@ -112,7 +116,7 @@ class Scenario:
     initial_euler_rad: tuple[float, float, float] | None = None
     initial_velocity_mps: tuple[float, float, float] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not isinstance(self.trajectory, Trajectory):
             raise FieldError("trajectory", f"expected a Trajectory, got {type(self.trajectory).__name__}")
         if not isinstance(self.gains, gains_types()):
@@ -154,7 +158,7 @@ class Scenario:
     def stop(self) -> tuple[float, float, float]:
         return self.stop_m if self.stop_m is not None else self.trajectory.end_m
 
-    def initial_state(self, start_m=None) -> np.ndarray:
+    def initial_state(self, start_m: npt.ArrayLike | None = None) -> np.ndarray:
         """(N_STATE,) state at t = 0: at start_m (default: `start`) with the initial attitude and
         velocity, body rates 0, rotors at hover speed."""
         quat = (1.0, 0.0, 0.0, 0.0)
@@ -165,7 +169,7 @@ class Scenario:
         vel = self.initial_velocity_mps if self.initial_velocity_mps is not None else (0.0, 0.0, 0.0)
         return initial_state(self.vehicle, self.start if start_m is None else start_m, velocity_mps=vel, quat_wb=quat)
 
-    def with_(self, **changes) -> Scenario:
+    def with_(self, **changes: Any) -> Scenario:
         """A copy with fields replaced."""
         return replace(self, **changes)
 
@@ -211,12 +215,12 @@ class Result:
         """(N, 3) position error p - p_des [m]."""
         return self.pos_m - self.ref.pos_m
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """Metrics plus identity of the run, JSON-ready; "scenario" (`serialize.scenario_to_dict`) is the
         whole scenario, so `io.load_scenario` of this summary flies the same run again. A one-axis
         step test adds "step": rise, overshoot, settling, steady-state error (`metrics.step_response`)."""
         sc = self.scenario
-        d = {"controller": sc.gains.name, "trajectory": sc.trajectory.name,
+        d: dict[str, Any] = {"controller": sc.gains.name, "trajectory": sc.trajectory.name,
              "start_m": list(sc.start), "stop_m": list(sc.stop), "reason": self.reason, "failure": self.failure}
         d.update(self.metrics.to_dict())
         step = step_response(self)
@@ -254,7 +258,7 @@ def world_of(scenario: Scenario) -> World:
 
 
 @functools.lru_cache(maxsize=64)
-def _world(d: Disturbance, cfg: SimConfig, trajectory: Trajectory, start) -> World:
+def _world(d: Disturbance, cfg: SimConfig, trajectory: Trajectory, start: tuple[float, float, float]) -> World:
     if d.calm:
         return calm_world()
     gust = np.zeros(5)
@@ -273,7 +277,7 @@ def _world(d: Disturbance, cfg: SimConfig, trajectory: Trajectory, start) -> Wor
                  int(round(d.latency_s / cfg.dt_s)))
 
 
-def kernel_args(scenario: Scenario, run_index: int = 0) -> dict:
+def kernel_args(scenario: Scenario, run_index: int = 0) -> dict[str, Any]:
     """The compiled loop's arguments for a scenario but the state, recorder and accumulators
     (shared by simulate and the batch API); run_index picks the random stream."""
     sc = scenario

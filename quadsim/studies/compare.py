@@ -11,18 +11,20 @@ and its gains differ.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from quadsim.model.controllers import REGISTRY, label_of, spec_of
 from quadsim.simulation.serialize import scenario_to_dict
-from quadsim.simulation.simulate import Result, Scenario, simulate
+from quadsim.simulation.simulate import Gains, Result, Scenario, simulate
 
 COLUMNS = (("controller", "controller", ""), ("status", "status", ""), ("mse_m2", "MSE", "m²"),
            ("max_error_m", "max error", "m"), ("rotor_limit_pct", "rotor at limit", "%"),
            ("flight_time_s", "flight time", "s"), ("control_effort_N2s", "effort", "N²·s"))
 
 
-def _row(name: str, r: Result) -> dict:
+def _row(name: str, r: Result) -> dict[str, Any]:
     m = r.metrics
     return {"controller": name, "status": m.status, "mse_m2": m.mse_m2, "max_error_m": m.max_error_m,
             "rotor_limit_pct": 100.0 * m.rotor_limit_fraction, "flight_time_s": m.flight_time_s,
@@ -33,14 +35,14 @@ def _row(name: str, r: Result) -> dict:
 class Comparison:
     """results: controller name → Result, in the order flown."""
 
-    results: dict
+    results: dict[str, Result]
 
-    def rows(self) -> list[dict]:
+    def rows(self) -> list[dict[str, Any]]:
         """One dict per controller: status, mse_m2, max_error_m, rotor_limit_pct, flight_time_s,
         control_effort_N2s, reason."""
         return [_row(name, r) for name, r in self.results.items()]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the rows and the shared scenario (with the first controller's gains)."""
         first = next(iter(self.results.values()))
         return {"rows": self.rows(), "scenario": scenario_to_dict(first.scenario),
@@ -62,7 +64,8 @@ class Comparison:
         return "\n".join(lines)
 
 
-def scenarios(scenario: Scenario, controllers=None, gains: dict | None = None) -> dict:
+def scenarios(scenario: Scenario, controllers: Iterable[str] | None = None,
+              gains: dict[str, Gains] | None = None) -> dict[str, Scenario]:
     """controller name → the scenario flown by it: `scenario` with its controller replaced by
     gains[name] (default: the scenario's own gains for its controller, the best tuned preset
     (ControllerSpec.presets[-1]) for the others). controllers: names (default: every registered controller)."""
@@ -70,7 +73,7 @@ def scenarios(scenario: Scenario, controllers=None, gains: dict | None = None) -
     if not names:
         raise ValueError("controllers: give at least one")
     gains = dict(gains or {})
-    out = {}
+    out: dict[str, Scenario] = {}
     for name in names:
         spec = spec_of(name)
         if name in out:
@@ -84,6 +87,7 @@ def scenarios(scenario: Scenario, controllers=None, gains: dict | None = None) -
     return out
 
 
-def compare(scenario: Scenario, controllers=None, gains: dict | None = None) -> Comparison:
+def compare(scenario: Scenario, controllers: Iterable[str] | None = None,
+            gains: dict[str, Gains] | None = None) -> Comparison:
     """Fly `scenario` with each controller (see `scenarios`) and return the Comparison."""
     return Comparison({name: simulate(sc) for name, sc in scenarios(scenario, controllers, gains).items()})

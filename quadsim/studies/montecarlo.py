@@ -10,13 +10,18 @@ that way, and a result never depends on the thread count or on which other runs 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from quadsim.simulation.batch import RunArrays, simulate_batch
 from quadsim.simulation.metrics import Metrics
 from quadsim.simulation.simulate import Result, Scenario, simulate
+
+if TYPE_CHECKING:
+    from quadsim.studies.sweep import Backend
 
 MAX_RUNS = 1_000_000
 
@@ -44,13 +49,13 @@ class MonteCarloResult(RunArrays):
         """Share of runs that reached the goal (a run that reached it never diverged)."""
         return float(np.mean(self.status == "reached_goal")) if self.runs else float("nan")
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """JSON-ready statistics: MSE mean, median, p95 and max [m²], success rate, divergences,
         the largest tracking error [m], and the wall time."""
         mse, status = self.mse_m2, self.status
         finite = mse[np.isfinite(mse)]
 
-        def stat(f):
+        def stat(f: Callable[[np.ndarray], Any]) -> float:
             return float(f(finite)) if len(finite) else float("nan")
 
         return {
@@ -67,7 +72,7 @@ class MonteCarloResult(RunArrays):
 
 
 def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, keep: int = 0,
-               threads: int | None = None, backend=None) -> MonteCarloResult:
+               threads: int | None = None, backend: Backend | None = None) -> MonteCarloResult:
     """Fly `scenario` `runs` times (run indices 0 … runs−1) under the random streams of `seed`
     (default: the scenario's disturbance seed). keep: how many runs (the first ones) to re-fly with
     their full paths. threads: worker threads (default: all cores). backend: where the runs go

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 from quadsim.model.controllers import default_gains
 from quadsim.model.trajectories import CircleHelix, DiamondHelix
 from quadsim.simulation.simulate import Scenario, simulate
@@ -21,12 +24,13 @@ CASES = (
 _TRAJ = {"diamond": DiamondHelix, "circle": CircleHelix}
 
 
-def case_scenario(controller: str, preset: str, trajectory: str, start, stop, **overrides) -> Scenario:
+def case_scenario(controller: str, preset: str, trajectory: str, start: tuple[float, float, float] | None,
+                  stop: tuple[float, float, float] | None, **overrides: Any) -> Scenario:
     return Scenario(trajectory=_TRAJ[trajectory](), gains=default_gains(controller, preset),
                     start_m=start, stop_m=stop, **overrides)
 
 
-def reproduce_table(**overrides) -> list[dict]:
+def reproduce_table(**overrides: Any) -> list[dict[str, Any]]:
     """One row per CASES entry: the report's figures beside ours."""
     rows = []
     for ctrl, preset, traj, start, stop, it, t, mse in CASES:
@@ -39,11 +43,11 @@ def reproduce_table(**overrides) -> list[dict]:
     return rows
 
 
-def table_markdown(rows: list[dict]) -> str:
-    def pt(p):
+def table_markdown(rows: list[dict[str, Any]]) -> str:
+    def pt(p: Sequence[float]) -> str:
         return "(" + ", ".join(f"{c:g}" for c in p) + ")"
 
-    def rep(r):
+    def rep(r: dict[str, Any]) -> str:
         if r["report_iterations"] is None:
             return "—"
         return f"{r['report_iterations']} it, {r['report_time_s']:g} s, {r['report_mse_m2']:g}"

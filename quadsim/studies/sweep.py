@@ -21,10 +21,12 @@ only).
 from __future__ import annotations
 
 import math
+import os
 import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -32,7 +34,7 @@ from quadsim.extras import require
 from quadsim.model.controllers import gain_fields, spec_of, with_entries
 from quadsim.simulation.batch import simulate_batch
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Scenario
+from quadsim.simulation.simulate import Gains, Scenario
 
 METRIC_COLUMNS = ("status", "mse_m2", "rmse_m", "max_error_m", "final_error_m", "rotor_limit_fraction",
                   "flight_time_s", "iterations", "control_effort_N2s")
@@ -43,13 +45,23 @@ MAX_SWEEP_RUNS = 2_000_000
 # ------------------------------------------------------------------------------------------ backends
 
 
+class Backend(Protocol):
+    """Where many runs go (LocalBackend, DaskBackend): what `sweep`, `tune` and `montecarlo` call."""
+
+    def metrics(self, scenario: Scenario, gains: Sequence[Gains], run_indices: Sequence[int], *,
+                on_progress: Callable[[int], None] | None = None,
+                should_stop: Callable[[], bool] | None = None) -> list[Metrics]: ...
+
+    def close(self) -> None: ...
+
+
 class LocalBackend:
     """Runs batches in this process (all cores unless threads is given)."""
 
-    def __init__(self, threads: int | None = None):
+    def __init__(self, threads: int | None = None) -> None:
         self.threads = threads
 
-    def metrics(self, scenario: Scenario, gains: Sequence, run_indices: Sequence[int], *,
+    def metrics(self, scenario: Scenario, gains: Sequence[Gains], run_indices: Sequence[int], *,
                 on_progress: Callable[[int], None] | None = None,
                 should_stop: Callable[[], bool] | None = None, chunk: int = 4096) -> list[Metrics]:
         """Metrics of scenario flown with gains[i] on stream run_indices[i], in order (chunked, so
@@ -81,7 +93,7 @@ def _warm_worker() -> str:
     return "ready"
 
 
-def _run_chunk(scenario: Scenario, gains: list, run_indices: list) -> list[Metrics]:
+def _run_chunk(scenario: Scenario, gains: list[Gains], run_indices: list[int]) -> list[Metrics]:
     return list(simulate_batch(scenario, gains=gains, run_indices=run_indices, threads=1).metrics)
 
 
@@ -90,7 +102,8 @@ class DaskBackend:
     `scheduler` (an address, "tcp://host:port") it connects to an existing cluster; with neither,
     it starts a LocalCluster of `workers` single-threaded processes (default: the cores)."""
 
-    def __init__(self, client=None, *, scheduler: str | None = None, workers: int | None = None, chunk: int = 256):
+    def __init__(self, client: Any = None, *, scheduler: str | None = None, workers: int | None = None,
+                 chunk: int = 256) -> None:
         distributed = require("distributed", "sweep", "running on a dask cluster")
         Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
@@ -106,8 +119,6 @@ class DaskBackend:
                 except (OSError, ValueError, TypeError) as exc:  # unreachable, or not an address
                     raise ValueError(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
             else:
-                import os
-
                 if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
                     raise ValueError(f"workers: expected an integer ≥ 1, got {workers!r}")
                 n = workers or os.cpu_count() or 1
@@ -128,7 +139,7 @@ class DaskBackend:
         futs = [self.client.submit(_warm_worker, workers=[w], allow_other_workers=False, pure=False) for w in workers]
         self.client.gather(futs)
 
-    def metrics(self, scenario: Scenario, gains: Sequence, run_indices: Sequence[int], *,
+    def metrics(self, scenario: Scenario, gains: Sequence[Gains], run_indices: Sequence[int], *,
                 on_progress: Callable[[int], None] | None = None,
                 should_stop: Callable[[], bool] | None = None) -> list[Metrics]:
         """As LocalBackend.metrics, as one task per chunk; a stop request cancels the tasks not yet
@@ -164,7 +175,7 @@ class DaskBackend:
 
 
 def backend_of(*, scheduler: str | None = None, workers: int | None = None, threads: int | None = None,
-              chunk: int = 256):
+              chunk: int = 256) -> LocalBackend | DaskBackend:
     """LocalBackend unless a scheduler address or a worker count is given (then a DaskBackend)."""
     if scheduler is None and workers is None:
         return LocalBackend(threads)
@@ -211,7 +222,7 @@ def parse_vary(text: str) -> Vary:
     return Vary(name.strip(), lo, hi, n, log)
 
 
-def _locate(gains, spec: str) -> tuple[str, int]:
+def _locate(gains: Gains, spec: str) -> tuple[str, int]:
     """(field, index) of a sweep field name for this gains record; ValueError naming it otherwise."""
     m = _FIELD.match(spec)
     if m is None:
@@ -233,12 +244,12 @@ class SweepResult:
     """columns: name → array, one entry per run (the swept fields, "seed", METRIC_COLUMNS);
     runs, wall_s; stopped: a stop request ended it early (the rows are the runs done)."""
 
-    columns: dict
+    columns: dict[str, np.ndarray]
     runs: int
     wall_s: float
     stopped: bool = False
 
-    def best(self) -> dict | None:
+    def best(self) -> dict[str, Any] | None:
         """The row of the lowest MSE among runs that did not diverge (None if every run did)."""
         mse = np.where(self.columns["status"] == "diverged", np.inf, self.columns["mse_m2"])
         if not len(mse) or not np.isfinite(mse.min()):
@@ -246,12 +257,12 @@ class SweepResult:
         i = int(np.argmin(mse))
         return {k: (v[i].item() if hasattr(v[i], "item") else v[i]) for k, v in self.columns.items()}
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         rate = self.runs / self.wall_s if self.wall_s else None
         return {"runs": self.runs, "wall_s": self.wall_s, "runs_per_s": rate, "stopped": self.stopped,
                 "best": self.best()}
 
-    def write(self, path) -> str:
+    def write(self, path: str | os.PathLike[str]) -> str:
         """Write the rows to path: .parquet (pyarrow) or .csv. Returns the path."""
         from pathlib import Path
 
@@ -280,7 +291,7 @@ class SweepResult:
 
 
 def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: int | None = None,
-          sample_seed: int = 0, backend=None, on_progress: Callable[[int, int], None] | None = None,
+          sample_seed: int = 0, backend: Backend | None = None, on_progress: Callable[[int, int], None] | None = None,
           should_stop: Callable[[], bool] | None = None) -> SweepResult:
     """Fly scenario with its gains changed on the `vary` entries: the product grid of their values,
     or `random` uniform samples inside their [lo, hi] (log-uniform for a log range; numpy
@@ -334,4 +345,5 @@ def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: i
     return SweepResult(columns=columns, runs=n, wall_s=wall, stopped=n < total)
 
 
-__all__ = ["METRIC_COLUMNS", "DaskBackend", "LocalBackend", "SweepResult", "Vary", "parse_vary", "backend_of", "sweep"]
+__all__ = ["METRIC_COLUMNS", "Backend", "DaskBackend", "LocalBackend", "SweepResult", "Vary", "parse_vary",
+           "backend_of", "sweep"]

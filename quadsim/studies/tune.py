@@ -25,15 +25,20 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from quadsim.extras import require
 from quadsim.model.controllers import gain_fields, spec_of, with_entries
 from quadsim.simulation.batch import simulate_batch
-from quadsim.simulation.simulate import Scenario
+from quadsim.simulation.metrics import Metrics
+from quadsim.simulation.simulate import Gains, Scenario
+
+if TYPE_CHECKING:
+    from quadsim.studies.sweep import Backend
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
 METHODS = ("cma-es", "random")
@@ -58,13 +63,13 @@ class Dimension:
         return f"{self.field}[{self.index}]"
 
 
-def search_space(gains, *, log: bool | None = None) -> list[Dimension]:
+def search_space(gains: Gains, *, log: bool | None = None) -> list[Dimension]:
     """The searched dimensions of a gains record: every entry of its numeric vector fields, bounded
     by the field metadata (lo, hi); log (default: the controller's ControllerSpec.tune_log, or the
     field's 'log' scale) searches log₁₀."""
     spec = spec_of(gains.name)
     use_log = spec.tune_log if log is None else log
-    dims = []
+    dims: list[Dimension] = []
     for f in gain_fields(gains):
         val = getattr(gains, f.name)
         if not isinstance(val, tuple):
@@ -79,7 +84,7 @@ def search_space(gains, *, log: bool | None = None) -> list[Dimension]:
     return dims
 
 
-def _to_search(dims, gains) -> np.ndarray:
+def _to_search(dims: Sequence[Dimension], gains: Gains) -> np.ndarray:
     x = []
     for d in dims:
         v = min(max(float(getattr(gains, d.field)[d.index]), d.lo), d.hi)
@@ -87,38 +92,40 @@ def _to_search(dims, gains) -> np.ndarray:
     return np.array(x)
 
 
-def _bounds(dims) -> np.ndarray:
+def _bounds(dims: Sequence[Dimension]) -> np.ndarray:
     return np.array([[math.log10(d.lo), math.log10(d.hi)] if d.log else [d.lo, d.hi] for d in dims])
 
 
-def gains_at(dims, base, x) -> object:
+def gains_at(dims: Sequence[Dimension], base: Gains, x: Sequence[float] | np.ndarray) -> Gains:
     """The gains record `base` with the searched entries set from the search point x."""
     return with_entries(base, [(d.field, d.index) for d in dims],
                         [10.0 ** float(xi) if d.log else float(xi) for d, xi in zip(dims, x, strict=True)])
 
 
-def run_cost(metrics) -> float:
+def run_cost(metrics: Metrics) -> float:
     """The cost of one run (module docstring)."""
     if metrics.status == "diverged" or not math.isfinite(metrics.mse_m2):
         return DIVERGED_COST
     return metrics.mse_m2 * (1.0 + SAT_WEIGHT * metrics.rotor_limit_fraction)
 
 
-def _metrics(scenario, gains, run_indices, backend, threads):
+def _metrics(scenario: Scenario, gains: Sequence[Gains], run_indices: Sequence[int], backend: Backend | None,
+             threads: int | None) -> Sequence[Metrics]:
     if backend is None:
         return simulate_batch(scenario, gains=gains, run_indices=run_indices, threads=threads).metrics
     return backend.metrics(scenario, gains, run_indices)
 
 
-def costs(scenario: Scenario, candidates: list, *, objective: str = "nominal", runs: int = 16,
-          threads: int | None = None, backend=None) -> np.ndarray:
+def costs(scenario: Scenario, candidates: Sequence[Gains], *, objective: str = "nominal", runs: int = 16,
+          threads: int | None = None, backend: Backend | None = None) -> np.ndarray:
     """The objective's cost of each gains record in `candidates` (one batch on all cores, or on
     `backend`: a quadsim.studies.sweep backend, e.g. a DaskBackend)."""
     _check_objective(objective)
     return _costs_and_mse(scenario, candidates, objective, runs, threads, backend)[0]
 
 
-def _costs_and_mse(scenario, candidates, objective, runs, threads, backend):
+def _costs_and_mse(scenario: Scenario, candidates: Sequence[Gains], objective: str, runs: int, threads: int | None,
+                   backend: Backend | None) -> tuple[np.ndarray, np.ndarray]:
     """(cost, the same statistic of the plain MSE) per candidate, from one batch: nominal flies
     run 0, the robust objectives runs 0 … runs−1 (mean or 95th percentile over them)."""
     n, r = len(candidates), 1 if objective == "nominal" else runs
@@ -147,7 +154,7 @@ class TuneResult:
     candidate; 1 for nominal), method ('cma-es' or 'random'), history: (evaluations, best cost)
     after each generation, stopped: True if should_stop ended it early."""
 
-    best_gains: object
+    best_gains: Gains
     best_cost: float
     best_mse_m2: float
     start_cost: float
@@ -157,10 +164,10 @@ class TuneResult:
     objective: str
     runs: int
     method: str
-    history: tuple = field(default=())
+    history: tuple[tuple[int, float], ...] = field(default=())
     stopped: bool = False
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """JSON-ready: best_mse_m2, best_cost, evaluations, wall_s, objective, gains (the TOML gains
         dict) and the rest."""
         return {"best_mse_m2": self.best_mse_m2, "best_cost": self.best_cost, "start_cost": self.start_cost,
@@ -170,7 +177,7 @@ class TuneResult:
                 "gains": self.best_gains.to_dict(), "history": [list(h) for h in self.history]}
 
 
-def _check(scenario, budget, runs, popsize, seed, sigma):
+def _check(scenario: Scenario, budget: int, runs: int, popsize: int | None, seed: int, sigma: float | None) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**32:
         raise ValueError(f"seed: expected an integer in [0, 2³² − 1], got {seed!r}")
     if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, int | float)
@@ -188,7 +195,8 @@ def _check(scenario, budget, runs, popsize, seed, sigma):
 def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, runs: int = 16, seed: int = 0,
          popsize: int | None = None, sigma: float | None = None, method: str = "cma-es",
          on_generation: Callable[[TuneResult], None] | None = None,
-         should_stop: Callable[[], bool] | None = None, threads: int | None = None, backend=None) -> TuneResult:
+         should_stop: Callable[[], bool] | None = None, threads: int | None = None,
+         backend: Backend | None = None) -> TuneResult:
     """Tune scenario.gains's gains (the start point) for `objective` with at most `budget`
     candidate evaluations. method 'cma-es' (seeded CMA-ES, population popsize, default
     4 + ⌊3 ln n⌋ doubled; initial step sigma, default ¼ of the search box) or 'random' (uniform in
@@ -203,7 +211,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     base = scenario.gains
     dims = search_space(base)
     bounds = _bounds(dims)
-    CMA = None
+    CMA: Any = None
     if method == "cma-es":  # a missing extra is named before anything is flown
         CMA = require("cmaes", "tune", "auto-tuning with CMA-ES (--method random needs no extra)").CMA
     n_runs = 1 if objective == "nominal" else int(runs)
@@ -244,7 +252,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
             pts = [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(k)]
         cands = [gains_at(dims, base, p) for p in pts]
         c, mse = _costs_and_mse(scenario, cands, objective, n_runs, threads, backend)
-        if opt is not None:
+        if opt is not None and unit is not None:  # unit: the generation CMA-ES asked for
             opt.tell(list(zip(unit, c.tolist(), strict=True)))
         evals += len(cands)
         i = int(np.argmin(c))
