@@ -1,9 +1,25 @@
-"""quadsim: a quadrotor control lab — nonlinear rigid-body simulator with PD, LQR and geometric
-SE(3) trajectory-tracking controllers (headless; see `app` for the browser UI).
+"""quadsim: a quadrotor control lab.
 
-    >>> import quadsim
-    >>> r = quadsim.simulate(quadsim.Scenario(trajectory=quadsim.DiamondHelix()))
-    >>> r.metrics.iterations, r.status
+A nonlinear rigid-body simulator with PD, LQR and geometric SE(3) trajectory-tracking
+controllers (headless; see `app` for the browser UI). A `Scenario` in, a `Result` out:
+`simulate` flies one scenario, `montecarlo` flies it many times under random streams.
+
+The packages: `quadsim.model` (the records a flight is made of: vehicle, settings,
+trajectories, disturbance, gains), `quadsim.simulation` (simulate, batches, metrics, the
+reference integrator), `quadsim.studies` (Monte-Carlo, comparison, tuning, sweeps, the report's
+table), `quadsim.files` (gains, scenario and sample files; figures), `quadsim.cli` (the
+`quadsim` command) and `quadsim.kernel` (what numba compiles).
+
+Examples
+--------
+The report's PD controller on the diamond helix:
+
+>>> import quadsim
+>>> r = quadsim.simulate(quadsim.Scenario(trajectory=quadsim.DiamondHelix()))
+>>> r.metrics.iterations, r.status
+(180, 'reached_goal')
+>>> round(r.metrics.mse_m2, 4)
+0.0126
 """
 
 from quadsim._version import __version__ as __version__  # the one version source

@@ -5,9 +5,11 @@ rcParams changes, no display, so they may be called from a server worker thread 
 figure; matplotlib caches fonts per thread). Inputs are checked and a bad one raises ValueError
 naming the field.
 
-    >>> import quadsim
-    >>> from quadsim.files.figures import save_report_figures
-    >>> paths = save_report_figures(quadsim.simulate(), "out/", prefix="pd_diamond_")
+    import quadsim
+    from quadsim.files.figures import save_report_figures
+    paths = save_report_figures(quadsim.simulate(), "out/", prefix="pd_diamond_")
+
+(`save_report_figures` has an example that runs.)
 """
 
 from __future__ import annotations
@@ -266,8 +268,47 @@ def figure_rotors(result: Result) -> Figure:
 
 def save_report_figures(result: Result, out_dir: str | os.PathLike[str], *, prefix: str = "", dpi: float = 120,
                         ghost: Result | None = None) -> list[Path]:
-    """Write <prefix>path3d.png, xyz.png, errors.png, attitude.png, rotors.png into out_dir (created
-    if missing) and return their paths in that order. `ghost` goes to the 3D path figure."""
+    """Write the report's figures of a flight as PNG files.
+
+    <prefix>path3d.png, xyz.png, errors.png, attitude.png, rotors.png (FIGURE_NAMES) go into
+    out_dir, created if missing.
+
+    Parameters
+    ----------
+    result : Result
+        The flight to draw.
+    out_dir : str or path-like
+        The folder to write into.
+    prefix : str, default ""
+        Prepended to each file name (no path separators).
+    dpi : float, default 120
+        The resolution, 10 … 1200 dots per inch.
+    ghost : Result, optional
+        Another flight (e.g. the previous run), drawn faint behind it in the 3D path figure.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, in the order above.
+
+    Raises
+    ------
+    ValueError
+        Naming the field, for a result or ghost without samples to plot or of mismatched
+        shapes, a prefix with a path separator, a dpi out of range, or a folder that cannot be
+        created or written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from quadsim import Hover, Scenario, simulate
+    >>> from quadsim.files.figures import save_report_figures
+    >>> r = simulate(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0)))
+    >>> with tempfile.TemporaryDirectory() as out:
+    ...     paths = save_report_figures(r, out, prefix="hover_", dpi=50)
+    ...     [p.name for p in paths], all(p.stat().st_size > 0 for p in paths)
+    (['hover_path3d.png', 'hover_xyz.png', 'hover_errors.png', 'hover_attitude.png', 'hover_rotors.png'], True)
+    """
     _check_result(result)
     if ghost is not None:
         _check_result(ghost, "ghost")

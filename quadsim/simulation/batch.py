@@ -65,10 +65,50 @@ def simulate_batch(base: Scenario, *, gains: Sequence[Gains] | None = None,
                    starts: Sequence[Sequence[float]] | np.ndarray | None = None,
                    stops: Sequence[Sequence[float]] | np.ndarray | None = None,
                    run_indices: Sequence[int] | None = None, threads: int | None = None) -> BatchResult:
-    """Fly base with each of `gains` (sequence of gains records of one controller type) and/or
-    each start/stop point (B, 3) [m] and/or each run index (the random stream of a disturbed
-    scenario; default 0, 1, …, B−1); sequences given must agree in length B.
-    threads: numba worker threads (default: all cores)."""
+    """Fly B variations of one scenario in one compiled batch, metrics only.
+
+    Fly base with each of `gains` and/or each start/stop point and/or each run index; the
+    sequences given must agree in length B (none given: one run, B = 1). Run b is flown exactly
+    as ``simulate(base.with_(gains=gains[b], start_m=starts[b], stop_m=stops[b]),
+    run_index=run_indices[b])`` would fly it, whatever B and the thread count.
+
+    Parameters
+    ----------
+    base : Scenario
+        The scenario every run starts from.
+    gains : sequence of gains records, optional
+        One per run, all of one controller type (default: base.gains for every run).
+    starts, stops : (B, 3) array_like, optional
+        Start and stop points [m] in W (default: base's own).
+    run_indices : sequence of int, optional
+        The random stream of each run (of a disturbed scenario); default 0, 1, …, B−1.
+    threads : int, optional
+        numba worker threads (default: all cores).
+
+    Returns
+    -------
+    BatchResult
+        The per-run metrics in input order (``.metrics``; arrays over them: ``.mse_m2``,
+        ``.max_error_m``, ``.iterations``, ``.status``) and the final states (B, N_STATE).
+
+    Raises
+    ------
+    ValueError
+        If the sequences differ in length or are empty, the gains are of several controller
+        types, a point array is not (B, 3) or not finite, or a start is beyond the divergence
+        bound (as `Scenario` checks start_m).
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario
+    >>> from quadsim.simulation.batch import simulate_batch
+    >>> base = Scenario(trajectory=Hover(duration_s=0.5))
+    >>> b = simulate_batch(base, starts=[(0.1, 0.0, 1.0), (0.0, 0.2, 1.0)])
+    >>> len(b), b.iterations.tolist(), b.status.tolist()
+    (2, [21, 29], ['reached_goal', 'reached_goal'])
+    >>> [round(float(m), 6) for m in b.mse_m2]
+    [0.005918, 0.014873]
+    """
     lengths = {len(x) for x in (gains, starts, stops, run_indices) if x is not None}
     if len(lengths) > 1:
         raise ValueError(f"batch: gains, starts and stops must have one length, got {sorted(lengths)} "

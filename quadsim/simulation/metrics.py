@@ -27,11 +27,46 @@ from quadsim.kernel.layout import (
 
 @dataclass(frozen=True)
 class Metrics:
-    """mse_m2: mean ‖p - p_des‖² [m²]; mse_axis_m2 (3,): per-axis mean squared error [m²] (they
-    sum to mse_m2); rmse_m = √mse; max_error_m, final_error_m: ‖p - p_des‖ max over samples and
-    at t_end [m]; goal_distance_m: ‖p(t_end) - stop‖ [m]; iterations (0.05 s each), flight_time_s;
-    status: reached_goal | timeout | diverged; rotor_limit_fraction: share of samples with a rotor
-    at a thrust limit; control_effort_N2s: ∫ Σ_i (F_i - m·g/4)² dt [N²·s]."""
+    """The tracking metrics of one flight (module docstring: how the MSE is taken).
+
+    Attributes
+    ----------
+    mse_m2 : float
+        Mean ‖p - p_des‖² over the samples [m²] (NaN for a run without samples).
+    mse_axis_m2 : (3,) tuple of float
+        Per-axis mean squared error [m²] (they sum to mse_m2).
+    rmse_m : float
+        √mse [m].
+    max_error_m, final_error_m : float
+        ‖p - p_des‖ max over samples and at t_end [m].
+    goal_distance_m : float
+        ‖p(t_end) - stop‖ [m] (inf when the final position is not finite).
+    iterations : int
+        Iterations flown (0.05 s each by default: config.iteration_s).
+    flight_time_s : float
+        t_end [s].
+    status : str
+        'reached_goal', 'timeout' or 'diverged'.
+    rotor_limit_fraction : float
+        Share of samples with a rotor at a thrust limit.
+    control_effort_N2s : float
+        ∫ Σ_i (F_i - m·g/4)² dt [N²·s].
+    n_samples : int
+        The number of samples the means are taken over.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario, simulate
+    >>> m = simulate(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0))).metrics
+    >>> m.status, m.iterations, m.flight_time_s, m.n_samples
+    ('reached_goal', 21, 1.05, 105)
+    >>> round(m.mse_m2, 6), round(m.rmse_m, 4), round(m.max_error_m, 3)
+    (0.005918, 0.0769, 0.1)
+    >>> sum(m.mse_axis_m2) == m.mse_m2
+    True
+    >>> m.to_dict()["mse_axis_m2"] == list(m.mse_axis_m2)
+    True
+    """
 
     mse_m2: float
     mse_axis_m2: tuple[float, float, float]
@@ -66,6 +101,7 @@ class Metrics:
         )
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field, JSON-ready (mse_axis_m2 as a list)."""
         d = asdict(self)
         d["mse_axis_m2"] = list(self.mse_axis_m2)
         return d

@@ -66,7 +66,40 @@ def continuous_rhs(scenario: Scenario) -> Callable[[float, np.ndarray], np.ndarr
 
 def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float = 1e-12,
                        method: str = "DOP853") -> ReferenceRun:
-    """Fly `scenario` with solve_ivp and the continuous controller; same termination as the kernel."""
+    """Fly a scenario with scipy's solve_ivp and the controller evaluated continuously.
+
+    Same termination as the kernel (goal test after each iteration, timeout); a failed or
+    non-finite integration step ends the run as diverged. Slow (a pure-Python right-hand side):
+    meant for short, smooth, calm runs (module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The flight (its disturbance is not flown: the reference integrator flies calm scenarios).
+    rtol, atol : float, default 1e-10, 1e-12
+        solve_ivp's relative and absolute tolerances.
+    method : str, default "DOP853"
+        solve_ivp's integration method.
+
+    Returns
+    -------
+    ReferenceRun
+        Samples t_s (N,) [s], pos_m (N, 3) [m], pos_des_m (N, 3) [m]; status, iterations, mse_m2
+        [m²] and nfev (right-hand-side evaluations).
+
+    Examples
+    --------
+    The reference and the fixed-step kernel (`simulate`) on a short hover:
+
+    >>> from quadsim import Hover, Scenario, SimConfig, simulate
+    >>> from quadsim.simulation.reference import simulate_reference
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0), config=SimConfig(max_time_s=0.5))
+    >>> ref = simulate_reference(sc)
+    >>> ref.status, ref.iterations, round(ref.mse_m2, 6)
+    ('timeout', 10, 0.008321)
+    >>> round(simulate(sc).metrics.mse_m2, 6)
+    0.008317
+    """
     cfg = scenario.config
     f = continuous_rhs(scenario)
     x = scenario.initial_state()

@@ -98,12 +98,56 @@ def initial_state(
 
 @dataclass(frozen=True)
 class Scenario:
-    """One flight: trajectory, controller gains (their type picks the controller), vehicle (the
-    plant: the physics), config, start/stop points [m] (3,) in W (None = the trajectory's own start
-    / end point) and controller_vehicle: the vehicle the controller believes in (None = the plant;
-    `design_vehicle` resolves it), the disturbance: wind, turbulence, sensor noise, latency
-    (quadsim.model.disturbance), and the initial attitude as Z-X-Y Euler angles (φ, θ, ψ) [rad] and
-    velocity [m/s] in W (None: level, at rest). Immutable and hashable."""
+    """One flight: what is flown, by which controller, on which vehicle, in which world.
+
+    Immutable and hashable; every field is checked on construction. `with_` gives a copy with
+    fields replaced.
+
+    Parameters
+    ----------
+    trajectory : Trajectory, default DiamondHelix()
+        The reference to track (quadsim.model.trajectories).
+    gains : PDGains, LQRGains or SE3Gains, default PDGains()
+        The controller's gains; their type picks the controller.
+    vehicle : Vehicle, default Vehicle()
+        The plant: the physics.
+    config : SimConfig, default SimConfig()
+        Rates, sampling, timeout, goal and divergence tests.
+    start_m, stop_m : (3,) float or None, default None
+        Start and stop points [m] in W (None: the trajectory's own start / end point; `start` and
+        `stop` resolve them). Stored as tuples of floats.
+    controller_vehicle : Vehicle or None, default None
+        The vehicle the controller believes in (None: the plant; `design_vehicle` resolves it).
+    disturbance : Disturbance, default Disturbance()
+        The world: wind, turbulence, sensor noise, latency (quadsim.model.disturbance).
+    initial_euler_rad : (3,) float or None, default None
+        The initial attitude as Z-X-Y Euler angles (φ, θ, ψ) [rad] (None: level).
+    initial_velocity_mps : (3,) float or None, default None
+        The initial velocity [m/s] in W (None: at rest).
+
+    Raises
+    ------
+    ValueError
+        Naming the field, for a field of the wrong type or a point that is not 3 finite numbers,
+        and for the first broken rule that ties the records together (`scenario_rule_errors`): a
+        start config.diverge_error_m or more from the reference at t = 0, a latency or turbulence
+        update step that is not a whole number of physics steps.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, LQRGains, Scenario
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), gains=LQRGains.preset("tuned"), start_m=(0.1, 0, 1))
+    >>> sc.gains.name, sc.start, sc.stop
+    ('lqr', (0.1, 0.0, 1.0), (0.0, 0.0, 1.0))
+    >>> sc.with_(start_m=None).start
+    (0.0, 0.0, 1.0)
+    >>> sc == sc.with_() and hash(sc) == hash(sc.with_())
+    True
+    >>> Scenario(start_m=(0, 0, 20))
+    Traceback (most recent call last):
+    ...
+    ValueError: start_m: (0, 0, 20) is 20 m from the reference at t = 0, beyond config.diverge_error_m = 10 m ...
+    """
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
     gains: Gains = field(default_factory=PDGains)
@@ -152,10 +196,12 @@ class Scenario:
 
     @property
     def start(self) -> tuple[float, float, float]:
+        """The start point [m]: `start_m`, or the trajectory's position at t = 0 when it is None."""
         return self.start_m if self.start_m is not None else self.trajectory.start_m
 
     @property
     def stop(self) -> tuple[float, float, float]:
+        """The stop point (the goal) [m]: `stop_m`, or the trajectory's end point when it is None."""
         return self.stop_m if self.stop_m is not None else self.trajectory.end_m
 
     def initial_state(self, start_m: npt.ArrayLike | None = None) -> np.ndarray:
@@ -176,15 +222,62 @@ class Scenario:
 
 @dataclass(frozen=True)
 class Result:
-    """A simulated flight. Time series at the sample times t_s (N,) [s]:
-    pos_m, vel_mps (N, 3) in W; quat_wb (N, 4) (w, x, y, z); euler_rad (N, 3) (φ, θ, ψ), Z-X-Y;
-    omega_b (N, 3) [rad/s]; ref: the reference at t_s; wrench (N, 4) applied (F [N], M [N·m]);
-    rotor_thrust_N (N, 4); rotor_speed_rpm (N, 4); rotor_saturated (N,) bool.
-    wind_mps (N, 3) the wind [m/s]; measured (N, 12) what the controller last measured (p, v,
-    Z-X-Y angles, rates; noise and latency included). run_index: the random stream's index.
-    final_state (N_STATE,) at t_end. reason: why the run stopped, in words. failure: None unless
-    the run diverged, then how: 'non-finite', 'saturated', 'oscillation' or 'drift'
-    (`metrics.classify_failure`, docs/architecture.md §2.4)."""
+    """A simulated flight: its metrics and its time series, as `simulate` returns it.
+
+    The time series are sampled at the sample times t_s (N,) [s], every config.sample_s from
+    t = 0 to the end of the run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario flown.
+    metrics : Metrics
+        The tracking metrics of the flight.
+    t_s : (N,) ndarray
+        The sample times [s].
+    pos_m, vel_mps : (N, 3) ndarray
+        Position [m] and velocity [m/s] in W.
+    quat_wb : (N, 4) ndarray
+        Attitude quaternion (w, x, y, z).
+    euler_rad : (N, 3) ndarray
+        Attitude as Z-X-Y Euler angles (φ, θ, ψ) [rad].
+    omega_b : (N, 3) ndarray
+        Body rates [rad/s].
+    ref : FlatOutputs
+        The reference at t_s.
+    wrench : (N, 4) ndarray
+        The wrench applied: F [N], M [N·m] (3).
+    rotor_thrust_N, rotor_speed_rpm : (N, 4) ndarray
+        Rotor thrusts [N] and speeds [rpm].
+    rotor_saturated : (N,) bool ndarray
+        True where a rotor was at a thrust limit.
+    final_state : (N_STATE,) ndarray
+        The state at t_end.
+    reason : str
+        Why the run stopped, in words.
+    failure : str or None
+        None unless the run diverged, then how: 'non-finite', 'saturated', 'oscillation' or
+        'drift' (`metrics.classify_failure`, docs/architecture.md §2.4).
+    wind_mps : (N, 3) ndarray or None
+        The wind [m/s].
+    measured : (N, 12) ndarray or None
+        What the controller last measured (p, v, Z-X-Y angles, rates; noise and latency included).
+    run_index : int
+        The random stream's index.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario, simulate
+    >>> r = simulate(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0)))
+    >>> r.status, r.reason, r.failure
+    ('reached_goal', 'reached goal after 21 iterations (1.05 s)', None)
+    >>> r.t_s.shape, r.pos_m.shape, r.rotor_speed_rpm.shape
+    ((105,), (105, 3), (105, 4))
+    >>> round(float(abs(r.error_m).max()), 3)
+    0.1
+    >>> r.summary()["status"], r.summary()["scenario"]["start_m"]
+    ('reached_goal', [0.1, 0.0, 1.0])
+    """
 
     scenario: Scenario
     metrics: Metrics
@@ -208,6 +301,7 @@ class Result:
 
     @property
     def status(self) -> str:
+        """How the run ended: 'reached_goal', 'timeout' or 'diverged' (`metrics.status`)."""
         return self.metrics.status
 
     @property
@@ -320,8 +414,41 @@ def _reason(metrics: Metrics, failure: Failure | None, scenario: Scenario) -> st
 
 
 def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
-    """Fly `scenario` (default: PD on the diamond helix) and return the Result. run_index selects
-    the random stream (with the disturbance's seed): run i of `montecarlo` is simulate(sc, run_index=i)."""
+    """Fly a scenario and return its Result.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+        The flight (default: ``Scenario()``, PD on the diamond helix).
+    run_index : int, default 0
+        Selects the random stream (with the disturbance's seed): run i of `montecarlo` is
+        ``simulate(sc, run_index=i)``. A calm scenario flies the same for every index.
+
+    Returns
+    -------
+    Result
+        The metrics and the time series of the flight.
+
+    Raises
+    ------
+    ValueError
+        If `scenario` is not a Scenario, or `run_index` is not an integer ≥ 0.
+
+    Examples
+    --------
+    >>> from quadsim import DiamondHelix, Hover, Scenario, SimConfig, simulate
+    >>> r = simulate(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0)))
+    >>> r.metrics.iterations, r.status
+    (21, 'reached_goal')
+    >>> round(r.metrics.mse_m2, 5)
+    0.00592
+
+    The first second of the report's diamond helix (PD), cut short by the timeout:
+
+    >>> r = simulate(Scenario(trajectory=DiamondHelix(), config=SimConfig(max_time_s=1.0)))
+    >>> r.metrics.iterations, r.status, round(r.metrics.mse_m2, 6)
+    (20, 'timeout', 0.000592)
+    """
     sc = Scenario() if scenario is None else scenario
     if not isinstance(sc, Scenario):
         raise FieldError("scenario", f"expected a Scenario, got {type(sc).__name__}")

@@ -6,6 +6,11 @@ and its gains differ.
     >>> from quadsim.studies.compare import compare
     >>> c = compare(quadsim.Scenario(trajectory=quadsim.DiamondHelix()))
     >>> print(c.markdown())
+    | controller | status | MSE [m²] | max error [m] | rotor at limit [%] | flight time [s] | effort [N²·s] |
+    |---|---|---|---|---|---|---|
+    | PD | reached goal | 1.264e-02 | 0.216 | 0 | 9 | 0.00393 |
+    | LQR | reached goal | 3.419e-03 | 0.112 | 0 | 8.45 | 0.00398 |
+    | SE(3) | reached goal | 1.070e-05 | 0.00667 | 0 | 7.95 | 0.00401 |
 """
 
 from __future__ import annotations
@@ -66,9 +71,46 @@ class Comparison:
 
 def scenarios(scenario: Scenario, controllers: Iterable[str] | None = None,
               gains: dict[str, Gains] | None = None) -> dict[str, Scenario]:
-    """controller name → the scenario flown by it: `scenario` with its controller replaced by
-    gains[name] (default: the scenario's own gains for its controller, the best tuned preset
-    (ControllerSpec.presets[-1]) for the others). controllers: names (default: every registered controller)."""
+    """The scenario each controller flies in a comparison.
+
+    Each is `scenario` with its controller replaced by gains[name]: the same trajectory, vehicle,
+    world, start and random streams.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The shared scenario.
+    controllers : iterable of str, optional
+        Controller names (default: every registered controller, REGISTRY's order).
+    gains : dict of str to gains record, optional
+        gains[name] for controller name (default: the scenario's own gains for its controller,
+        the best tuned preset (ControllerSpec.presets[-1]) for the others).
+
+    Returns
+    -------
+    dict of str to Scenario
+        Controller name → the scenario flown by it, in the order of `controllers`.
+
+    Raises
+    ------
+    ValueError
+        If no controller is given, a name is unknown or given twice, or gains[name] is not that
+        controller's gains record.
+
+    Examples
+    --------
+    >>> from quadsim import LQRGains, Scenario
+    >>> from quadsim.studies.compare import scenarios
+    >>> flown = scenarios(Scenario())
+    >>> list(flown)
+    ['pd', 'lqr', 'se3']
+    >>> flown["pd"] == Scenario(), flown["lqr"].gains == LQRGains.preset("tuned")
+    (True, True)
+    >>> scenarios(Scenario(), ["pd", "pd"])
+    Traceback (most recent call last):
+    ...
+    ValueError: controllers: 'pd' is given twice
+    """
     names = list(REGISTRY) if controllers is None else list(controllers)
     if not names:
         raise ValueError("controllers: give at least one")
@@ -89,5 +131,34 @@ def scenarios(scenario: Scenario, controllers: Iterable[str] | None = None,
 
 def compare(scenario: Scenario, controllers: Iterable[str] | None = None,
             gains: dict[str, Gains] | None = None) -> Comparison:
-    """Fly `scenario` with each controller (see `scenarios`) and return the Comparison."""
+    """Fly one scenario with several controllers, side by side.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The shared scenario.
+    controllers : iterable of str, optional
+        Controller names (default: every registered controller).
+    gains : dict of str to gains record, optional
+        The gains per controller (default: see `scenarios`).
+
+    Returns
+    -------
+    Comparison
+        Controller name → Result (``.results``, in the order flown), with ``rows()``,
+        ``to_dict()`` and ``markdown()``.
+
+    Raises
+    ------
+    ValueError
+        As `scenarios`.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario
+    >>> from quadsim.studies.compare import compare
+    >>> c = compare(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0)), ["pd", "se3"])
+    >>> [(row["controller"], row["status"], round(row["mse_m2"], 6)) for row in c.rows()]
+    [('pd', 'reached_goal', 0.005918), ('se3', 'reached_goal', 0.004818)]
+    """
     return Comparison({name: simulate(sc) for name, sc in scenarios(scenario, controllers, gains).items()})

@@ -28,8 +28,36 @@ MAX_RUNS = 1_000_000
 
 @dataclass(frozen=True)
 class MonteCarloResult(RunArrays):
-    """Per-run metrics (run order), the scenario (with the seed used), and a few runs' full paths
-    (`paths`: run index → Result). wall_s: wall-clock time of the batch [s]."""
+    """The runs of a Monte-Carlo study, as `montecarlo` returns it.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario flown, with the seed used (`seed`).
+    metrics : tuple of Metrics
+        Per-run metrics, in run order (arrays over them: ``mse_m2``, ``max_error_m``,
+        ``iterations``, ``status``).
+    paths : dict of int to Result
+        A few runs' full paths: run index → Result.
+    wall_s : float
+        Wall-clock time of the batch [s].
+    runs, seed : int
+        The number of runs; the disturbance's seed.
+    success_rate : float
+        Share of runs that reached the goal.
+
+    Examples
+    --------
+    >>> from quadsim import Disturbance, Hover, Scenario, montecarlo
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0),
+    ...               disturbance=Disturbance.preset("indoor"))
+    >>> mc = montecarlo(sc, runs=16, seed=1, keep=2)
+    >>> mc.runs, mc.seed, mc.success_rate, sorted(mc.paths)
+    (16, 1, 1.0, [0, 1])
+    >>> s = mc.summary()
+    >>> s["n_reached_goal"], round(s["mse_m2_median"], 6), round(s["mse_m2_p95"], 6)
+    (16, 0.006053, 0.006065)
+    """
 
     scenario: Scenario
     metrics: tuple[Metrics, ...]
@@ -38,10 +66,12 @@ class MonteCarloResult(RunArrays):
 
     @property
     def runs(self) -> int:
+        """The number of runs."""
         return len(self.metrics)
 
     @property
     def seed(self) -> int:
+        """The seed of the random streams (the scenario's disturbance seed)."""
         return self.scenario.disturbance.seed
 
     @property
@@ -73,10 +103,48 @@ class MonteCarloResult(RunArrays):
 
 def montecarlo(scenario: Scenario, *, runs: int = 100, seed: int | None = None, keep: int = 0,
                threads: int | None = None, backend: Backend | None = None) -> MonteCarloResult:
-    """Fly `scenario` `runs` times (run indices 0 … runs−1) under the random streams of `seed`
-    (default: the scenario's disturbance seed). keep: how many runs (the first ones) to re-fly with
-    their full paths. threads: worker threads (default: all cores). backend: where the runs go
-    (quadsim.studies.sweep: e.g. a DaskBackend; default: this process)."""
+    """Fly a scenario many times, each run under its own random stream.
+
+    Run i (run indices 0 … runs−1) is exactly ``simulate(scenario with that seed, run_index=i)``
+    (module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The flight; its disturbance's turbulence and sensor noise are what vary between runs.
+    runs : int, default 100
+        How many runs, 1 … MAX_RUNS.
+    seed : int, optional
+        The random streams' seed (default: the scenario's disturbance seed).
+    keep : int, default 0
+        How many runs (the first ones) to re-fly with their full paths (at most `runs`).
+    threads : int, optional
+        Worker threads (default: all cores).
+    backend : Backend, optional
+        Where the runs go (quadsim.studies.sweep: e.g. a DaskBackend; default: this process).
+
+    Returns
+    -------
+    MonteCarloResult
+        The per-run metrics, the kept paths and the wall time.
+
+    Raises
+    ------
+    ValueError
+        If `scenario` is not a Scenario, `runs` is not an integer in [1, MAX_RUNS], `keep` not
+        one in [0, MAX_RUNS] or more than `runs`.
+
+    Examples
+    --------
+    >>> from quadsim import Disturbance, Hover, Scenario, montecarlo, simulate
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0),
+    ...               disturbance=Disturbance.preset("indoor"))
+    >>> mc = montecarlo(sc, runs=16, seed=1)
+    >>> mc.status.tolist().count("reached_goal"), round(float(mc.mse_m2.max()), 6)
+    (16, 0.006068)
+    >>> simulate(mc.scenario, run_index=3).metrics == mc.metrics[3]
+    True
+    """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     for name, value, lo in (("runs", runs, 1), ("keep", keep, 0)):

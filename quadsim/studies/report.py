@@ -31,7 +31,34 @@ def case_scenario(controller: str, preset: str, trajectory: str, start: tuple[fl
 
 
 def reproduce_table(**overrides: Any) -> list[dict[str, Any]]:
-    """One row per CASES entry: the report's figures beside ours."""
+    """Re-fly every case of the report's table: the report's figures beside ours.
+
+    Parameters
+    ----------
+    **overrides
+        Scenario fields every case is flown with (e.g. ``config=SimConfig(...)``,
+        ``vehicle=...``), on top of the case's trajectory, gains, start and stop.
+
+    Returns
+    -------
+    list of dict
+        One row per CASES entry: controller, preset, trajectory, start_m, stop_m [m]; the
+        report's report_iterations, report_time_s [s], report_mse_m2 [m²] (None where the
+        report has no figure); ours: iterations, flight_time_s [s], status, mse_m2 [m²],
+        rotor_limit_fraction. `table_markdown` renders them.
+
+    Examples
+    --------
+    >>> from quadsim.studies.report import reproduce_table
+    >>> rows = reproduce_table()
+    >>> len(rows)
+    9
+    >>> r = rows[0]
+    >>> r["controller"], r["trajectory"], r["report_iterations"], r["iterations"], r["status"]
+    ('pd', 'diamond', 180, 180, 'reached_goal')
+    >>> r["report_mse_m2"], round(r["mse_m2"], 4)
+    (0.012, 0.0126)
+    """
     rows = []
     for ctrl, preset, traj, start, stop, it, t, mse in CASES:
         sc = case_scenario(ctrl, preset, traj, start, stop, **overrides)

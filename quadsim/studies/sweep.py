@@ -56,7 +56,23 @@ class Backend(Protocol):
 
 
 class LocalBackend:
-    """Runs batches in this process (all cores unless threads is given)."""
+    """Runs batches in this process: compiled batches on all cores (numba prange).
+
+    Parameters
+    ----------
+    threads : int, optional
+        numba worker threads (default: all cores).
+
+    Examples
+    --------
+    >>> from quadsim import Hover, PDGains, Scenario
+    >>> from quadsim.studies.sweep import LocalBackend
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0))
+    >>> done = []
+    >>> ms = LocalBackend(threads=1).metrics(sc, [PDGains()] * 3, [0, 1, 2], chunk=2, on_progress=done.append)
+    >>> [m.status for m in ms], done
+    (['reached_goal', 'reached_goal', 'reached_goal'], [2, 3])
+    """
 
     def __init__(self, threads: int | None = None) -> None:
         self.threads = threads
@@ -98,9 +114,49 @@ def _run_chunk(scenario: Scenario, gains: list[Gains], run_indices: list[int]) -
 
 
 class DaskBackend:
-    """Runs chunks of `chunk` runs as dask tasks on `client` (a distributed.Client). With
-    `scheduler` (an address, "tcp://host:port") it connects to an existing cluster; with neither,
-    it starts a LocalCluster of `workers` single-threaded processes (default: the cores)."""
+    """Runs chunks of `chunk` runs as dask tasks on a dask.distributed cluster.
+
+    Each worker runs its chunks single-threaded and warms the numba cache once, one worker of
+    the cluster at a time (module docstring). Needs the `sweep` extra (dask.distributed).
+
+    Parameters
+    ----------
+    client : distributed.Client, optional
+        The client to submit to (then `close` leaves it open).
+    scheduler : str, optional
+        Without a client: the address of an existing cluster's scheduler, "tcp://host:port".
+    workers : int, optional
+        With neither: a LocalCluster of this many single-threaded worker processes on this
+        machine (default: the cores), closed by `close`.
+    chunk : int, default 256
+        Runs per task (hundreds: one task costs a few ms of scheduling).
+
+    Raises
+    ------
+    ValueError
+        If `chunk` or `workers` is not an integer ≥ 1, the scheduler cannot be reached, or no
+        worker joins the cluster within 60 s.
+    quadsim.extras.MissingExtra
+        Without dask.distributed.
+
+    Examples
+    --------
+    Starting a cluster of worker processes takes seconds, so these lines are not run here
+    (the tests marked cluster in tests/test_tune.py do):
+
+    >>> from quadsim import Scenario
+    >>> from quadsim.studies.sweep import DaskBackend, parse_vary, sweep
+    >>> backend = DaskBackend(workers=2, chunk=64)  # doctest: +SKIP
+    >>> result = sweep(Scenario(), [parse_vary("pd.kp_pos[0]=2:20:10")], seeds=4, backend=backend)  # doctest: +SKIP
+    >>> backend.close()  # doctest: +SKIP
+
+    The arguments are checked before anything starts:
+
+    >>> DaskBackend(chunk=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: chunk: expected an integer ≥ 1, got 0
+    """
 
     def __init__(self, client: Any = None, *, scheduler: str | None = None, workers: int | None = None,
                  chunk: int = 256) -> None:
@@ -203,7 +259,39 @@ class Vary:
 
 
 def parse_vary(text: str) -> Vary:
-    """FIELD=LO:HI:N (N ≥ 1 values, linear) or FIELD=LO:HI:N:log."""
+    """Parse a sweep range: FIELD=LO:HI:N (N ≥ 1 values, linear) or FIELD=LO:HI:N:log.
+
+    Parameters
+    ----------
+    text : str
+        FIELD names a gain entry as in the gains TOML file ("pd.kp_pos[0]", or "kp_pos[0]" for
+        the scenario's controller); LO, HI finite numbers (both > 0 for a log range), N ≥ 1.
+
+    Returns
+    -------
+    Vary
+        The range (the field itself is checked by `sweep`, against the scenario's gains).
+
+    Raises
+    ------
+    ValueError
+        Naming the field, if the text is not of that form.
+
+    Examples
+    --------
+    >>> from quadsim.studies.sweep import parse_vary
+    >>> v = parse_vary("pd.kp_pos[0]=4:8:3")
+    >>> v
+    Vary(field='pd.kp_pos[0]', lo=4.0, hi=8.0, n=3, log=False)
+    >>> v.values().tolist()
+    [4.0, 6.0, 8.0]
+    >>> parse_vary("lqr.q_pos[0]=1:100:3:log").values().tolist()
+    [1.0, 10.0, 100.0]
+    >>> parse_vary("pd.kp_pos[0]=0:8:3:log")
+    Traceback (most recent call last):
+    ...
+    ValueError: vary.pd.kp_pos[0]: a log range needs LO, HI > 0, got '0:8:3:log'
+    """
     if "=" not in text:
         raise ValueError(f"vary: expected FIELD=LO:HI:N, got {text!r}")
     name, rng = text.split("=", 1)
@@ -293,10 +381,55 @@ class SweepResult:
 def sweep(scenario: Scenario, vary: Sequence[Vary], *, seeds: int = 1, random: int | None = None,
           sample_seed: int = 0, backend: Backend | None = None, on_progress: Callable[[int, int], None] | None = None,
           should_stop: Callable[[], bool] | None = None) -> SweepResult:
-    """Fly scenario with its gains changed on the `vary` entries: the product grid of their values,
-    or `random` uniform samples inside their [lo, hi] (log-uniform for a log range; numpy
-    Generator seeded by sample_seed), each on `seeds` streams. backend: LocalBackend (default) or a
-    DaskBackend. on_progress(done, total) after each finished chunk."""
+    """Fly a scenario over a grid (or random samples) of gain values.
+
+    The scenario's gains changed on the `vary` entries: the product grid of their values, or
+    `random` uniform samples inside their [lo, hi] (log-uniform for a log range; numpy Generator
+    seeded by sample_seed), each on `seeds` streams (run indices 0 … seeds−1).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The base scenario; its controller's gains are varied.
+    vary : sequence of Vary
+        The swept gain entries (`parse_vary`), each field at most once.
+    seeds : int, default 1
+        Random streams per point (≥ 1).
+    random : int, optional
+        Fly this many random points instead of the grid (≥ 1).
+    sample_seed : int, default 0
+        Seeds the random points.
+    backend : Backend, optional
+        LocalBackend (default) or a DaskBackend.
+    on_progress : callable, optional
+        on_progress(done, total) after each finished chunk.
+    should_stop : callable, optional
+        Polled between chunks; True ends the sweep (the rows are the runs done).
+
+    Returns
+    -------
+    SweepResult
+        One row per run: the swept values, "seed" and the metrics (METRIC_COLUMNS).
+
+    Raises
+    ------
+    ValueError
+        If `scenario` is not a Scenario, `vary` is empty, names a field twice or a field the
+        scenario's gains lack, `seeds` or `random` is not an integer ≥ 1, a value is out of the
+        gains' checks, or the runs exceed MAX_SWEEP_RUNS.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario
+    >>> from quadsim.studies.sweep import parse_vary, sweep
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0))
+    >>> r = sweep(sc, [parse_vary("pd.kp_pos[0]=4:8:3")], seeds=2)
+    >>> r.runs, r.stopped, r.columns["pd.kp_pos[0]"].tolist(), r.columns["seed"].tolist()
+    (6, False, [4.0, 4.0, 6.0, 6.0, 8.0, 8.0], [0, 1, 0, 1, 0, 1])
+    >>> best = r.best()
+    >>> best["pd.kp_pos[0]"], best["status"], round(best["mse_m2"], 6)
+    (4.0, 'reached_goal', 0.005793)
+    """
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
     vary = list(vary)

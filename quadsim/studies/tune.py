@@ -16,9 +16,12 @@ with a rotor at a limit); a diverged run costs DIVERGED_COST, more than any run 
 the divergence bound can cost. Each generation is one compiled batch
 (`batch.simulate_batch`) on all cores.
 
-    >>> from quadsim.studies.tune import tune
-    >>> res = tune(quadsim.Scenario(), budget=2000)
-    >>> res.best_gains, res.best_cost
+    import quadsim
+    from quadsim.studies.tune import tune
+    res = tune(quadsim.Scenario(), budget=2000)
+    res.best_gains, res.best_cost
+
+(`tune` has a smaller example that runs.)
 """
 
 from __future__ import annotations
@@ -145,14 +148,51 @@ def _check_objective(objective: str) -> None:
 
 @dataclass(frozen=True)
 class TuneResult:
-    """best_gains and best_cost (the objective's cost of them); best_mse_m2: the objective's
-    statistic of the plain MSE of the best gains (nominal: the run's MSE, what `quadsim run` prints;
-    robust-mean / -p95: the mean / 95th percentile over the runs, what `quadsim montecarlo --runs`
-    prints; equal to best_cost when no rotor saturates and no run diverges); start_cost (of the starting gains);
-    evaluations (candidates flown, the start included; at most the budget: CMA-ES flies whole
-    generations), runs_flown (evaluations × runs), wall_s, objective, runs (Monte-Carlo runs per
-    candidate; 1 for nominal), method ('cma-es' or 'random'), history: (evaluations, best cost)
-    after each generation, stopped: True if should_stop ended it early."""
+    """The outcome of a tuning, as `tune` returns it (and passes to on_generation).
+
+    Attributes
+    ----------
+    best_gains : gains record
+        The best gains found (the starting gains if nothing beat them).
+    best_cost : float
+        The objective's cost of best_gains (module docstring).
+    best_mse_m2 : float
+        The objective's statistic of the plain MSE of the best gains [m²] (nominal: the run's
+        MSE, what `quadsim run` prints; robust-mean / -p95: the mean / 95th percentile over the
+        runs, what `quadsim montecarlo --runs` prints); equal to best_cost when no rotor
+        saturates and no run diverges.
+    start_cost : float
+        The cost of the starting gains.
+    evaluations : int
+        Candidates flown, the start included; at most the budget (CMA-ES flies whole
+        generations).
+    runs_flown : int
+        evaluations × runs.
+    wall_s : float
+        Wall-clock time [s].
+    objective : str
+        'nominal', 'robust-mean' or 'robust-p95'.
+    runs : int
+        Monte-Carlo runs per candidate (1 for nominal).
+    method : str
+        'cma-es' or 'random'.
+    history : tuple of (int, float)
+        (evaluations, best cost) after each generation.
+    stopped : bool
+        True if should_stop ended it early.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario
+    >>> from quadsim.studies.tune import tune
+    >>> res = tune(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0)), budget=9, method="random")
+    >>> res.evaluations, res.runs_flown, res.stopped, res.best_gains.name
+    (9, 9, False, 'pd')
+    >>> [(n, round(c, 6)) for n, c in res.history]
+    [(1, 0.005918), (9, 0.00476)]
+    >>> res.summary()["gains"] == res.best_gains.to_dict()
+    True
+    """
 
     best_gains: Gains
     best_cost: float
@@ -197,13 +237,64 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
          on_generation: Callable[[TuneResult], None] | None = None,
          should_stop: Callable[[], bool] | None = None, threads: int | None = None,
          backend: Backend | None = None) -> TuneResult:
-    """Tune scenario.gains's gains (the start point) for `objective` with at most `budget`
-    candidate evaluations. method 'cma-es' (seeded CMA-ES, population popsize, default
-    4 + ⌊3 ln n⌋ doubled; initial step sigma, default ¼ of the search box) or 'random' (uniform in
-    the search box, the same budget: the baseline). on_generation(best so far) is called after
-    every generation; should_stop() is polled before each one (Ctrl-C, a cancel button): the result
-    then holds the best so far. backend: where the batches run (quadsim.studies.sweep; default: this
-    process, `threads` cores)."""
+    """Tune a scenario's gains against a simulated mission (module docstring: costs, objectives).
+
+    The start point is scenario.gains; the search space is every numeric gain of its record
+    (`search_space`). on_generation(best so far) is called after every generation; should_stop()
+    is polled before each one (Ctrl-C, a cancel button): the result then holds the best so far.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The mission; its gains are the start point, its controller the one tuned.
+    objective : {"nominal", "robust-mean", "robust-p95"}, default "nominal"
+        What a candidate's cost is (module docstring).
+    budget : int, default 2000
+        At most this many candidate evaluations, the start included (≥ 2).
+    runs : int, default 16
+        Monte-Carlo runs per candidate for the robust objectives (≥ 1).
+    seed : int, default 0
+        Seeds CMA-ES or the random search, in [0, 2³² − 1].
+    popsize : int, optional
+        CMA-ES's population (≥ 2; default 4 + ⌊3 ln n⌋ doubled, n the number of gains searched).
+    sigma : float, optional
+        CMA-ES's initial step as a share of the search box, in (0, 1] (default ¼).
+    method : {"cma-es", "random"}, default "cma-es"
+        Seeded CMA-ES (the `cmaes` package: the `tune` extra), or uniform samples in the search
+        box with the same budget (the baseline; no extra needed).
+    on_generation : callable, optional
+        Called with the TuneResult so far after every generation.
+    should_stop : callable, optional
+        Polled before each generation; True ends the tuning.
+    threads : int, optional
+        Worker threads of the batches run here (default: all cores).
+    backend : Backend, optional
+        Where the batches run (quadsim.studies.sweep; default: this process, `threads` cores).
+
+    Returns
+    -------
+    TuneResult
+        The best gains, their cost, the history.
+
+    Raises
+    ------
+    ValueError
+        For an unknown objective or method, a scenario that is not a Scenario, or a budget,
+        runs, seed, popsize or sigma out of its range.
+    quadsim.extras.MissingExtra
+        For method "cma-es" without the cmaes package (before anything is flown).
+
+    Examples
+    --------
+    >>> from quadsim import Hover, Scenario
+    >>> from quadsim.studies.tune import tune
+    >>> sc = Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0))
+    >>> res = tune(sc, budget=9, popsize=4, seed=0)
+    >>> res.method, res.evaluations, res.best_cost < res.start_cost
+    ('cma-es', 9, True)
+    >>> round(res.start_cost, 6), round(res.best_cost, 6)
+    (0.005918, 0.002794)
+    """
     _check_objective(objective)
     _check(scenario, budget, runs, popsize, seed, sigma)
     if method not in METHODS:

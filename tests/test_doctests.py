@@ -1,0 +1,75 @@
+"""The examples in quadsim's docstrings run and print what they say (doctest), module by module:
+every module of quadsim but the numba kernel, so that examples added later run too."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import inspect
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+
+
+def _module_names() -> list[str]:
+    names = []
+    for path in sorted((REPO / "quadsim").rglob("*.py")):
+        parts = list(path.relative_to(REPO).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        if parts[:2] == ["quadsim", "kernel"]:
+            continue  # compiled by numba: no examples there
+        names.append(".".join(parts))
+    return names
+
+
+MODULES = _module_names()
+
+# The public API whose docstrings carry numpydoc sections and examples.
+DOCUMENTED = {
+    "quadsim": ["__doc__"],
+    "quadsim.simulation.simulate": ["Scenario", "Result", "simulate"],
+    "quadsim.simulation.batch": ["simulate_batch"],
+    "quadsim.simulation.reference": ["simulate_reference"],
+    "quadsim.simulation.metrics": ["Metrics"],
+    "quadsim.studies.montecarlo": ["montecarlo", "MonteCarloResult"],
+    "quadsim.studies.compare": ["compare", "scenarios"],
+    "quadsim.studies.tune": ["tune", "TuneResult"],
+    "quadsim.studies.sweep": ["sweep", "parse_vary", "LocalBackend", "DaskBackend"],
+    "quadsim.studies.report": ["reproduce_table"],
+    "quadsim.files.figures": ["save_report_figures"],
+}
+
+
+def _run(name: str) -> tuple[doctest.TestResults, str]:
+    module = importlib.import_module(name)
+    out: list[str] = []
+    runner = doctest.DocTestRunner(optionflags=FLAGS)
+    for test in doctest.DocTestFinder().find(module, name):
+        runner.run(test, out=out.append)
+    return doctest.TestResults(runner.failures, runner.tries), "".join(out)
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    results, report = _run(name)
+    assert results.failed == 0, report
+
+
+@pytest.mark.parametrize("name", sorted(DOCUMENTED))
+def test_the_public_api_has_numpydoc_examples(name):
+    module = importlib.import_module(name)
+    for attr in DOCUMENTED[name]:
+        obj = module if attr == "__doc__" else getattr(module, attr)
+        doc = inspect.getdoc(obj) or ""
+        assert "\nExamples\n--------\n" in doc and ">>> " in doc, f"{name}.{attr}: no Examples section"
+        if attr != "__doc__" and (inspect.isfunction(obj) or inspect.isclass(obj)):
+            params = [p for p in inspect.signature(obj).parameters if p != "self"]
+            if params:
+                assert "\nParameters\n----------\n" in doc or "\nAttributes\n----------\n" in doc, \
+                    f"{name}.{attr}: no Parameters section"
+        if inspect.isfunction(obj):
+            assert "\nReturns\n-------\n" in doc, f"{name}.{attr}: no Returns section"
