@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -31,9 +31,6 @@ from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" proje
 
 from quadsim.model.controllers import label_of
 from quadsim.simulation.simulate import Result
-
-if TYPE_CHECKING:
-    from quadsim.studies.compare import Comparison
 
 __all__ = [
     "FIGURE_NAMES", "figure_attitude", "figure_comparison", "figure_errors", "figure_path_3d", "figure_rotors",
@@ -348,7 +345,14 @@ def save_report_figures(result: Result, out_dir: str | os.PathLike[str], *, pref
     return paths
 
 
-def figure_comparison(comparison: Comparison) -> Figure:
+class Compared(Protocol):
+    """What figure_comparison reads of a quadsim.studies.compare.Comparison (a layer above this one)."""
+
+    @property
+    def results(self) -> Mapping[str, Result]: ...
+
+
+def figure_comparison(comparison: Compared) -> Figure:
     """Several controllers on one scenario: the 3D paths over the target (left), the error norm
     vs time overlaid (top right) and the MSE per controller (bottom right, log scale)."""
     results = list(comparison.results.items())

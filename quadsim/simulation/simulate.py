@@ -40,6 +40,9 @@ from quadsim.simulation.metrics import (
 from quadsim.simulation.serialize import quadsim_version, scenario_to_dict
 
 Gains = GainsRecord  # any registered controller's gains
+# The gains records declare name and ctrl_id without ClassVar, so mypy does not match them to
+# GainsRecord's ClassVar members: the few places that pass a record class as Gains ignore that
+# ("not a GainsRecord to mypy"), until the records' declarations say ClassVar.
 
 
 def check_start(name: str, start_m: npt.ArrayLike, trajectory: Trajectory, config: SimConfig) -> None:
@@ -128,10 +131,11 @@ class Scenario:
     Raises
     ------
     ValueError
-        Naming the field, for a field of the wrong type or a point that is not 3 finite numbers,
-        and for the first broken rule that ties the records together (`scenario_rule_errors`): a
-        start config.diverge_error_m or more from the reference at t = 0, a latency or turbulence
-        update step that is not a whole number of physics steps.
+        Naming the field (a `FieldError`, with its path), for a field of the wrong type or a
+        point that is not 3 finite numbers, and for the first broken rule that ties the records
+        together (`scenario_rule_errors`): a start config.diverge_error_m or more from the
+        reference at t = 0, a latency or turbulence update step that is not a whole number of
+        physics steps.
 
     Examples
     --------
@@ -143,14 +147,15 @@ class Scenario:
     (0.0, 0.0, 1.0)
     >>> sc == sc.with_() and hash(sc) == hash(sc.with_())
     True
-    >>> Scenario(start_m=(0, 0, 20))
-    Traceback (most recent call last):
-    ...
-    ValueError: start_m: (0, 0, 20) is 20 m from the reference at t = 0, beyond config.diverge_error_m = 10 m ...
+    >>> try:
+    ...     Scenario(start_m=(0, 0, 20))
+    ... except ValueError as e:
+    ...     print(e.path, "|", e)
+    start_m | start_m: (0, 0, 20) is 20 m from the reference at t = 0, beyond config.diverge_error_m = 10 m ...
     """
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
-    gains: Gains = field(default_factory=PDGains)
+    gains: Gains = field(default_factory=PDGains)  # type: ignore[assignment, unused-ignore]  # not a GainsRecord to mypy
     vehicle: Vehicle = field(default_factory=Vehicle)
     config: SimConfig = field(default_factory=SimConfig)
     start_m: tuple[float, float, float] | None = None
@@ -432,7 +437,7 @@ def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
     Raises
     ------
     ValueError
-        If `scenario` is not a Scenario, or `run_index` is not an integer ≥ 0.
+        If `scenario` is not a Scenario (a `FieldError`), or `run_index` is not an integer ≥ 0.
 
     Examples
     --------
