@@ -113,7 +113,11 @@ def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: flo
     density) while |L(jω)| > 1 at the top, up to W_TOP_LIMIT_RPS (a crossover above the default range)."""
     top = w_max
     if L is not None or at is not None:
-        f = _scalar(L) if at is None else at
+        if at is not None:
+            f = at
+        else:
+            assert L is not None
+            f = _scalar(L)
         while top < W_TOP_LIMIT_RPS and abs(f(top)) > 1.0:
             top *= 10.0
     n = points if top == w_max else int(round(points + _PER_DECADE * math.log10(top / w_max)))
@@ -426,7 +430,7 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
     p = _pair(model, plant, ctx.yaw_rad, ctx.drag)
     G0, G0_scalar = _loop_gain_fn(p.A, p.B, K)
     act, tau, td = [float(v) for v in p.act], [float(v) for v in p.tau], ctx.inner_delay_s
-    last = {}  # the grid's K(sI − A)⁻¹B, shared by the margins with and without delays
+    last: dict[str, np.ndarray] = {}  # the grid's K(sI − A)⁻¹B, shared by the margins with and without delays
 
     def G_of(s, delay):
         """G(s) (N, 4, 4) = K (sI − A)⁻¹ B E(s), s (N,)."""

@@ -548,7 +548,7 @@ def _cmd_tune(ns) -> int:
             bar.update(r.evaluations - bar.n)
             bar.set_postfix_str(f"best {r.best_cost:.3e} m²")
 
-    interrupted = []
+    interrupted: list[bool] = []
 
     def stop() -> bool:
         return bool(interrupted)
@@ -613,7 +613,7 @@ def _cmd_sweep(ns) -> int:
             bar.total = total
             bar.update(done - bar.n)
 
-    interrupted = []
+    interrupted: list[bool] = []
     backend = _backend(ns)
     old = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))  # Ctrl-C: cancel, keep the runs done
     try:

@@ -31,9 +31,10 @@ import csv
 import json
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import MISSING, fields
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -82,8 +83,11 @@ def _is_number(x) -> bool:
 
 def _init_defaults(cls) -> dict:
     """{field: default} of a record class's constructor fields."""
-    return {f.name: (f.default if f.default is not MISSING else f.default_factory())
-            for f in fields(cls) if f.init}
+    out = {}
+    for f in fields(cls):
+        if f.init:
+            out[f.name] = f.default_factory() if f.default_factory is not MISSING else f.default
+    return out
 
 
 def _check_types(values: dict, defaults: dict, prefix: str, errors: list[str], list_fields=()) -> dict:
@@ -191,7 +195,7 @@ def _toml_value(x) -> str:
 def _unit_note(gains, key: str) -> str:
     """The comment after a gains entry, from the field's metadata: its note, else the entry labels
     and unit, else its doc."""
-    meta = {f.name: f.metadata for f in gain_fields(gains)}.get(key, {})
+    meta: Mapping[str, Any] = {f.name: f.metadata for f in gain_fields(gains)}.get(key, {})
     if meta.get("note"):
         return meta["note"]
     labels = ", ".join(meta.get("labels", ()))
@@ -264,6 +268,7 @@ def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFi
         parsed[key] = _record(REGISTRY[key].gains, doc.get(key, {}), prefix, prefix, errors)
     if errors:
         raise FileErrors(errors)
+    assert name is not None  # a missing or unknown name is an error above
     return GainsFile(parsed[name], disturbance, trajectory)
 
 
@@ -313,7 +318,8 @@ def disturbance_from_dict(section, file_prefix: str, errors: list[str]):
     return rec.with_(**parts)
 
 
-def _named_record(d: dict, key: str, classes: dict, record_prefix, errors: list[str], default, scope="scenario."):
+def _named_record(d: dict, key: str, classes: Mapping[str, type], record_prefix, errors: list[str], default,
+                  scope="scenario."):
     """The trajectory or controller of a scenario dict: a table with "name" (one of `classes`)
     and that record's fields; `default` if the key is absent. Messages name scope + key."""
     if key not in d:

@@ -255,8 +255,10 @@ def analytic_autocorrelation(sigma: np.ndarray, length: np.ndarray, airspeed: fl
 
 
 def frozen_airspeed(dist: Disturbance, trajectory) -> float:
-    """V of the Dryden filters (module docstring)."""
+    """V of the Dryden filters (module docstring); dist has turbulence."""
     t = dist.turbulence
+    if t is None:
+        raise ValueError("frozen_airspeed: the disturbance has no turbulence")
     if t.airspeed_mps is not None:
         return max(t.airspeed_mps, t.airspeed_floor_mps)
     ts = np.linspace(0.0, trajectory.duration_s, 400)

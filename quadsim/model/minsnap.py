@@ -97,6 +97,7 @@ def allocate_times(waypoints, *, duration_s: float | None = None, speed_mps: flo
         raise FieldError("trajectory.waypoints", f"segment {i} has zero length (waypoints {i} and {i + 1} coincide)")
     if duration_s is not None:
         return positive("trajectory.duration_s", duration_s) * d / total
+    assert speed_mps is not None  # exactly one of them is given (checked above)
     return d / positive("trajectory.speed_mps", speed_mps)
 
 

@@ -97,7 +97,8 @@ def _rotating(th):
 
 def _clean(p: np.ndarray) -> tuple[float, float, float]:
     """A point as a float tuple, rounding away round-off (sin 2π = -2.4e-16) below 1e-12 m."""
-    return tuple(float(round(c, 12)) + 0.0 for c in p)
+    x, y, z = (float(round(c, 12)) + 0.0 for c in p)
+    return x, y, z
 
 
 class Trajectory:

@@ -109,7 +109,9 @@ class Vehicle:
                 raise FieldError(f"errors.{name}", f"must be > -100 %, got {pct:g}")
             scale[name] = f
         return replace(self, mass_kg=self.mass_kg * scale["mass_pct"],
-                       inertia_kgm2=tuple(i * scale["inertia_pct"] for i in self.inertia_kgm2),
+                       inertia_kgm2=(self.inertia_kgm2[0] * scale["inertia_pct"],
+                                     self.inertia_kgm2[1] * scale["inertia_pct"],
+                                     self.inertia_kgm2[2] * scale["inertia_pct"]),
                        k_f=self.k_f * scale["k_f_pct"], k_m=self.k_m * scale["k_f_pct"],
                        arm_length_m=self.arm_length_m * scale["arm_pct"])
 

@@ -155,7 +155,7 @@ class Scenario:
     """
 
     trajectory: Trajectory = field(default_factory=DiamondHelix)
-    gains: Gains = field(default_factory=PDGains)  # type: ignore[assignment, unused-ignore]  # not a GainsRecord to mypy
+    gains: Gains = field(default_factory=PDGains)
     vehicle: Vehicle = field(default_factory=Vehicle)
     config: SimConfig = field(default_factory=SimConfig)
     start_m: tuple[float, float, float] | None = None

@@ -24,10 +24,10 @@ def warm_up(*, batch: bool = True) -> None:
 
         cfg = SimConfig(max_time_s=0.05)
         for gains in (PDGains(), LQRGains.preset("tuned")):
-            sc = Scenario(gains=gains, config=cfg)  # type: ignore[arg-type, unused-ignore]  # not a GainsRecord to mypy
+            sc = Scenario(gains=gains, config=cfg)
             simulate(sc)
             if batch:
-                simulate_batch(sc, gains=[gains])  # type: ignore[list-item, unused-ignore]  # not a GainsRecord to mypy
+                simulate_batch(sc, gains=[gains])
         _done.update(parts)
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -135,8 +136,8 @@ class LQRGains:
     feedforward: bool = gain(False, unit="", help="add the trajectory's acceleration to the law",
                              note="add the trajectory acceleration to the law")
 
-    name = "lqr"
-    ctrl_id = CTRL_LQR
+    name: ClassVar[str] = "lqr"
+    ctrl_id: ClassVar[int] = CTRL_LQR
 
     def __post_init__(self):
         object.__setattr__(self, "q_diag", v.vector("gains.lqr.q_diag", self.q_diag, 12, sign="nonnegative"))

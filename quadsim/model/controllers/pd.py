@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -26,8 +27,8 @@ class PDGains:
                          note="roll, pitch, yaw [1/s²] (times I)")
     kd_att: tuple = gain((80.0, 80.0, 60.0), unit="1/s", hi=400.0, labels=_RPY, note="roll, pitch, yaw [1/s] (times I)")
 
-    name = "pd"
-    ctrl_id = CTRL_PD
+    name: ClassVar[str] = "pd"
+    ctrl_id: ClassVar[int] = CTRL_PD
 
     def __post_init__(self):
         for f in _FIELDS:

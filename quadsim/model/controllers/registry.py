@@ -14,12 +14,15 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar, Protocol
+from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 
 from quadsim.model.fields import spec, specs
 from quadsim.model.registry import Registry
+
+if TYPE_CHECKING:
+    from quadsim.model.vehicle import Vehicle
 
 
 def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "lin", labels: tuple = (),
@@ -52,9 +55,12 @@ class GainsRecord(Protocol):
     name: ClassVar[str]  # the registry name, the TOML section
     ctrl_id: ClassVar[int]  # the compiled law's id (quadsim.kernel.laws)
 
-    def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray: ...
+    def packed(self, vehicle: Vehicle, *, design_yaw_rad: float = 0.0) -> np.ndarray: ...
 
     def to_dict(self) -> dict: ...
+
+    @classmethod
+    def preset(cls, name: str) -> GainsRecord: ...
 
 
 @dataclass(frozen=True)
@@ -91,7 +97,7 @@ class ControllerSpec:
 
     name: str
     title: str
-    gains: type
+    gains: type[GainsRecord]
     presets: tuple[str, ...]
     link: tuple = ()
     tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.studies.tune)

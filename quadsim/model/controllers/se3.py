@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -34,8 +35,8 @@ class SE3Gains:
     feedforward: bool = gain(True, unit="", help="Ω_d, Ω̇_d from jerk and snap")
     drag_compensation: bool = gain(True, unit="", help="cancel the model's body drag at the reference velocity")
 
-    name = "se3"
-    ctrl_id = CTRL_SE3
+    name: ClassVar[str] = "se3"
+    ctrl_id: ClassVar[int] = CTRL_SE3
 
     def __post_init__(self):
         for f in _FIELDS:
