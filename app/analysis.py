@@ -1,4 +1,4 @@
-"""The Analysis section of a tab: the linear view of the drawn scenario (`quadsim.analysis`).
+"""The Analysis folder of a tab: the linear view of the drawn scenario (`quadsim.analysis`).
 
 A margins table (loop | GM dB | PM ° | DM ms | ωc rad/s), a warning line when a loop has less than
 30° of phase or 6 dB of gain margin (or the analysis failed), a loop picker, the picked loop's Bode
@@ -7,20 +7,42 @@ latency delays) and the pole map of the delay-free closed loop (uPlot points, bo
 arcsinh scale so poles from 0.1 to 1e7 1/s stay readable).
 
 uPlot options stay JSON (viser 1.1.1 sends them as they are): no functions, no series "value"
-option (it breaks uPlot), every series as a float array of the x array's length. The section does
-not compute: `show(analysis)` draws a `quadsim.analysis.Analysis`, `show_error(msg)` says why there
-is none, `clear()` empties it. The folder heading counts the warnings, so a collapsed folder still
-shows them ("Analysis: ⚠ 2 warnings")."""
+option (it breaks uPlot), every series as a float array of the x array's length. `AnalysisPanel`
+does not compute: `show(analysis)` draws a `quadsim.analysis.Analysis`, `show_error(msg)` says why
+there is none, `clear()` empties it. The folder heading counts the warnings, so a collapsed folder
+still shows them ("Analysis: ⚠ 2 warnings").
+
+`AnalysisFolder` computes it for the tab: after each drawn run (`follow`) a latest-wins worker of
+its own runs `analyze` of its scenario, never delaying the run and only once the run has stayed
+drawn ANALYSIS_SETTLE_S (a drag does not analyse every intermediate run); it is shown if that run
+is still the drawn one, and reused while nothing it reads changes (`depends_on`). The margins over
+MC_PLANTS random plants (off by default, ≈ 0.5 s) are a job on the server's scheduler."""
 
 from __future__ import annotations
 
+import collections
 import html
 import math
+import threading
+import time
+from collections.abc import Callable
 
 import numpy as np
 
+import quadsim
+from app.jobs import FAILED, QUEUED, Job, TabJobs
 from app.plots import _series
-from quadsim.analysis import GM_WARN_DB, PD_LOOPS, PM_WARN_DEG, W_MIN_RPS, Analysis
+from app.worker import Request, Worker
+from quadsim.analysis import (
+    GM_WARN_DB,
+    PD_LOOPS,
+    PM_WARN_DEG,
+    W_MIN_RPS,
+    Analysis,
+    analyze,
+    depends_on,
+    margins_under_errors,
+)
 from quadsim.model.controllers import label_of
 
 BODE_POINTS = 400
@@ -33,6 +55,8 @@ _X_AXIS = {"label": "ω [rad/s]", **_GRID}
 
 
 MC_PLANTS = 100  # draws of the Monte-Carlo margins (≈ 0.5 s per analysis, off by default)
+ANALYSIS_SETTLE_S = 0.08  # the analysis of a drawn run waits this long; skipped if another run is drawn by then
+
 
 def _num(x: float, scale: float = 1.0, fmt: str = ".1f") -> str:
     if x is None or math.isnan(x):
@@ -102,6 +126,7 @@ class AnalysisPanel:
                                           hint="min and p5 of the margins when the plant's mass, inertia and kF "
                                                "differ from the controller's model (σ 10 %, 10 %, 5 %; seeded)")
             self.mc_table = gui.add_markdown("", visible=False)
+            self.mc_status = gui.add_markdown("", visible=False)  # the margins' job, while it waits or runs
             self.loop = gui.add_dropdown("Loop", PD_LOOPS, initial_value="z",
                                          hint="the loop of the Bode plot (where it is broken: see the docs)")
             empty = (np.array([W_MIN_RPS, 1e4]),) + (np.zeros(2),) * 2
@@ -216,3 +241,131 @@ class AnalysisPanel:
         self.phase.title = f"Bode phase [deg]: {name} (PM {_num(m.pm_deg)}°, GM {_num(m.gm_db)} dB)"
         self.phase.scales = {**_LOG_X, "y": {"auto": False, "range": [lo - pad, hi + pad]}}
         self.phase.data = (w, ph, ph0, np.full(len(w), -180.0))
+
+
+class AnalysisFolder(AnalysisPanel):
+    """The Analysis folder of a tab (module docstring): it draws with the tab's `lock` held and
+    inside `client.atomic()`; shown() is the drawn run (None: none), closed() whether the tab is
+    gone; the margins job goes to `jobs` (the tab's share of the scheduler)."""
+
+    def __init__(self, gui, *, jobs: TabJobs, client, lock: threading.RLock,
+                 shown: Callable[[], quadsim.Result | None], closed: Callable[[], bool], order: float | None = None,
+                 name: str = "quadsim-analysis"):
+        super().__init__(gui, order=order, expand_by_default=False)
+        self._jobs, self._client, self._lock, self._shown, self._closed = jobs, client, lock, shown, closed
+        self._stop = threading.Event()
+        self._memo: tuple | None = None  # (depends_on key, Analysis) last computed
+        self._margins: tuple | None = None  # (depends_on key, ErrorMargins) last computed
+        self.margins_job: Job | None = None
+        self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # run → analysis drawn
+        self.worker = Worker(self._apply, compute=self._analyze_settled, name=name)
+        self.mc_on.on_update(lambda _e: self.reanalyze())
+
+    def follow(self, result: quadsim.Result, t_event: float) -> None:
+        """A run was drawn: analyse its scenario (t_event: the GUI event it answers)."""
+        self.worker.submit(result.scenario, t_event=t_event)
+
+    def show_no_run(self) -> None:
+        """The controls describe no valid run (the tab's lock held)."""
+        self._drop_margins()
+        self.show_error("No analysis: the controls describe no valid run.")
+
+    def reanalyze(self) -> None:
+        """The analysis of the drawn run again (the Monte-Carlo margins were switched)."""
+        shown = self._shown()
+        if shown is not None:
+            self.worker.submit(shown.scenario, t_event=time.time())
+
+    def close(self) -> None:
+        self._stop.set()
+        self.worker.close()
+        self._drop_margins()
+
+    # ---- the worker (its thread) -----------------------------------------------------------------
+
+    def _analyze_settled(self, scenario: quadsim.Scenario) -> Analysis | None:
+        """analyze(scenario) once its run has stayed drawn ANALYSIS_SETTLE_S (during a drag most runs
+        are replaced sooner: their analyses would only compete with the next run for the CPU);
+        None if it was replaced."""
+        if self._stop.wait(ANALYSIS_SETTLE_S):
+            return None
+        shown = self._shown()
+        if shown is None or shown.scenario != scenario:
+            return None
+        key = depends_on(scenario)
+        memo = self._memo
+        a = memo[1] if memo is not None and memo[0] == key else analyze(scenario)
+        self._memo = (key, a)
+        return a
+
+    def _apply(self, request: Request, analysis: Analysis | None, error: str | None) -> None:
+        """The linear analysis of a drawn run's scenario: shown only if that run is still drawn."""
+        with self._lock:
+            shown = self._shown()
+            if (self._closed() or (analysis is None and error is None) or shown is None
+                    or shown.scenario != request.scenario):
+                return
+            with self._client.atomic():
+                if error is not None:
+                    self._drop_margins()
+                    self.show_error(error)
+                else:
+                    self.show(analysis)
+                    self._follow_margins(request.scenario)
+            self._client.flush()
+            self.latencies_s.append(time.time() - request.t_event)
+
+    # ---- the margins over random plants (a job) ----------------------------------------------------
+
+    def _follow_margins(self, scenario: quadsim.Scenario) -> None:
+        """Show the margins of `scenario` over random plants if they are asked for: the last ones if
+        they still apply, else a job computes them (lock held)."""
+        if not self.mc_on.value:
+            self._drop_margins()
+            return
+        key = depends_on(scenario)
+        if self._margins is not None and self._margins[0] == key:
+            self._drop_margins(keep_table=True)
+            self.show_under_errors(self._margins[1])
+            return
+        self.show_under_errors(None)
+        self._margins_status(f"Margins over {MC_PLANTS} random plants: computing…")
+        job = Job(lambda job: margins_under_errors(scenario, n=MC_PLANTS), name="margins",
+                  on_update=self._margins_update, on_done=lambda job: self._margins_done(job, key))
+        self.margins_job = self._jobs.submit(job, replace=self.margins_job)
+
+    def _drop_margins(self, *, keep_table: bool = False) -> None:
+        if self.margins_job is not None:
+            self.margins_job.cancel()
+            self.margins_job = None
+        self._margins_status("")
+        if not keep_table:
+            self.show_under_errors(None)
+
+    def _margins_status(self, text: str) -> None:
+        if self.mc_status.content != text:
+            self.mc_status.content = text
+        self.mc_status.visible = bool(text)
+
+    def _margins_update(self, job: Job) -> None:
+        with self._lock:
+            if job is self.margins_job and not self._closed():
+                what = job.queue_text() if job.state == QUEUED else "computing…"
+                self._margins_status(f"Margins over {MC_PLANTS} random plants: {what}")
+
+    def _margins_done(self, job: Job, key) -> None:
+        with self._lock:
+            if self._closed() or job is not self.margins_job:
+                return
+            self.margins_job = None
+            shown = self._shown()
+            if job.state == FAILED:
+                self._margins_status(f"Margins over {MC_PLANTS} random plants failed: {job.error}")
+                return
+            self._margins_status("")
+            if job.result is None or shown is None or depends_on(shown.scenario) != key or not self.mc_on.value:
+                return
+            self._margins = (key, job.result)
+            with self._client.atomic():
+                self.show_under_errors(job.result)
+            self._client.flush()

@@ -1,10 +1,10 @@
-"""`quadsim-app`: the viser server, one `Session` per browser tab.
+"""`quadsim-app`: the viser server, one `Session` per browser tab, one job `Scheduler` for all.
 
     quadsim-app [--host 127.0.0.1] [--port 8080] [--exports DIR]
 
 Binds loopback unless told otherwise, prints the URL, warms the simulator's compiled kernels in the
 background while the page is served, and stops cleanly on Ctrl-C / SIGTERM. In-process use (tests,
-scripts): `app = create_app("127.0.0.1", 0)`; `app.url`; `app.sessions`; `app.stop()`.
+scripts): `app = create_app("127.0.0.1", 0)`; `app.url`; `app.sessions`; `app.scheduler`; `app.stop()`.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import numpy as np
 import viser
 
 import quadsim
+from app.jobs import Scheduler
 from app.scene import bbox_camera
 from app.session import Session
 from quadsim.runtime import limit_blas_threads
@@ -31,11 +32,14 @@ log = logging.getLogger(__name__)
 
 
 class App:
-    """A running server: `.server` (viser), `.sessions` (client id → Session), `.url`, `.stop()`."""
+    """A running server: `.server` (viser), `.sessions` (client id → Session), `.scheduler` (the
+    background jobs of every tab: a pool sized to the cores), `.url`, `.stop()`."""
 
-    def __init__(self, server: viser.ViserServer, *, exports_root: Path, session_kwargs: dict):
+    def __init__(self, server: viser.ViserServer, *, exports_root: Path, session_kwargs: dict,
+                 workers: int | None = None):
         self.server = server
         self.exports_root = exports_root
+        self.scheduler = Scheduler(workers)
         self.sessions: dict[int, Session] = {}
         self.warmup_thread: threading.Thread | None = None  # the background kernel warm-up, if any
         self._session_kwargs = session_kwargs
@@ -59,7 +63,8 @@ class App:
 
     def _connect(self, client: viser.ClientHandle) -> None:
         try:
-            session = Session(client, exports_root=self.exports_root, **self._session_kwargs)
+            session = Session(client, scheduler=self.scheduler, exports_root=self.exports_root,
+                              **self._session_kwargs)
         except Exception:
             log.exception("could not create a session for client %s", client.client_id)
             return
@@ -92,13 +97,16 @@ class App:
             sessions, self.sessions = list(self.sessions.values()), {}
         for s in sessions:
             s.close()
+        self.scheduler.close()
         self.server.stop()
 
 
 def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | Path | None = None,
-               warm_up: bool = True, verbose: bool = False, **session_kwargs) -> App:
-    """Start the server (port 0: any free port) and return the App. Sessions appear as tabs connect."""
-    warm = warm_up_in_background(batch=False) if warm_up else None  # the app never batches
+               warm_up: bool = True, verbose: bool = False, workers: int | None = None, **session_kwargs) -> App:
+    """Start the server (port 0: any free port) and return the App. Sessions appear as tabs connect.
+    workers: the job pool's threads (default: one per core)."""
+    # the batch kernel (jobs: Run 1000, auto-tune) loads on the first job that needs it, not at start-up
+    warm = warm_up_in_background(batch=False) if warm_up else None
     server = viser.ViserServer(host=host, port=port, label="quadsim", verbose=verbose)
     # Server-wide (replayed to each new tab before its session exists): cheap lighting (no HDRI
     # environment map: seconds of load under software WebGL), no share button, an initial camera
@@ -112,7 +120,7 @@ def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | 
     server.initial_camera.look_at = tuple(look_at)
     server.initial_camera.up = (0.0, 0.0, 1.0)
     root = Path(exports_dir) if exports_dir is not None else Path.cwd() / "exports"
-    app = App(server, exports_root=root, session_kwargs=session_kwargs)
+    app = App(server, exports_root=root, session_kwargs=session_kwargs, workers=workers)
     app.warmup_thread = warm
     return app
 

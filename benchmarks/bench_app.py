@@ -68,44 +68,44 @@ def bench_latency() -> None:
                 app.warmup_thread.join(300)  # measure the steady state, not the first seconds of warm-up
             client = HeadlessClient(app.port)
             (s,) = app.wait_for_sessions(1, 120)
-            s.runner.wait_idle(180)
+            s.worker.wait_idle(180)
 
             def drag(slider, values, spacing_s):
                 s.latencies_s.clear()
-                n0 = s.runner.n_simulated
+                n0 = s.worker.n_computed
                 for v in values:
                     slider.value = v
                     if spacing_s:
                         time.sleep(spacing_s)
-                s.runner.wait_idle(30)
+                s.worker.wait_idle(30)
                 lat = [1e3 * x for x in s.latencies_s]
-                return lat, s.runner.n_simulated - n0
+                return lat, s.worker.n_computed - n0
 
-            pd = s.panel.pd_sliders[("kp_pos", 1)]
+            pd = s.panel.controller.pd_sliders[("kp_pos", 1)]
             lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(60)], 0.05)
             print(f"latency PD diamond, 60 events at 20 Hz: median {statistics.median(lat):.1f} ms, "
                   f"p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
             lat, ran = drag(pd, [round(9.0 + 0.05 * i, 2) for i in range(60)], 0.0)
             print(f"latency PD diamond, burst of 60 events: median {statistics.median(lat):.1f} ms, "
                   f"p95 {_pct(lat, 0.95):.1f} ms ({ran} runs for 60 events: latest wins)")
-            s.panel.set_gains(quadsim.LQRGains.preset("tuned"))
-            s.runner.wait_idle(30)
-            q = s.panel.q_sliders[0]
+            s.panel.controller.set_gains(quadsim.LQRGains.preset("tuned"))
+            s.worker.wait_idle(30)
+            q = s.panel.controller.q_sliders[0]
             lat, ran = drag(q, [round(3.0 + 0.01 * i, 2) for i in range(60)], 0.05)
             print(f"latency LQR tuned diamond (re-design + run), 60 events at 20 Hz: median "
                   f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
             # a disturbed world: the nominal result must not wait for the 50-run Monte-Carlo bundle
-            s.panel.set_gains(quadsim.PDGains())
+            s.panel.controller.set_gains(quadsim.PDGains())
             for turbulence, what in (("none", "indoor noise (runs reach the goal, ~9 s)"),
                                      ("light", "light turbulence + indoor noise (runs time out, 30 s)")):
                 s.panel.world.preset.value = "indoor"
                 s.panel.world.turbulence.value = turbulence
-                s.runner.wait_idle(30)
-                s.mc_runner.wait_idle(60)
-                s.mc_latencies_s.clear()
+                s.worker.wait_idle(30)
+                s.montecarlo.wait_idle(60)
+                s.montecarlo.latencies_s.clear()
                 lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(20)], 0.5)  # a change every 0.5 s
-                s.mc_runner.wait_idle(60)
-                mc = [1e3 * x for x in s.mc_latencies_s]
+                s.montecarlo.wait_idle(60)
+                mc = [1e3 * x for x in s.montecarlo.latencies_s]
                 print(f"latency PD diamond, {what}, 20 events at 2 Hz: nominal median "
                       f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms; 50-run bundle drawn "
                       f"median {statistics.median(mc):.0f} ms, p95 {_pct(mc, 0.95):.0f} ms after the event "

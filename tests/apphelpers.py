@@ -19,12 +19,12 @@ def new_session(app, before: set):
         time.sleep(0.01)
     (cid,) = set(app.sessions) - before
     s = app.sessions[cid]
-    assert s.runner.wait_idle(180)  # the first run may wait for a cold numba compile
+    assert s.worker.wait_idle(180)  # the first run may wait for a cold numba compile
     return s
 
 
 def settle(session, timeout: float = 30.0) -> None:
-    assert session.runner.wait_idle(timeout), "runner did not become idle"
+    assert session.worker.wait_idle(timeout), "the worker did not become idle"
 
 
 def wait_for(cond, timeout: float = 20.0, what: str = "condition"):
@@ -64,12 +64,12 @@ def settled_box(locator, timeout: float = 30.0, quiet_s: float = 0.3) -> dict:
 def wait_for_run_of_the_controls(session, check, timeout: float = 60.0, hold_s: float = 1.0) -> None:
     """Wait until the run on screen is the one the panel's controls describe and check(gains) holds,
     then make sure it still is hold_s later (nothing older applied after it). Callbacks still queued
-    on viser's thread pool submit after an idle moment of the runner: this waits for the state,
+    on viser's thread pool submit after an idle moment of the worker: this waits for the state,
     not for one idle moment."""
 
     def shown() -> bool:
         s = session
-        return bool(s.runner.wait_idle(1) and s.shown is not None and s.shown.scenario == s.panel.scenario()
+        return bool(s.worker.wait_idle(1) and s.shown is not None and s.shown.scenario == s.panel.scenario()
                     and check(s.shown.scenario.gains))
 
     wait_for(shown, timeout, "the run of the final values")

@@ -56,13 +56,13 @@ def test_initial_result_is_the_report_default(tab):
     assert shown_mse_text(s) == fmt_mse(ref.metrics.mse_m2)
     assert "reached goal" in s.readout.content
     assert s.error is None and not s.error_md.visible
-    assert s.panel.pd_folder.visible and not s.panel.lqr_folder.visible
+    assert s.panel.controller.pd_folder.visible and not s.panel.controller.lqr_folder.visible
 
 
 def test_slider_change_updates_result_plots_and_ghost(tab):
     _, s = tab
     first = s.shown
-    s.panel.pd_sliders[("kp_pos", 0)].value = 8.0
+    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 8.0
     settle(s)
     sc = s.panel.scenario()
     assert sc.gains.kp_pos == (8.0, 9.0, 18.5)
@@ -90,18 +90,18 @@ def test_slider_change_updates_result_plots_and_ghost(tab):
     # flown path: one segment per drawn sample pair, coloured per segment
     assert s.scene.path.points.shape[1:] == (2, 3)
     assert s.scene.path.colors.shape == s.scene.path.points.shape
-    assert s.time_slider.max == pytest.approx(ref.t_s[-1])
+    assert s.playback.time_slider.max == pytest.approx(ref.t_s[-1])
 
 
 def test_burst_latest_wins(tab):
     _, s = tab
-    slider = s.panel.pd_sliders[("kd_pos", 1)]
-    n0 = s.runner.n_simulated
+    slider = s.panel.controller.pd_sliders[("kd_pos", 1)]
+    n0 = s.worker.n_computed
     values = [round(5.0 + 0.1 * i, 2) for i in range(20)]
     for v in values:
         slider.value = v
     settle(s)
-    ran = s.runner.n_simulated - n0
+    ran = s.worker.n_computed - n0
     last = s.panel.scenario()
     assert last.gains.kd_pos[1] == values[-1]
     assert s.shown.scenario == last
@@ -115,7 +115,7 @@ def test_a_diverged_run_is_drawn_up_to_the_divergence_with_the_last_good_as_ghos
     good = s.shown
     with s.panel.muted():
         for i in range(3):
-            s.panel.pd_sliders[("kd_att", i)].value = 0.0
+            s.panel.controller.pd_sliders[("kd_att", i)].value = 0.0
     s.request_run()
     settle(s)
     sc = s.panel.scenario()
@@ -130,7 +130,7 @@ def test_a_diverged_run_is_drawn_up_to_the_divergence_with_the_last_good_as_ghos
     t = s.plots.error.series_data[0]
     assert t[-1] == pytest.approx(r.t_s[-1]) and t[-1] < 9.0  # plots end at the divergence
     assert http_ok(app)
-    s.panel.set_gains(quadsim.PDGains())
+    s.panel.controller.set_gains(quadsim.PDGains())
     settle(s)
     assert s.shown.status == "reached_goal" and "DIVERGED" not in s.readout.content
     assert not s.scene.diverge_marker.visible
@@ -139,7 +139,7 @@ def test_a_diverged_run_is_drawn_up_to_the_divergence_with_the_last_good_as_ghos
 def test_controls_without_a_valid_run_draw_no_run(app, tab):
     _, s = tab
     good = s.shown
-    s.panel.duration.value = float("nan")  # from Python: past the guard, into the panel's checks
+    s.panel.trajectory.duration.value = float("nan")  # from Python: past the guard, into the panel's checks
     settle(s)
     assert s.error and "trajectory.duration_s" in s.error
     assert s.error_md.visible and "trajectory.duration_s" in s.error_md.content
@@ -147,18 +147,18 @@ def test_controls_without_a_valid_run_draw_no_run(app, tab):
     assert not s.scene.path.visible and s.scene.ghost.visible  # the last run only as the grey ghost
     assert len(s.plots.error.series_data[0]) == 2 and not np.any(s.plots.error.series_data[1])
     assert s.previous is good
-    s.panel.duration.value = 8.0
+    s.panel.trajectory.duration.value = 8.0
     settle(s)
     assert s.error is None and not s.error_md.visible and s.shown.scenario == s.panel.scenario()
     # circle helix with a negative radius
-    s.panel.trajectory.value = "Circular helix"
+    s.panel.trajectory.dropdown.value = "Circular helix"
     settle(s)
     assert s.shown.scenario.trajectory == quadsim.CircleHelix()
-    s.panel.input("radius_m", "circle").value = -1.0
+    s.panel.trajectory.input("radius_m", "circle").value = -1.0
     settle(s)
     assert "trajectory.radius_m" in s.error and s.shown is None
-    s.panel.input("radius_m", "circle").value = 1.0
-    s.panel.trajectory.value = "Diamond helix"
+    s.panel.trajectory.input("radius_m", "circle").value = 1.0
+    s.panel.trajectory.dropdown.value = "Diamond helix"
     settle(s)
     assert http_ok(app)
 
@@ -168,45 +168,45 @@ def test_app_limits_on_number_inputs(app, tab):
     p = s.panel
     # No browser min/max (the browser would clamp a typed value silently on blur): the limits are
     # the guard's, and scenario() checks them again.
-    assert (p.duration.min, p.duration.max) == (None, None) and p.start.min is None
-    assert p.limits[widget_id(p.duration)] == (0.5, 120.0)
-    for h in (p.input("radius_m", "circle"), p.input("height_m", "circle"), p.input("length_m", "diamond"),
-              p.input("corner_m", "diamond")):
+    assert (p.trajectory.duration.min, p.trajectory.duration.max) == (None, None) and p.trajectory.start.min is None
+    assert p.limits[widget_id(p.trajectory.duration)] == (0.5, 120.0)
+    for h in (p.trajectory.input("radius_m", "circle"), p.trajectory.input("height_m", "circle"),
+              p.trajectory.input("length_m", "diamond"), p.trajectory.input("corner_m", "diamond")):
         lo, hi = p.limits[widget_id(h)]
         assert hi == 20.0 and lo in (0.0, -20.0)
-    assert p.limits[widget_id(p.start)] == ((-50.0,) * 3, (50.0,) * 3)
-    n_sim = s.runner.n_simulated
-    p.duration.value = 1e6  # once took 8.3 GB and a 1.1 GB target line
+    assert p.limits[widget_id(p.trajectory.start)] == ((-50.0,) * 3, (50.0,) * 3)
+    n_sim = s.worker.n_computed
+    p.trajectory.duration.value = 1e6  # once took 8.3 GB and a 1.1 GB target line
     settle(s)
     assert s.error == "trajectory.duration_s: must be ≤ 120 s in the app, got 1e+06"
     assert s.error_md.visible and "trajectory.duration_s" in s.error_md.content
-    assert s.shown is None and s.runner.n_simulated == n_sim  # refused before simulating
-    assert p.duration.value == 1e6  # shown as typed, not clamped
+    assert s.shown is None and s.worker.n_computed == n_sim  # refused before simulating
+    assert p.trajectory.duration.value == 1e6  # shown as typed, not clamped
     assert http_ok(app)
-    p.duration.value = 0.1
+    p.trajectory.duration.value = 0.1
     settle(s)
     assert "trajectory.duration_s" in s.error and "≥ 0.5 s" in s.error
-    p.duration.value = 100.0  # large but allowed: the target line stays small
+    p.trajectory.duration.value = 100.0  # large but allowed: the target line stays small
     settle(s)
     assert s.error is None and s.shown.scenario.trajectory.duration_s == 100.0
     pts = s.scene.target.points
     assert len(pts) + 1 <= 2001  # polyline vertices
     assert np.allclose(pts[-1, 1], s.shown.scenario.trajectory.end_m, atol=1e-6)
-    p.duration.value = 8.0
-    p.input("length_m").value = 25.0
+    p.trajectory.duration.value = 8.0
+    p.trajectory.input("length_m").value = 25.0
     settle(s)
     assert "trajectory.length_m" in s.error and "±20 m" in s.error
-    p.input("length_m").value = 1.0
-    p.start_stop.value = "custom"
-    p.start.value = (0.0, 60.0, 0.0)
+    p.trajectory.input("length_m").value = 1.0
+    p.trajectory.start_stop.value = "custom"
+    p.trajectory.start.value = (0.0, 60.0, 0.0)
     settle(s)
     assert s.error.startswith("start_m[1]: must be within ±50 m in the app")
     # within the app's limits but beyond the divergence bound: said as such, not "diverged"
-    p.start.value = (20.0, 0.0, 0.0)
+    p.trajectory.start.value = (20.0, 0.0, 0.0)
     settle(s)
     assert s.error.startswith("start_m:") and "20 m from the reference" in s.error and s.shown is None
-    p.start.value = (0.0, 0.0, 0.0)
-    p.start_stop.value = p.start_stop.options[0]
+    p.trajectory.start.value = (0.0, 0.0, 0.0)
+    p.trajectory.start_stop.value = p.trajectory.start_stop.options[0]
     settle(s)
     assert s.error is None and s.shown.scenario == quadsim.Scenario()
 
@@ -215,45 +215,46 @@ def test_loaded_gains_beyond_slider_range_widen_the_slider(tab):
     client, s = tab
     p = s.panel
     text = "controller = 'pd'\n[pd]\nkp_att = [9000, 9000, 300]\n"
-    client.upload(s.load_button, "stiff.toml", text.encode())
+    client.upload(s.files.load_button, "stiff.toml", text.encode())
     wait_for(lambda: s.shown.scenario.gains.kp_att == (9000.0, 9000.0, 300.0))
     assert p.scenario().gains.kp_att == (9000.0, 9000.0, 300.0)
-    assert p.pd_sliders[("kp_att", 0)].max >= 9000.0 and p.pd_sliders[("kp_att", 1)].max >= 9000.0
-    assert p.pd_sliders[("kp_att", 0)].value == 9000.0
-    assert p.pd_sliders[("kp_att", 2)].max == 5000.0  # in range: unchanged
+    assert p.controller.pd_sliders[("kp_att", 0)].max >= 9000.0 and p.controller.pd_sliders[("kp_att", 1)].max >= 9000.0
+    assert p.controller.pd_sliders[("kp_att", 0)].value == 9000.0
+    assert p.controller.pd_sliders[("kp_att", 2)].max == 5000.0  # in range: unchanged
     # LQR weights outside the log range: the range is extended, the exact weight kept
     report = quadsim.LQRGains()
     g = quadsim.LQRGains(q_diag=(1e7,) + report.q_diag[1:], r_diag=(1e-9,) + report.r_diag[1:])
     p.load_gains(g)
     settle(s)
     assert s.shown.scenario.gains == g
-    assert p.q_sliders[0].max >= 7.0 and p.q_sliders[0].value == pytest.approx(7.0)
-    assert p.r_sliders[0].min <= -9.0 and p.r_sliders[0].value == pytest.approx(-9.0)
-    assert p.q_sliders[1].max == 6.0  # in range: unchanged
+    assert p.controller.q_sliders[0].max >= 7.0 and p.controller.q_sliders[0].value == pytest.approx(7.0)
+    assert p.controller.r_sliders[0].min <= -9.0 and p.controller.r_sliders[0].value == pytest.approx(-9.0)
+    assert p.controller.q_sliders[1].max == 6.0  # in range: unchanged
     assert p.scenario().gains.q_diag[0] == 1e7  # a later read does not adopt a rounded slider value
-    p.pd_reset.value = True  # "Reset to Table 1": Table 1, and no slider range changes
+    p.controller.pd_reset.value = True  # "Reset to Table 1": Table 1, and no slider range changes
     settle(s)
     assert s.shown.scenario.gains == quadsim.PDGains()
-    assert p.pd_sliders[("kp_att", 0)].max == 10000.0 and p.pd_sliders[("kp_att", 2)].max == 5000.0
+    assert p.controller.pd_sliders[("kp_att", 0)].max == 10000.0
+    assert p.controller.pd_sliders[("kp_att", 2)].max == 5000.0
 
 
 def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
     _, s = tab
     p = s.panel
-    p.controller.value = "LQR"
+    p.controller.dropdown.value = "LQR"
     settle(s)
     g = quadsim.LQRGains(q_diag=(1e7,) + quadsim.LQRGains().q_diag[1:])
     seen, readers = [], []
 
     def read_mid_load(_e):  # runs while set_gains writes slider 0: another callback thread reads
-        t = threading.Thread(target=lambda: seen.append(p.gains()))
+        t = threading.Thread(target=lambda: seen.append(p.controller.gains()))
         t.start()
         t.join(0.2)  # the panel lock makes the reader wait for the load to finish
         readers.append(t)
 
-    p.q_sliders[0].on_update(read_mid_load)
+    p.controller.q_sliders[0].on_update(read_mid_load)
     p.load_gains(g)
-    p.q_sliders[0].remove_update_callback(read_mid_load)
+    p.controller.q_sliders[0].remove_update_callback(read_mid_load)
     for t in readers:
         t.join(5.0)
     assert seen and all(x.q_diag[0] == 1e7 for x in seen), seen
@@ -261,7 +262,7 @@ def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
     assert s.shown.scenario.gains == g
 
 
-def test_failed_session_build_closes_its_runner():
+def test_failed_session_build_closes_its_worker():
     from app.session import Session
 
     class Broken:
@@ -279,10 +280,10 @@ def test_failed_session_build_closes_its_runner():
 
 def test_start_stop_modes(tab):
     _, s = tab
-    s.panel.trajectory.value = "Circular helix"
+    s.panel.trajectory.dropdown.value = "Circular helix"
     settle(s)
     assert s.shown.scenario.start == (1.0, 0.0, 0.0) and s.shown.scenario.stop == (1.0, 0.0, 0.5)
-    s.panel.start_stop.value = s.panel.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0)
+    s.panel.trajectory.start_stop.value = s.panel.trajectory.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0)
     settle(s)
     assert s.shown.scenario.start == (0.0, 0.0, 0.0) and s.shown.scenario.stop == (1.0, 0.0, 0.0)
     assert s.shown.status == "timeout"  # report: PD circle, 600 iterations, 30 s
@@ -292,56 +293,57 @@ def test_start_stop_modes(tab):
 def test_lqr_weights_are_entered_as_weights(tab):
     _, s = tab
     p = s.panel
-    p.controller.value = "LQR"
+    p.controller.dropdown.value = "LQR"
     settle(s)
-    assert p.lqr_folder.visible and not p.pd_folder.visible
+    assert p.controller.lqr_folder.visible and not p.controller.pd_folder.visible
     assert s.shown.scenario.gains == quadsim.LQRGains()  # report Table 2
-    assert p.lqr_folder.label == "LQR weights: report (Table 2)"
-    assert p.q_texts[0].value == "500" and p.r_texts[0].value == "1e-05"  # the weight itself
-    p.lqr_preset.value = "tuned"
+    assert p.controller.lqr_folder.label == "LQR weights: report (Table 2)"
+    assert p.controller.q_texts[0].value == "500" and p.controller.r_texts[0].value == "1e-05"  # the weight itself
+    p.controller.lqr_preset.value = "tuned"
     settle(s)
     tuned = quadsim.LQRGains.preset("tuned")
-    assert s.shown.scenario.gains == tuned and p.lqr_folder.label == "LQR weights: tuned"
+    assert s.shown.scenario.gains == tuned and p.controller.lqr_folder.label == "LQR weights: tuned"
     assert shown_mse_text(s) == fmt_mse(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
-    assert p.q_texts[0].value == "2000" and p.r_texts[1].value == "0.0001"
+    assert p.controller.q_texts[0].value == "2000" and p.controller.r_texts[1].value == "0.0001"
     # typing the weight: runs with exactly it, moves the log slider
-    p.q_texts[0].value = "500"
+    p.controller.q_texts[0].value = "500"
     settle(s)
-    assert s.shown.scenario.gains.q_diag[0] == 500.0 and p.q_sliders[0].value == pytest.approx(math.log10(500))
-    assert p.lqr_folder.label == "LQR weights: modified"
-    p.r_texts[0].value = "2.5e-3"
+    assert s.shown.scenario.gains.q_diag[0] == 500.0
+    assert p.controller.q_sliders[0].value == pytest.approx(math.log10(500))
+    assert p.controller.lqr_folder.label == "LQR weights: modified"
+    p.controller.r_texts[0].value = "2.5e-3"
     settle(s)
     assert s.shown.scenario.gains.r_diag[0] == 2.5e-3
     # dragging the log slider: 3 significant digits, shown in the box
-    p.q_sliders[0].value = 3.0
+    p.controller.q_sliders[0].value = 3.0
     settle(s)
-    assert s.shown.scenario.gains.q_diag[0] == 1000.0 and p.q_texts[0].value == "1000"
-    p.r_sliders[0].value = -4.5
+    assert s.shown.scenario.gains.q_diag[0] == 1000.0 and p.controller.q_texts[0].value == "1000"
+    p.controller.r_sliders[0].value = -4.5
     settle(s)
-    assert s.shown.scenario.gains.r_diag[0] == 3.16e-5 and p.r_texts[0].value == "3.16e-05"
+    assert s.shown.scenario.gains.r_diag[0] == 3.16e-5 and p.controller.r_texts[0].value == "3.16e-05"
     # a box holding no weight: refused with the field named, nothing reruns
-    n = s.runner.n_submitted
+    n = s.worker.n_submitted
     for bad in ("abc", "-1", "0", "inf", "1e"):
-        p.r_texts[1].value = bad
+        p.controller.r_texts[1].value = bad
         assert s.error is not None and s.error.startswith("R M1: rejected"), s.error
-    assert s.runner.n_submitted == n and s.panel.scenario().gains.r_diag[1] == 1e-4
-    p.lqr_preset.value = "report (Table 2)"
+    assert s.worker.n_submitted == n and s.panel.scenario().gains.r_diag[1] == 1e-4
+    p.controller.lqr_preset.value = "report (Table 2)"
     settle(s)
     assert s.shown.scenario.gains == quadsim.LQRGains()
-    p.controller.value = "PD"
+    p.controller.dropdown.value = "PD"
     settle(s)
-    assert p.pd_folder.visible and not p.lqr_folder.visible
+    assert p.controller.pd_folder.visible and not p.controller.lqr_folder.visible
 
 
 def test_switching_input_units_keeps_the_design(tab):
     _, s = tab
     p = s.panel
-    p.controller.value = "LQR"
+    p.controller.dropdown.value = "LQR"
     settle(s)
     veh = quadsim.Vehicle()
     before = s.shown.scenario.gains
     k_before = before.design(veh, 0.0).K
-    p.input_units.value = "acceleration"
+    p.controller.input_units.value = "acceleration"
     settle(s)
     after = s.shown.scenario.gains
     assert after.input_units == "acceleration" and after.r_diag[0] == pytest.approx(before.r_diag[0] * veh.mass_kg**2)
@@ -349,10 +351,10 @@ def test_switching_input_units_keeps_the_design(tab):
     tol = lqr_gain_tolerance(before, veh)
     assert np.abs(after.design(veh, 0.0).K - k_before).max() <= tol
     assert s.shown.metrics.mse_m2 == pytest.approx(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
-    p.input_units.value = "physical"
+    p.controller.input_units.value = "physical"
     settle(s)
     assert s.shown.scenario.gains == before  # switched back without an edit: exactly the weights from before
-    assert p.lqr_folder.label == "LQR weights: report (Table 2)"
+    assert p.controller.lqr_folder.label == "LQR weights: report (Table 2)"
 
 
 
@@ -360,17 +362,17 @@ def test_gains_save_and_load(tab):
     client, s = tab
     sent = []
     s.client.send_file_download = lambda name, content, *a, **k: sent.append((name, content))
-    s.panel.pd_sliders[("kp_att", 2)].value = 350.0
+    s.panel.controller.pd_sliders[("kp_att", 2)].value = 350.0
     settle(s)
-    s.save_button.value = True  # a click
+    s.files.save_button.value = True  # a click
     (name, content), = sent
     assert name.endswith(".toml")
-    assert gains_from_toml(content.decode()) == s.panel.gains() == s.shown.scenario.gains
+    assert gains_from_toml(content.decode()) == s.panel.controller.gains() == s.shown.scenario.gains
     tuned = quadsim.LQRGains.preset("tuned")
-    client.upload(s.load_button, "tuned.toml", gains_to_toml(tuned).encode())
+    client.upload(s.files.load_button, "tuned.toml", gains_to_toml(tuned).encode())
     wait_for(lambda: s.shown.scenario.gains == tuned)
-    assert s.panel.controller.value == "LQR" and s.panel.lqr_folder.visible
-    client.upload(s.load_button, "bad.toml", b"controller = 'pd'\n[pd]\nkp_pos = [1, 2]\n")
+    assert s.panel.controller.dropdown.value == "LQR" and s.panel.controller.lqr_folder.visible
+    client.upload(s.files.load_button, "bad.toml", b"controller = 'pd'\n[pd]\nkp_pos = [1, 2]\n")
     wait_for(lambda: s.error is not None and s.error_md.visible)
     assert "kp_pos" in s.error and "bad.toml" in s.error and s.error_md.visible
     assert s.shown.scenario.gains == tuned
@@ -380,7 +382,7 @@ def test_export_writes_files_without_a_browser(tab):
     _, s = tab
     sent = []
     s.client.send_file_download = lambda name, content, *a, **k: sent.append((name, content))
-    res = s._export()
+    res = s.files.export()
     assert res is not None
     names = {p.name for p in res.files}
     assert {"summary.json", "samples.csv", "gains.toml"} <= names
@@ -391,7 +393,7 @@ def test_export_writes_files_without_a_browser(tab):
     assert (res.folder / "samples.csv").read_text().splitlines()[0].startswith("t,x,y,z,x_des,y_des,z_des")
     (name, content), = sent
     assert name.endswith(".zip") and content[:2] == b"PK"
-    assert "3D view not captured" in s.export_md.content
+    assert "3D view not captured" in s.files.export_md.content
 
 
 def test_export_summary_is_strict_json_for_a_run_diverged_at_once(tmp_path):
@@ -421,19 +423,19 @@ def test_two_tabs_are_independent_and_disconnect_frees_the_session(app, tab):
         s2 = next((v for v in list(app.sessions.values()) if v is not s1), None)
         time.sleep(0.01)
     settle(s2)
-    s2.panel.pd_sliders[("kp_pos", 2)].value = 25.0
+    s2.panel.controller.pd_sliders[("kp_pos", 2)].value = 25.0
     settle(s2)
     assert s2.shown.scenario.gains.kp_pos[2] == 25.0
-    assert s1.panel.pd_sliders[("kp_pos", 2)].value == 18.5
+    assert s1.panel.controller.pd_sliders[("kp_pos", 2)].value == 18.5
     assert s1.shown.scenario.gains.kp_pos[2] == 18.5
     c2.close()
     deadline = time.monotonic() + 10
     while s2.client.client_id in app.sessions:
         assert time.monotonic() < deadline, "session not freed on disconnect"
         time.sleep(0.02)
-    assert s2.closed and s2.runner.closed
-    s2._player.join(2.0)
-    assert not s2._player.is_alive()
+    assert s2.closed and s2.worker.closed
+    s2.playback.thread.join(2.0)
+    assert not s2.playback.thread.is_alive()
     assert s1 in app.sessions.values() and not s1.closed
 
 
@@ -442,13 +444,13 @@ def test_playback_moves_the_vehicle(tab):
     p0 = np.array(s.scene.quad.position)
     time.sleep(0.4)
     assert not np.allclose(np.array(s.scene.quad.position), p0)
-    s._toggle_play()
-    assert s.play_button.label == "Play"
+    s.playback.toggle()
+    assert s.playback.play_button.label == "Play"
     p1 = np.array(s.scene.quad.position)
     time.sleep(0.2)
     assert np.allclose(np.array(s.scene.quad.position), p1)
-    s._toggle_play()
-    s.vehicle_scale.value = 2.0
+    s.playback.toggle()
+    s.playback.vehicle_scale.value = 2.0
     assert s.scene.body.scale == 2.0
     assert np.allclose(s.scene.rotors[0].position, s.scene.assets.hub_positions_m[0] * 2.0)
 
@@ -485,49 +487,49 @@ def test_cli_serves_page_and_stops_on_ctrl_c(tmp_path):
 def test_table1_is_always_table1_and_a_loaded_file_has_its_own_revert(tab):
     client, s = tab
     p = s.panel
-    assert p.pd_folder.label == "PD gains: report Table 1" and not p.pd_revert.visible
-    kd_z = p.pd_sliders[("kd_pos", 2)]
-    ranges = {k: (h.min, h.max) for k, h in p.pd_sliders.items()}
-    p.pd_sliders[("kp_pos", 0)].value = 8.0
+    assert p.controller.pd_folder.label == "PD gains: report Table 1" and not p.controller.pd_revert.visible
+    kd_z = p.controller.pd_sliders[("kd_pos", 2)]
+    ranges = {k: (h.min, h.max) for k, h in p.controller.pd_sliders.items()}
+    p.controller.pd_sliders[("kp_pos", 0)].value = 8.0
     settle(s)
-    assert p.pd_folder.label == "PD gains: modified"
+    assert p.controller.pd_folder.label == "PD gains: modified"
     mine = quadsim.PDGains(kp_pos=(7.0, 9.0, 18.5), kd_pos=(6.9, 7.0, 33.0))
-    client.upload(s.load_button, "mine.toml", gains_to_toml(mine).encode())
+    client.upload(s.files.load_button, "mine.toml", gains_to_toml(mine).encode())
     wait_for(lambda: s.shown is not None and s.shown.scenario.gains == mine)
-    assert p.pd_folder.label == "PD gains: loaded mine.toml" and p.pd_revert.visible
-    assert "Loaded PD gains from mine.toml" in s.file_md.content and s.file_md.visible
-    p.pd_reset.value = True  # "Reset to Table 1" after a load: Table 1, not the file
+    assert p.controller.pd_folder.label == "PD gains: loaded mine.toml" and p.controller.pd_revert.visible
+    assert "Loaded PD gains from mine.toml" in s.files.file_md.content and s.files.file_md.visible
+    p.controller.pd_reset.value = True  # "Reset to Table 1" after a load: Table 1, not the file
     settle(s)
-    assert s.shown.scenario.gains == quadsim.PDGains() and p.pd_folder.label == "PD gains: report Table 1"
-    assert {k: (h.min, h.max) for k, h in p.pd_sliders.items()} == ranges  # no range changed (Kd z stays 40)
+    assert s.shown.scenario.gains == quadsim.PDGains() and p.controller.pd_folder.label == "PD gains: report Table 1"
+    assert {k: (h.min, h.max) for k, h in p.controller.pd_sliders.items()} == ranges  # no range changed (Kd z stays 40)
     assert kd_z.max == 40.0
-    p.pd_revert.value = True
+    p.controller.pd_revert.value = True
     settle(s)
-    assert s.shown.scenario.gains == mine and p.pd_folder.label == "PD gains: loaded mine.toml"
+    assert s.shown.scenario.gains == mine and p.controller.pd_folder.label == "PD gains: loaded mine.toml"
 
 
 def test_link_roll_and_pitch(tab):
     _, s = tab
     p = s.panel
-    assert p.link.value
-    p.pd_sliders[("kp_att", 0)].value = 1500.0
+    assert p.controller.link.value
+    p.controller.pd_sliders[("kp_att", 0)].value = 1500.0
     settle(s)
     assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1500.0)
-    p.pd_sliders[("kd_att", 1)].value = 90.0
+    p.controller.pd_sliders[("kd_att", 1)].value = 90.0
     settle(s)
     assert s.shown.scenario.gains.kd_att[:2] == (90.0, 90.0)
-    p.link.value = False
-    p.pd_sliders[("kp_att", 1)].value = 1200.0
+    p.controller.link.value = False
+    p.controller.pd_sliders[("kp_att", 1)].value = 1200.0
     settle(s)
     assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1200.0)
-    p.link.value = True  # linking copies roll onto pitch
+    p.controller.link.value = True  # linking copies roll onto pitch
     settle(s)
     assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1500.0)
 
 
 def test_slider_steps_are_about_one_two_hundredth_of_the_range(tab):
     _, s = tab
-    for h in (*s.panel.pd_sliders.values(), *s.panel.q_sliders, *s.panel.r_sliders):
+    for h in (*s.panel.controller.pd_sliders.values(), *s.panel.controller.q_sliders, *s.panel.controller.r_sliders):
         assert 1 / 250 <= h.step / (h.max - h.min) <= 1 / 150, (h.label, h.step, h.min, h.max)
 
 
@@ -538,17 +540,17 @@ def test_rotor_limit_warning_and_a_goal_off_the_trajectory_are_said(tab):
     _, s = tab
     p = s.panel
     assert "⚠" not in s.readout.content
-    p.controller.value = "LQR"  # the report's Table 2: a relay, rotors at a limit all the time
+    p.controller.dropdown.value = "LQR"  # the report's Table 2: a relay, rotors at a limit all the time
     settle(s)
     assert s.shown.metrics.rotor_limit_fraction > 0.9
     assert "Rotors at a limit in 100 % of the samples" in s.readout.content
-    p.controller.value = "PD"
-    p.trajectory.value = "Circular helix"
-    p.start_stop.value = p.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0) on the circle
+    p.controller.dropdown.value = "PD"
+    p.trajectory.dropdown.value = "Circular helix"
+    p.trajectory.start_stop.value = p.trajectory.start_stop.options[1]  # the report's (0,0,0) -> (1,0,0) on the circle
     settle(s)
     assert s.shown.status == "timeout"
     assert "is not where the trajectory ends" in s.readout.content and "times out by construction" in s.readout.content
-    p.start_stop.value = p.start_stop.options[0]
+    p.trajectory.start_stop.value = p.trajectory.start_stop.options[0]
     settle(s)
     assert "⚠" not in s.readout.content
 
@@ -556,12 +558,12 @@ def test_rotor_limit_warning_and_a_goal_off_the_trajectory_are_said(tab):
 def test_the_ghost_is_drawn_only_for_the_same_trajectory(tab):
     _, s = tab
     diamond = s.shown
-    s.panel.trajectory.value = "Circular helix"
+    s.panel.trajectory.dropdown.value = "Circular helix"
     settle(s)
     assert s.previous is diamond
     assert not s.scene.ghost.visible  # a diamond over a circle would mix unlike runs
     assert "previous (diamond helix, not drawn)" in s.readout.content
-    s.panel.pd_sliders[("kp_pos", 0)].value = 7.0
+    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 7.0
     settle(s)
     assert s.previous.scenario.trajectory == quadsim.CircleHelix() and s.scene.ghost.visible
     assert "not drawn" not in s.readout.content
@@ -579,7 +581,7 @@ def test_save_gains_is_a_one_click_download(tab):
     _, s = tab
     sent = []
     s.client.send_file_download = lambda name, content, **kw: sent.append((name, kw))
-    s.save_button.value = True
+    s.files.save_button.value = True
     ((name, kw),) = sent
     assert name.endswith(".toml") and kw.get("save_immediately") is True
 
@@ -601,18 +603,18 @@ def test_camera_reset_frames_the_reference_when_a_run_flew_far_off(tab):
 def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tmp_path):
     client, s = tab
     p = s.panel
-    p.trajectory.value = "Circular helix"
-    p.input("radius_m", "circle").value = 1.5
-    p.start_stop.value = "custom"
-    p.start.value = (1.2, 0.1, 0.0)
-    p.stop.value = (1.5, 0.0, 0.5)
-    p.set_gains(quadsim.LQRGains.preset("tuned"))
+    p.trajectory.dropdown.value = "Circular helix"
+    p.trajectory.input("radius_m", "circle").value = 1.5
+    p.trajectory.start_stop.value = "custom"
+    p.trajectory.start.value = (1.2, 0.1, 0.0)
+    p.trajectory.stop.value = (1.5, 0.0, 0.5)
+    p.controller.set_gains(quadsim.LQRGains.preset("tuned"))
     settle(s)
-    p.q_texts[2].value = "1234.5"
+    p.controller.q_texts[2].value = "1234.5"
     settle(s)
     r = s.shown
     assert r.scenario.gains.q_diag[2] == 1234.5 and r.scenario.trajectory.radius_m == 1.5
-    res = s._export()
+    res = s.files.export()
     summary = res.folder / "summary.json"
     doc = json.loads(summary.read_text())
     assert doc["scenario"]["trajectory"] == {"name": "circle", **{k: getattr(r.scenario.trajectory, k) for k in (
@@ -631,12 +633,13 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
     fresh = HeadlessClient(app.port)
     try:
         s2 = new_session(app, before)
-        fresh.upload(s2.load_button, "summary.json", summary.read_bytes())
+        fresh.upload(s2.files.load_button, "summary.json", summary.read_bytes())
         wait_for(lambda: s2.shown is not None and s2.shown.scenario == r.scenario, 30)
         settle(s2)
         assert s2.shown.metrics == r.metrics
-        assert s2.panel.start_stop.value == "custom" and s2.panel.input("radius_m", "circle").value == 1.5
-        assert "Loaded the run" in s2.file_md.content
+        assert s2.panel.trajectory.start_stop.value == "custom"
+        assert s2.panel.trajectory.input("radius_m", "circle").value == 1.5
+        assert "Loaded the run" in s2.files.file_md.content
     finally:
         fresh.close()
 
@@ -645,7 +648,7 @@ def test_loading_a_file_lists_every_error(tab):
     client, s = tab
     good = s.shown
     text = "controller = 'pd'\n[pd]\nkp_pos = [1, -2]\nkd_pos = [1, 2, -3]\nkp_att = 'stiff'\nwobble = 1\n"
-    client.upload(s.load_button, "bad.toml", text.encode())
+    client.upload(s.files.load_button, "bad.toml", text.encode())
     wait_for(lambda: s.error is not None)
     assert s.error.startswith("could not load bad.toml: 4 errors")
     for field in ("gains.pd.kp_pos", "gains.pd.kd_pos[2]", "gains.pd.kp_att", "gains.pd.wobble"):
@@ -668,7 +671,7 @@ def test_interleaved_changes_from_the_browser_end_on_the_controls_run(app):
     client = HeadlessClient(app.port, record=True)
     try:
         s = new_session(app, before)
-        kp_x, kd_y = s.panel.pd_sliders[("kp_pos", 0)], s.panel.pd_sliders[("kd_pos", 1)]
+        kp_x, kd_y = s.panel.controller.pd_sliders[("kp_pos", 0)], s.panel.controller.pd_sliders[("kd_pos", 1)]
         for i in range(60):
             client.set_value(widget_id(kp_x), 5.0 + 0.25 * (i % 20))
             client.set_value(widget_id(kd_y), 6.0 + 0.2 * (i % 15))
@@ -690,7 +693,7 @@ def test_hundreds_of_updates_from_several_threads_end_on_the_last_values(app):
     try:
         s = new_session(app, before)
         keys = [("kp_pos", 0), ("kp_pos", 1), ("kd_pos", 2), ("kp_att", 2)]
-        sliders = [s.panel.pd_sliders[k] for k in keys]
+        sliders = [s.panel.controller.pd_sliders[k] for k in keys]
         ids = [widget_id(h) for h in sliders]
         finals = [7.75, 8.45, 21.0, 310.0]  # none of them a value the senders send on the way
         lows = [h.min for h in sliders]
@@ -720,7 +723,7 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
     c = HeadlessClient(app.port, record=True)
     try:
         s = new_session(app, before)
-        kp_x = s.panel.pd_sliders[("kp_pos", 0)]
+        kp_x = s.panel.controller.pd_sliders[("kp_pos", 0)]
         c.set_value(widget_id(kp_x), 100.0)  # what the number box beside the slider sends for a typed 100
         wait_for(lambda: kp_x.value == 100.0 and kp_x.max == 100.0, 20)
         # flown as typed, never clamped (the rerun is submitted from viser's callback thread)
@@ -737,7 +740,7 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
 
 def settle_mc(session, timeout: float = 60.0) -> None:
     settle(session)
-    assert session.mc_runner.wait_idle(timeout), "Monte-Carlo runner did not become idle"
+    assert session.montecarlo.wait_idle(timeout), "the Monte-Carlo bundle job did not finish"
 
 
 def test_disturbances_default_to_calm_and_feed_the_scenario(tab):
@@ -745,7 +748,7 @@ def test_disturbances_default_to_calm_and_feed_the_scenario(tab):
     w = s.panel.world
     assert s.shown.scenario.disturbance == quadsim.Disturbance() and s.shown.scenario.controller_vehicle is None
     assert w.folder.label == "Disturbances: calm"
-    assert "deterministic" in s.mc_md.content and s.bundle is None  # calm: nothing to sample
+    assert "deterministic" in s.montecarlo.summary.content and s.montecarlo.bundle is None  # calm: nothing to sample
     w.preset.value = "indoor"
     settle(s)
     assert s.shown.scenario.disturbance == quadsim.Disturbance.preset("indoor")
@@ -766,38 +769,39 @@ def test_disturbances_default_to_calm_and_feed_the_scenario(tab):
 
 def test_monte_carlo_bundle_follows_the_nominal_result(tab):
     _, s = tab
-    s.mc_runs.value = 12
+    s.montecarlo.runs.value = 12
     s.panel.world.preset.value = "indoor"
     settle_mc(s)
-    b = s.bundle
+    b = s.montecarlo.bundle
     assert b is not None and b.scenario == s.shown.scenario and len(b.results) == 12
     ref = quadsim.montecarlo(s.shown.scenario, runs=12)
     np.testing.assert_array_equal(b.mse_m2, ref.mse_m2)  # run i is simulate(sc, run_index=i)
-    assert s.scene.bundle.visible and s.envelope.visible and s.mc_hist.visible
-    assert f"MSE mean **{np.mean(ref.mse_m2):.4g}**" in s.mc_md.content and "12 runs" in s.mc_md.content
+    assert s.scene.bundle.visible and s.montecarlo.envelope.visible and s.montecarlo.histogram.visible
+    summary = s.montecarlo.summary.content
+    assert f"MSE mean **{np.mean(ref.mse_m2):.4g}**" in summary and "12 runs" in summary
     t, med, p5, p95 = b.envelope()
     assert np.all(p5 <= med) and np.all(med <= p95) and t[0] == 0.0
     # latest wins: after a change the bundle on screen is the new scenario's, never the old one's
-    s.panel.pd_sliders[("kp_pos", 0)].value = 7.0
+    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 7.0
     settle_mc(s)
-    assert s.bundle.scenario == s.shown.scenario and s.bundle.scenario.gains.kp_pos[0] == 7.0
-    s.mc_on.value = False
+    assert s.montecarlo.bundle.scenario == s.shown.scenario and s.montecarlo.bundle.scenario.gains.kp_pos[0] == 7.0
+    s.montecarlo.enabled.value = False
     settle_mc(s)
-    assert not s.scene.bundle.visible and not s.mc_md.visible
+    assert not s.scene.bundle.visible and not s.montecarlo.summary.visible
 
 
 def test_a_thousand_runs_with_progress_and_cancel(tab):
     _, s = tab
     s.panel.world.preset.value = "indoor"
     settle_mc(s)
-    s.big_button.value = True
-    assert s.big_progress.visible and s.big_cancel.visible
-    s.big_cancel.value = True
-    wait_for(lambda: s.big_run is None, 30)
-    assert "cancelled" in s.big_md.content and not s.big_progress.visible
-    s.big_button.value = True
-    wait_for(lambda: s.big_run is None, 120)
-    scenario, metrics = s.big_result.scenario, s.big_result.metrics
+    s.montecarlo.big_button.value = True
+    assert s.montecarlo.big_progress.visible and s.montecarlo.big_cancel.visible
+    s.montecarlo.big_cancel.value = True
+    wait_for(lambda: s.montecarlo.big_job is None, 30)
+    assert "cancelled" in s.montecarlo.big_md.content and not s.montecarlo.big_progress.visible
+    s.montecarlo.big_button.value = True
+    wait_for(lambda: s.montecarlo.big_job is None, 120)
+    scenario, metrics = s.montecarlo.big_result.scenario, s.montecarlo.big_result.metrics
     assert scenario == s.shown.scenario and len(metrics) == 1000
-    assert "1000 runs" in s.big_md.content and s.mc_hist.visible
+    assert "1000 runs" in s.montecarlo.big_md.content and s.montecarlo.histogram.visible
     assert metrics[7] == quadsim.simulate(scenario, run_index=7).metrics

@@ -62,7 +62,7 @@ def tab(app, context):
     page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
     (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
     session = app.sessions[cid]
-    assert session.runner.wait_idle(180)  # the first run may wait for a cold numba compile
+    assert session.worker.wait_idle(180)  # the first run may wait for a cold numba compile
     page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
     yield page, session
     page.close()
@@ -104,7 +104,7 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
     page, session = tab
     before = mse_text(page)
     assert before == f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
-    slider = session.panel.pd_sliders[("kp_pos", 0)]  # Kp x, 0..60, report 6.19
+    slider = session.panel.controller.pd_sliders[("kp_pos", 0)]  # Kp x, 0..60, report 6.19
     root = page.locator(f'[id="{widget_id(slider)}"]')
     thumb = root.locator('[role="slider"]')
     thumb.scroll_into_view_if_needed()
@@ -116,7 +116,7 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
     page.mouse.move(track["x"] + 0.2 * track["width"], tb["y"] + tb["height"] / 2, steps=8)
     page.mouse.up()
     wait_for(lambda: session.shown.scenario.gains.kp_pos[0] > 9.0, 30.0, "the dragged gain on the server")
-    session.runner.wait_idle(10)
+    session.worker.wait_idle(10)
     dragged = session.shown.scenario.gains.kp_pos[0]
     # keyboard arrows on the focused thumb also work
     thumb.focus()
@@ -125,7 +125,7 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
 
     def synced():  # the thumb's value has reached the server and been simulated
         shown = round(float(thumb.get_attribute("aria-valuenow")), 2)
-        return session.runner.wait_idle(1) and session.shown.scenario.gains.kp_pos[0] == shown
+        return session.worker.wait_idle(1) and session.shown.scenario.gains.kp_pos[0] == shown
 
     wait_for(synced, 30.0, "the arrow-key value on the server")
     assert session.shown.scenario.gains.kp_pos[0] > dragged
@@ -138,19 +138,19 @@ def test_switching_to_lqr_shows_weights_typed_as_weights(tab):
     page, session = tab
     assert page.get_by_text("Kp x", exact=True).is_visible()
     assert not page.get_by_text("log₁₀ Q x", exact=True).is_visible()
-    page.locator(f'[id="{widget_id(session.panel.controller)}"]').click()
+    page.locator(f'[id="{widget_id(session.panel.controller.dropdown)}"]').click()
     page.get_by_role("option", name="LQR", exact=True).click()
     page.get_by_text("log₁₀ Q x", exact=True).wait_for(state="visible", timeout=30000)
     page.get_by_text("Kp x", exact=True).wait_for(state="hidden", timeout=30000)
-    wait_for(lambda: session.runner.wait_idle(1) and isinstance(session.shown.scenario.gains,
+    wait_for(lambda: session.worker.wait_idle(1) and isinstance(session.shown.scenario.gains,
                                                                 quadsim.LQRGains), 30.0, "an LQR result")
     # viser's text input has no id: the <input> in the row of its label
     box = page.locator("xpath=//*[normalize-space(text())='Q x']/ancestor::*[.//input][1]//input").first
     assert box.input_value() == "500"  # the weight itself, not its log10
     box.fill("2000")  # typed as a weight
-    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+    wait_for(lambda: session.worker.wait_idle(1) and session.shown is not None
              and session.shown.scenario.gains.q_diag[0] == 2000.0, 30.0, "Q x = 2000 on the server")
-    slider = page.locator(f'[id="{widget_id(session.panel.q_sliders[0])}"]').locator('[role="slider"]')
+    slider = page.locator(f'[id="{widget_id(session.panel.controller.q_sliders[0])}"]').locator('[role="slider"]')
     wait_for(lambda: abs(float(slider.get_attribute("aria-valuenow")) - 3.30103) < 0.01, 10.0, "the log slider")
     expected = f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
     wait_for(lambda: mse_text(page) == expected, 30.0, "the LQR MSE in the readout")
@@ -164,7 +164,7 @@ def test_export_saves_a_png_of_the_scene(tab):
     wait_for(lambda: session.shown is not None, 30.0, "a result")
     time.sleep(1.0)  # let the GLB meshes decode (get_render does not wait for asset loads)
     page.get_by_role("button", name="Export run").click()
-    res = wait_for(lambda: session.last_export, 60.0, "the export")
+    res = wait_for(lambda: session.files.last_export, 60.0, "the export")
     png = res.folder / "scene.png"
     assert png in res.files, res.warnings
     data = png.read_bytes()
@@ -181,10 +181,11 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
     page, session = tab
     p = session.panel
     for key in (("kd_att", 0), ("kd_att", 2)):  # Kd roll (pitch follows: linked) and Kd yaw to 0
-        box = page.locator(f'[id="{widget_id(p.pd_sliders[key])}"]').locator("xpath=..").locator("input[type=text]")
+        slider = page.locator(f'[id="{widget_id(p.controller.pd_sliders[key])}"]')
+        box = slider.locator("xpath=..").locator("input[type=text]")
         box.fill("0")
         box.press("Tab")
-    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+    wait_for(lambda: session.worker.wait_idle(1) and session.shown is not None
              and session.shown.scenario.gains.kd_att == (0.0, 0.0, 0.0), 30.0, "the diverging gains")
     r = session.shown
     assert r.status == "diverged" and r.scenario == p.scenario()  # the drawn run is the panel's
@@ -195,7 +196,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
     t = session.plots.error.series_data[0]
     assert t[-1] == r.t_s[-1] < 9.0 and session.scene.diverge_marker.visible
     page.get_by_role("button", name="Reset to Table 1").click()
-    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+    wait_for(lambda: session.worker.wait_idle(1) and session.shown is not None
              and session.shown.scenario.gains == quadsim.PDGains(), 30.0, "Table 1 again")
     page.get_by_text("PD gains: report Table 1").wait_for(timeout=10000)
     page.get_by_text(re.compile("DIVERGED")).first.wait_for(state="hidden", timeout=30000)
@@ -203,7 +204,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
 
 def test_arrow_keys_on_a_focused_slider_leave_the_camera_still(tab):
     page, session = tab
-    slider = session.panel.pd_sliders[("kp_pos", 1)]  # Kp y
+    slider = session.panel.controller.pd_sliders[("kp_pos", 1)]  # Kp y
     thumb = page.locator(f'[id="{widget_id(slider)}"]').locator('[role="slider"]')
     thumb.scroll_into_view_if_needed()
     time.sleep(1.0)
@@ -226,8 +227,8 @@ def test_the_plots_follow_a_change(tab):
     plot = page.get_by_text("Position error p − p_des [mm]").locator("xpath=ancestor::*[.//canvas][1]")
     box = settled_box(plot)
     before = screenshot_rgb(page, box).astype(int)
-    session.panel.pd_sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
-    wait_for(lambda: session.runner.wait_idle(1) and session.shown.scenario.gains.kp_pos[1] == 40.0, 30.0,
+    session.panel.controller.pd_sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
+    wait_for(lambda: session.worker.wait_idle(1) and session.shown.scenario.gains.kp_pos[1] == 40.0, 30.0,
              "the new run")
 
     def changed():
@@ -243,12 +244,12 @@ def test_a_disturbance_preset_brings_the_monte_carlo_bundle(tab):
     dropdown.scroll_into_view_if_needed()
     dropdown.click()
     page.get_by_role("option", name="indoor", exact=True).click()
-    wait_for(lambda: session.runner.wait_idle(1) and session.shown is not None
+    wait_for(lambda: session.worker.wait_idle(1) and session.shown is not None
              and session.shown.scenario.disturbance == quadsim.Disturbance.preset("indoor"), 30.0, "the indoor run")
-    assert session.mc_runner.wait_idle(60)
+    assert session.montecarlo.wait_idle(60)
     page.get_by_text("Disturbances: indoor").wait_for(timeout=10000)
     page.get_by_text(re.compile(r"Monte-Carlo, 50 runs")).wait_for(timeout=30000)
-    b = session.bundle
+    b = session.montecarlo.bundle
     assert b is not None and b.scenario == session.shown.scenario and len(b.results) == 50
     page.get_by_text("Tracking error ‖p − p_des‖ [mm]: nominal, Monte-Carlo median and p5–p95").wait_for(
         timeout=10000)

@@ -66,18 +66,18 @@ def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
                 page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
                 (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
                 s = app.sessions[cid]
-                assert s.runner.wait_idle(180)  # the first run may wait for a cold numba compile
+                assert s.worker.wait_idle(180)  # the first run may wait for a cold numba compile
                 page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
                 box = canvas_box(page)
                 time.sleep(1.0)
                 n0 = gizmo_pixels(page, box)  # the diamond: no handles (a few path or propeller pixels)
 
                 # switch to the minimum-snap trajectory: one handle per waypoint, drawn
-                dropdown = page.locator(f'[id="{widget_id(s.panel.trajectory)}"]')
+                dropdown = page.locator(f'[id="{widget_id(s.panel.trajectory.dropdown)}"]')
                 dropdown.scroll_into_view_if_needed()
                 dropdown.click()
                 page.get_by_role("option", name="Minimum-snap", exact=True).click()
-                wait_for(lambda: s.runner.wait_idle(1) and s.shown is not None
+                wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
                          and s.shown.scenario.trajectory.name == "minsnap", 30.0, "the minimum-snap run")
                 assert len(s.scene.waypoint_handles) == 4
                 page.get_by_text("minimum-snap", exact=False).first.wait_for(timeout=20000)
@@ -88,9 +88,9 @@ def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
                 button = page.get_by_role("button", name="Fly all controllers")
                 button.scroll_into_view_if_needed()
                 button.click()
-                wait_for(lambda: s.compare_runner.wait_idle(1) and s.comparison_fresh, 60.0, "the comparison")
+                wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 60.0, "the comparison")
                 page.get_by_text("Controllers compared").wait_for(timeout=30000)
-                for name, r in s.comparison.results.items():
+                for name, r in s.compare.comparison.results.items():
                     assert r.metrics.mse_m2 == quadsim.simulate(r.scenario).metrics.mse_m2
                     cell = page.get_by_role("cell", name=f"{r.metrics.mse_m2:.3e}", exact=True)
                     cell.first.wait_for(timeout=20000)

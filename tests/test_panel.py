@@ -1,7 +1,7 @@
 """The panel's generated widgets: every registered controller and every trajectory, from their
-metadata (app/panel.py). A real viser server on 127.0.0.1 (free port) with headless tabs
-(app.testing.HeadlessClient), as in tests/test_app.py; a few checks use a bare Panel on a server's
-gui (no session), to see its callbacks."""
+metadata (app/panel.py and its folders app/controller.py, app/trajectory.py). A real viser server
+on 127.0.0.1 (free port) with headless tabs (app.testing.HeadlessClient), as in tests/test_app.py;
+a few checks use a bare Panel on a server's gui (no session), to see its callbacks."""
 
 from __future__ import annotations
 
@@ -14,9 +14,11 @@ import pytest
 from apphelpers import new_session, settle
 
 import quadsim
+from app.controller import controller_label
 from app.limits import POINT_MAX_M
-from app.panel import OPTIONAL, Panel, controller_label
+from app.panel import Panel
 from app.testing import HeadlessClient
+from app.trajectory import OPTIONAL
 from app.viser_internals import widget_id
 from quadsim.files import gains_file_from_toml, gains_to_toml
 from quadsim.model.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
@@ -47,30 +49,30 @@ def bare(server):
 def test_every_registered_controller_gets_widgets_and_flies(tab):
     _, s = tab
     p = s.panel
-    assert p.controller.options == tuple(controller_label(spec) for spec in REGISTRY.values())
-    assert "SE(3)" in p.controller.options
+    assert p.controller.dropdown.options == tuple(controller_label(spec) for spec in REGISTRY.values())
+    assert "SE(3)" in p.controller.dropdown.options
     for name, spec in REGISTRY.items():
-        cw = p.controllers[name]
+        cw = p.controller.controllers[name]
         assert set(cw.inputs) == {f.name for f in gain_fields(spec.gains)}
-        p.controller.value = cw.label
+        p.controller.dropdown.value = cw.label
         settle(s)
-        assert cw.folder.visible and all(not c.folder.visible for n, c in p.controllers.items() if n != name)
+        assert cw.folder.visible and all(not c.folder.visible for n, c in p.controller.controllers.items() if n != name)
         sc = s.shown.scenario
-        assert sc.gains == spec.preset() and p.gains_of(name) == spec.preset()
+        assert sc.gains == spec.preset() and p.controller.gains_of(name) == spec.preset()
         assert s.shown.metrics.mse_m2 == quadsim.simulate(sc).metrics.mse_m2
     # SE(3) picked in the dropdown: the scenario flies its preset
-    p.controller.value = "SE(3)"
+    p.controller.dropdown.value = "SE(3)"
     settle(s)
     assert s.shown.scenario.gains == SE3Gains.preset("crazyflie")
     assert s.shown.status == "reached_goal"
-    assert p.controllers["se3"].folder.label == "SE(3) gains: crazyflie"
+    assert p.controller.controllers["se3"].folder.label == "SE(3) gains: crazyflie"
 
 
 def test_a_generated_slider_moves_its_gains_field_and_links_work(tab):
     _, s = tab
     p = s.panel
-    p.controller.value = "SE(3)"
-    cw = p.controllers["se3"]
+    p.controller.dropdown.value = "SE(3)"
+    cw = p.controller.controllers["se3"]
     sliders = cw.sliders
     assert sliders[("kv", 2)].label == "Kv z" and sliders[("kr", 0)].label == "Kr roll"
     sliders[("kv", 2)].value = 10.0
@@ -97,13 +99,13 @@ def test_a_generated_slider_moves_its_gains_field_and_links_work(tab):
 def test_every_generated_slider_steps_by_about_one_two_hundredth_and_has_app_limits(tab):
     _, s = tab
     p = s.panel
-    for cw in p.controllers.values():
+    for cw in p.controller.controllers.values():
         for gi in cw.inputs.values():
             for h in gi.handles:
                 if gi.kind in ("vector", "scalar", "log"):
                     assert 1 / 250 <= h.step / (h.max - h.min) <= 1 / 150, (h.label, h.step, h.min, h.max)
                     assert widget_id(h) in p.limits
-    for name, inputs in p.inputs.items():
+    for name, inputs in p.trajectory.inputs.items():
         for key, h in inputs.items():
             if type(h).__name__ in ("GuiNumberHandle", "GuiVector3Handle"):
                 assert widget_id(h) in p.limits, (name, key)
@@ -114,14 +116,14 @@ def test_gains_of_holds_each_controllers_gains(tab):
     _, s = tab
     p = s.panel
     tuned = quadsim.LQRGains.preset("tuned")
-    p.set_gains(tuned)
+    p.controller.set_gains(tuned)
     settle(s)
-    p.controller.value = "PD"
+    p.controller.dropdown.value = "PD"
     settle(s)
-    assert p.gains_of("lqr") == tuned and p.gains_of("pd") == PDGains()
-    assert p.gains_of("se3") == SE3Gains.preset()
+    assert p.controller.gains_of("lqr") == tuned and p.controller.gains_of("pd") == PDGains()
+    assert p.controller.gains_of("se3") == SE3Gains.preset()
     with pytest.raises(ValueError, match="controller"):
-        p.gains_of("nope")
+        p.controller.gains_of("nope")
 
 
 @dataclass(frozen=True)
@@ -145,13 +147,13 @@ def test_a_newly_registered_controller_gets_widgets_without_a_panel_change(app):
         client = HeadlessClient(app.port)
         s = new_session(app, before)
         p = s.panel
-        assert "Fake PD" in p.controller.options
-        cw = p.controllers["fake"]
+        assert "Fake PD" in p.controller.dropdown.options
+        cw = p.controller.controllers["fake"]
         assert cw.folder.label == "Fake PD gains: soft" and cw.preset.options == ("soft", "stiff")
         link = cw.links[0][0]
         assert link.label == "Link x & y" and cw.inputs["boost"].handles[0].label == "Boost"
         assert not link.value  # the default preset's Kd x and Kd y differ (6.9, 7): not linked
-        p.controller.value = "Fake PD"
+        p.controller.dropdown.value = "Fake PD"
         settle(s)
         assert s.shown.scenario.gains == FakeGains() and s.shown.status == "reached_goal"
         cw.preset.value = "stiff"
@@ -174,12 +176,13 @@ def test_a_newly_registered_controller_gets_widgets_without_a_panel_change(app):
 def test_trajectory_dropdown_lists_every_trajectory_by_title(tab):
     _, s = tab
     p = s.panel
-    assert p.trajectory.options == ("Diamond helix", "Circular helix", "Figure-8", "Minimum-snap", "Hover", "Step")
-    assert p.trajectory_name == "diamond" and s.shown.scenario.trajectory == DiamondHelix()
-    p.trajectory.value = "Hover"
+    assert p.trajectory.dropdown.options == ("Diamond helix", "Circular helix", "Figure-8", "Minimum-snap", "Hover",
+                                             "Step")
+    assert p.trajectory.name == "diamond" and s.shown.scenario.trajectory == DiamondHelix()
+    p.trajectory.dropdown.value = "Hover"
     settle(s)
-    assert p.trajectory_name == "hover" and s.shown.scenario.trajectory == Hover()
-    p.input("position_m").value = (0.5, 0.0, 1.0)
+    assert p.trajectory.name == "hover" and s.shown.scenario.trajectory == Hover()
+    p.trajectory.input("position_m").value = (0.5, 0.0, 1.0)
     settle(s)
     assert s.shown.scenario.trajectory == Hover(position_m=(0.5, 0.0, 1.0))
 
@@ -187,21 +190,21 @@ def test_trajectory_dropdown_lists_every_trajectory_by_title(tab):
 def test_figure8_is_selectable_and_its_parameters_change_the_scenario(tab):
     _, s = tab
     p = s.panel
-    p.trajectory.value = "Figure-8"
+    p.trajectory.dropdown.value = "Figure-8"
     settle(s)
     assert s.shown.scenario.trajectory == FigureEight()
-    assert p.duration is None  # its duration is laps × period_s
-    p.input("laps").value = 2.0
-    p.input("size_m").value = 0.8
+    assert p.trajectory.duration is None  # its duration is laps × period_s
+    p.trajectory.input("laps").value = 2.0
+    p.trajectory.input("size_m").value = 0.8
     settle(s)
     assert s.shown.scenario.trajectory == FigureEight(laps=2.0, size_m=0.8)
     assert s.shown.scenario.trajectory.duration_s == 12.0
-    p.input("period_s").value = 80.0  # 2 × 80 s: beyond the app's duration limit, named
+    p.trajectory.input("period_s").value = 80.0  # 2 × 80 s: beyond the app's duration limit, named
     settle(s)
     assert s.error is not None and s.error.startswith("trajectory.duration_s (derived") and "≤ 120 s" in s.error
     assert s.shown is None
-    p.input("period_s").value = 6.0
-    p.input("yaw_mode").value = "velocity"
+    p.trajectory.input("period_s").value = 6.0
+    p.trajectory.input("yaw_mode").value = "velocity"
     settle(s)
     assert s.error is None and s.shown.scenario.trajectory == FigureEight(laps=2.0, size_m=0.8, yaw_mode="velocity")
 
@@ -209,12 +212,12 @@ def test_figure8_is_selectable_and_its_parameters_change_the_scenario(tab):
 def test_minsnap_is_selectable_and_its_parameters_change_the_scenario(tab):
     _, s = tab
     p = s.panel
-    p.trajectory.value = "Minimum-snap"
+    p.trajectory.dropdown.value = "Minimum-snap"
     settle(s)
     assert s.shown.scenario.trajectory == MinimumSnap()
-    add, remove = p.input("waypoints.add"), p.input("waypoints.remove")
-    assert p._groups["minsnap"].visible and add.label == "Add waypoint" and remove.label == "Remove waypoint"
-    speed, on = p.input("speed_mps"), p.input("speed_mps" + OPTIONAL)
+    add, remove = p.trajectory.input("waypoints.add"), p.trajectory.input("waypoints.remove")
+    assert p.trajectory._groups["minsnap"].visible and add.label == "Add waypoint" and remove.label == "Remove waypoint"
+    speed, on = p.trajectory.input("speed_mps"), p.trajectory.input("speed_mps" + OPTIONAL)
     assert not on.value and not speed.visible
     on.value = True
     settle(s)
@@ -223,29 +226,29 @@ def test_minsnap_is_selectable_and_its_parameters_change_the_scenario(tab):
     settle(s)
     assert s.shown.scenario.trajectory.speed_mps == 0.5
     on.value = False
-    p.input("duration_s").value = 10.0
-    p.input("end_velocity_mps").value = (0.2, 0.0, 0.0)
+    p.trajectory.input("duration_s").value = 10.0
+    p.trajectory.input("end_velocity_mps").value = (0.2, 0.0, 0.0)
     settle(s)
     assert s.shown.scenario.trajectory == MinimumSnap(duration_s=10.0, end_velocity_mps=(0.2, 0.0, 0.0))
-    p.trajectory.value = "Diamond helix"
-    assert not p._groups["minsnap"].visible  # the waypoint buttons go with it
+    p.trajectory.dropdown.value = "Diamond helix"
+    assert not p.trajectory._groups["minsnap"].visible  # the waypoint buttons go with it
 
 
 def test_set_waypoints_reruns_with_the_new_minimum_snap(tab):
     _, s = tab
     p = s.panel
-    assert p.waypoints() == MinimumSnap().waypoints
-    p.trajectory.value = "Minimum-snap"
+    assert p.trajectory.waypoints() == MinimumSnap().waypoints
+    p.trajectory.dropdown.value = "Minimum-snap"
     settle(s)
     pts = ((0.0, 0.0, 0.0), (1.0, 1.0, 0.5), (2.0, 0.0, 1.0))
-    n = s.runner.n_submitted
-    p.set_waypoints(pts)
+    n = s.worker.n_submitted
+    p.trajectory.set_waypoints(pts)
     settle(s)
-    assert s.runner.n_submitted == n + 1  # one rerun
-    assert p.waypoints() == pts and s.shown.scenario.trajectory == MinimumSnap(waypoints=pts)
-    assert "2: (1, 1, 0.5)" in p._points_md["minsnap"].content
-    p.set_waypoints(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), notify=False)
-    assert s.runner.n_submitted == n + 1 and p.waypoints() == ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    assert s.worker.n_submitted == n + 1  # one rerun
+    assert p.trajectory.waypoints() == pts and s.shown.scenario.trajectory == MinimumSnap(waypoints=pts)
+    assert "2: (1, 1, 0.5)" in p.trajectory._points_md["minsnap"].content
+    p.trajectory.set_waypoints(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), notify=False)
+    assert s.worker.n_submitted == n + 1 and p.trajectory.waypoints() == ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
 
 
 @pytest.mark.parametrize("points, where", [
@@ -258,46 +261,46 @@ def test_set_waypoints_reruns_with_the_new_minimum_snap(tab):
 ])
 def test_bad_waypoints_are_refused_with_the_field_named(bare, points, where):
     p, events = bare
-    before = p.waypoints()
+    before = p.trajectory.waypoints()
     with pytest.raises(ValueError) as exc:
-        p.set_waypoints(points)
+        p.trajectory.set_waypoints(points)
     assert str(exc.value).startswith(where), str(exc.value)
-    assert p.waypoints() == before and events == []
+    assert p.trajectory.waypoints() == before and events == []
 
 
 def test_add_and_remove_waypoint_buttons_and_on_shape(bare):
     p, events = bare
     pts = MinimumSnap().waypoints
-    p.trajectory.value = "Minimum-snap"
+    p.trajectory.dropdown.value = "Minimum-snap"
     assert events == ["shape", "change"]
     events.clear()
-    p.input("waypoints.add").value = True  # a click
+    p.trajectory.input("waypoints.add").value = True  # a click
     last, prev = np.array(pts[-1]), np.array(pts[-2])
     expected = last + 0.5 * (last - prev) / np.linalg.norm(last - prev)
-    assert len(p.waypoints()) == 5 and np.allclose(p.waypoints()[-1], expected)
+    assert len(p.trajectory.waypoints()) == 5 and np.allclose(p.trajectory.waypoints()[-1], expected)
     assert events == ["shape", "change"]
-    assert p.scenario().trajectory.waypoints == p.waypoints()
+    assert p.scenario().trajectory.waypoints == p.trajectory.waypoints()
     events.clear()
     for _ in range(5):
-        p.input("waypoints.remove").value = True
-    assert p.waypoints() == pts[:2] and p.input("waypoints.remove").disabled  # never below 2
+        p.trajectory.input("waypoints.remove").value = True
+    assert p.trajectory.waypoints() == pts[:2] and p.trajectory.input("waypoints.remove").disabled  # never below 2
     assert events.count("shape") == 3
     events.clear()
-    p.set_waypoints(pts, shape=False)  # e.g. a dragged handle: it already shows them
+    p.trajectory.set_waypoints(pts, shape=False)  # e.g. a dragged handle: it already shows them
     assert events == ["change"]
-    p.input("duration_s").value = 9.0  # a parameter: no shape change
+    p.trajectory.input("duration_s").value = 9.0  # a parameter: no shape change
     assert events == ["change", "change"]
     # Add along +x when the last two points coincide
-    p.set_waypoints(((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0)), notify=False)
-    p.input("waypoints.add").value = True
-    assert p.waypoints()[-1] == (1.5, 0.0, 0.0)
+    p.trajectory.set_waypoints(((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0)), notify=False)
+    p.trajectory.input("waypoints.add").value = True
+    assert p.trajectory.waypoints()[-1] == (1.5, 0.0, 0.0)
 
 
 def test_a_step_test_along_z_builds_step_along(tab):
     _, s = tab
     p = s.panel
-    p.trajectory.value = "Step"
-    w = p.inputs["step"]
+    p.trajectory.dropdown.value = "Step"
+    w = p.trajectory.inputs["step"]
     assert w["axis"].options == ("x", "y", "z", "yaw")
     w["axis"].value = "z"
     w["size"].value = 0.3
@@ -332,7 +335,7 @@ def test_the_guard_refuses_a_generated_input_beyond_its_app_limit(app):
     c = HeadlessClient(app.port, record=True)
     try:
         s = new_session(app, before)
-        laps = s.panel.input("laps", "figure8")
+        laps = s.panel.trajectory.input("laps", "figure8")
         assert s.panel.limits[widget_id(laps)] == (0.0, 100.0)
         c.set_value(widget_id(laps), 500.0)
         deadline = time.monotonic() + 20
@@ -363,15 +366,16 @@ def test_a_gains_file_with_a_trajectory_table_shows_that_trajectory(tab):
     settle(s)
     sc = s.shown.scenario
     assert sc.trajectory == FigureEight(laps=2.0, height_m=1.5) and sc.gains == mine
-    assert p.trajectory.value == "Figure-8" and p.controller.value == "SE(3)"
-    assert p.controllers["se3"].folder.label == "SE(3) gains: loaded fig8.toml" and p.controllers["se3"].revert.visible
+    assert p.trajectory.dropdown.value == "Figure-8" and p.controller.dropdown.value == "SE(3)"
+    se3 = p.controller.controllers["se3"]
+    assert se3.folder.label == "SE(3) gains: loaded fig8.toml" and se3.revert.visible
     # a trajectory the panel cannot show: refused, named, nothing changes
     for bad, words in ((Step(), "scenario.trajectory: the app shows one-axis step tests"),
                        (CircleHelix(radius_m=30.0), "scenario.trajectory.radius_m: must be ≤ 20 m")):
         with pytest.raises(ValueError) as exc:
             p.load_gains(PDGains(), "bad.toml", trajectory=bad)
         assert str(exc.value).startswith(words), str(exc.value)
-    assert p.scenario() == sc and "pd" not in p.loaded
+    assert p.scenario() == sc and "pd" not in p.controller.loaded
 
 
 @pytest.mark.parametrize("traj", [
@@ -385,4 +389,4 @@ def test_load_scenario_shows_every_trajectory_type(bare, traj):
     p.load_scenario(sc, "run.json")
     assert p.scenario() == sc and events[-1] == "change" and events.count("change") == 1
     assert ("shape" in events) == (traj.name != "diamond")  # the diamond was already selected
-    assert p.preset_name("se3") == "crazyflie"
+    assert p.controller.preset_name("se3") == "crazyflie"

@@ -1,11 +1,13 @@
-"""The Disturbances folder of a tab: a preset and every value of the world the run flies in (wind,
-gust, Dryden turbulence, sensor noise, latency, seed) and the plant's parameter errors against the
-controller's model, read into a `quadsim.Disturbance` and a (plant, model) pair.
+"""The World folder of a tab ("Disturbances"): a preset and every value of the world the run flies
+in (wind, gust, Dryden turbulence, sensor noise, latency, seed) and the plant's parameter errors
+against the controller's model, read into a `quadsim.Disturbance` (`disturbance()`; the library's
+record, `quadsim.model.disturbance`) and a (plant, model) pair (`vehicles()`).
 
 The default is calm with a perfect model, so a tab's first view is still the report's run. Picking
 a preset writes its values; editing any value makes the heading say "modified". Number inputs carry
 no browser min/max (the browser would clamp silently); their app limits go to `limits` for the input
-guard, and `disturbance()` checks them again, naming the field."""
+guard, and `disturbance()` checks them again, naming the field. changed(): a value changed (not
+while `mute` is active on the writing thread)."""
 
 from __future__ import annotations
 
@@ -14,19 +16,22 @@ from collections.abc import Callable
 
 import quadsim
 from app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
-from app.viser_internals import widget_id
+from app.widgets import Mute, number_input, vector_input
 from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
 
 TURBULENCE = ("none", *W20_KT)
 CUSTOM = "custom"
 
 
-class DisturbancePanel:
-    """Widgets under `gui` (inside the caller's folder context) → Disturbance and plant/model."""
+WIND_LIMITS = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
 
-    def __init__(self, gui, *, on_change: Callable[[], None], muted, order: float = 12.0):
-        self._on_change = on_change
-        self._muted = muted  # the panel's muted() context: bulk writes end in one on_change
+
+class WorldFolder:
+    """The Disturbances folder under `gui` → Disturbance and plant/model (module docstring)."""
+
+    def __init__(self, gui, *, changed: Callable[[], None], mute: Mute | None = None, order: float = 12.0):
+        self._changed_cb = changed
+        self._mute = mute or Mute()  # the panel's: bulk writes end in one changed()
         self.limits: dict[str, tuple] = {}
         calm = Disturbance()
         self.folder = gui.add_folder("Disturbances: calm", order=order, expand_by_default=False)
@@ -34,13 +39,13 @@ class DisturbancePanel:
             self.preset = gui.add_dropdown("Preset", (*PRESETS, CUSTOM), initial_value="calm",
                                            hint="calm: the report's perfect world; indoor: motion-capture "
                                                 "estimate; outdoor: RTK-GNSS estimate and Dryden turbulence")
-            self.wind = gui.add_vector3("Wind [m/s]", calm.wind_mps, step=0.1, hint="constant wind in the world frame")
-            self.limits[widget_id(self.wind)] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+            self.wind = vector_input(gui, self.limits, "Wind [m/s]", calm.wind_mps, WIND_LIMITS, 0.1,
+                                     hint="constant wind in the world frame")
             self.turbulence = gui.add_dropdown("Turbulence", TURBULENCE, initial_value="none",
                                                hint="Dryden, MIL-F-8785C low altitude: W20 = 15 / 30 / 45 kt")
             self.gust_on = gui.add_checkbox("Gust", False, hint="a discrete 1−cos gust")
-            self.gust_amp = gui.add_vector3("Gust amplitude [m/s]", (1.0, 0.0, 0.0), step=0.1, visible=False)
-            self.limits[widget_id(self.gust_amp)] = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+            self.gust_amp = vector_input(gui, self.limits, "Gust amplitude [m/s]", (1.0, 0.0, 0.0), WIND_LIMITS, 0.1,
+                                         visible=False)
             self.gust_start = self._number(gui, "Gust start [s]", 1.0, (0.0, 600.0), 0.1, visible=False)
             self.gust_length = self._number(gui, "Gust length [s]", 1.0, (0.01, 60.0), 0.1, visible=False)
             self.noise = {
@@ -65,9 +70,7 @@ class DisturbancePanel:
         self.preset.on_update(lambda _e: self._preset_picked())
 
     def _number(self, gui, label, value, limits, step, **kw):
-        h = gui.add_number(label, value, step=step, **kw)
-        self.limits[widget_id(h)] = limits
-        return h
+        return number_input(gui, self.limits, label, value, limits, step, **kw)
 
     # ---- reading ---------------------------------------------------------------------------------
 
@@ -109,6 +112,23 @@ class DisturbancePanel:
 
     # ---- writing ---------------------------------------------------------------------------------
 
+    @staticmethod
+    def check(d: Disturbance, where: str) -> None:
+        """ValueError naming `where` unless the folder can show d exactly."""
+        if d.turbulence is not None and d.turbulence != quadsim.Turbulence(d.turbulence.severity):
+            raise ValueError(f"{where}.turbulence: the app sets only the severity; fly this one with "
+                             "`quadsim run --gains` or `--scenario`")
+
+    def show_loaded(self, d: Disturbance, errors: dict | None = None) -> None:
+        """A loaded world (checked by `check`): its values, the plant errors {mass_pct, inertia_pct}
+        if given, and the preset "custom" (lock held, muted)."""
+        self.show(d)
+        if errors is not None:
+            self.mass_error.value = errors["mass_pct"]
+            self.inertia_error.value = errors["inertia_pct"]
+        self.preset.value = CUSTOM
+        self.refresh_label()
+
     def show(self, d: Disturbance) -> None:
         """Write a Disturbance into the widgets (muted by the caller)."""
         self.wind.value = tuple(d.wind_mps)
@@ -131,16 +151,20 @@ class DisturbancePanel:
         name = self.preset.value
         if name == CUSTOM:
             return
-        with self._muted():
+        with self._mute:
             self.show(Disturbance.preset(name).with_(seed=int(self.seed.value) if math.isfinite(self.seed.value)
                                                      and self.seed.value >= 0 else 0))
         self.refresh_label()
-        self._on_change()
+        self._changed()
 
     def _edited(self) -> None:
         self._gust_visible()
         self.refresh_label()
-        self._on_change()
+        self._changed()
+
+    def _changed(self) -> None:
+        if not self._mute.active:
+            self._changed_cb()
 
     def refresh_label(self) -> None:
         """The heading names the preset the values equal (seed aside), or says "modified"."""

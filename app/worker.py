@@ -1,10 +1,15 @@
-"""Latest-wins simulation worker: one per session (docs/architecture.md §4.2).
+"""A tab's latest-wins worker (docs/architecture.md §4.2): the run of each control change.
 
 GUI callbacks call `submit()` with the scenario they read (or the error reading it raised) and
-return at once. The runner keeps only the newest pending job: a job that is still waiting when a
-newer one arrives is dropped, never simulated. One worker thread simulates (the numba kernel
-releases the GIL) and hands each outcome to `apply(job, result, error)`; nothing a run raises
-reaches the server (ValueError: its text; anything else: "internal error: …", logged).
+return at once. The worker keeps only the newest pending request: one still waiting when a newer
+one arrives is dropped, never computed. One thread computes (`compute`, default
+`quadsim.simulate`; the numba kernel releases the GIL) and hands each outcome to
+`apply(request, result, error)`; nothing a computation raises reaches the server (ValueError: its
+text; anything else: "internal error: …", logged).
+
+With a `gate` (the scheduler's `InteractiveGate`) the worker holds it from the submit that finds
+it idle until it is idle again, so every background job waits while this tab's run is pending,
+computed or drawn.
 """
 
 from __future__ import annotations
@@ -21,8 +26,8 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class Job:
-    """One request: a scenario to simulate, or an error to show instead. t_event: time.time() of
+class Request:
+    """One request: a scenario to compute, or an error to show instead. t_event: time.time() of
     the GUI event that caused it (for latency measurement)."""
 
     seq: int
@@ -31,19 +36,21 @@ class Job:
     t_event: float
 
 
-class Runner:
-    def __init__(self, apply: Callable[[Job, quadsim.Result | None, str | None], None], *,
-                 simulate: Callable[[quadsim.Scenario], quadsim.Result] = quadsim.simulate,
-                 name: str = "quadsim-runner"):
+class Worker:
+    def __init__(self, apply: Callable[[Request, object, str | None], None], *,
+                 compute: Callable[[quadsim.Scenario], object] = quadsim.simulate,
+                 name: str = "quadsim-worker", gate=None):
         self._apply = apply
-        self._simulate = simulate
+        self.compute = compute
+        self._gate = gate
+        self._holding = False  # the gate is held by this worker
         self._cond = threading.Condition()
-        self._pending: Job | None = None
+        self._pending: Request | None = None
         self._busy = False
         self._closed = False
         self._seq = 0
         self.n_submitted = 0
-        self.n_simulated = 0
+        self.n_computed = 0
         self.n_dropped = 0
         self.last_applied_seq = 0
         self._thread = threading.Thread(target=self._work, name=name, daemon=True)
@@ -51,7 +58,7 @@ class Runner:
 
     def submit(self, scenario: quadsim.Scenario | None = None, *, error: str | None = None,
                t_event: float | None = None) -> int:
-        """Queue a scenario (or an error to display); replaces any job still waiting. Returns its seq."""
+        """Queue a scenario (or an error to display); replaces any request still waiting. Returns its seq."""
         with self._cond:
             if self._closed:
                 return -1
@@ -59,7 +66,10 @@ class Runner:
             self.n_submitted += 1
             if self._pending is not None:
                 self.n_dropped += 1
-            self._pending = Job(self._seq, scenario, error, time.time() if t_event is None else t_event)
+            if self._gate is not None and not self._holding:
+                self._gate.enter()
+                self._holding = True
+            self._pending = Request(self._seq, scenario, error, time.time() if t_event is None else t_event)
             self._cond.notify_all()
             return self._seq
 
@@ -78,19 +88,26 @@ class Runner:
         with self._cond:
             self._closed = True
             self._pending = None
+            self._release_gate()
             self._cond.notify_all()
         if threading.current_thread() is not self._thread:
             self._thread.join(timeout)
 
     @property
     def last_submitted_seq(self) -> int:
-        """The seq of the newest submitted job (0: none yet)."""
+        """The seq of the newest submitted request (0: none yet)."""
         with self._cond:
             return self._seq
 
     @property
     def closed(self) -> bool:
         return self._closed
+
+    def _release_gate(self) -> None:
+        """Idle or closed (lock held): background jobs may go on."""
+        if self._holding:
+            self._holding = False
+            self._gate.leave()
 
     def _work(self) -> None:
         while True:
@@ -99,24 +116,26 @@ class Runner:
                     self._cond.wait()
                 if self._closed:
                     return
-                job, self._pending, self._busy = self._pending, None, True
-            result, error = None, job.error
+                request, self._pending, self._busy = self._pending, None, True
+            result, error = None, request.error
             if error is None:
                 try:
-                    result = self._simulate(job.scenario)
-                    self.n_simulated += 1
+                    result = self.compute(request.scenario)
+                    self.n_computed += 1
                 except ValueError as exc:
                     error = str(exc)
-                except Exception as exc:  # never let a run take the worker (or the server) down
-                    log.exception("simulation failed")
+                except Exception as exc:  # never let a computation take the worker (or the server) down
+                    log.exception("computing %s failed", self._thread.name)
                     error = f"internal error: {type(exc).__name__}: {exc}"
             try:
                 if not self._closed:
-                    self._apply(job, result, error)
+                    self._apply(request, result, error)
             except Exception:
                 log.exception("applying a result failed")
             finally:
                 with self._cond:
-                    self.last_applied_seq = job.seq
+                    self.last_applied_seq = request.seq
                     self._busy = False
+                    if self._pending is None:
+                        self._release_gate()
                     self._cond.notify_all()

@@ -1,5 +1,5 @@
-"""The Auto-tune folder of a tab: CMA-ES on the current scenario (quadsim.studies.tune), on a thread of its
-own, with a progress bar, a cancel and an undo.
+"""The Auto-tune folder of a tab: CMA-ES on the current scenario (`quadsim.studies.tune`) as a job
+on the server's scheduler, with its place in the queue, a progress bar, a cancel and an undo.
 
 "Auto-tune" freezes the scenario the controls describe (trajectory, world, start, the selected
 controller's gains as the start point) and tunes that controller's gains for the chosen objective
@@ -11,8 +11,8 @@ while it runs does not stop it: the tuned scenario is the one frozen at the star
 line says so.
 
 The robust objectives need a disturbance (the Disturbances folder); they fly `runs` Monte-Carlo
-runs per candidate. Generations are compiled batches on all cores (numba's OpenMP layer takes
-concurrent calls from several tabs; they share the CPU).
+runs per candidate. Each generation is flown in the job's batch chunks (`app.jobs.JobBackend`), so
+it pauses for any tab's interactive run between chunks; a cancel is seen before the next generation.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 
 import quadsim
+from app.jobs import CANCELLED, FAILED, QUEUED, Job, JobBackend, TabJobs
 from quadsim.model.controllers import label_of
 from quadsim.studies.tune import OBJECTIVES, TuneResult, tune
 
@@ -31,48 +32,26 @@ log = logging.getLogger(__name__)
 
 BUDGETS = ("200", "500", "1000", "2000")
 ROBUST_RUNS = 8
+BEST_EVERY_S = 0.25  # at most 4 best-so-far paths drawn per second
 
 
-class TuneJob:
-    """One tuning run on its own daemon thread; cancel() stops it after the current generation."""
-
-    def __init__(self, scenario: quadsim.Scenario, objective: str, budget: int, *, on_generation, on_done):
-        self.scenario, self.objective, self.budget = scenario, objective, budget
-        self.cancelled = threading.Event()
-        self._on_generation, self._on_done = on_generation, on_done
-        self.thread = threading.Thread(target=self._work, name="quadsim-autotune", daemon=True)
-
-    def start(self) -> TuneJob:
-        self.thread.start()
-        return self
-
-    def cancel(self) -> None:
-        self.cancelled.set()
-
-    def _work(self) -> None:
-        try:
-            res = tune(self.scenario, objective=self.objective, budget=self.budget, runs=ROBUST_RUNS, seed=0,
-                       on_generation=lambda r: self._on_generation(self, r), should_stop=self.cancelled.is_set)
-        except Exception as exc:  # never let the job take the server down
-            log.exception("auto-tune failed")
-            self._on_done(self, None, f"{type(exc).__name__}: {exc}")
-            return
-        self._on_done(self, res, None)
-
-
-class TunePanel:
+class TuneFolder:
     """Widgets of the Auto-tune folder. scenario(): the Scenario the controls describe (ValueError
     naming the field); apply_gains(gains): show gains on the sliders (and rerun); on_best(result,
-    tune_result): the best-so-far flight, to draw (called on the tuning thread)."""
+    tune_result): the best-so-far flight, to draw (called on the job's thread); jobs: the tab's
+    share of the scheduler."""
 
-    def __init__(self, gui, *, scenario: Callable[[], quadsim.Scenario], apply_gains: Callable[[object], None],
+    def __init__(self, gui, *, jobs: TabJobs, scenario: Callable[[], quadsim.Scenario],
+                 apply_gains: Callable[[object], None],
                  on_best: Callable[[quadsim.Result, TuneResult], None] | None = None, order: float | None = None):
+        self._jobs = jobs
         self._scenario, self._apply, self._on_best = scenario, apply_gains, on_best or (lambda r, t: None)
         self._lock = threading.Lock()
-        self.job: TuneJob | None = None
+        self.job: Job | None = None
         self.before = None  # the gains before the last auto-tune (for undo)
         self.last: TuneResult | None = None
         self._last_flown = 0.0
+        self._heading, self._budget = "", 0  # of the job on its way
         with gui.add_folder("Auto-tune", expand_by_default=False, order=order):
             self.objective = gui.add_dropdown("Objective", OBJECTIVES, initial_value="nominal",
                                               hint="nominal: the MSE in this world; robust-mean / robust-p95: "
@@ -107,17 +86,18 @@ class TunePanel:
                 self.status.content = (f"⚠ **{objective}** needs a disturbance: pick a world in the Disturbances "
                                        "folder (in a calm world every run is the nominal one)")
                 return
+            budget = self._budget = int(self.budget.value)
             self.before = sc.gains
             self.last, self._last_flown = None, 0.0  # the new job's own best-so-far
-            self.job = TuneJob(sc, objective, int(self.budget.value), on_generation=self._generation,
-                               on_done=self._done)
             self.progress.value = 0.0
             self.progress.visible = self.cancel_button.visible = True
             self.start_button.disabled = True
             self.undo_button.visible = False
-            self.status.content = (f"tuning **{label_of(sc.gains.name)}** on the {sc.trajectory.title} for "
-                                   f"**{objective}**, {self.budget.value} candidates …")
-            self.job.start()
+            self._heading = (f"tuning **{label_of(sc.gains.name)}** on the {sc.trajectory.title} for "
+                             f"**{objective}**, {self.budget.value} candidates")
+            self.status.content = self._heading + " …"
+            self.job = self._jobs.submit(Job(lambda job: self._work(job, sc, objective, budget), name="auto-tune",
+                                             on_update=self._update, on_done=self._done))
 
     def cancel(self) -> None:
         with self._lock:
@@ -138,38 +118,60 @@ class TunePanel:
             if self.job is not None:
                 self.job.cancel()
 
-    # ---- job callbacks (tuning thread) ------------------------------------------------------------
+    # ---- the job (its thread) ---------------------------------------------------------------------
 
-    def _generation(self, job: TuneJob, r: TuneResult) -> None:
+    def _work(self, job: Job, scenario: quadsim.Scenario, objective: str, budget: int) -> TuneResult:
+        return tune(scenario, objective=objective, budget=budget, runs=ROBUST_RUNS, seed=0,
+                    on_generation=lambda r: self._generation(job, scenario, budget, r),
+                    should_stop=lambda: job.cancelled, backend=JobBackend(job))
+
+    def _generation(self, job: Job, scenario: quadsim.Scenario, budget: int, r: TuneResult) -> None:
         with self._lock:
             if job is not self.job:
                 return
-            self.progress.value = round(min(100.0, 100.0 * r.evaluations / job.budget), 1)
-            self.status.content = (f"{r.evaluations} / {job.budget} candidates · best cost **{r.best_cost:.4g}** m² "
-                                   f"(start {r.start_cost:.4g}) · {r.wall_s:.1f} s")
             improved = self.last is None or r.best_cost < self.last.best_cost
             self.last = r
             now = time.monotonic()
-            due = improved and now - self._last_flown > 0.25  # at most 4 drawn paths per second
+            due = improved and now - self._last_flown > BEST_EVERY_S
             if due:
                 self._last_flown = now
-        if due:
-            flown = quadsim.simulate(job.scenario.with_(gains=r.best_gains))
-            self._on_best(flown, r)
+        job.report(r.evaluations / budget)
+        if due and job.proceed():
+            self._on_best(quadsim.simulate(scenario.with_(gains=r.best_gains)), r)
 
-    def _done(self, job: TuneJob, res: TuneResult | None, error: str | None) -> None:
+    # ---- the job's notifications (the scheduler's notifier thread) ----------------------------------
+
+    def _update(self, job: Job) -> None:
+        with self._lock:
+            if job is not self.job or job.cancelled:
+                return
+            r = self.last
+            if job.state == QUEUED:
+                self.status.content = f"{self._heading}: {job.queue_text()}"
+            elif r is None:
+                self.status.content = self._heading + " …"
+            else:
+                self.progress.value = round(min(100.0, 100.0 * job.progress), 1)
+                self.status.content = (f"{r.evaluations} / {self._budget} candidates · best cost "
+                                       f"**{r.best_cost:.4g}** m² (start {r.start_cost:.4g}) · {r.wall_s:.1f} s")
+
+    def _done(self, job: Job) -> None:
         """The job ended: the sliders take its best gains, then the folder says so and is free for
         the next run (`job` is cleared last, so a caller waiting for it sees the final state)."""
         with self._lock:
             if job is not self.job:
                 return
+        res: TuneResult | None = job.result
         if res is not None:
             self._apply(res.best_gains)
         with self._lock:
             self.progress.visible = self.cancel_button.visible = False
             self.start_button.disabled = False
-            if res is None:
-                self.status.content = f"⚠ auto-tune failed: {error}"
+            if job.state == FAILED:
+                log.warning("auto-tune failed: %s", job.error)
+                self.status.content = f"⚠ auto-tune failed: {job.error}"
+            elif res is None:
+                self.status.content = "auto-tune cancelled before it started" if job.state == CANCELLED else ""
             else:
                 self.last = res
                 how = "cancelled; best so far" if res.stopped else "done"
