@@ -1,10 +1,14 @@
 """Measurements of the app (docs/architecture.md §4.4; printed, never asserted):
 
-    python benchmarks/bench_app.py [--startup N] [--tabs 5] [--no-browser]
+    python benchmarks/bench_app.py [--startup N] [--tabs 5] [--no-browser] [--busy-tabs 12] [--changes 10]
+    python benchmarks/bench_app.py --only-busy [--busy-tabs 12]
 
 - startup: process start of `python -m app --port 0` → first HTTP 200 of the page (median of N);
 - latency: slider event → result pushed (server side; `Session.latencies_s`), median and p95, for a
   PD and an LQR drag at the browser's 20 Hz update rate and for a tight burst;
+- busy: --busy-tabs headless tabs each start "Run 1000", then another tab's slider changes: the
+  round trip (event → result drawn, `Session.latencies_s`) median and max over --changes changes,
+  with the same tab's idle round trip before them (the goal with 12 busy tabs: ≤ 0.5 s);
 - memory: RSS of a server process with --tabs headless-Chromium pages open (Playwright, software
   WebGL), and its CPU use while they play back.
 """
@@ -115,6 +119,62 @@ def bench_latency() -> None:
             app.stop()
 
 
+def bench_busy(tabs: int, changes: int) -> None:
+    """Round trips of one tab's slider changes, idle and while `tabs` other tabs fly Run 1000."""
+    from app.montecarlo import BIG_RUNS
+    from app.server import create_app
+    from app.testing import HeadlessClient
+
+    with tempfile.TemporaryDirectory() as d:
+        app = create_app("127.0.0.1", 0, exports_dir=d)
+        clients = []
+        try:
+            if app.warmup_thread is not None:
+                app.warmup_thread.join(300)
+            clients.append(HeadlessClient(app.port))
+            (probe,) = app.wait_for_sessions(1, 120)
+            probe.worker.wait_idle(180)
+            slider = probe.panel.controller.pd_sliders[("kp_pos", 1)]
+
+            def round_trips(first: float) -> list[float]:
+                out = []
+                for i in range(changes):
+                    slider.value = round(first + 0.05 * i, 2)  # one change, as a browser event would
+                    probe.worker.wait_idle(120)
+                    out.append(probe.latencies_s[-1])
+                    time.sleep(0.3)  # separate changes, not a drag
+                return out
+
+            probe.montecarlo.big_button.value = True  # the batch kernel loaded before the measurement
+            while probe.montecarlo.big_job is not None:
+                time.sleep(0.05)
+            idle = round_trips(7.0)
+            busy = []
+            for _ in range(tabs):
+                clients.append(HeadlessClient(app.port))
+                busy = app.wait_for_sessions(len(clients), 120)
+            busy = [s for s in busy if s is not probe]
+            for s in busy:
+                s.worker.wait_idle(180)
+            for s in busy:
+                s.montecarlo.big_button.value = True
+            t0 = time.monotonic()
+            loaded = round_trips(8.0)
+            running, queued = len(app.scheduler.running), len(app.scheduler.queued)
+            window = time.monotonic() - t0
+            print(f"busy: {tabs} tabs each flying Run {BIG_RUNS} ({app.scheduler.workers} job workers, "
+                  f"{app.scheduler.cores} cores; after the {changes} changes ({window:.1f} s) still {running} "
+                  f"running, {queued} queued); another tab's slider change, event → result drawn: "
+                  f"median {statistics.median(loaded):.3f} s, max {max(loaded):.3f} s; the same tab idle: "
+                  f"median {statistics.median(idle):.3f} s, max {max(idle):.3f} s")
+            for s in busy:
+                s.montecarlo.cancel_big()
+        finally:
+            for c in clients:
+                c.close()
+            app.stop()
+
+
 def _rss_mb(pid: int) -> tuple[float, float]:
     status = Path(f"/proc/{pid}/status").read_text()
     rss = int(re.search(r"VmRSS:\s+(\d+)", status).group(1)) / 1024
@@ -170,10 +230,19 @@ def main(argv=None) -> int:
     ap.add_argument("--startup", type=int, default=5, metavar="N", help="server starts to time (0: skip)")
     ap.add_argument("--tabs", type=int, default=5, help="browser tabs for the memory measurement (0: skip)")
     ap.add_argument("--no-browser", action="store_true", help="skip the Playwright memory measurement")
+    ap.add_argument("--busy-tabs", type=int, default=12, metavar="N",
+                    help="tabs flying Run 1000 while another tab's slider changes are timed (0: skip)")
+    ap.add_argument("--changes", type=int, default=10, help="slider changes timed, idle and busy")
+    ap.add_argument("--only-busy", action="store_true", help="only the busy-tabs measurement")
     ns = ap.parse_args(argv)
+    if ns.only_busy:
+        bench_busy(ns.busy_tabs, ns.changes)
+        return 0
     if ns.startup:
         bench_startup(ns.startup)
     bench_latency()
+    if ns.busy_tabs:
+        bench_busy(ns.busy_tabs, ns.changes)
     if ns.tabs and not ns.no_browser:
         bench_memory(ns.tabs)
     return 0
