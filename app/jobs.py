@@ -12,9 +12,10 @@ pending or in flight; no queued job starts meanwhile, and a running job's work c
 `Job.proceed()` between chunks, which waits while the gate is held. Batch work runs in chunks short
 enough (`CHUNK_S`) that a run asked for meanwhile waits for a core at most about that long.
 
-The cores are counted: a running job holds one, and a batch chunk borrows the free ones up to its
-share (cores / running jobs) as numba threads (`simulate_batch(threads=…)`), so a job alone uses
-every core and the jobs together never ask for more threads than there are cores.
+The cores are counted: a running job holds one, and a batch chunk (`Job.batch`: numba threads,
+`simulate_batch(threads=…)`) or a lane of `Job.map` borrows the free ones up to its share
+(cores / running jobs), none while a queued job could start; so a job alone uses every core and
+the jobs together never ask for more threads than there are cores.
 
 Cancel works for a queued job (it leaves the queue) and a running one (its work sees
 `proceed()` return False between chunks). Every notification of a job (`on_update`: its place,
@@ -32,7 +33,6 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 from quadsim.simulation.batch import simulate_batch
 from quadsim.simulation.metrics import Metrics
@@ -187,17 +187,47 @@ class Job:
         return out
 
     def map(self, fn: Callable, items) -> list | None:
-        """[fn(item) for item in items] (e.g. full-path simulations), as many at once as the job has
-        cores, with `proceed()` before each group; None once the job is cancelled."""
-        items, out = list(items), []
-        with ThreadPoolExecutor(max_workers=self._scheduler.cores if self._scheduler else 1,
-                                thread_name_prefix=f"quadsim-{self.name}") as pool:
-            while len(out) < len(items):
-                if not self.proceed():
-                    return None
-                with self._cores() as n:
-                    out.extend(pool.map(fn, items[len(out):len(out) + n]))
-        return out
+        """[fn(item) for item in items] (e.g. full-path simulations) on lanes, one per core the job
+        may use: its own and the free ones it borrows, each given back as soon as a queued job
+        waits for a core; `proceed()` before each item. None once the job is cancelled."""
+        items = list(items)
+        out: list = [None] * len(items)
+        order = iter(range(len(items)))
+        lock = threading.Lock()
+        stop = threading.Event()
+        errors: list[BaseException] = []
+
+        def lane(borrowed: bool) -> None:
+            try:
+                while not stop.is_set():
+                    if borrowed and self._scheduler._core_wanted():
+                        return
+                    with lock:
+                        i = next(order, None)
+                    if i is None:
+                        return
+                    if not self.proceed():
+                        stop.set()
+                        return
+                    out[i] = fn(items[i])
+            except BaseException as exc:  # raised again on the job's thread
+                errors.append(exc)
+                stop.set()
+            finally:
+                if borrowed:
+                    self._scheduler._give_back(1)
+
+        extra = self._scheduler._borrow() if self._scheduler is not None else 0
+        lanes = [threading.Thread(target=lane, args=(True,), name=f"quadsim-{self.name}-{k}", daemon=True)
+                 for k in range(extra)]
+        for t in lanes:
+            t.start()
+        lane(False)
+        for t in lanes:
+            t.join()
+        if errors:
+            raise errors[0]
+        return None if stop.is_set() else out
 
     @contextlib.contextmanager
     def _cores(self):
@@ -368,12 +398,24 @@ class Scheduler:
         self._notices.put((self._report_done, job))
 
     def _borrow(self) -> int:
-        """Free cores a running job's chunk may use beside its own: up to its share."""
+        """Free cores a running job's chunk may use beside its own: up to its share, none while a
+        queued job could start (it needs a core of its own)."""
         with self._cond:
+            if self._startable():
+                return 0
             share = max(1, self.cores // max(1, len(self._running)))
             extra = min(self._free_cores, share - 1)
             self._free_cores -= extra
             return extra
+
+    def _core_wanted(self) -> bool:
+        """A queued job could start: a borrowed core should come back."""
+        with self._cond:
+            return self._startable()
+
+    def _startable(self) -> bool:
+        """A queued job waits and a worker is idle (lock held)."""
+        return bool(self._queue) and len(self._running) < self.workers
 
     def _give_back(self, cores: int) -> None:
         with self._cond:

@@ -230,6 +230,44 @@ def test_the_pool_runs_at_most_its_workers_and_never_more_threads_than_cores(sch
     assert seen["threads"] == cores  # a job alone: every core
 
 
+def test_map_keeps_the_order_uses_the_jobs_cores_and_stops_on_cancel(scheduler):
+    sched = scheduler()
+    lock = threading.Lock()
+    active, seen = [0], [0]
+
+    def square(i):
+        with lock:
+            active[0] += 1
+            seen[0] = max(seen[0], active[0])
+        time.sleep(0.002)
+        with lock:
+            active[0] -= 1
+        return i * i
+
+    squares = sched.submit(Job(lambda job: job.map(square, range(40))))
+    assert squares.wait(30) and squares.result == [i * i for i in range(40)]
+    assert seen[0] <= sched.cores
+    started = threading.Event()
+
+    def slow(i):
+        started.set()
+        time.sleep(0.005)
+        return i
+
+    endless = sched.submit(Job(lambda job: job.map(slow, range(100_000))))
+    assert started.wait(10)
+    endless.cancel()
+    assert endless.wait(30) and endless.state == CANCELLED and endless.result is None
+
+    def bad(i):
+        if i == 3:
+            raise ValueError("item 3: no run")
+        return i
+
+    failing = sched.submit(Job(lambda job: job.map(bad, range(10))))
+    assert failing.wait(30) and (failing.state, failing.error) == (FAILED, "item 3: no run")
+
+
 def test_a_worker_holds_the_gate_from_submit_until_idle():
     gate = InteractiveGate()
     release = threading.Event()
