@@ -45,11 +45,6 @@ from quadsim.model.controllers import REGISTRY, ControllerSpec, gain_fields, spe
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CONTROLLER = "pd"
-
-# Small display hooks (anything not named here gets a generated label).
-PRESET_LABELS = {("pd", "report"): "report Table 1", ("lqr", "report"): "report (Table 2)"}
-RESET_LABELS = {"pd": "Reset to Table 1"}  # one-preset controllers: the reset button (default "Reset to <preset>")
 
 
 def nice_ceil(x: float) -> float:
@@ -127,7 +122,8 @@ def controller_label(spec: ControllerSpec) -> str:
 
 
 def preset_label(controller: str, preset: str) -> str:
-    return PRESET_LABELS.get((controller, preset), preset)
+    """A preset's display title (its controller's registered `preset_titles`, else its name)."""
+    return dict(spec_of(controller).preset_titles).get(preset, preset)
 
 
 
@@ -226,6 +222,14 @@ class ControllerWidgets:
         return {(g.name, i): h for g in self.inputs.values() if g.kind in ("vector", "scalar")
                 for i, h in enumerate(g.handles)}
 
+    def handles(self, name: str) -> list:
+        """The widgets of gains field `name` (a vector's entries in order)."""
+        return self.inputs[name].handles
+
+    def texts(self, name: str) -> list:
+        """The number boxes of log-scale field `name` beside its sliders."""
+        return self.inputs[name].texts
+
 
 
 class ControllerFolder:
@@ -245,7 +249,7 @@ class ControllerFolder:
         with gui.add_folder("Controller", order=order):
             specs = list(REGISTRY.values())
             self._by_label = {controller_label(s): s.name for s in specs}
-            default = DEFAULT_CONTROLLER if DEFAULT_CONTROLLER in REGISTRY else specs[0].name
+            default = specs[0].name  # the first registered: the report's PD
             self.dropdown = gui.add_dropdown(
                 "Controller", tuple(self._by_label), initial_value=controller_label(REGISTRY[default]),
                 hint="; ".join(f"{controller_label(s)}: {s.title}" for s in specs))
@@ -272,7 +276,7 @@ class ControllerFolder:
         cw.folder = gui.add_folder(f"{cw.label} {noun}: {cw.presets[0][0]}", visible=visible)
         with cw.folder:
             if len(cw.presets) == 1:
-                label = RESET_LABELS.get(spec.name, f"Reset to {cw.presets[0][0]}")
+                label = spec.reset_label or f"Reset to {cw.presets[0][0]}"
                 cw.preset = gui.add_button(label, hint=f"the {cw.presets[0][0]} {noun}")
             else:
                 cw.preset = gui.add_button_group("Preset", tuple(lab for lab, _ in cw.presets),
@@ -677,19 +681,6 @@ class ControllerFolder:
         lg = math.log10(value)
         return min(rng[0], float(math.floor(lg))), max(rng[1], float(math.ceil(lg)))
 
-    # ---- names of the report's widgets (tests, benchmarks/bench_app.py) ------------------------
-
-    pd_folder = property(lambda self: self.controllers["pd"].folder)
-    pd_sliders = property(lambda self: self.controllers["pd"].sliders)
-    pd_reset = property(lambda self: self.controllers["pd"].preset)
-    pd_revert = property(lambda self: self.controllers["pd"].revert)
-    link = property(lambda self: self.controllers["pd"].links[0][0])
-    lqr_folder = property(lambda self: self.controllers["lqr"].folder)
-    lqr_preset = property(lambda self: self.controllers["lqr"].preset)
-    lqr_revert = property(lambda self: self.controllers["lqr"].revert)
-    input_units = property(lambda self: self.controllers["lqr"].inputs["input_units"].handles[0])
-    feedforward = property(lambda self: self.controllers["lqr"].inputs["feedforward"].handles[0])
-    q_texts = property(lambda self: self.controllers["lqr"].inputs["q_diag"].texts)
-    q_sliders = property(lambda self: self.controllers["lqr"].inputs["q_diag"].handles)
-    r_texts = property(lambda self: self.controllers["lqr"].inputs["r_diag"].texts)
-    r_sliders = property(lambda self: self.controllers["lqr"].inputs["r_diag"].handles)
+    def __getitem__(self, name: str) -> ControllerWidgets:
+        """The widgets of registered controller `name`."""
+        return self.controllers[name]

@@ -16,10 +16,28 @@ from collections.abc import Callable
 
 import quadsim
 from app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
-from app.widgets import Mute, number_input, vector_input
+from app.widgets import Mute, capitalised, number_input, vector_input
 from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
+from quadsim.model.fields import specs
 
 TURBULENCE = ("none", *W20_KT)
+
+
+def _meta(cls, name: str):
+    return next(f.metadata for f in specs(cls) if f.name == name)
+
+
+def _label(cls, name: str, unit: str | None = None) -> str:
+    """A widget's label from the record field's metadata: "Noise position σ [m]"."""
+    m = _meta(cls, name)
+    unit = m["unit"] if unit is None else unit
+    text = capitalised(m["label"] or name)
+    return f"{text} [{unit}]" if unit else text
+
+
+def _doc(cls, name: str) -> str:
+    """A widget's hint: the record field's doc."""
+    return _meta(cls, name)["doc"]
 CUSTOM = "custom"
 
 
@@ -39,27 +57,24 @@ class WorldFolder:
             self.preset = gui.add_dropdown("Preset", (*PRESETS, CUSTOM), initial_value="calm",
                                            hint="calm: the report's perfect world; indoor: motion-capture "
                                                 "estimate; outdoor: RTK-GNSS estimate and Dryden turbulence")
-            self.wind = vector_input(gui, self.limits, "Wind [m/s]", calm.wind_mps, WIND_LIMITS, 0.1,
-                                     hint="constant wind in the world frame")
+            self.wind = vector_input(gui, self.limits, _label(Disturbance, "wind_mps"), calm.wind_mps, WIND_LIMITS,
+                                     0.1, hint=_doc(Disturbance, "wind_mps"))
             self.turbulence = gui.add_dropdown("Turbulence", TURBULENCE, initial_value="none",
                                                hint="Dryden, MIL-F-8785C low altitude: W20 = 15 / 30 / 45 kt")
-            self.gust_on = gui.add_checkbox("Gust", False, hint="a discrete 1−cos gust")
-            self.gust_amp = vector_input(gui, self.limits, "Gust amplitude [m/s]", (1.0, 0.0, 0.0), WIND_LIMITS, 0.1,
-                                         visible=False)
-            self.gust_start = self._number(gui, "Gust start [s]", 1.0, (0.0, 600.0), 0.1, visible=False)
-            self.gust_length = self._number(gui, "Gust length [s]", 1.0, (0.01, 60.0), 0.1, visible=False)
-            self.noise = {
-                "noise_pos_m": self._number(gui, "Noise position σ [m]", 0.0, (0.0, NOISE_MAX["noise_pos_m"]), 0.001),
-                "noise_vel_mps": self._number(gui, "Noise velocity σ [m/s]", 0.0,
-                                              (0.0, NOISE_MAX["noise_vel_mps"]), 0.001),
-                "noise_att_rad": self._number(gui, "Noise attitude σ [rad]", 0.0,
-                                              (0.0, NOISE_MAX["noise_att_rad"]), 0.001),
-                "noise_rate_rps": self._number(gui, "Noise rates σ [rad/s]", 0.0,
-                                               (0.0, NOISE_MAX["noise_rate_rps"]), 0.001),
-            }
-            self.latency = self._number(gui, "Latency [ms]", 0.0, (0.0, LATENCY_MAX_MS), 1.0,
-                                        hint="the controller sees the state this long ago (whole ms)")
-            self.seed = self._number(gui, "Seed", 0, (0, 2**31 - 1), 1, hint="with the run index, all the randomness")
+            self.gust_on = gui.add_checkbox("Gust", False, hint=_doc(Disturbance, "gust").removesuffix(" (Gust)"))
+            gust = Gust()
+            self.gust_amp = vector_input(gui, self.limits, _label(Gust, "amplitude_mps"), gust.amplitude_mps,
+                                         WIND_LIMITS, 0.1, visible=False, hint=_doc(Gust, "amplitude_mps"))
+            self.gust_start = self._number(gui, _label(Gust, "start_s"), gust.start_s, (0.0, 600.0), 0.1,
+                                           visible=False, hint=_doc(Gust, "start_s"))
+            self.gust_length = self._number(gui, _label(Gust, "length_s"), gust.length_s, (0.01, 60.0), 0.1,
+                                            visible=False, hint=_doc(Gust, "length_s"))
+            self.noise = {name: self._number(gui, _label(Disturbance, name), 0.0, (0.0, NOISE_MAX[name]), 0.001,
+                                             hint=_doc(Disturbance, name)) for name in NOISE_MAX}
+            self.latency = self._number(gui, _label(Disturbance, "latency_s", unit="ms"), 0.0, (0.0, LATENCY_MAX_MS),
+                                        1.0, hint=_doc(Disturbance, "latency_s").replace("physics steps", "ms"))
+            self.seed = self._number(gui, _label(Disturbance, "seed"), calm.seed, (0, 2**31 - 1), 1,
+                                     hint=_doc(Disturbance, "seed"))
             self.mass_error = self._number(gui, "Mass error [%]", 0.0, (-ERROR_MAX_PCT, ERROR_MAX_PCT), 1.0,
                                            hint="the plant's mass is (1 + %/100) × the controller's model's")
             self.inertia_error = self._number(gui, "Inertia error [%]", 0.0, (-ERROR_MAX_PCT, ERROR_MAX_PCT), 1.0)

@@ -85,7 +85,7 @@ def bench_latency() -> None:
                 lat = [1e3 * x for x in s.latencies_s]
                 return lat, s.worker.n_computed - n0
 
-            pd = s.panel.controller.pd_sliders[("kp_pos", 1)]
+            pd = s.panel.controller["pd"].sliders[("kp_pos", 1)]
             lat, ran = drag(pd, [round(7.0 + 0.05 * i, 2) for i in range(60)], 0.05)
             print(f"latency PD diamond, 60 events at 20 Hz: median {statistics.median(lat):.1f} ms, "
                   f"p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
@@ -94,7 +94,7 @@ def bench_latency() -> None:
                   f"p95 {_pct(lat, 0.95):.1f} ms ({ran} runs for 60 events: latest wins)")
             s.panel.controller.set_gains(quadsim.LQRGains.preset("tuned"))
             s.worker.wait_idle(30)
-            q = s.panel.controller.q_sliders[0]
+            q = s.panel.controller["lqr"].handles("q_diag")[0]
             lat, ran = drag(q, [round(3.0 + 0.01 * i, 2) for i in range(60)], 0.05)
             print(f"latency LQR tuned diamond (re-design + run), 60 events at 20 Hz: median "
                   f"{statistics.median(lat):.1f} ms, p95 {_pct(lat, 0.95):.1f} ms ({ran} runs)")
@@ -134,7 +134,7 @@ def bench_busy(tabs: int, changes: int) -> None:
             clients.append(HeadlessClient(app.port))
             (probe,) = app.wait_for_sessions(1, 120)
             probe.worker.wait_idle(180)
-            slider = probe.panel.controller.pd_sliders[("kp_pos", 1)]
+            slider = probe.panel.controller["pd"].sliders[("kp_pos", 1)]
 
             def round_trips(first: float) -> list[float]:
                 out = []

@@ -56,13 +56,13 @@ def test_initial_result_is_the_report_default(tab):
     assert shown_mse_text(s) == fmt_mse(ref.metrics.mse_m2)
     assert "reached goal" in s.readout.content
     assert s.error is None and not s.error_md.visible
-    assert s.panel.controller.pd_folder.visible and not s.panel.controller.lqr_folder.visible
+    assert s.panel.controller["pd"].folder.visible and not s.panel.controller["lqr"].folder.visible
 
 
 def test_slider_change_updates_result_plots_and_ghost(tab):
     _, s = tab
     first = s.shown
-    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 8.0
+    s.panel.controller["pd"].sliders[("kp_pos", 0)].value = 8.0
     settle(s)
     sc = s.panel.scenario()
     assert sc.gains.kp_pos == (8.0, 9.0, 18.5)
@@ -95,7 +95,7 @@ def test_slider_change_updates_result_plots_and_ghost(tab):
 
 def test_burst_latest_wins(tab):
     _, s = tab
-    slider = s.panel.controller.pd_sliders[("kd_pos", 1)]
+    slider = s.panel.controller["pd"].sliders[("kd_pos", 1)]
     n0 = s.worker.n_computed
     values = [round(5.0 + 0.1 * i, 2) for i in range(20)]
     for v in values:
@@ -115,7 +115,7 @@ def test_a_diverged_run_is_drawn_up_to_the_divergence_with_the_last_good_as_ghos
     good = s.shown
     with s.panel.muted():
         for i in range(3):
-            s.panel.controller.pd_sliders[("kd_att", i)].value = 0.0
+            s.panel.controller["pd"].sliders[("kd_att", i)].value = 0.0
     s.request_run()
     settle(s)
     sc = s.panel.scenario()
@@ -218,24 +218,26 @@ def test_loaded_gains_beyond_slider_range_widen_the_slider(tab):
     client.upload(s.files.load_button, "stiff.toml", text.encode())
     wait_for(lambda: s.shown.scenario.gains.kp_att == (9000.0, 9000.0, 300.0))
     assert p.scenario().gains.kp_att == (9000.0, 9000.0, 300.0)
-    assert p.controller.pd_sliders[("kp_att", 0)].max >= 9000.0 and p.controller.pd_sliders[("kp_att", 1)].max >= 9000.0
-    assert p.controller.pd_sliders[("kp_att", 0)].value == 9000.0
-    assert p.controller.pd_sliders[("kp_att", 2)].max == 5000.0  # in range: unchanged
+    pd = p.controller["pd"].sliders
+    assert pd[("kp_att", 0)].max >= 9000.0 and pd[("kp_att", 1)].max >= 9000.0
+    assert p.controller["pd"].sliders[("kp_att", 0)].value == 9000.0
+    assert p.controller["pd"].sliders[("kp_att", 2)].max == 5000.0  # in range: unchanged
     # LQR weights outside the log range: the range is extended, the exact weight kept
     report = quadsim.LQRGains()
     g = quadsim.LQRGains(q_diag=(1e7,) + report.q_diag[1:], r_diag=(1e-9,) + report.r_diag[1:])
     p.load_gains(g)
     settle(s)
     assert s.shown.scenario.gains == g
-    assert p.controller.q_sliders[0].max >= 7.0 and p.controller.q_sliders[0].value == pytest.approx(7.0)
-    assert p.controller.r_sliders[0].min <= -9.0 and p.controller.r_sliders[0].value == pytest.approx(-9.0)
-    assert p.controller.q_sliders[1].max == 6.0  # in range: unchanged
+    q0, r0 = p.controller["lqr"].handles("q_diag")[0], p.controller["lqr"].handles("r_diag")[0]
+    assert q0.max >= 7.0 and q0.value == pytest.approx(7.0)
+    assert r0.min <= -9.0 and r0.value == pytest.approx(-9.0)
+    assert p.controller["lqr"].handles("q_diag")[1].max == 6.0  # in range: unchanged
     assert p.scenario().gains.q_diag[0] == 1e7  # a later read does not adopt a rounded slider value
-    p.controller.pd_reset.value = True  # "Reset to Table 1": Table 1, and no slider range changes
+    p.controller["pd"].preset.value = True  # "Reset to Table 1": Table 1, and no slider range changes
     settle(s)
     assert s.shown.scenario.gains == quadsim.PDGains()
-    assert p.controller.pd_sliders[("kp_att", 0)].max == 10000.0
-    assert p.controller.pd_sliders[("kp_att", 2)].max == 5000.0
+    assert p.controller["pd"].sliders[("kp_att", 0)].max == 10000.0
+    assert p.controller["pd"].sliders[("kp_att", 2)].max == 5000.0
 
 
 def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
@@ -252,9 +254,9 @@ def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
         t.join(0.2)  # the panel lock makes the reader wait for the load to finish
         readers.append(t)
 
-    p.controller.q_sliders[0].on_update(read_mid_load)
+    p.controller["lqr"].handles("q_diag")[0].on_update(read_mid_load)
     p.load_gains(g)
-    p.controller.q_sliders[0].remove_update_callback(read_mid_load)
+    p.controller["lqr"].handles("q_diag")[0].remove_update_callback(read_mid_load)
     for t in readers:
         t.join(5.0)
     assert seen and all(x.q_diag[0] == 1e7 for x in seen), seen
@@ -295,44 +297,45 @@ def test_lqr_weights_are_entered_as_weights(tab):
     p = s.panel
     p.controller.dropdown.value = "LQR"
     settle(s)
-    assert p.controller.lqr_folder.visible and not p.controller.pd_folder.visible
+    assert p.controller["lqr"].folder.visible and not p.controller["pd"].folder.visible
     assert s.shown.scenario.gains == quadsim.LQRGains()  # report Table 2
-    assert p.controller.lqr_folder.label == "LQR weights: report (Table 2)"
-    assert p.controller.q_texts[0].value == "500" and p.controller.r_texts[0].value == "1e-05"  # the weight itself
-    p.controller.lqr_preset.value = "tuned"
+    assert p.controller["lqr"].folder.label == "LQR weights: report (Table 2)"
+    lqr = p.controller["lqr"]
+    assert lqr.texts("q_diag")[0].value == "500" and lqr.texts("r_diag")[0].value == "1e-05"  # the weight itself
+    p.controller["lqr"].preset.value = "tuned"
     settle(s)
     tuned = quadsim.LQRGains.preset("tuned")
-    assert s.shown.scenario.gains == tuned and p.controller.lqr_folder.label == "LQR weights: tuned"
+    assert s.shown.scenario.gains == tuned and p.controller["lqr"].folder.label == "LQR weights: tuned"
     assert shown_mse_text(s) == fmt_mse(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
-    assert p.controller.q_texts[0].value == "2000" and p.controller.r_texts[1].value == "0.0001"
+    assert lqr.texts("q_diag")[0].value == "2000" and lqr.texts("r_diag")[1].value == "0.0001"
     # typing the weight: runs with exactly it, moves the log slider
-    p.controller.q_texts[0].value = "500"
+    p.controller["lqr"].texts("q_diag")[0].value = "500"
     settle(s)
     assert s.shown.scenario.gains.q_diag[0] == 500.0
-    assert p.controller.q_sliders[0].value == pytest.approx(math.log10(500))
-    assert p.controller.lqr_folder.label == "LQR weights: modified"
-    p.controller.r_texts[0].value = "2.5e-3"
+    assert p.controller["lqr"].handles("q_diag")[0].value == pytest.approx(math.log10(500))
+    assert p.controller["lqr"].folder.label == "LQR weights: modified"
+    p.controller["lqr"].texts("r_diag")[0].value = "2.5e-3"
     settle(s)
     assert s.shown.scenario.gains.r_diag[0] == 2.5e-3
     # dragging the log slider: 3 significant digits, shown in the box
-    p.controller.q_sliders[0].value = 3.0
+    p.controller["lqr"].handles("q_diag")[0].value = 3.0
     settle(s)
-    assert s.shown.scenario.gains.q_diag[0] == 1000.0 and p.controller.q_texts[0].value == "1000"
-    p.controller.r_sliders[0].value = -4.5
+    assert s.shown.scenario.gains.q_diag[0] == 1000.0 and p.controller["lqr"].texts("q_diag")[0].value == "1000"
+    p.controller["lqr"].handles("r_diag")[0].value = -4.5
     settle(s)
-    assert s.shown.scenario.gains.r_diag[0] == 3.16e-5 and p.controller.r_texts[0].value == "3.16e-05"
+    assert s.shown.scenario.gains.r_diag[0] == 3.16e-5 and p.controller["lqr"].texts("r_diag")[0].value == "3.16e-05"
     # a box holding no weight: refused with the field named, nothing reruns
     n = s.worker.n_submitted
     for bad in ("abc", "-1", "0", "inf", "1e"):
-        p.controller.r_texts[1].value = bad
+        p.controller["lqr"].texts("r_diag")[1].value = bad
         assert s.error is not None and s.error.startswith("R M1: rejected"), s.error
     assert s.worker.n_submitted == n and s.panel.scenario().gains.r_diag[1] == 1e-4
-    p.controller.lqr_preset.value = "report (Table 2)"
+    p.controller["lqr"].preset.value = "report (Table 2)"
     settle(s)
     assert s.shown.scenario.gains == quadsim.LQRGains()
     p.controller.dropdown.value = "PD"
     settle(s)
-    assert p.controller.pd_folder.visible and not p.controller.lqr_folder.visible
+    assert p.controller["pd"].folder.visible and not p.controller["lqr"].folder.visible
 
 
 def test_switching_input_units_keeps_the_design(tab):
@@ -343,7 +346,7 @@ def test_switching_input_units_keeps_the_design(tab):
     veh = quadsim.Vehicle()
     before = s.shown.scenario.gains
     k_before = before.design(veh, 0.0).K
-    p.controller.input_units.value = "acceleration"
+    p.controller["lqr"].handles("input_units")[0].value = "acceleration"
     settle(s)
     after = s.shown.scenario.gains
     assert after.input_units == "acceleration" and after.r_diag[0] == pytest.approx(before.r_diag[0] * veh.mass_kg**2)
@@ -351,10 +354,10 @@ def test_switching_input_units_keeps_the_design(tab):
     tol = lqr_gain_tolerance(before, veh)
     assert np.abs(after.design(veh, 0.0).K - k_before).max() <= tol
     assert s.shown.metrics.mse_m2 == pytest.approx(quadsim.simulate(s.shown.scenario).metrics.mse_m2)
-    p.controller.input_units.value = "physical"
+    p.controller["lqr"].handles("input_units")[0].value = "physical"
     settle(s)
     assert s.shown.scenario.gains == before  # switched back without an edit: exactly the weights from before
-    assert p.controller.lqr_folder.label == "LQR weights: report (Table 2)"
+    assert p.controller["lqr"].folder.label == "LQR weights: report (Table 2)"
 
 
 
@@ -362,7 +365,7 @@ def test_gains_save_and_load(tab):
     client, s = tab
     sent = []
     s.client.send_file_download = lambda name, content, *a, **k: sent.append((name, content))
-    s.panel.controller.pd_sliders[("kp_att", 2)].value = 350.0
+    s.panel.controller["pd"].sliders[("kp_att", 2)].value = 350.0
     settle(s)
     s.files.save_button.value = True  # a click
     (name, content), = sent
@@ -371,7 +374,7 @@ def test_gains_save_and_load(tab):
     tuned = quadsim.LQRGains.preset("tuned")
     client.upload(s.files.load_button, "tuned.toml", gains_to_toml(tuned).encode())
     wait_for(lambda: s.shown.scenario.gains == tuned)
-    assert s.panel.controller.dropdown.value == "LQR" and s.panel.controller.lqr_folder.visible
+    assert s.panel.controller.dropdown.value == "LQR" and s.panel.controller["lqr"].folder.visible
     client.upload(s.files.load_button, "bad.toml", b"controller = 'pd'\n[pd]\nkp_pos = [1, 2]\n")
     wait_for(lambda: s.error is not None and s.error_md.visible)
     assert "kp_pos" in s.error and "bad.toml" in s.error and s.error_md.visible
@@ -423,10 +426,10 @@ def test_two_tabs_are_independent_and_disconnect_frees_the_session(app, tab):
         s2 = next((v for v in list(app.sessions.values()) if v is not s1), None)
         time.sleep(0.01)
     settle(s2)
-    s2.panel.controller.pd_sliders[("kp_pos", 2)].value = 25.0
+    s2.panel.controller["pd"].sliders[("kp_pos", 2)].value = 25.0
     settle(s2)
     assert s2.shown.scenario.gains.kp_pos[2] == 25.0
-    assert s1.panel.controller.pd_sliders[("kp_pos", 2)].value == 18.5
+    assert s1.panel.controller["pd"].sliders[("kp_pos", 2)].value == 18.5
     assert s1.shown.scenario.gains.kp_pos[2] == 18.5
     c2.close()
     deadline = time.monotonic() + 10
@@ -487,49 +490,51 @@ def test_cli_serves_page_and_stops_on_ctrl_c(tmp_path):
 def test_table1_is_always_table1_and_a_loaded_file_has_its_own_revert(tab):
     client, s = tab
     p = s.panel
-    assert p.controller.pd_folder.label == "PD gains: report Table 1" and not p.controller.pd_revert.visible
-    kd_z = p.controller.pd_sliders[("kd_pos", 2)]
-    ranges = {k: (h.min, h.max) for k, h in p.controller.pd_sliders.items()}
-    p.controller.pd_sliders[("kp_pos", 0)].value = 8.0
+    assert p.controller["pd"].folder.label == "PD gains: report Table 1" and not p.controller["pd"].revert.visible
+    kd_z = p.controller["pd"].sliders[("kd_pos", 2)]
+    ranges = {k: (h.min, h.max) for k, h in p.controller["pd"].sliders.items()}
+    p.controller["pd"].sliders[("kp_pos", 0)].value = 8.0
     settle(s)
-    assert p.controller.pd_folder.label == "PD gains: modified"
+    assert p.controller["pd"].folder.label == "PD gains: modified"
     mine = quadsim.PDGains(kp_pos=(7.0, 9.0, 18.5), kd_pos=(6.9, 7.0, 33.0))
     client.upload(s.files.load_button, "mine.toml", gains_to_toml(mine).encode())
     wait_for(lambda: s.shown is not None and s.shown.scenario.gains == mine)
-    assert p.controller.pd_folder.label == "PD gains: loaded mine.toml" and p.controller.pd_revert.visible
+    assert p.controller["pd"].folder.label == "PD gains: loaded mine.toml" and p.controller["pd"].revert.visible
     assert "Loaded PD gains from mine.toml" in s.files.file_md.content and s.files.file_md.visible
-    p.controller.pd_reset.value = True  # "Reset to Table 1" after a load: Table 1, not the file
+    p.controller["pd"].preset.value = True  # "Reset to Table 1" after a load: Table 1, not the file
     settle(s)
-    assert s.shown.scenario.gains == quadsim.PDGains() and p.controller.pd_folder.label == "PD gains: report Table 1"
-    assert {k: (h.min, h.max) for k, h in p.controller.pd_sliders.items()} == ranges  # no range changed (Kd z stays 40)
+    assert s.shown.scenario.gains == quadsim.PDGains() and p.controller["pd"].folder.label == "PD gains: report Table 1"
+    sliders = p.controller["pd"].sliders
+    assert {k: (h.min, h.max) for k, h in sliders.items()} == ranges  # no range changed (Kd z stays 40)
     assert kd_z.max == 40.0
-    p.controller.pd_revert.value = True
+    p.controller["pd"].revert.value = True
     settle(s)
-    assert s.shown.scenario.gains == mine and p.controller.pd_folder.label == "PD gains: loaded mine.toml"
+    assert s.shown.scenario.gains == mine and p.controller["pd"].folder.label == "PD gains: loaded mine.toml"
 
 
 def test_link_roll_and_pitch(tab):
     _, s = tab
     p = s.panel
-    assert p.controller.link.value
-    p.controller.pd_sliders[("kp_att", 0)].value = 1500.0
+    assert p.controller["pd"].links[0][0].value
+    p.controller["pd"].sliders[("kp_att", 0)].value = 1500.0
     settle(s)
     assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1500.0)
-    p.controller.pd_sliders[("kd_att", 1)].value = 90.0
+    p.controller["pd"].sliders[("kd_att", 1)].value = 90.0
     settle(s)
     assert s.shown.scenario.gains.kd_att[:2] == (90.0, 90.0)
-    p.controller.link.value = False
-    p.controller.pd_sliders[("kp_att", 1)].value = 1200.0
+    p.controller["pd"].links[0][0].value = False
+    p.controller["pd"].sliders[("kp_att", 1)].value = 1200.0
     settle(s)
     assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1200.0)
-    p.controller.link.value = True  # linking copies roll onto pitch
+    p.controller["pd"].links[0][0].value = True  # linking copies roll onto pitch
     settle(s)
     assert s.shown.scenario.gains.kp_att[:2] == (1500.0, 1500.0)
 
 
 def test_slider_steps_are_about_one_two_hundredth_of_the_range(tab):
     _, s = tab
-    for h in (*s.panel.controller.pd_sliders.values(), *s.panel.controller.q_sliders, *s.panel.controller.r_sliders):
+    ctl = s.panel.controller
+    for h in (*ctl["pd"].sliders.values(), *ctl["lqr"].handles("q_diag"), *ctl["lqr"].handles("r_diag")):
         assert 1 / 250 <= h.step / (h.max - h.min) <= 1 / 150, (h.label, h.step, h.min, h.max)
 
 
@@ -563,7 +568,7 @@ def test_the_ghost_is_drawn_only_for_the_same_trajectory(tab):
     assert s.previous is diamond
     assert not s.scene.ghost.visible  # a diamond over a circle would mix unlike runs
     assert "previous (diamond helix, not drawn)" in s.readout.content
-    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 7.0
+    s.panel.controller["pd"].sliders[("kp_pos", 0)].value = 7.0
     settle(s)
     assert s.previous.scenario.trajectory == quadsim.CircleHelix() and s.scene.ghost.visible
     assert "not drawn" not in s.readout.content
@@ -610,7 +615,7 @@ def test_exported_summary_reproduces_the_run_in_the_cli_and_the_app(app, tab, tm
     p.trajectory.stop.value = (1.5, 0.0, 0.5)
     p.controller.set_gains(quadsim.LQRGains.preset("tuned"))
     settle(s)
-    p.controller.q_texts[2].value = "1234.5"
+    p.controller["lqr"].texts("q_diag")[2].value = "1234.5"
     settle(s)
     r = s.shown
     assert r.scenario.gains.q_diag[2] == 1234.5 and r.scenario.trajectory.radius_m == 1.5
@@ -671,7 +676,7 @@ def test_interleaved_changes_from_the_browser_end_on_the_controls_run(app):
     client = HeadlessClient(app.port, record=True)
     try:
         s = new_session(app, before)
-        kp_x, kd_y = s.panel.controller.pd_sliders[("kp_pos", 0)], s.panel.controller.pd_sliders[("kd_pos", 1)]
+        kp_x, kd_y = s.panel.controller["pd"].sliders[("kp_pos", 0)], s.panel.controller["pd"].sliders[("kd_pos", 1)]
         for i in range(60):
             client.set_value(widget_id(kp_x), 5.0 + 0.25 * (i % 20))
             client.set_value(widget_id(kd_y), 6.0 + 0.2 * (i % 15))
@@ -693,7 +698,7 @@ def test_hundreds_of_updates_from_several_threads_end_on_the_last_values(app):
     try:
         s = new_session(app, before)
         keys = [("kp_pos", 0), ("kp_pos", 1), ("kd_pos", 2), ("kp_att", 2)]
-        sliders = [s.panel.controller.pd_sliders[k] for k in keys]
+        sliders = [s.panel.controller["pd"].sliders[k] for k in keys]
         ids = [widget_id(h) for h in sliders]
         finals = [7.75, 8.45, 21.0, 310.0]  # none of them a value the senders send on the way
         lows = [h.min for h in sliders]
@@ -723,7 +728,7 @@ def test_a_gain_typed_beyond_its_slider_widens_the_slider(app):
     c = HeadlessClient(app.port, record=True)
     try:
         s = new_session(app, before)
-        kp_x = s.panel.controller.pd_sliders[("kp_pos", 0)]
+        kp_x = s.panel.controller["pd"].sliders[("kp_pos", 0)]
         c.set_value(widget_id(kp_x), 100.0)  # what the number box beside the slider sends for a typed 100
         wait_for(lambda: kp_x.value == 100.0 and kp_x.max == 100.0, 20)
         # flown as typed, never clamped (the rerun is submitted from viser's callback thread)
@@ -782,7 +787,7 @@ def test_monte_carlo_bundle_follows_the_nominal_result(tab):
     t, med, p5, p95 = b.envelope()
     assert np.all(p5 <= med) and np.all(med <= p95) and t[0] == 0.0
     # latest wins: after a change the bundle on screen is the new scenario's, never the old one's
-    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 7.0
+    s.panel.controller["pd"].sliders[("kp_pos", 0)].value = 7.0
     settle_mc(s)
     assert s.montecarlo.bundle.scenario == s.shown.scenario and s.montecarlo.bundle.scenario.gains.kp_pos[0] == 7.0
     s.montecarlo.enabled.value = False

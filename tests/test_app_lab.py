@@ -170,13 +170,13 @@ def test_compare_flies_every_controller_and_a_change_marks_it_stale(tab):
     s.panel.controller.dropdown.value = s.panel.controller.dropdown.options[0]
     settle(s)
     # a change of the controls: the comparison is marked stale, its paths and series removed
-    s.panel.controller.pd_sliders[("kp_pos", 0)].value = 8.0
+    s.panel.controller["pd"].sliders[("kp_pos", 0)].value = 8.0
     settle(s)
     assert s.compare.stale and not s.compare.fresh
     assert "Stale" in s.compare.md.content and s.scene._run_nodes.get("compare") is None
     assert s.compare.overlay.plot is None
     # back to the compared gains: still stale (another controller's gains could have changed meanwhile)
-    s.panel.controller.pd_sliders[("kp_pos", 0)].value = plan["pd"].gains.kp_pos[0]
+    s.panel.controller["pd"].sliders[("kp_pos", 0)].value = plan["pd"].gains.kp_pos[0]
     settle(s)
     assert s.compare.stale
     s.compare.clear()
@@ -203,7 +203,7 @@ def test_a_comparison_overtaken_by_a_change_is_not_shown(tab):
     try:
         s.compare.fly_all()
         assert "Flying 3 controllers" in s.compare.md.content
-        s.panel.controller.pd_sliders[("kd_pos", 2)].value = 20.0  # while the controllers fly
+        s.panel.controller["pd"].sliders[("kd_pos", 2)].value = 20.0  # while the controllers fly
         settle(s)
     finally:
         release.set()
@@ -225,7 +225,7 @@ def test_pinned_runs_stay_drawn_with_their_label(tab):
     assert s.compare.pin_current()
     assert s.compare.pins[0][0] == "pin 1: PD report Table 1" and s.compare.pins[0][2] is first
     assert s.compare.overlay.labels == ("drawn run (PD)", "pin 1: PD report Table 1")
-    s.panel.controller.pd_sliders[("kp_pos", 1)].value = 12.0
+    s.panel.controller["pd"].sliders[("kp_pos", 1)].value = 12.0
     settle(s)
     assert s.compare.pins[0][2] is first  # kept across changes
     (node,) = s.scene._run_nodes["pins"]
@@ -290,7 +290,7 @@ def test_analysis_is_reused_while_what_it_reads_is_unchanged(tab):
     settle(s)
     wait_for(lambda: s.shown.scenario.trajectory.duration_s == 9.0 and s.analysis.worker.wait_idle(1), 30)
     assert s.analysis._analysis is first
-    s.panel.controller.pd_sliders[("kp_pos", 2)].value = 25.0
+    s.panel.controller["pd"].sliders[("kp_pos", 2)].value = 25.0
     settle(s)
     wait_for(lambda: s.analysis._analysis is not first and s.analysis.worker.wait_idle(1), 30)
     assert s.analysis._analysis.loops["z"].wc_rps != first.loops["z"].wc_rps

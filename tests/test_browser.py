@@ -104,7 +104,7 @@ def test_moving_a_pd_slider_changes_the_mse_readout(tab):
     page, session = tab
     before = mse_text(page)
     assert before == f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
-    slider = session.panel.controller.pd_sliders[("kp_pos", 0)]  # Kp x, 0..60, report 6.19
+    slider = session.panel.controller["pd"].sliders[("kp_pos", 0)]  # Kp x, 0..60, report 6.19
     root = page.locator(f'[id="{widget_id(slider)}"]')
     thumb = root.locator('[role="slider"]')
     thumb.scroll_into_view_if_needed()
@@ -150,7 +150,8 @@ def test_switching_to_lqr_shows_weights_typed_as_weights(tab):
     box.fill("2000")  # typed as a weight
     wait_for(lambda: session.worker.wait_idle(1) and session.shown is not None
              and session.shown.scenario.gains.q_diag[0] == 2000.0, 30.0, "Q x = 2000 on the server")
-    slider = page.locator(f'[id="{widget_id(session.panel.controller.q_sliders[0])}"]').locator('[role="slider"]')
+    q0 = session.panel.controller["lqr"].handles("q_diag")[0]
+    slider = page.locator(f'[id="{widget_id(q0)}"]').locator('[role="slider"]')
     wait_for(lambda: abs(float(slider.get_attribute("aria-valuenow")) - 3.30103) < 0.01, 10.0, "the log slider")
     expected = f"MSE {fmt_mse(session.shown.metrics.mse_m2)} m²"
     wait_for(lambda: mse_text(page) == expected, 30.0, "the LQR MSE in the readout")
@@ -181,7 +182,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
     page, session = tab
     p = session.panel
     for key in (("kd_att", 0), ("kd_att", 2)):  # Kd roll (pitch follows: linked) and Kd yaw to 0
-        slider = page.locator(f'[id="{widget_id(p.controller.pd_sliders[key])}"]')
+        slider = page.locator(f'[id="{widget_id(p.controller["pd"].sliders[key])}"]')
         box = slider.locator("xpath=..").locator("input[type=text]")
         box.fill("0")
         box.press("Tab")
@@ -204,7 +205,7 @@ def test_a_diverging_change_draws_the_partial_run_and_the_readout_matches_the_pa
 
 def test_arrow_keys_on_a_focused_slider_leave_the_camera_still(tab):
     page, session = tab
-    slider = session.panel.controller.pd_sliders[("kp_pos", 1)]  # Kp y
+    slider = session.panel.controller["pd"].sliders[("kp_pos", 1)]  # Kp y
     thumb = page.locator(f'[id="{widget_id(slider)}"]').locator('[role="slider"]')
     thumb.scroll_into_view_if_needed()
     time.sleep(1.0)
@@ -227,7 +228,7 @@ def test_the_plots_follow_a_change(tab):
     plot = page.get_by_text("Position error p − p_des [mm]").locator("xpath=ancestor::*[.//canvas][1]")
     box = settled_box(plot)
     before = screenshot_rgb(page, box).astype(int)
-    session.panel.controller.pd_sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
+    session.panel.controller["pd"].sliders[("kp_pos", 1)].value = 40.0  # ey shrinks from ~200 mm to a few tens
     wait_for(lambda: session.worker.wait_idle(1) and session.shown.scenario.gains.kp_pos[1] == 40.0, 30.0,
              "the new run")
 

@@ -46,9 +46,9 @@ class Gust:
     start_s ≤ t ≤ start_s + length_s (peak amplitude at mid-gust), zero otherwise."""
 
     amplitude_mps: tuple[float, float, float] = spec((1.0, 0.0, 0.0), unit="m/s", kind="vec3",
-                                                     doc="peak wind of the gust in W")
-    start_s: float = spec(1.0, unit="s", doc="when the gust begins")
-    length_s: float = spec(1.0, unit="s", doc="how long it lasts")
+                                                     doc="peak wind of the gust in W", label="gust amplitude")
+    start_s: float = spec(1.0, unit="s", doc="when the gust begins", label="gust start")
+    length_s: float = spec(1.0, unit="s", doc="how long it lasts", label="gust length")
 
     def __post_init__(self):
         object.__setattr__(self, "amplitude_mps", v.vector("disturbance.gust.amplitude_mps", self.amplitude_mps, 3))
@@ -114,16 +114,20 @@ class Disturbance:
     randomness. Drag acts on the velocity relative to the air. Motor lag is a property of the
     plant (`Vehicle.motor_lag_per_s`)."""
 
-    wind_mps: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="m/s", kind="vec3", doc="constant wind in W")
+    wind_mps: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="m/s", kind="vec3", doc="constant wind in W",
+                                                label="wind")
     gust: Gust | None = spec(None, kind="record", doc="a discrete 1−cos gust (Gust)")
     turbulence: Turbulence | None = spec(None, kind="record", doc="Dryden turbulence (Turbulence)")
-    noise_pos_m: float = spec(0.0, unit="m", doc="σ of the noise on the measured position")
-    noise_vel_mps: float = spec(0.0, unit="m/s", doc="σ of the noise on the measured velocity")
+    noise_pos_m: float = spec(0.0, unit="m", doc="σ of the noise on the measured position", label="noise position σ")
+    noise_vel_mps: float = spec(0.0, unit="m/s", doc="σ of the noise on the measured velocity",
+                                label="noise velocity σ")
     noise_att_rad: float = spec(0.0, unit="rad", doc="σ of the noise on the measured attitude (a body-frame "
-                                                     "rotation, per axis)")
-    noise_rate_rps: float = spec(0.0, unit="rad/s", doc="σ of the noise on the measured body rates")
-    latency_s: float = spec(0.0, unit="s", doc="the controller sees the state this long ago (whole physics steps)")
-    seed: int = spec(0, kind="integer", doc="with the run index, all the randomness")
+                                                     "rotation, per axis)", label="noise attitude σ")
+    noise_rate_rps: float = spec(0.0, unit="rad/s", doc="σ of the noise on the measured body rates",
+                                 label="noise rates σ")
+    latency_s: float = spec(0.0, unit="s", doc="the controller sees the state this long ago (whole physics steps)",
+                            label="latency")
+    seed: int = spec(0, kind="integer", doc="with the run index, all the randomness", label="seed")
 
     def __post_init__(self):
         object.__setattr__(self, "wind_mps", v.vector("disturbance.wind_mps", self.wind_mps, 3))

@@ -28,9 +28,10 @@ from quadsim.model.controllers.registry import (
 from quadsim.model.controllers.se3 import SE3Gains
 
 register(ControllerSpec("pd", "Cascaded PD (report)", PDGains, tuple(pd.PRESETS), label="PD",
-                        link=(("kp_att", (0, 1)), ("kd_att", (0, 1))), linearised=pd.linearised))
+                        link=(("kp_att", (0, 1)), ("kd_att", (0, 1))), linearised=pd.linearised,
+                        preset_titles=(("report", "report Table 1"),), reset_label="Reset to Table 1"))
 register(ControllerSpec("lqr", "LQR at hover (report)", LQRGains, tuple(lqr.PRESETS), label="LQR",
-                        linearised=lqr.linearised))
+                        linearised=lqr.linearised, preset_titles=(("report", "report (Table 2)"),)))
 register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, tuple(se3.PRESETS),
                         link=(("kr", (0, 1)), ("kw", (0, 1))), tune_log=True, label="SE(3)",
                         linearised=se3.linearised))

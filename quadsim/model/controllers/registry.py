@@ -103,6 +103,8 @@ class ControllerSpec:
     tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.studies.tune)
     label: str = ""  # the short display name (PD, LQR, SE(3)); default: the name in capitals
     linearised: Callable[..., Cascade | StateFeedback] | None = None
+    preset_titles: tuple[tuple[str, str], ...] = ()  # (preset, how the app titles it), e.g. "report Table 1"
+    reset_label: str = ""  # the app's button when one preset is left (default "Reset to <its title>")
 
     def preset(self, name: str | None = None):
         """The gains of preset `name` (None: the default preset)."""
