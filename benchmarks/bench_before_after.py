@@ -26,12 +26,16 @@ REPO = Path(__file__).resolve().parents[1]
 BASE = "94358aa"  # main before the restructuring into packages
 
 CHILD = r"""
-import json, statistics, time
+import json, os, statistics, sys, time
+# only the tree on PYTHONPATH: an editable install's finder would supply modules of the checkout
+# it was installed from wherever the tree lacks them
+sys.meta_path = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
 import quadsim as q
-try:
+assert os.path.dirname(q.__file__) == os.path.join(os.environ["PYTHONPATH"], "quadsim"), q.__file__
+if os.path.isdir(os.path.join(os.path.dirname(q.__file__), "studies")):
     from quadsim.studies.report import case_scenario
     from quadsim.simulation.batch import simulate_batch
-except ImportError:  # the flat layout of earlier commits
+else:  # the flat layout of earlier commits
     from quadsim.report import case_scenario
     from quadsim.batch import simulate_batch
 sc = case_scenario("pd", "report", "circle", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
