@@ -4,6 +4,7 @@ every module of quadsim but the numba kernel, so that examples added later run t
 from __future__ import annotations
 
 import doctest
+import functools
 import importlib
 import inspect
 from pathlib import Path
@@ -41,6 +42,14 @@ DOCUMENTED = {
     "quadsim.studies.sweep": ["sweep", "parse_vary", "LocalBackend", "DaskBackend"],
     "quadsim.studies.report": ["reproduce_table"],
     "quadsim.files.figures": ["save_report_figures"],
+    "quadsim.model.vehicle": ["Vehicle", "Vehicle.with_errors", "Vehicle.hover_thrust_N",
+                              "Vehicle.rotor_thrust_limits_N", "crazyflie"],
+    "quadsim.model.config": ["SimConfig"],
+    "quadsim.model.disturbance": ["Disturbance", "Disturbance.preset", "Disturbance.with_", "Gust", "Turbulence"],
+    "quadsim.model.controllers": ["PDGains", "LQRGains", "LQRGains.preset", "LQRGains.design", "SE3Gains",
+                                  "default_gains"],
+    "quadsim.model.trajectories": ["CircleHelix", "DiamondHelix", "FigureEight", "MinimumSnap", "Hover", "Step",
+                                   "make_trajectory", "Trajectory.evaluate"],
 }
 
 
@@ -63,7 +72,7 @@ def test_docstring_examples(name):
 def test_the_public_api_has_numpydoc_examples(name):
     module = importlib.import_module(name)
     for attr in DOCUMENTED[name]:
-        obj = module if attr == "__doc__" else getattr(module, attr)
+        obj = module if attr == "__doc__" else functools.reduce(getattr, attr.split("."), module)
         doc = inspect.getdoc(obj) or ""
         assert "\nExamples\n--------\n" in doc and ">>> " in doc, f"{name}.{attr}: no Examples section"
         if attr != "__doc__" and (inspect.isfunction(obj) or inspect.isclass(obj)):

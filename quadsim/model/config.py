@@ -18,13 +18,50 @@ MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference
 class SimConfig:
     """Fixed-step simulation settings (defaults: docs/architecture.md §2.1).
 
-    physics_rate_hz: RK4 step rate; must give a whole number of steps per sample.
-    outer_rate_hz: position-loop rate (PD outer loop); inner_rate_hz: attitude-loop rate (PD inner
-        loop; LQR and other single-loop controllers run here). Each must divide physics_rate_hz.
-    iteration_s: the report's "iteration" (termination is checked after each) [s].
-    sample_s: time-series sampling interval [s]; max_time_s: timeout [s] (at most 3600 s).
-    goal_pos_tol_m / goal_vel_tol_mps: reached goal when ‖p - stop‖ < tol and ‖v‖ < tol.
-    diverge_error_m: the run is stopped as diverged when ‖p - p_des‖ exceeds this [m].
+    Immutable; every field is checked on construction, and the whole step counts it implies
+    (`steps_per_sample`, `samples_per_iteration`, `steps_per_outer`, `steps_per_inner`,
+    `max_iterations`) are derived once.
+
+    Attributes
+    ----------
+    physics_rate_hz : float, default 1000.0
+        RK4 step rate [Hz]; must give a whole number of steps per sample.
+    outer_rate_hz : float, default 1000.0
+        Position-loop rate (PD outer loop) [Hz]; must divide physics_rate_hz, and be a whole
+        fraction of inner_rate_hz.
+    inner_rate_hz : float, default 1000.0
+        Attitude-loop rate (PD inner loop; LQR and other single-loop controllers run here) [Hz];
+        must divide physics_rate_hz.
+    iteration_s : float, default 0.05
+        The report's "iteration" (termination is checked after each) [s]; a whole number of samples.
+    sample_s : float, default 0.01
+        Time-series sampling interval [s]; a whole number of physics steps.
+    max_time_s : float, default 30.0
+        Timeout [s] (at most 3600 s).
+    goal_pos_tol_m, goal_vel_tol_mps : float, default 0.05 and 0.05
+        Reached goal when ‖p - stop‖ < goal_pos_tol_m [m] and ‖v‖ < goal_vel_tol_mps [m/s].
+    diverge_error_m : float, default 10.0
+        The run is stopped as diverged when ‖p - p_des‖ exceeds this [m].
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming the field (config.<field>): a value that is not a finite number
+        > 0, a rate or interval that is not a whole multiple of the one below it, or a
+        max_time_s above 3600 s.
+
+    Examples
+    --------
+    >>> from quadsim.model.config import SimConfig
+    >>> c = SimConfig()
+    >>> c.dt_s, c.steps_per_sample, c.samples_per_iteration, c.max_iterations
+    (0.001, 10, 5, 600)
+    >>> SimConfig(outer_rate_hz=500).steps_per_outer
+    2
+    >>> SimConfig(sample_s=0.0015)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: config.sample_s: 0.0015/0.001 = 1.5 is not a whole number >= 1
     """
 
     physics_rate_hz: float = spec(1000.0, unit="Hz", doc="RK4 step rate")

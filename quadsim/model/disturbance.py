@@ -42,8 +42,35 @@ W20_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
 
 @dataclass(frozen=True)
 class Gust:
-    """A discrete 1−cos gust: wind amplitude_mps·½(1 − cos(2π(t − start_s)/length_s)) for
-    start_s ≤ t ≤ start_s + length_s (peak amplitude at mid-gust), zero otherwise."""
+    """A discrete 1−cos gust.
+
+    Wind amplitude_mps·½(1 − cos(2π(t − start_s)/length_s)) for start_s ≤ t ≤ start_s + length_s
+    (peak amplitude at mid-gust), zero otherwise.
+
+    Attributes
+    ----------
+    amplitude_mps : (3,) float, default (1.0, 0.0, 0.0)
+        Peak wind of the gust in W [m/s].
+    start_s : float, default 1.0
+        When the gust begins [s] (≥ 0).
+    length_s : float, default 1.0
+        How long it lasts [s] (> 0).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming disturbance.gust.<field> for a refused value.
+
+    Examples
+    --------
+    >>> from quadsim.model.disturbance import Gust
+    >>> Gust(amplitude_mps=(0, 2, 0), start_s=0.5)
+    Gust(amplitude_mps=(0.0, 2.0, 0.0), start_s=0.5, length_s=1.0)
+    >>> Gust(length_s=0)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: disturbance.gust.length_s: must be > 0, got 0.0
+    """
 
     amplitude_mps: tuple[float, float, float] = spec((1.0, 0.0, 0.0), unit="m/s", kind="vec3",
                                                      doc="peak wind of the gust in W", label="gust amplitude")
@@ -58,9 +85,48 @@ class Gust:
 
 @dataclass(frozen=True)
 class Turbulence:
-    """Dryden turbulence (module docstring). severity sets W20; w20_mps, sigma_mps (u, v, w) and
-    length_m (L_u, L_v, L_w) override the spec's values; altitude_m None = the trajectory's start
-    altitude; airspeed_mps None = constant wind speed + the trajectory's mean ground speed."""
+    """Dryden turbulence (module docstring).
+
+    severity sets W20; w20_mps, sigma_mps (u, v, w) and length_m (L_u, L_v, L_w) override the
+    spec's values.
+
+    Attributes
+    ----------
+    severity : {'light', 'moderate', 'severe'}, default 'light'
+        MIL-F-8785C severity: sets W20 (15 / 30 / 45 kt).
+    w20_mps : float or None, default None
+        The wind at 20 ft [m/s], instead of the severity's.
+    sigma_mps : (3,) float or None, default None
+        σ of u, v, w [m/s], instead of the spec's.
+    length_m : (3,) float or None, default None
+        Scale lengths L_u, L_v, L_w [m], instead of the spec's.
+    altitude_m : float or None, default None
+        The altitude of σ and L [m]; None = the trajectory's start altitude.
+    airspeed_mps : float or None, default None
+        The frozen-turbulence speed [m/s]; None = constant wind speed + the trajectory's mean
+        ground speed.
+    airspeed_floor_mps : float, default 1.0
+        The least frozen-turbulence speed [m/s].
+    update_s : float, default 0.01
+        The filter's update period [s] (whole physics steps).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming disturbance.turbulence.<field>: an unknown severity, a negative
+        value, a non-positive scale length, floor or update period.
+
+    Examples
+    --------
+    >>> from quadsim.model.disturbance import Turbulence
+    >>> sigma, length = Turbulence("moderate").spec(altitude_m=1.0)
+    >>> [round(float(x), 3) for x in sigma], round(float(length[2]), 3)
+    ([3.03, 3.03, 1.543], 3.048)
+    >>> Turbulence("extreme")
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: disturbance.turbulence.severity: 'extreme' is not one of light, moderate, severe
+    """
 
     severity: str = spec("light", kind="choice", choices=tuple(W20_KT),
                          doc="MIL-F-8785C light / moderate / severe: sets W20")
@@ -106,13 +172,54 @@ class Turbulence:
 
 @dataclass(frozen=True)
 class Disturbance:
-    """What the world does to a flight. wind_mps (3,): constant wind in W [m/s]; gust, turbulence
-    (None: none); noise_*: σ of the Gaussian noise added to what the controller measures, at every
-    controller update: position [m], velocity [m/s], attitude (a body-frame rotation of the
-    measured quaternion, σ per axis) [rad], body rates [rad/s]; latency_s: the controller sees
-    the state this long ago (a whole number of physics steps); seed: with the run index, all the
-    randomness. Drag acts on the velocity relative to the air. Motor lag is a property of the
-    plant (`Vehicle.motor_lag_per_s`)."""
+    """What the world does to a flight: wind, gust, turbulence, sensor noise, latency.
+
+    The noise_* fields are σ of the Gaussian noise added to what the controller measures, at
+    every controller update. Drag acts on the velocity relative to the air. Motor lag is a
+    property of the plant (`Vehicle.motor_lag_per_s`). `preset` gives the named worlds, `with_`
+    a copy with fields replaced.
+
+    Attributes
+    ----------
+    wind_mps : (3,) float, default (0.0, 0.0, 0.0)
+        Constant wind in W [m/s].
+    gust : Gust or None, default None
+        A discrete 1−cos gust (None: none).
+    turbulence : Turbulence or None, default None
+        Dryden turbulence (None: none).
+    noise_pos_m : float, default 0.0
+        σ of the noise on the measured position [m].
+    noise_vel_mps : float, default 0.0
+        σ of the noise on the measured velocity [m/s].
+    noise_att_rad : float, default 0.0
+        σ of the noise on the measured attitude (a body-frame rotation of the measured
+        quaternion, σ per axis) [rad].
+    noise_rate_rps : float, default 0.0
+        σ of the noise on the measured body rates [rad/s].
+    latency_s : float, default 0.0
+        The controller sees the state this long ago [s] (a whole number of physics steps; ≤ 1 s).
+    seed : int, default 0
+        With the run index, all the randomness (an integer ≥ 0).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming disturbance.<field>: a gust or turbulence of the wrong type, a
+        negative σ or latency, a latency above 1 s, a seed that is not an integer ≥ 0.
+
+    Examples
+    --------
+    >>> from quadsim.model.disturbance import Disturbance
+    >>> Disturbance().calm, Disturbance.preset("indoor").random
+    (True, True)
+    >>> windy = Disturbance().with_(wind_mps=(1, 0, 0))
+    >>> windy.wind_mps, windy.calm, windy.random
+    ((1.0, 0.0, 0.0), False, False)
+    >>> Disturbance(latency_s=2)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: disturbance.latency_s: must be ≤ 1 s, got 2
+    """
 
     wind_mps: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="m/s", kind="vec3", doc="constant wind in W",
                                                 label="wind")
@@ -158,11 +265,61 @@ class Disturbance:
                                                    or self.noise_rate_rps)
 
     def with_(self, **changes) -> Disturbance:
+        """A copy with fields replaced (each checked again).
+
+        Parameters
+        ----------
+        **changes
+            Fields of `Disturbance` and their new values.
+
+        Returns
+        -------
+        Disturbance
+            The new record.
+
+        Raises
+        ------
+        ValueError
+            A `FieldError` naming a refused field.
+
+        Examples
+        --------
+        >>> from quadsim.model.disturbance import Disturbance
+        >>> Disturbance.preset("indoor").with_(latency_s=0.0).latency_s
+        0.0
+        """
         return replace(self, **changes)
 
     @staticmethod
     def preset(name: str) -> Disturbance:
-        """A named world (PRESETS; each value's source is in the README)."""
+        """A named world (PRESETS; each value's source is in the README).
+
+        Parameters
+        ----------
+        name : {'calm', 'indoor', 'outdoor-light', 'outdoor-moderate'}
+            The preset's name.
+
+        Returns
+        -------
+        Disturbance
+            The preset's record.
+
+        Raises
+        ------
+        ValueError
+            For an unknown name, listing the choices.
+
+        Examples
+        --------
+        >>> from quadsim.model.disturbance import Disturbance
+        >>> d = Disturbance.preset("outdoor-light")
+        >>> d.turbulence.severity, d.latency_s
+        ('light', 0.02)
+        >>> Disturbance.preset("storm")
+        Traceback (most recent call last):
+        ...
+        ValueError: disturbance: unknown 'storm' for the presets; choose from calm, indoor, ...outdoor-moderate
+        """
         return PRESETS.entry(name)
 
 

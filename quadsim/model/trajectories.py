@@ -132,7 +132,26 @@ class Trajectory:
         return float(self.evaluate(np.zeros(1)).yaw_rad[0])
 
     def evaluate(self, t_s) -> FlatOutputs:
-        """Flat outputs at times t_s (N,) [s] (a scalar gives N = 1)."""
+        """Flat outputs at times t_s (N,) [s] (a scalar gives N = 1).
+
+        Parameters
+        ----------
+        t_s : float or (N,) array_like
+            Times [s]; beyond the duration the reference holds its end.
+
+        Returns
+        -------
+        FlatOutputs
+            pos_m, vel_mps, acc_mps2, jerk_mps3, snap_mps4 (N, 3) in W; yaw_rad, yaw_rate_radps,
+            yaw_acc_radps2 (N,).
+
+        Examples
+        --------
+        >>> from quadsim.model.trajectories import CircleHelix
+        >>> out = CircleHelix().evaluate([0.0, 4.0])
+        >>> out.pos_m.shape, [round(float(x), 4) for x in out.pos_m[1]]
+        ((2, 3), [-1.0, 0.0, 0.25])
+        """
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         pos, vel, acc, jerk, snap = self._flat(t)
         if self.yaw_mode == "velocity":
@@ -201,7 +220,40 @@ TRAJECTORIES: Registry[type[Trajectory]] = Registry("trajectory")
 @TRAJECTORIES.named()
 @dataclass(frozen=True)
 class CircleHelix(Trajectory):
-    """x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5)."""
+    """A circular helix, rest to rest (registered as 'circle').
+
+    x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5).
+
+    Attributes
+    ----------
+    radius_m : float, default 1.0
+        r, the circle's radius [m] (> 0).
+    height_m : float, default 0.5
+        h, the climb over the whole helix [m].
+    duration_s : float, default 8.0
+        T [s] (> 0).
+    turns : float, default 1.0
+        Turns round the circle.
+    yaw_rad : float, default 0.0
+        Constant yaw [rad] (with yaw_mode 'velocity': the offset from the heading).
+    yaw_mode : {'constant', 'velocity'}, default 'constant'
+        Hold yaw_rad, or yaw along the horizontal velocity (`Trajectory.evaluate`).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming trajectory.<field> for a refused parameter.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import CircleHelix
+    >>> CircleHelix().start_m, CircleHelix(radius_m=1.5).end_m
+    ((1.0, 0.0, 0.0), (1.5, 0.0, 0.5))
+    >>> CircleHelix(radius_m=-1)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: trajectory.radius_m: must be > 0, got -1.0
+    """
 
     radius_m: float = param(1.0, unit="m", lo=0.1, hi=3.0, label="radius", check="positive")
     height_m: float = param(0.5, unit="m", lo=-2.0, hi=3.0, label="climb")
@@ -236,9 +288,36 @@ class CircleHelix(Trajectory):
 @TRAJECTORIES.named()
 @dataclass(frozen=True)
 class DiamondHelix(Trajectory):
-    """x = length·s5(t/T); (y, z) round the diamond (0,0) → (a,a) → (0,2a) → (-a,a) → (0,0) in
+    """The report's diamond helix (registered as 'diamond').
+
+    x = length·s5(t/T); (y, z) round the diamond (0,0) → (a,a) → (0,2a) → (-a,a) → (0,0) in
     four equal legs, each a rest-to-rest quintic s from 0 to a (docs/architecture.md §1.5; a = √2
-    by default). The quintic's jerk does not vanish at the corners: the jerk jumps there."""
+    by default). The quintic's jerk does not vanish at the corners: the jerk jumps there.
+
+    Attributes
+    ----------
+    length_m : float, default 1.0
+        The advance along x over the whole path [m].
+    corner_m : float, default √2
+        a, the diamond's half-diagonal [m] (> 0).
+    duration_s : float, default 8.0
+        T [s] (> 0), four equal legs.
+    yaw_rad : float, default 0.0
+        Constant yaw [rad] (with yaw_mode 'velocity': the offset from the heading).
+    yaw_mode : {'constant', 'velocity'}, default 'constant'
+        Hold yaw_rad, or yaw along the horizontal velocity (`Trajectory.evaluate`).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming trajectory.<field> for a refused parameter.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import DiamondHelix
+    >>> DiamondHelix().start_m, DiamondHelix().end_m
+    ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    """
 
     length_m: float = param(1.0, unit="m", lo=-3.0, hi=3.0, label="length")
     corner_m: float = param(math.sqrt(2.0), unit="m", lo=0.2, hi=3.0, label="corner", check="positive")
@@ -278,9 +357,40 @@ class DiamondHelix(Trajectory):
 @TRAJECTORIES.named()
 @dataclass(frozen=True)
 class FigureEight(Trajectory):
-    """A lemniscate of Gerono at constant height: x = a·sin θ, y = (a/2)·sin 2θ, z = height_m, with
+    """A figure-8 at constant height (registered as 'figure8').
+
+    A lemniscate of Gerono: x = a·sin θ, y = (a/2)·sin 2θ, z = height_m, with
     θ = 2π·laps·s7(t/T), T = laps·period_s: rest to rest, one lap per period_s on average; size_m = a
-    is the half-width (the figure is 2a long and a wide)."""
+    is the half-width (the figure is 2a long and a wide). It ends where it starts: the goal test
+    starts at T.
+
+    Attributes
+    ----------
+    size_m : float, default 1.0
+        a, the half-width [m] (> 0).
+    height_m : float, default 1.0
+        The constant height z [m].
+    period_s : float, default 6.0
+        The average time of one lap [s] (> 0).
+    laps : float, default 1.0
+        Laps flown (> 0); the duration is laps·period_s.
+    yaw_rad : float, default 0.0
+        Constant yaw [rad] (with yaw_mode 'velocity': the offset from the heading).
+    yaw_mode : {'constant', 'velocity'}, default 'constant'
+        Hold yaw_rad, or yaw along the horizontal velocity (`Trajectory.evaluate`).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming trajectory.<field> for a refused parameter.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import FigureEight
+    >>> f = FigureEight(laps=2)
+    >>> f.duration_s, f.end_m
+    (12.0, (0.0, 0.0, 1.0))
+    """
 
     size_m: float = param(1.0, unit="m", lo=0.2, hi=3.0, label="half-width", check="positive")
     height_m: float = param(1.0, unit="m", lo=0.0, hi=3.0, label="height")
@@ -320,11 +430,42 @@ class FigureEight(Trajectory):
 @TRAJECTORIES.named()
 @dataclass(frozen=True)
 class MinimumSnap(Trajectory):
-    """Minimum-snap path through waypoints (k, 3) [m]: 7th-order polynomial pieces, continuous to
-    snap, passing waypoint i at its knot time (quadsim.model.minsnap). Segment times are allocated by
-    distance from a total duration_s, or from an average speed_mps when that is given (it then
-    overrides duration_s). The ends have the given velocities [m/s] (rest to rest by default)
-    with zero acceleration and jerk."""
+    """Minimum-snap path through waypoints (registered as 'minsnap').
+
+    7th-order polynomial pieces, continuous to snap, passing waypoint i at its knot time
+    (quadsim.model.minsnap). Segment times are allocated by distance from a total duration_s, or
+    from an average speed_mps when that is given (it then overrides duration_s). The ends have the
+    given velocities [m/s] (rest to rest by default) with zero acceleration and jerk.
+
+    Attributes
+    ----------
+    waypoints : (k, 3) points
+        The points passed, in order [m].
+    duration_s : float, default 8.0
+        Total duration [s] (> 0); replaced by the allocated total when speed_mps is given.
+    speed_mps : float or None, default None
+        Average speed [m/s] (> 0) that sets the duration instead (None: use duration_s).
+    start_velocity_mps, end_velocity_mps : (3,) float, default (0.0, 0.0, 0.0)
+        Velocities at the ends [m/s].
+    yaw_rad : float, default 0.0
+        Constant yaw [rad] (with yaw_mode 'velocity': the offset from the heading).
+    yaw_mode : {'constant', 'velocity'}, default 'constant'
+        Hold yaw_rad, or yaw along the horizontal velocity (`Trajectory.evaluate`).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming trajectory.<field> for a refused parameter or waypoint list.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import MinimumSnap
+    >>> m = MinimumSnap()
+    >>> [round(float(t), 3) for t in m.knot_times_s], m.end_m
+    ([0.0, 2.667, 5.333, 8.0], (-1.0, 0.5, 0.5))
+    >>> round(MinimumSnap(speed_mps=0.5).duration_s, 3)
+    7.348
+    """
 
     waypoints: tuple = param(((0.0, 0.0, 0.0), (1.0, 0.5, 0.5), (0.0, 1.0, 1.0), (-1.0, 0.5, 0.5)), unit="m",
                              label="waypoints", kind="points")
@@ -373,7 +514,28 @@ class MinimumSnap(Trajectory):
 @TRAJECTORIES.named()
 @dataclass(frozen=True)
 class Hover(Trajectory):
-    """Hold position_m (3,) [m]; the goal test starts after duration_s."""
+    """Hold a point (registered as 'hover'); the goal test starts after duration_s.
+
+    Attributes
+    ----------
+    position_m : (3,) float, default (0.0, 0.0, 1.0)
+        The point held [m] in W.
+    duration_s : float, default 5.0
+        When the goal test starts [s] (> 0).
+    yaw_rad : float, default 0.0
+        Constant yaw [rad].
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming trajectory.<field> for a refused parameter.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import Hover
+    >>> Hover().end_m, Hover().goal_check_from_s
+    ((0.0, 0.0, 1.0), 5.0)
+    """
 
     position_m: tuple = param((0.0, 0.0, 1.0), unit="m", label="position", kind="vec3")
     duration_s: float = param(5.0, unit="s", lo=1.0, hi=30.0, label="duration", check="positive")
@@ -398,10 +560,46 @@ class Hover(Trajectory):
 @TRAJECTORIES.named()
 @dataclass(frozen=True)
 class Step(Trajectory):
-    """Reference jumps from from_m to to_m (3,) [m] at step_time_s, and the yaw from yaw_rad to
+    """A step reference (registered as 'step'); `along` builds a one-axis step test.
+
+    Reference jumps from from_m to to_m (3,) [m] at step_time_s, and the yaw from yaw_rad to
     yaw_to_rad (None: no yaw step); velocity and higher derivatives zero. The goal test starts at
     duration_s: a step test records the whole response (rise, overshoot, settling), then ends once
-    the vehicle is at rest on the goal."""
+    the vehicle is at rest on the goal.
+
+    Attributes
+    ----------
+    from_m : (3,) float, default (0.0, 0.0, 0.0)
+        The reference before the step [m] in W.
+    to_m : (3,) float, default (1.0, 0.0, 0.5)
+        The reference from the step on [m] in W.
+    step_time_s : float, default 1.0
+        When the reference jumps [s] (≥ 0, at most duration_s).
+    duration_s : float, default 5.0
+        When the goal test starts [s] (> 0).
+    yaw_rad : float, default 0.0
+        The yaw before the step [rad].
+    yaw_to_rad : float or None, default None
+        The yaw from the step on [rad] (None: no yaw step).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming trajectory.<field> for a refused parameter, or a step_time_s
+        beyond duration_s.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import Step
+    >>> Step().evaluate([0.5, 1.0]).pos_m.tolist()
+    [[0.0, 0.0, 0.0], [1.0, 0.0, 0.5]]
+    >>> Step.along("z", 0.5).step_axis, Step().step_axis
+    (('z', 0.5), ('', 0.0))
+    >>> Step(step_time_s=6)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: trajectory.step_time_s: must not exceed trajectory.duration_s
+    """
 
     from_m: tuple = param((0.0, 0.0, 0.0), unit="m", label="from", kind="vec3")
     to_m: tuple = param((1.0, 0.0, 0.5), unit="m", label="to", kind="vec3")
@@ -462,7 +660,36 @@ class Step(Trajectory):
 
 
 def make_trajectory(name: str, **params) -> Trajectory:
-    """Trajectory by name (TRAJECTORIES: circle, diamond, figure8, minsnap, hover, step) with keyword parameters."""
+    """Trajectory by name (TRAJECTORIES: circle, diamond, figure8, minsnap, hover, step) with keyword parameters.
+
+    Parameters
+    ----------
+    name : str
+        A registered trajectory: circle, diamond, figure8, minsnap, hover, step.
+    **params
+        The trajectory class's parameters (its fields), e.g. radius_m=1.5.
+
+    Returns
+    -------
+    Trajectory
+        The trajectory.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (listing the choices); a `FieldError` naming trajectory for an
+        unknown parameter, or trajectory.<field> for a refused value.
+
+    Examples
+    --------
+    >>> from quadsim.model.trajectories import make_trajectory
+    >>> make_trajectory("circle", radius_m=1.5).end_m
+    (1.5, 0.0, 0.5)
+    >>> make_trajectory("spiral")
+    Traceback (most recent call last):
+    ...
+    ValueError: trajectory: unknown 'spiral'; choose from circle, diamond, figure8, minsnap, hover, step
+    """
     cls = TRAJECTORIES.entry(name)
     try:
         return cls(**params)

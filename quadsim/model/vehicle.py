@@ -44,21 +44,56 @@ from quadsim.model.fields import spec
 
 @dataclass(frozen=True)
 class Vehicle:
-    """Rigid-body quadrotor.
+    """Rigid-body quadrotor: the plant's mass, inertia, rotors, limits, drag and motors.
 
-    mass_kg: total mass m [kg]. gravity_mps2: g [m/s²].
-    inertia_kgm2: (3,) principal inertia diag(Ixx, Iyy, Izz) about the body axes [kg·m²].
-    arm_length_m: L, centre of mass to each rotor axis [m].
-    k_f: thrust coefficient kF [N/rpm²]; k_m: yaw-moment coefficient kM [N·m/rpm²].
-    thrust_min_frac / thrust_max_frac: per-rotor thrust limits as fractions of m·g/4
-        (course simulator: 0.05 and 2.5).
-    drag_Nspm: (3,) linear drag coefficients along b1, b2, b3 [N·s/m]; force f_w = -R·D·Rᵀ·v_w.
-    motor_lag_per_s: first-order motor lag gain k [1/s] in ω̇ = k(ω_des - ω); None = ideal motors.
-    yaw_through_rotors: True (default) = all four inputs are allocated to the rotors and limited by
-        their thrust bounds; False = the course simulator's shortcut, where the yaw moment M3 is
-        passed through unclamped. Both give identical PD runs of the report (no rotor saturates);
-        the report's LQR (yaw gain ~1e4 N·m/rad) diverges within 5 ms under the shortcut at any
-        practical fixed rate, hence the default (README, "Departures").
+    Immutable and hashable; every field is checked on construction. The defaults are the course
+    simulator's Crazyflie 2.0 (`crazyflie`).
+
+    Attributes
+    ----------
+    mass_kg : float, default 0.030
+        Total mass m [kg].
+    gravity_mps2 : float, default 9.81
+        Gravity g [m/s²].
+    inertia_kgm2 : (3,) float, default (1.43e-5, 1.43e-5, 2.89e-5)
+        Principal inertia diag(Ixx, Iyy, Izz) about the body axes [kg·m²].
+    arm_length_m : float, default 0.046
+        L, centre of mass to each rotor axis [m].
+    k_f : float, default 6.11e-8
+        Thrust coefficient kF [N/rpm²]: F_i = kF·ω_i².
+    k_m : float, default 1.5e-9
+        Yaw-moment coefficient kM [N·m/rpm²]: M_i = ±kM·ω_i².
+    thrust_min_frac, thrust_max_frac : float, default 0.05 and 2.5
+        Per-rotor thrust limits as fractions of m·g/4 (course simulator: 0.05 and 2.5).
+    drag_Nspm : (3,) float, default (0.05, 0.05, 0.0)
+        Linear drag coefficients along b1, b2, b3 [N·s/m]; force f_w = -R·D·Rᵀ·v_w.
+    motor_lag_per_s : float or None, default None
+        First-order motor lag gain k [1/s] in ω̇ = k(ω_des - ω); None = ideal motors.
+    yaw_through_rotors : bool, default True
+        True (default) = all four inputs are allocated to the rotors and limited by their thrust
+        bounds; False = the course simulator's shortcut, where the yaw moment M3 is passed through
+        unclamped. Both give identical PD runs of the report (no rotor saturates); the report's
+        LQR (yaw gain ~1e4 N·m/rad) diverges within 5 ms under the shortcut at any practical
+        fixed rate, hence the default (README, "Departures").
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming the field (vehicle.<field>): a non-finite or non-positive mass,
+        inertia, arm length, kF or kM or motor lag, a negative gravity, thrust fraction or drag,
+        a vector that is not 3 numbers, or thrust_max_frac not above thrust_min_frac.
+
+    Examples
+    --------
+    >>> from quadsim.model.vehicle import Vehicle
+    >>> Vehicle().hover_thrust_N
+    0.2943
+    >>> Vehicle(mass_kg=0.032).mass_kg, Vehicle().yaw_through_rotors
+    (0.032, True)
+    >>> Vehicle(thrust_min_frac=3.0)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: vehicle.thrust_max_frac: must exceed vehicle.thrust_min_frac
     """
 
     mass_kg: float = spec(0.030, unit="kg", doc="total mass m")
@@ -96,9 +131,44 @@ class Vehicle:
 
     def with_errors(self, *, mass_pct: float = 0.0, inertia_pct: float = 0.0, k_f_pct: float = 0.0,
                     arm_pct: float = 0.0) -> Vehicle:
-        """This vehicle with relative parameter errors [%]: mass (1 + mass_pct/100)·m, and likewise
-        each inertia, kF (kM scales with it: the rotors' kM/kF stays) and the arm length. Used as
-        the plant of a scenario whose model is this vehicle (`--mass-error PCT`, ...)."""
+        """This vehicle with relative parameter errors [%].
+
+        Mass (1 + mass_pct/100)·m, and likewise each inertia, kF (kM scales with it: the rotors'
+        kM/kF stays) and the arm length. Used as the plant of a scenario whose model is this
+        vehicle (`--mass-error PCT`, ...).
+
+        Parameters
+        ----------
+        mass_pct : float, default 0.0
+            Relative error of the mass m [%].
+        inertia_pct : float, default 0.0
+            Relative error of each principal inertia Ixx, Iyy, Izz [%].
+        k_f_pct : float, default 0.0
+            Relative error of kF, and of kM with it [%].
+        arm_pct : float, default 0.0
+            Relative error of the arm length L [%].
+
+        Returns
+        -------
+        Vehicle
+            A new vehicle; the other fields are this one's.
+
+        Raises
+        ------
+        ValueError
+            A `FieldError` naming errors.<name> for a non-finite error or one of -100 % or less.
+
+        Examples
+        --------
+        >>> from quadsim.model.vehicle import Vehicle
+        >>> plant = Vehicle().with_errors(mass_pct=10, k_f_pct=-5)
+        >>> round(plant.mass_kg, 4), round(plant.k_m / plant.k_f, 5) == round(Vehicle().k_m / Vehicle().k_f, 5)
+        (0.033, True)
+        >>> Vehicle().with_errors(mass_pct=-100)
+        Traceback (most recent call last):
+        ...
+        quadsim.model._validate.FieldError: errors.mass_pct: must be > -100 %, got -100
+        """
         from dataclasses import replace
 
         scale = {}
@@ -117,12 +187,36 @@ class Vehicle:
 
     @property
     def hover_thrust_N(self) -> float:
-        """Total thrust m·g [N] that holds hover."""
+        """Total thrust m·g [N] that holds hover.
+
+        Returns
+        -------
+        float
+            m·g [N].
+
+        Examples
+        --------
+        >>> from quadsim.model.vehicle import Vehicle
+        >>> Vehicle().hover_thrust_N
+        0.2943
+        """
         return self.mass_kg * self.gravity_mps2
 
     @property
     def rotor_thrust_limits_N(self) -> tuple[float, float]:
-        """(min, max) thrust of one rotor [N]."""
+        """(min, max) thrust of one rotor [N].
+
+        Returns
+        -------
+        tuple of float
+            (thrust_min_frac, thrust_max_frac) times m·g/4 [N].
+
+        Examples
+        --------
+        >>> from quadsim.model.vehicle import Vehicle
+        >>> round(Vehicle().rotor_thrust_limits_N[1], 4)
+        0.1839
+        """
         quarter = self.hover_thrust_N / 4.0
         return self.thrust_min_frac * quarter, self.thrust_max_frac * quarter
 
@@ -150,5 +244,27 @@ class Vehicle:
 
 
 def crazyflie(**overrides) -> Vehicle:
-    """The course simulator's Crazyflie 2.0 model (docs/architecture.md §1.1); keyword overrides allowed."""
+    """The course simulator's Crazyflie 2.0 model (docs/architecture.md §1.1); keyword overrides allowed.
+
+    Parameters
+    ----------
+    **overrides
+        Any `Vehicle` field, e.g. mass_kg=0.032 [kg].
+
+    Returns
+    -------
+    Vehicle
+        `Vehicle()` with the overrides.
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming a refused field (see `Vehicle`).
+
+    Examples
+    --------
+    >>> from quadsim.model.vehicle import Vehicle, crazyflie
+    >>> crazyflie() == Vehicle(), crazyflie(mass_kg=0.032).mass_kg
+    (True, 0.032)
+    """
     return Vehicle(**overrides)

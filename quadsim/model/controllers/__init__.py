@@ -38,7 +38,36 @@ register(ControllerSpec("se3", "Geometric SE(3) (Lee 2010)", SE3Gains, tuple(se3
 
 
 def default_gains(name: str, preset: str | None = None):
-    """Gains record of controller `name` (REGISTRY) for `preset` (None: the controller's default)."""
+    """Gains record of controller `name` (REGISTRY) for `preset` (None: the controller's default).
+
+    Parameters
+    ----------
+    name : str
+        A registered controller: 'pd', 'lqr', 'se3'.
+    preset : str or None, default None
+        One of the controller's presets (None: its first, the default).
+
+    Returns
+    -------
+    PDGains, LQRGains or SE3Gains
+        The preset's gains record.
+
+    Raises
+    ------
+    ValueError
+        For an unknown controller (listing the choices), or a `FieldError` naming preset for a
+        preset the controller does not have.
+
+    Examples
+    --------
+    >>> from quadsim.model.controllers import default_gains
+    >>> type(default_gains("lqr", "tuned")).__name__, default_gains("pd").kp_pos
+    ('LQRGains', (6.19, 9.0, 18.5))
+    >>> default_gains("pd", "fast")
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: preset: unknown 'fast' for pd; choose report, tuned
+    """
     spec = spec_of(name)
     if preset is not None and preset not in spec.presets:
         raise FieldError("preset", f"unknown {preset!r} for {name}; choose {', '.join(spec.presets)}")

@@ -121,10 +121,40 @@ def _design(gains: LQRGains, vehicle: Vehicle, yaw_rad: float) -> LQRDesign:
 
 @dataclass(frozen=True)
 class LQRGains:
-    """q_diag (12,) state weights for (x, y, z [1/m²], ẋ, ẏ, ż [s²/m²], φ, θ, ψ [1/rad²],
-    p, q, r [s²/rad²]); r_diag (4,) input weights in `input_units`; feedforward: add the
-    trajectory's acceleration (thrust and tilt) to the law. Defaults: report Table 2, whose Q tail
-    is cut off in the report after "10, 1": we use 10 for each of the last three."""
+    """Weights of the LQR at hover (report §2.2); `design` turns them into the gain matrix K.
+
+    Defaults: report Table 2, whose Q tail is cut off in the report after "10, 1": we use 10 for
+    each of the last three.
+
+    Attributes
+    ----------
+    q_diag : (12,) float, default report Table 2
+        State weights for (x, y, z [1/m²], ẋ, ẏ, ż [s²/m²], φ, θ, ψ [1/rad²], p, q, r [s²/rad²]);
+        each ≥ 0.
+    r_diag : (4,) float, default (1e-05, 1e-05, 1e-05, 1e-05)
+        Input weights of (F, M1, M2, M3) in `input_units`; each > 0.
+    input_units : {'physical', 'acceleration'}, default 'physical'
+        physical: R weighs N, N·m (report); acceleration: R weighs m/s², rad/s² (module docstring).
+    feedforward : bool, default False
+        Add the trajectory's acceleration (thrust and tilt) to the law.
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming gains.lqr.<field>: a weight vector of the wrong length or sign,
+        an unknown input_units, a feedforward that is not a bool.
+
+    Examples
+    --------
+    >>> from quadsim.model.controllers import LQRGains
+    >>> g = LQRGains.preset("tuned")
+    >>> g.input_units, g.feedforward, LQRGains().input_units
+    ('acceleration', True, 'physical')
+    >>> LQRGains(input_units="si")
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: gains.lqr.input_units: 'si' is not one of physical, acceleration
+    """
 
     q_diag: tuple = gain(REPORT_Q, unit="", lo=1e-3, hi=1e6, scale="log",
                          labels=("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r"),
@@ -149,8 +179,32 @@ class LQRGains:
 
     @classmethod
     def preset(cls, name: str = "report") -> LQRGains:
-        """'report': Table 2 in physical units, no feedforward. 'tuned': acceleration units with
-        feedforward, tuned to beat the PD preset on both helices (README)."""
+        """A preset by name.
+
+        'report': Table 2 in physical units, no feedforward. 'tuned': acceleration units with
+        feedforward, tuned to beat the PD preset on both helices (README).
+
+        Parameters
+        ----------
+        name : {'report', 'tuned'}, default 'report'
+            The preset's name.
+
+        Returns
+        -------
+        LQRGains
+            The preset's weights.
+
+        Raises
+        ------
+        ValueError
+            For an unknown name, listing the choices.
+
+        Examples
+        --------
+        >>> from quadsim.model.controllers import LQRGains
+        >>> LQRGains.preset() == LQRGains(), LQRGains.preset("tuned").r_diag[0]
+        (True, 1.0)
+        """
         return PRESETS.entry(name)
 
     def input_scale(self, vehicle: Vehicle) -> np.ndarray:
@@ -160,7 +214,35 @@ class LQRGains:
         return np.array([vehicle.mass_kg, *vehicle.inertia_kgm2])
 
     def design(self, vehicle: Vehicle, yaw_rad: float = 0.0) -> LQRDesign:
-        """LQR design on A(yaw_rad), B of `vehicle` (cached: gains, vehicle and yaw are immutable)."""
+        """LQR design on A(yaw_rad), B of `vehicle` (cached: gains, vehicle and yaw are immutable).
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The model the design linearises at hover.
+        yaw_rad : float, default 0.0
+            The hover yaw ψ of the linearisation [rad].
+
+        Returns
+        -------
+        LQRDesign
+            K (4, 12) in physical units (u = K·(q_des - q)), the Riccati solution S, the
+            closed-loop eigenvalues (12,), the model A, B and the yaw; read-only arrays.
+
+        Raises
+        ------
+        ValueError
+            A `FieldError` naming gains.lqr when the Riccati equation has no solution for these
+            weights.
+
+        Examples
+        --------
+        >>> from quadsim.model.controllers import LQRGains
+        >>> from quadsim.model.vehicle import Vehicle
+        >>> d = LQRGains.preset("tuned").design(Vehicle())
+        >>> d.K.shape, bool((d.eigenvalues.real < 0).all())
+        ((4, 12), True)
+        """
         return _design(self, vehicle, float(yaw_rad))
 
     def packed(self, vehicle: Vehicle, *, design_yaw_rad: float = 0.0) -> np.ndarray:

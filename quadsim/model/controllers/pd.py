@@ -17,9 +17,36 @@ _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
 
 @dataclass(frozen=True)
 class PDGains:
-    """kp_pos (3,) [1/s²] and kd_pos (3,) [1/s] for x, y, z (world); kp_att (3,) [1/s²] and
-    kd_att (3,) [1/s] for roll, pitch, yaw (the attitude law multiplies by the inertia I).
-    Defaults: report Table 1."""
+    """Gains of the cascaded PD controller (report §2.1); defaults: report Table 1.
+
+    The attitude law multiplies the attitude gains by the inertia I.
+
+    Attributes
+    ----------
+    kp_pos : (3,) float, default (6.19, 9.0, 18.5)
+        Position gains for x, y, z (world) [1/s²].
+    kd_pos : (3,) float, default (6.9, 7.0, 22.0)
+        Velocity gains for x, y, z (world) [1/s].
+    kp_att : (3,) float, default (1000.0, 1000.0, 300.0)
+        Attitude gains for roll, pitch, yaw [1/s²] (times I).
+    kd_att : (3,) float, default (80.0, 80.0, 60.0)
+        Body-rate gains for roll, pitch, yaw [1/s] (times I).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming gains.pd.<field> for a vector that is not 3 finite numbers ≥ 0.
+
+    Examples
+    --------
+    >>> from quadsim.model.controllers import PDGains
+    >>> PDGains().kp_pos, PDGains.preset("tuned") == PDGains()
+    ((6.19, 9.0, 18.5), True)
+    >>> PDGains(kp_pos=(1, 2))
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: gains.pd.kp_pos: expected 3 numbers, got 2
+    """
 
     kp_pos: tuple = gain((6.19, 9.0, 18.5), unit="1/s²", hi=60.0, labels=_XYZ)
     kd_pos: tuple = gain((6.9, 7.0, 22.0), unit="1/s", hi=40.0, labels=_XYZ)
@@ -37,7 +64,29 @@ class PDGains:
     @classmethod
     def preset(cls, name: str = "report") -> PDGains:
         """A preset by name (PRESETS: 'report', Table 1; 'tuned', the same: Table 1 is already the
-        report's tuned set)."""
+        report's tuned set).
+
+        Parameters
+        ----------
+        name : {'report', 'tuned'}, default 'report'
+            The preset's name.
+
+        Returns
+        -------
+        PDGains
+            The preset's gains.
+
+        Raises
+        ------
+        ValueError
+            For an unknown name, listing the choices.
+
+        Examples
+        --------
+        >>> from quadsim.model.controllers import PDGains
+        >>> PDGains.preset().kd_att
+        (80.0, 80.0, 60.0)
+        """
         return PRESETS.entry(name)
 
     def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:

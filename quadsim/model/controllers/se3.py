@@ -22,11 +22,42 @@ _FIELDS = ("kx", "kv", "kr", "kw")
 
 @dataclass(frozen=True)
 class SE3Gains:
-    """kx (3,) [1/s²] and kv (3,) [1/s]: position and velocity gains per world axis, normalised by
-    the mass (F = m(−kx∘e_x − kv∘e_v + g e3 + ẍ_d)); kr (3,) [1/s²] and kw (3,) [1/s]: attitude
-    and body-rate gains per body axis, normalised by the inertia (M = J∘(−kr∘e_R − kw∘e_Ω) + …);
-    feedforward: desired body rates and angular accelerations from the reference's jerk and snap;
-    drag_compensation: cancel the model's body drag at the reference velocity (se3_law)."""
+    """Gains of the geometric SE(3) tracking controller (Lee, Leok & McClamroch 2010).
+
+    The position gains are normalised by the mass (F = m(−kx∘e_x − kv∘e_v + g e3 + ẍ_d)), the
+    attitude gains by the inertia (M = J∘(−kr∘e_R − kw∘e_Ω) + …).
+
+    Attributes
+    ----------
+    kx : (3,) float, default (16.0, 16.0, 16.0)
+        Position gains per world axis x, y, z [1/s²].
+    kv : (3,) float, default (8.0, 8.0, 8.0)
+        Velocity gains per world axis x, y, z [1/s].
+    kr : (3,) float, default (400.0, 400.0, 100.0)
+        Attitude gains per body axis roll, pitch, yaw [1/s²].
+    kw : (3,) float, default (40.0, 40.0, 20.0)
+        Body-rate gains per body axis roll, pitch, yaw [1/s].
+    feedforward : bool, default True
+        Desired body rates and angular accelerations (Ω_d, Ω̇_d) from the reference's jerk and snap.
+    drag_compensation : bool, default True
+        Cancel the model's body drag at the reference velocity (se3_law).
+
+    Raises
+    ------
+    ValueError
+        A `FieldError` naming gains.se3.<field>: a vector that is not 3 finite numbers ≥ 0, a
+        flag that is not a bool.
+
+    Examples
+    --------
+    >>> from quadsim.model.controllers import SE3Gains
+    >>> SE3Gains.preset().kr, SE3Gains().feedforward
+    ((400.0, 400.0, 100.0), True)
+    >>> SE3Gains(feedforward=1)
+    Traceback (most recent call last):
+    ...
+    quadsim.model._validate.FieldError: gains.se3.feedforward: expected true or false, got 1
+    """
 
     kx: tuple = gain((16.0, 16.0, 16.0), unit="1/s²", lo=0.0, hi=60.0, labels=_XYZ)
     kv: tuple = gain((8.0, 8.0, 8.0), unit="1/s", lo=0.0, hi=30.0, labels=_XYZ)
@@ -47,7 +78,29 @@ class SE3Gains:
 
     @classmethod
     def preset(cls, name: str = "crazyflie") -> SE3Gains:
-        """A preset by name (PRESETS: 'crazyflie')."""
+        """A preset by name (PRESETS: 'crazyflie').
+
+        Parameters
+        ----------
+        name : {'crazyflie'}, default 'crazyflie'
+            The preset's name.
+
+        Returns
+        -------
+        SE3Gains
+            The preset's gains.
+
+        Raises
+        ------
+        ValueError
+            For an unknown name, listing the choices.
+
+        Examples
+        --------
+        >>> from quadsim.model.controllers import SE3Gains
+        >>> SE3Gains.preset("crazyflie") == SE3Gains()
+        True
+        """
         return PRESETS.entry(name)
 
     def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
