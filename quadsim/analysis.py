@@ -130,10 +130,35 @@ def _scalar(L: LoopFn) -> Callable[[float], complex]:
 
 def margins(L: LoopFn, w: np.ndarray | None = None, *, Lw: np.ndarray | None = None,
             at: Callable[[float], complex] | None = None) -> dict:
-    """Stability margins of the loop L (a function of complex s, vectorised; negative feedback
-    1 + L): {"gm_db", "gm_low_db", "pm_deg", "wc_rps", "wpc_rps", "dm_s"} (conventions: module
-    docstring). w: the frequency grid [rad/s] (default `frequency_grid(L)`); Lw: L(jw) if known;
-    at: ω -> L(jω) for one frequency (default: through L), for the root finder."""
+    """Stability margins of the loop L (a function of complex s, vectorised; negative feedback 1 + L).
+
+    Conventions: module docstring.
+
+    Parameters
+    ----------
+    L : callable
+        s (complex array) -> L(s), vectorised.
+    w : (N,) array_like or None, default None
+        The frequency grid [rad/s] (None: `frequency_grid(L)`).
+    Lw : (N,) complex array or None, default None
+        L(jw) on the grid, if known.
+    at : callable or None, default None
+        ω -> L(jω) for one frequency (None: through L), for the root finder.
+
+    Returns
+    -------
+    dict
+        {"gm_db", "gm_low_db", "pm_deg", "wc_rps", "wpc_rps", "dm_s"}: gain margin [dB] (and the
+        lower one), phase margin [deg], gain and phase crossover frequencies [rad/s], delay
+        margin [s]; inf / nan where a crossover does not exist.
+
+    Examples
+    --------
+    >>> from quadsim.analysis import margins
+    >>> m = margins(lambda s: 10.0 / (s * (s + 1.0)))
+    >>> round(m["pm_deg"], 2), round(m["wc_rps"], 3), round(m["dm_s"], 3), m["gm_db"]
+    (17.96, 3.084, 0.102, inf)
+    """
     if w is None:
         w = frequency_grid(L)
     w = np.asarray(w, dtype=float)
@@ -550,13 +575,37 @@ def _fmt(x: float, scale: float = 1.0, digits: int = 1) -> str:
 
 @dataclass(frozen=True, eq=False)
 class Analysis:
-    """The linear analysis of a scenario at hover (module docstring): loops (name → LoopMargins),
-    poles (complex (n,), sorted by real part) of the delay-free closed loop, K (4, 12) for LQR (None
-    for PD), warnings naming the loop (PM < 30°, GM < 6 dB, a hold and latency delay beyond the
-    delay-free loop's delay margin, a crossover above the grid; an unstable delay-free closed loop),
-    K_law: the linear law u = K_law·(q_des − q) (PD: the linearised cascade), A_cl, B_ref: the
-    delay-free closed loop q̇ = A_cl·q + B_ref·q_des (motor-lag states after the 12), settings: the
-    delays, lag and options used."""
+    """The linear analysis of a scenario at hover (module docstring), as `analyze` returns it.
+
+    Attributes
+    ----------
+    controller : str
+        The controller's registry name ('pd', 'lqr', 'se3').
+    loops : dict
+        Loop name → `LoopMargins` (PD, SE(3): x, y, z, roll, pitch, yaw; LQR: thrust, M1, M2, M3).
+    poles : (n,) complex array
+        Poles of the delay-free closed loop, sorted by real part.
+    K : (4, 12) array or None
+        The LQR gain matrix (None for PD).
+    warnings : tuple of str
+        Each naming the loop: PM < 30°, GM < 6 dB, a hold and latency delay beyond the delay-free
+        loop's delay margin, a crossover above the grid; an unstable delay-free closed loop.
+    K_law : (4, 12) array
+        The linear law u = K_law·(q_des − q) (PD: the linearised cascade).
+    A_cl, B_ref : arrays
+        The delay-free closed loop q̇ = A_cl·q + B_ref·q_des (motor-lag states after the 12).
+    settings : dict
+        The delays, lag and options used (inner_delay_s, outer_delay_s, latency_s [s],
+        motor_tau_s [s], drag, yaw_rad [rad]).
+
+    Examples
+    --------
+    >>> from quadsim.analysis import analyze
+    >>> from quadsim.simulation.simulate import Scenario
+    >>> a = analyze(Scenario())
+    >>> a.controller, round(a.loops["z"].pm_deg, 1), a.warnings, a.K is None
+    ('pd', 87.2, (), True)
+    """
 
     controller: str
     loops: dict
@@ -673,11 +722,38 @@ def depends_on(scenario) -> tuple:
 
 
 def analyze(scenario, *, drag: bool = True) -> Analysis:
-    """The linear analysis of `scenario` at hover (module docstring): the controller's gains
-    (`scenario.gains`, read through its registry entry's `linearised` form), the model the controller
-    believes in (`scenario.design_vehicle`), the plant (`scenario.vehicle`), the loop rates
-    (`scenario.config`) and the measurement latency (`scenario.disturbance.latency_s`).
-    drag: include the plant's linear drag. ValueError for a controller without a linear analysis."""
+    """The linear analysis of `scenario` at hover (module docstring).
+
+    It reads the controller's gains (`scenario.gains`, read through its registry entry's
+    `linearised` form), the model the controller believes in (`scenario.design_vehicle`), the
+    plant (`scenario.vehicle`), the loop rates (`scenario.config`) and the measurement latency
+    (`scenario.disturbance.latency_s`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The flight to analyse (its trajectory only gives the initial yaw).
+    drag : bool, default True
+        Include the plant's linear drag.
+
+    Returns
+    -------
+    Analysis
+        Margins per loop, closed-loop poles, the linear law and warnings.
+
+    Raises
+    ------
+    ValueError
+        For a controller without a linear analysis.
+
+    Examples
+    --------
+    >>> from quadsim.analysis import analyze
+    >>> from quadsim.simulation.simulate import Scenario
+    >>> a = analyze(Scenario())
+    >>> list(a.loops), round(a.loops["z"].pm_deg, 1)
+    (['x', 'y', 'z', 'roll', 'pitch', 'yaw'], 87.2)
+    """
     parts, ctx, name = _parts_of(scenario, None, drag)
     m = _loop_margins(parts)
     loops = {}
@@ -736,11 +812,50 @@ class ErrorMargins:
 def margins_under_errors(scenario, n: int = 200, seed: int = 0, *, mass_error: float = 10.0,
                          inertia_error: float = 10.0, kf_error: float = 5.0, arm_error: float = 0.0,
                          drag: bool = True) -> ErrorMargins:
-    """Margins (with all delays) of `scenario`'s loops over n plants drawn around the scenario's
-    plant: each relative error [%] (the representation of `Vehicle.with_errors` and the CLI's
+    """Margins (with all delays) of `scenario`'s loops over n plants drawn around the scenario's plant.
+
+    Each relative error [%] (the representation of `Vehicle.with_errors` and the CLI's
     --mass-error …) is normal with the given standard deviation [%] (inertia: one draw for all
-    three axes; kM follows kF), clipped to ±90 %; numpy Generator(PCG64(seed)). The controller keeps
-    `scenario.design_vehicle`. Returns per loop the min and 5th percentile of PM, GM and DM."""
+    three axes; kM follows kF), clipped to ±90 %; numpy Generator(PCG64(seed)). The controller
+    keeps `scenario.design_vehicle`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The flight whose loops are analysed (`analyze`).
+    n : int, default 200
+        Number of plants drawn, in [1, 100000].
+    seed : int, default 0
+        Seed of the draws (≥ 0).
+    mass_error, inertia_error, kf_error, arm_error : float, default 10.0, 10.0, 5.0, 0.0
+        Standard deviations of the mass, inertia, kF and arm-length errors [%], in [0, 100].
+    drag : bool, default True
+        Include the plant's linear drag.
+
+    Returns
+    -------
+    ErrorMargins
+        Per loop the min and 5th percentile of PM [deg], GM [dB] and DM [s] (`loops`), the
+        draws' margins and the errors drawn (`errors_pct`, (n, 4)).
+
+    Raises
+    ------
+    ValueError
+        For an n, seed or standard deviation out of range, or a controller without a linear
+        analysis.
+
+    Examples
+    --------
+    >>> from quadsim.analysis import margins_under_errors
+    >>> from quadsim.simulation.simulate import Scenario
+    >>> e = margins_under_errors(Scenario(), n=5)
+    >>> e.errors_pct.shape, round(e.loops["z"]["pm_deg_min"], 1)
+    ((5, 4), 87.2)
+    >>> margins_under_errors(Scenario(), n=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: n: expected an integer in [1, 100000], got 0
+    """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= 100_000:
         raise ValueError(f"n: expected an integer in [1, 100000], got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:

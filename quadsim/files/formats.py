@@ -59,9 +59,28 @@ class GainsFile(NamedTuple):
 
 
 class FileErrors(ValueError):
-    """Every problem found in a gains or scenario file. errors: list[str], each naming its field
-    (e.g. "gains.pd.kp_pos[1]: must be >= 0, got -2.0"); str(): one line, the error itself if there
-    is one, else "N errors: " and the errors joined by "; "."""
+    """Every problem found in a gains or scenario file.
+
+    str(): one line, the error itself if there is one, else "N errors: " and the errors joined
+    by "; ".
+
+    Parameters
+    ----------
+    errors : list of str
+        The problems, each naming its field (e.g. "gains.pd.kp_pos[1]: must be >= 0, got -2.0").
+
+    Attributes
+    ----------
+    errors : list of str
+        The problems, as given (each made a str).
+
+    Examples
+    --------
+    >>> from quadsim.files.formats import FileErrors
+    >>> e = FileErrors(["gains.pd.kp_pos[1]: must be >= 0, got -2.0", "gains.pd.foo: unknown field"])
+    >>> len(e.errors), str(e).split(":")[0], isinstance(e, ValueError)
+    (2, '2 errors', True)
+    """
 
     def __init__(self, errors: list[str]):
         self.errors = [str(e) for e in errors]
@@ -204,10 +223,36 @@ def _unit_note(gains, key: str) -> str:
 
 
 def gains_to_toml(gains, *, trajectory=None, disturbance=None) -> str:
-    """TOML text of a gains record, and of a trajectory and a disturbance if given (their
-    [trajectory] and [disturbance] tables; None values are left out, TOML has no null, and read
-    back as the defaults they are). Floats are written exactly: reading the text back gives equal
-    records."""
+    """TOML text of a gains record, and of a trajectory and a disturbance if given.
+
+    The trajectory and disturbance go into their [trajectory] and [disturbance] tables; None
+    values are left out, TOML has no null, and read back as the defaults they are. Floats are
+    written exactly: reading the text back gives equal records.
+
+    Parameters
+    ----------
+    gains : PDGains, LQRGains or SE3Gains
+        The gains record (its `name` is the file's controller and section).
+    trajectory : Trajectory or None, default None
+        A trajectory to write as [trajectory].
+    disturbance : Disturbance or None, default None
+        A disturbance to write as [disturbance] (a calm one is left out).
+
+    Returns
+    -------
+    str
+        The TOML text, each gains entry commented with its labels and unit.
+
+    Examples
+    --------
+    >>> from quadsim.files.formats import gains_from_toml, gains_to_toml
+    >>> from quadsim.model.controllers import PDGains
+    >>> text = gains_to_toml(PDGains(kp_pos=(7.0, 9.0, 18.5)))
+    >>> print(text.splitlines()[4])
+    kp_pos = [7.0, 9.0, 18.5]  # x, y, z [1/s²]
+    >>> gains_from_toml(text) == PDGains(kp_pos=(7.0, 9.0, 18.5))
+    True
+    """
     lines = ["# quadsim gains file: edit freely; read by `quadsim run --gains` and the app",
              f"controller = {json.dumps(gains.name)}", "", f"[{gains.name}]"]
     for key, val in gains.to_dict().items():
@@ -229,15 +274,76 @@ def gains_to_toml(gains, *, trajectory=None, disturbance=None) -> str:
 
 
 def gains_from_toml(text: str, *, controller: str | None = None):
-    """Gains record from TOML text. `controller` (if given) must match the file's. Every section
-    present is checked, not only the one used; FileErrors lists every problem found."""
+    """Gains record from TOML text.
+
+    Every section present is checked, not only the one used.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text (`gains_to_toml`'s format).
+    controller : str or None, default None
+        If given, the file's controller must be this one.
+
+    Returns
+    -------
+    PDGains, LQRGains or SE3Gains
+        The gains of the file's controller (missing fields: defaults).
+
+    Raises
+    ------
+    FileErrors
+        Listing every problem found (a ValueError), each naming its field.
+
+    Examples
+    --------
+    >>> from quadsim.files.formats import FileErrors, gains_from_toml
+    >>> gains_from_toml('controller = "pd"\\n[pd]\\nkd_pos = [7, 7, 20]\\n').kd_pos
+    (7.0, 7.0, 20.0)
+    >>> try:
+    ...     gains_from_toml('controller = "pd"\\n[pd]\\nkp_pos = [1, -2, 3]\\nfoo = 1\\n')
+    ... except FileErrors as e:
+    ...     print("\\n".join(e.errors))
+    gains.pd.foo: unknown field; expected kp_pos, kd_pos, kp_att, kd_att
+    gains.pd.kp_pos[1]: must be >= 0, got -2.0
+    """
     return gains_file_from_toml(text, controller=controller)[0]
 
 
 def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFile:
-    """GainsFile(gains, disturbance or None, trajectory or None) of a gains TOML file: its gains,
-    its `[disturbance]` table (with optional `[disturbance.gust]` and `[disturbance.turbulence]`)
-    and its `[trajectory]` table, parsed once."""
+    """GainsFile(gains, disturbance or None, trajectory or None) of a gains TOML text.
+
+    Its gains, its `[disturbance]` table (with optional `[disturbance.gust]` and
+    `[disturbance.turbulence]`) and its `[trajectory]` table, parsed once.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text.
+    controller : str or None, default None
+        If given, the file's controller must be this one.
+
+    Returns
+    -------
+    GainsFile
+        (gains, disturbance, trajectory); None for an absent table.
+
+    Raises
+    ------
+    FileErrors
+        Listing every problem found, each naming its field (malformed TOML included).
+
+    Examples
+    --------
+    >>> from quadsim.files.formats import gains_file_from_toml, gains_to_toml
+    >>> from quadsim.model.controllers import LQRGains
+    >>> from quadsim.model.disturbance import Disturbance
+    >>> from quadsim.model.trajectories import Hover
+    >>> text = gains_to_toml(LQRGains.preset("tuned"), trajectory=Hover(), disturbance=Disturbance(wind_mps=(1, 0, 0)))
+    >>> f = gains_file_from_toml(text)
+    >>> type(f.gains).__name__, f.trajectory.name, f.disturbance.wind_mps
+    ('LQRGains', 'hover', (1.0, 0.0, 0.0))
+    """
     try:
         doc = tomllib.loads(text)
     except (ValueError, RecursionError) as exc:  # TOMLDecodeError is a ValueError
@@ -273,7 +379,36 @@ def gains_file_from_toml(text: str, *, controller: str | None = None) -> GainsFi
 
 
 def save_gains(gains, path: str | Path, *, trajectory=None, disturbance=None) -> Path:
-    """Write a gains file (`gains_to_toml`); ValueError naming the output if it cannot be written."""
+    """Write a gains file (`gains_to_toml`).
+
+    Parameters
+    ----------
+    gains : PDGains, LQRGains or SE3Gains
+        The gains record.
+    path : str or Path
+        The file to write (UTF-8).
+    trajectory, disturbance : Trajectory, Disturbance or None, default None
+        Written as the file's [trajectory] and [disturbance] tables if given.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    ValueError
+        Naming the output if it cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from quadsim.files.formats import load_gains, save_gains
+    >>> from quadsim.model.controllers import PDGains
+    >>> path = save_gains(PDGains(), pathlib.Path(tempfile.mkdtemp()) / "pd.toml")
+    >>> path.name, load_gains(path) == PDGains()
+    ('pd.toml', True)
+    """
     path = Path(path)
     try:
         path.write_text(gains_to_toml(gains, trajectory=trajectory, disturbance=disturbance), encoding="utf-8")
@@ -293,11 +428,68 @@ def _read_text(path: str | Path, what: str) -> str:
 
 
 def load_gains(path: str | Path, *, controller: str | None = None):
+    """Gains record of a gains TOML file (`gains_from_toml`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (UTF-8 TOML).
+    controller : str or None, default None
+        If given, the file's controller must be this one.
+
+    Returns
+    -------
+    PDGains, LQRGains or SE3Gains
+        The file's gains.
+
+    Raises
+    ------
+    ValueError
+        Naming gains if the file cannot be read; `FileErrors` listing every problem found.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from quadsim.files.formats import load_gains, save_gains
+    >>> from quadsim.model.controllers import SE3Gains
+    >>> path = save_gains(SE3Gains(), pathlib.Path(tempfile.mkdtemp()) / "se3.toml")
+    >>> load_gains(path, controller="se3") == SE3Gains()
+    True
+    """
     return gains_from_toml(_read_text(path, "gains"), controller=controller)
 
 
 def load_gains_file(path: str | Path, *, controller: str | None = None):
-    """GainsFile(gains, disturbance, trajectory) of a gains TOML file (`gains_file_from_toml`)."""
+    """GainsFile(gains, disturbance, trajectory) of a gains TOML file (`gains_file_from_toml`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (UTF-8 TOML).
+    controller : str or None, default None
+        If given, the file's controller must be this one.
+
+    Returns
+    -------
+    GainsFile
+        (gains, disturbance, trajectory); None for an absent table.
+
+    Raises
+    ------
+    ValueError
+        Naming gains if the file cannot be read; `FileErrors` listing every problem found.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from quadsim.files.formats import load_gains_file, save_gains
+    >>> from quadsim.model.controllers import PDGains
+    >>> from quadsim.model.trajectories import Hover
+    >>> path = save_gains(PDGains(), pathlib.Path(tempfile.mkdtemp()) / "pd.toml", trajectory=Hover())
+    >>> f = load_gains_file(path)
+    >>> f.trajectory == Hover(), f.disturbance
+    (True, None)
+    """
     return gains_file_from_toml(_read_text(path, "gains"), controller=controller)
 
 
@@ -362,10 +554,37 @@ def _point(d: dict, key: str, errors: list[str]):
 
 
 def scenario_from_dict(d: dict):
-    """The Scenario a dict of `scenario_to_dict` describes. A missing key or field takes its
-    default (so a hand-written file may name only what differs); an unknown one is an error.
-    Raises FileErrors listing every problem found, each naming its field
-    (e.g. "scenario.vehicle.foo: unknown field; expected mass_kg, ...")."""
+    """The Scenario a dict of `scenario_to_dict` describes.
+
+    A missing key or field takes its default (so a hand-written file may name only what
+    differs); an unknown one is an error.
+
+    Parameters
+    ----------
+    d : dict
+        The scenario's table (JSON object).
+
+    Returns
+    -------
+    Scenario
+        The scenario.
+
+    Raises
+    ------
+    FileErrors
+        Listing every problem found, each naming its field
+        (e.g. "scenario.vehicle.foo: unknown field; expected mass_kg, ...").
+
+    Examples
+    --------
+    >>> from quadsim.files.formats import scenario_from_dict
+    >>> scenario_from_dict({"vehicle": {"mass_kg": 0.032}}).vehicle.mass_kg
+    0.032
+    >>> scenario_from_dict({"vehicle": {"foo": 1}})
+    Traceback (most recent call last):
+    ...
+    quadsim.files.formats.FileErrors: scenario.vehicle.foo: unknown field; expected mass_kg, gravity_mps2, ...
+    """
     if not isinstance(d, dict):
         raise FileErrors([f"scenario: expected a table (JSON object), got {_show(d)}"])
     errors: list[str] = []
@@ -396,7 +615,36 @@ def scenario_from_dict(d: dict):
 
 
 def save_scenario(path: str | Path, sc) -> Path:
-    """Write a Scenario as a JSON scenario file (`scenario_to_dict`, strict JSON, exact floats)."""
+    """Write a Scenario as a JSON scenario file (`scenario_to_dict`, strict JSON, exact floats).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (UTF-8).
+    sc : Scenario
+        The scenario.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    ValueError
+        Naming scenario if the file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from quadsim.files.formats import load_scenario, save_scenario
+    >>> from quadsim.model.trajectories import Hover
+    >>> from quadsim.simulation.simulate import Scenario
+    >>> sc = Scenario(trajectory=Hover(duration_s=1.0))
+    >>> path = save_scenario(pathlib.Path(tempfile.mkdtemp()) / "sc.json", sc)
+    >>> path.name, load_scenario(path) == sc
+    ('sc.json', True)
+    """
     path = Path(path)
     try:
         path.write_text(dumps_json(scenario_to_dict(sc), indent=1) + "\n", encoding="utf-8")
@@ -406,8 +654,36 @@ def save_scenario(path: str | Path, sc) -> Path:
 
 
 def load_scenario(path: str | Path):
-    """The Scenario of a JSON file: a bare scenario dict, or any object with a "scenario" key (a
-    Result.summary(): `quadsim run --json` output, `quadsim export`'s run.json, the app's summary.json)."""
+    """The Scenario of a JSON file.
+
+    The file holds a bare scenario dict, or any object with a "scenario" key (a
+    Result.summary(): `quadsim run --json` output, `quadsim export`'s run.json, the app's summary.json).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (UTF-8 JSON).
+
+    Returns
+    -------
+    Scenario
+        The scenario.
+
+    Raises
+    ------
+    ValueError
+        Naming scenario if the file cannot be read; `FileErrors` for invalid JSON or listing
+        every problem of the scenario.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from quadsim.files.formats import load_scenario
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "sc.json"
+    >>> _ = path.write_text('{"scenario": {"vehicle": {"mass_kg": 0.032}}}')
+    >>> load_scenario(path).vehicle.mass_kg
+    0.032
+    """
     return scenario_from_json(_read_text(path, "scenario"), source=str(path))
 
 
@@ -452,7 +728,37 @@ def result_table(result) -> np.ndarray:
 
 
 def write_csv(result, path: str | Path) -> Path:
-    """Write the 0.01 s samples of a Result with a header row (CSV_COLUMNS)."""
+    """Write the 0.01 s samples of a Result with a header row (CSV_COLUMNS).
+
+    Parameters
+    ----------
+    result : Result
+        A simulated run.
+    path : str or Path
+        The file to write (UTF-8 CSV; SI units, rad; floats exactly, rotor_saturated as 0 / 1).
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    ValueError
+        Naming csv if the file cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from quadsim.files.formats import write_csv
+    >>> from quadsim.model.config import SimConfig
+    >>> from quadsim.model.trajectories import Hover
+    >>> from quadsim.simulation.simulate import Scenario, simulate
+    >>> run = simulate(Scenario(trajectory=Hover(duration_s=1.0), config=SimConfig(max_time_s=0.1)))
+    >>> path = write_csv(run, pathlib.Path(tempfile.mkdtemp()) / "run.csv")
+    >>> path.read_text().splitlines()[0][:20]
+    't,x,y,z,x_des,y_des,'
+    """
     path = Path(path)
     table = result_table(result)
     try:
