@@ -54,6 +54,10 @@ DOCUMENTED = {
     "quadsim.files.formats": ["gains_to_toml", "gains_from_toml", "gains_file_from_toml", "save_gains", "load_gains",
                               "load_gains_file", "scenario_from_dict", "save_scenario", "load_scenario", "write_csv",
                               "FileErrors"],
+    "quadsim.model.controllers.registry": ["ControllerSpec", "register", "spec_of"],
+    "quadsim.model.registry": ["Registry"],
+    "quadsim.model.fields": ["spec", "describe", "parse_value"],
+    "quadsim.cli.main": ["main"],
 }
 
 

@@ -671,6 +671,30 @@ def _cmd_warmup(ns) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The `quadsim` command (`quadsim --help`): parse, run one subcommand, print.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: the process's).
+
+    Returns
+    -------
+    int
+        The exit status: 0 on success, 2 for bad input (one line on stderr naming the field),
+        130 after Ctrl-C.
+
+    Examples
+    --------
+    >>> main(["gains", "--controller", "pd"])  # doctest: +ELLIPSIS
+    # quadsim gains file: ...
+    controller = "pd"
+    <BLANKLINE>
+    [pd]
+    kp_pos = [6.19, 9.0, 18.5]  # x, y, z [1/s²]
+    ...
+    0
+    """
     limit_blas_threads()
     parser = _build_parser()
     try:

@@ -39,7 +39,7 @@ def _kind_of(default, choices) -> str:
 def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, choices: tuple = (),
          lo: float | None = None, hi: float | None = None, scale: str = "lin", labels: tuple = (),
          label: str = "", note: str = "", check: str = "finite"):
-    """A record field with its metadata.
+    """A record field with its metadata (the module docstring has an example).
 
     Parameters
     ----------
@@ -54,6 +54,17 @@ def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, cho
     label : a short display name (default: the field's name).
     note : the comment a gains file writes after the entry.
     check : what a trajectory's float must be ('finite', 'positive', 'nonnegative').
+
+    Returns
+    -------
+    dataclasses.Field
+        The field, its metadata in `.metadata`.
+
+    Examples
+    --------
+    >>> f = spec((0.0, 0.0, 1.0), unit="m", kind="vec3", doc="hover point")
+    >>> f.default, f.metadata["kind"], f.metadata["optional"]
+    ((0.0, 0.0, 1.0), 'vec3', False)
     """
     kind = kind or _kind_of(default, choices)
     if kind not in KINDS:
@@ -72,7 +83,26 @@ def specs(cls_or_obj) -> list[dataclasses.Field]:
 
 
 def describe(f: dataclasses.Field) -> str:
-    """One line for help texts: name [unit] (X,Y,Z | one of …): doc."""
+    """One line for help texts: name [unit] (X,Y,Z | one of …): doc.
+
+    Parameters
+    ----------
+    f : dataclasses.Field
+        A field declared with `spec`.
+
+    Returns
+    -------
+    str
+        The line.
+
+    Examples
+    --------
+    >>> from quadsim import Turbulence, Vehicle
+    >>> print(describe(next(f for f in specs(Vehicle) if f.name == "inertia_kgm2")))
+    inertia_kgm2 [kg·m²] (X,Y,Z): principal inertia (Ixx, Iyy, Izz) about the body axes
+    >>> print(describe(specs(Turbulence)[0]))
+    severity (light|moderate|severe): MIL-F-8785C light / moderate / severe: sets W20
+    """
     m = f.metadata
     unit = f" [{m['unit']}]" if m["unit"] else ""
     shape = {"vec3": " (X,Y,Z)", "choice": f" ({'|'.join(m['choices'])})", "bool": " (true|false)"}.get(m["kind"], "")
@@ -81,9 +111,35 @@ def describe(f: dataclasses.Field) -> str:
 
 
 def parse_value(f: dataclasses.Field, value):
-    """A value given for field f (a number, a 3-tuple, a word, true/false, or 'none' for an
-    optional field), checked for its shape; ValueError naming the field. The record checks its
-    range."""
+    """A value given for a field, checked for its shape (the record checks its range).
+
+    Parameters
+    ----------
+    f : dataclasses.Field
+        A field declared with `spec`.
+    value : float, tuple, str or bool
+        A number, a 3-tuple, a word, true/false, or 'none' for an optional field.
+
+    Returns
+    -------
+    The value as the field holds it (float, int, tuple, str, bool or None).
+
+    Raises
+    ------
+    ValueError
+        Naming the field, if the value has the wrong shape.
+
+    Examples
+    --------
+    >>> from quadsim import Vehicle
+    >>> lag = next(f for f in specs(Vehicle) if f.name == "motor_lag_per_s")
+    >>> parse_value(lag, 50), parse_value(lag, "none")
+    (50.0, None)
+    >>> parse_value(lag, "fast")
+    Traceback (most recent call last):
+    ...
+    ValueError: motor_lag_per_s: expected a number, got 'fast'
+    """
     m = f.metadata
     if m["optional"] and isinstance(value, str) and value.lower() == "none":
         return None

@@ -26,8 +26,27 @@ T = TypeVar("T")
 
 
 class Registry(Mapping[str, T], Generic[T]):
-    """Named entries of one kind. kind: the word errors use ("controller", "trajectory", "preset");
-    scope: what the names belong to, said after an unknown name ("for pd")."""
+    """Named entries of one kind, in registration order (a read-only mapping).
+
+    Parameters
+    ----------
+    kind : str
+        The word errors use ("controller", "trajectory", "preset").
+    scope : str, optional
+        What the names belong to, said after an unknown name ("for pd").
+
+    Examples
+    --------
+    >>> presets = Registry("preset", scope="toy")
+    >>> presets.register("soft", 1.0), presets.register("stiff", 4.0)
+    (1.0, 4.0)
+    >>> tuple(presets), presets["stiff"]
+    (('soft', 'stiff'), 4.0)
+    >>> presets.entry("hard")
+    Traceback (most recent call last):
+    ...
+    ValueError: preset: unknown 'hard' for toy; choose from soft, stiff
+    """
 
     def __init__(self, kind: str, *, scope: str = ""):
         self.kind, self.scope = kind, scope

@@ -86,14 +86,40 @@ class StateFeedback:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """A registered controller: name (the TOML section, the CLI choice), title, gains record class
-    (with ctrl_id, preset(name), packed(vehicle, design_yaw_rad=…), to_dict()), its preset names
-    (those of the record's PRESETS registry: the first is the default, the last the best tuned
-    one, which comparisons fly), and link:
-    pairs of (field, (i, j)) the app offers to move together; tune_log: the auto-tuner searches
-    all its gains in log₁₀ (fields of 'log' scale always are); linearised: gains -> `Cascade` or
-    `StateFeedback`, the law at hover for the linear analysis (None: the analysis says it has
-    none for this controller)."""
+    """A registered controller: what every layer above the kernel knows of it.
+
+    Attributes
+    ----------
+    name : str
+        The registry name, the gains file's TOML section, the CLI's choice.
+    title : str
+        A one-line description.
+    gains : type[GainsRecord]
+        The gains record class (ctrl_id, preset(name), packed(vehicle, design_yaw_rad=…), to_dict()).
+    presets : tuple of str
+        Its preset names (those of the record's PRESETS registry): the first is the default, the
+        last the best tuned one, which comparisons fly.
+    link : tuple
+        Pairs (field, (i, j)) of entries the app offers to move together ("Link roll & pitch").
+    tune_log : bool
+        The auto-tuner searches every gain in log₁₀ (fields of 'log' scale always are).
+    label : str
+        The short display name (PD, LQR, SE(3)); default: the name in capitals.
+    linearised : callable or None
+        gains -> `Cascade` or `StateFeedback`: the law at hover for the linear analysis (None: the
+        analysis says it has none for this controller).
+    preset_titles, reset_label
+        How the app titles a preset, and its button when one preset is left.
+
+    Examples
+    --------
+    >>> from quadsim.model.controllers import REGISTRY
+    >>> spec = REGISTRY["pd"]
+    >>> spec.gains.__name__, spec.presets, spec.preset("report") == spec.gains()
+    ('PDGains', ('report', 'tuned'), True)
+    >>> type(spec.linearised(spec.preset())).__name__
+    'Cascade'
+    """
 
     name: str
     title: str
@@ -115,7 +141,33 @@ REGISTRY: Registry[ControllerSpec] = Registry("controller")
 
 
 def register(spec: ControllerSpec) -> ControllerSpec:
-    """Add a controller (its name must be new)."""
+    """Add a controller to the registry (docs/extending.md).
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+        The controller; its name must be new.
+
+    Returns
+    -------
+    ControllerSpec
+        spec itself.
+
+    Raises
+    ------
+    ValueError
+        If a controller of that name is registered already.
+
+    Examples
+    --------
+    >>> from quadsim.model.controllers import PDGains, REGISTRY
+    >>> register(ControllerSpec("pd", "another PD", PDGains, ("report",)))
+    Traceback (most recent call last):
+    ...
+    ValueError: controller: 'pd' is already registered
+    >>> list(REGISTRY)
+    ['pd', 'lqr', 'se3']
+    """
     return REGISTRY.register(spec.name, spec)
 
 
@@ -140,5 +192,30 @@ def label_of(name: str) -> str:
 
 
 def spec_of(name: str) -> ControllerSpec:
-    """The registered controller `name`; ValueError listing the choices otherwise."""
+    """The registered controller of a name.
+
+    Parameters
+    ----------
+    name : str
+        A registry name ("pd", "lqr", "se3", or one registered later).
+
+    Returns
+    -------
+    ControllerSpec
+        Its entry: title, gains record class, presets, links, linearised form.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name, listing the choices.
+
+    Examples
+    --------
+    >>> spec_of("lqr").presets, spec_of("se3").label
+    (('report', 'tuned'), 'SE(3)')
+    >>> spec_of("pid")
+    Traceback (most recent call last):
+    ...
+    ValueError: controller: unknown 'pid'; choose from pd, lqr, se3
+    """
     return REGISTRY.entry(name)
