@@ -137,8 +137,11 @@ def test_a_toy_controller_and_trajectory_fly_through_the_registry_alone(toys, tm
 
 
 def test_unknown_names_list_what_is_registered(toys):
-    with pytest.raises(ValueError, match="controller: unknown 'pid'; choose from pd, lqr, se3, critical"):
+    with pytest.raises(q.FieldError, match="controller: unknown 'pid'; choose from pd, lqr, se3, critical") as e:
         q.default_gains("pid")
+    assert e.value.path == "controller"  # a structured error, as the records' (the field the name goes to)
+    with pytest.raises(q.FieldError, match="preset: unknown 'fast' for critical; choose from soft, stiff"):
+        q.default_gains("critical", "fast")
     with pytest.raises(ValueError, match="trajectory: unknown 'arc'; choose from .*, step, line"):
         q.make_trajectory("arc")
     with pytest.raises(ValueError, match="preset: unknown 'x' for critical; choose from soft, stiff"):

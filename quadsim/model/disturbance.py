@@ -318,7 +318,7 @@ class Disturbance:
         >>> Disturbance.preset("storm")
         Traceback (most recent call last):
         ...
-        ValueError: disturbance: unknown 'storm' for the presets; choose from calm, indoor, ...outdoor-moderate
+        quadsim.model._validate.FieldError: disturbance: unknown 'storm' for the presets; choose from calm, ...
         """
         return PRESETS.entry(name)
 

@@ -14,13 +14,15 @@ kind and lists the choices, the same words everywhere (library, CLI, app, files)
     >>> colours.entry("blue")
     Traceback (most recent call last):
     ...
-    ValueError: colour: unknown 'blue'; choose from red
+    quadsim.model._validate.FieldError: colour: unknown 'blue'; choose from red
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
 from typing import Generic, TypeVar
+
+from quadsim.model._validate import FieldError
 
 T = TypeVar("T")
 
@@ -45,7 +47,7 @@ class Registry(Mapping[str, T], Generic[T]):
     >>> presets.entry("hard")
     Traceback (most recent call last):
     ...
-    ValueError: preset: unknown 'hard' for toy; choose from soft, stiff
+    quadsim.model._validate.FieldError: preset: unknown 'hard' for toy; choose from soft, stiff
     """
 
     def __init__(self, kind: str, *, scope: str = ""):
@@ -68,12 +70,13 @@ class Registry(Mapping[str, T], Generic[T]):
         return deco
 
     def entry(self, name: str) -> T:
-        """The entry of `name`; ValueError naming the kind and listing the choices otherwise."""
+        """The entry of `name`; a FieldError (a ValueError) naming the kind and listing the choices otherwise."""
         try:
             return self._entries[name]
         except (KeyError, TypeError):
             scope = f" for {self.scope}" if self.scope else ""
-            raise ValueError(f"{self.kind}: unknown {name!r}{scope}; choose from {', '.join(self._entries)}") from None
+            choices = ", ".join(self._entries)
+            raise FieldError(self.kind, f"unknown {name!r}{scope}; choose from {choices}") from None
 
     def unregister(self, name: str) -> T:
         """Remove and return the entry of `name` (for tests and plug-ins that come and go)."""

@@ -688,7 +688,7 @@ def make_trajectory(name: str, **params) -> Trajectory:
     >>> make_trajectory("spiral")
     Traceback (most recent call last):
     ...
-    ValueError: trajectory: unknown 'spiral'; choose from circle, diamond, figure8, minsnap, hover, step
+    quadsim.model._validate.FieldError: trajectory: unknown 'spiral'; choose from circle, diamond, ...
     """
     cls = TRAJECTORIES.entry(name)
     try:

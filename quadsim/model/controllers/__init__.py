@@ -7,7 +7,6 @@ checking every field) and its presets. Registered here: pd, lqr, se3.
 """
 
 from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, CTRL_SE3, N_GAINS
-from quadsim.model._validate import FieldError
 from quadsim.model.controllers import lqr, pd, se3
 from quadsim.model.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.model.controllers.pd import PDGains
@@ -55,8 +54,8 @@ def default_gains(name: str, preset: str | None = None):
     Raises
     ------
     ValueError
-        For an unknown controller (listing the choices), or a `FieldError` naming preset for a
-        preset the controller does not have.
+        A `FieldError` naming controller or preset for a name that is not registered (listing
+        the choices).
 
     Examples
     --------
@@ -66,12 +65,9 @@ def default_gains(name: str, preset: str | None = None):
     >>> default_gains("pd", "fast")
     Traceback (most recent call last):
     ...
-    quadsim.model._validate.FieldError: preset: unknown 'fast' for pd; choose report, tuned
+    quadsim.model._validate.FieldError: preset: unknown 'fast' for pd; choose from report, tuned
     """
-    spec = spec_of(name)
-    if preset is not None and preset not in spec.presets:
-        raise FieldError("preset", f"unknown {preset!r} for {name}; choose {', '.join(spec.presets)}")
-    return spec.preset(preset)
+    return spec_of(name).preset(preset)
 
 
 __all__ = [

@@ -216,6 +216,6 @@ def spec_of(name: str) -> ControllerSpec:
     >>> spec_of("pid")
     Traceback (most recent call last):
     ...
-    ValueError: controller: unknown 'pid'; choose from pd, lqr, se3
+    quadsim.model._validate.FieldError: controller: unknown 'pid'; choose from pd, lqr, se3
     """
     return REGISTRY.entry(name)
