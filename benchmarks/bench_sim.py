@@ -54,35 +54,88 @@ def median_thread_ms(fn, n: int = 31, clock=time.thread_time) -> float:
     return 1e3 * statistics.median(ts)
 
 
+def interleaved_ns(cases: dict, steps: int, rounds: int = 41, clock=time.thread_time) -> dict:
+    """Median ns per step of each case (name -> zero-argument callable), timed in interleaved rounds
+    (one call of every case per round, after one warm call each): the shared machine's drift then
+    moves all cases alike, and differences between them are what the table reports."""
+    for fn in cases.values():
+        fn()
+    ts: dict = {name: [] for name in cases}
+    for _ in range(rounds):
+        for name, fn in cases.items():
+            t0 = clock()
+            fn()
+            ts[name].append(clock() - t0)
+    return {name: 1e9 * statistics.median(v) / steps for name, v in ts.items()}
+
+
 def floor_figures(out: dict) -> None:
     """The floor kernel (benchmarks/floor_kernel.py) on the 30 s circle, checked to fly quadsim's
-    trajectory bit for bit, and quadsim's simulate, kernel (no recorder) and batch (1 thread, per
-    run) per step beside it, all in this run."""
+    trajectory bit for bit, and beside it, in interleaved rounds: simulate, the kernel variant
+    without the recorder and with it, batch (1 thread, per run), and the variants that price each
+    part of the loop (`price_*`: the part's ns per step)."""
     from floor_kernel import floor_case, fly
 
-    from quadsim.kernel.layout import N_ACC, no_recorder
-    from quadsim.kernel.loop import run_one
-    from quadsim.simulation.simulate import kernel_args
+    from quadsim.kernel import loop
+    from quadsim.kernel.layout import N_ACC, Recorder, no_recorder
+    from quadsim.simulation.simulate import kernel_args, world_of
 
     args, cap = floor_case(CIRCLE)
     r = q.simulate(CIRCLE)
     mse, n, steps, pos = fly(args, cap)
     out["floor_same_trajectory"] = bool(np.array_equal(pos, r.pos_m) and mse == r.metrics.mse_m2)
     out["floor_max_pos_diff_m"] = float(np.abs(pos - r.pos_m).max())
-    floor = median_thread_ms(lambda: fly(args, cap)) * 1e6 / steps
-    out["floor_ns_per_step"] = floor
-    sim = median_thread_ms(lambda: q.simulate(CIRCLE)) * 1e6 / steps
-    out["simulate_ns_per_step"] = sim
     kargs = kernel_args(CIRCLE)
-    rec, acc, x0 = no_recorder(), np.zeros(N_ACC), CIRCLE.initial_state()
-    kern = median_thread_ms(lambda: run_one(x0.copy(), **kargs, rec=rec, acc=acc)) * 1e6 / steps
-    out["kernel_ns_per_step"] = kern
+    x0 = CIRCLE.initial_state()
+    acc = np.zeros(N_ACC)
+    n_max = CIRCLE.config.max_iterations * CIRCLE.config.samples_per_iteration
+    rec = Recorder(True, np.empty((n_max, 17)), np.empty((n_max, 12)), np.empty((n_max, 4)), np.empty((n_max, 4)),
+                   np.zeros(n_max, dtype=np.bool_), np.zeros((n_max, 3)), np.zeros((n_max, 12)))
+    metrics_only = loop.features(kargs["ctrl_id"], kargs["veh"], kargs["world"], no_recorder())
+    disturbed = metrics_only._replace(disturbed=True)
+
+    def variant(fn, recorder=None):
+        return lambda: fn(x0.copy(), **kargs, rec=recorder or no_recorder(), acc=acc)
+
+    cases = {
+        "floor": lambda: fly(args, cap),
+        "bare": variant(loop.one_run(metrics_only, checks=False, extras=False)),
+        "checks": variant(loop.one_run(metrics_only, extras=False)),
+        "kernel": variant(loop.one_run(metrics_only)),
+        "recorder": variant(loop.one_run(metrics_only._replace(store=True)), rec),
+        "simulate": lambda: q.simulate(CIRCLE),
+        "disturbed_calm": variant(loop.one_run(disturbed)),
+    }
+    # the disturbed variant on the same circle with one disturbance at a time: what each costs
+    worlds = {
+        "noise": q.Disturbance.preset("indoor").with_(latency_s=0.0),
+        "latency": q.Disturbance(latency_s=0.005),
+        "turbulence": q.Disturbance(turbulence=q.Turbulence("moderate"), seed=1),
+    }
+    for name, d in worlds.items():
+        w_args = dict(kargs, world=world_of(CIRCLE.with_(disturbance=d)))
+        fn = loop.one_run(disturbed)
+        cases[f"world_{name}"] = (lambda fn=fn, w_args=w_args:
+                                  fn(x0.copy(), **w_args, rec=no_recorder(), acc=acc))
+    ns = interleaved_ns(cases, steps)
     runs = 32
-    batch = median_thread_ms(lambda: simulate_batch(CIRCLE, starts=np.zeros((runs, 3)), threads=1), n=7,
+    batch = median_thread_ms(lambda: simulate_batch(CIRCLE, starts=np.zeros((runs, 3)), threads=1), n=11,
                              clock=time.process_time)
+    floor = ns["floor"]
+    out["floor_ns_per_step"] = floor
+    out["simulate_ns_per_step"] = ns["simulate"]
+    out["kernel_ns_per_step"] = ns["kernel"]
     out["batch_ns_per_step"] = batch * 1e6 / (steps * runs)
     for key in ("simulate", "kernel", "batch"):
         out[f"{key}_vs_floor"] = out[f"{key}_ns_per_step"] / floor
+    out["price_bookkeeping"] = ns["bare"] - floor  # rate counters, controller-update and sample bookkeeping
+    out["price_divergence_checks"] = ns["checks"] - ns["bare"]
+    out["price_extra_accumulators"] = ns["kernel"] - ns["checks"]
+    out["price_recorder"] = ns["recorder"] - ns["kernel"]
+    out["price_python_around_the_kernel"] = ns["simulate"] - ns["recorder"]
+    out["price_disturbance_paths_in_a_calm_world"] = ns["disturbed_calm"] - ns["kernel"]
+    for name in worlds:
+        out[f"price_{name}"] = ns[f"world_{name}"] - ns["disturbed_calm"]
 
 
 def batch_rate(threads: int, n: int = 400) -> float:
@@ -182,8 +235,20 @@ def main() -> None:
     summary = mcs[0].summary()
     out["mc_1000_mean_flight_s"] = float(np.mean([m.flight_time_s for m in mcs[0].metrics]))
     out["mc_1000_success_rate"] = summary["success_rate"]
-    out["mc_1000_ns_per_step_2cores"] = (1e9 * out["mc_1000_diamond_moderate_s"]
-                                         / sum(round(m.flight_time_s * 1000) for m in mcs[0].metrics))
+    mc_steps = sum(round(m.flight_time_s * 1000) for m in mcs[0].metrics)
+    out["mc_1000_ns_per_step_2cores"] = 1e9 * out["mc_1000_diamond_moderate_s"] / mc_steps
+    # per-core cost of a Monte-Carlo step against one run of the same world on one thread (the
+    # kernel variant the batch calls, metrics only; run 0 times out at 30 s as most runs do)
+    threads = min(2, os.cpu_count() or 1)
+    out["mc_1000_per_core_ns_per_step"] = threads * out["mc_1000_ns_per_step_2cores"]
+    from quadsim.kernel.layout import N_ACC, no_recorder
+    from quadsim.kernel.loop import run_one
+    from quadsim.simulation.simulate import kernel_args
+    kargs, acc, x0 = kernel_args(mc_sc), np.zeros(N_ACC), mc_sc.initial_state()
+    single_ms = median_thread_ms(lambda: run_one(x0.copy(), **kargs, rec=no_recorder(), acc=acc), n=11)
+    single_steps = round(q.simulate(mc_sc).metrics.flight_time_s * 1000)
+    out["mc_single_run_ns_per_step"] = single_ms * 1e6 / single_steps
+    out["mc_per_core_vs_single_run"] = out["mc_1000_per_core_ns_per_step"] / out["mc_single_run_ns_per_step"]
     out["batch_runs_per_s_1core"] = batch_rate(1)
     out["batch_runs_per_s_2cores"] = batch_rate(2)
     out["batch_speedup_2cores"] = out["batch_runs_per_s_2cores"] / out["batch_runs_per_s_1core"]

@@ -340,7 +340,12 @@ def _build_parser() -> _Parser:
     t = sub.add_parser("table", help="reproduce the report's table (PD, LQR; both helices; both starts)")
     t.add_argument("--json", action="store_true")
 
-    sub.add_parser("warmup", help="compile and cache the simulation kernel")
+    w = sub.add_parser("warmup", help="compile and cache the simulation kernel's common variants",
+                       description="Compile (or load from the disk cache) the kernel variants of PD, LQR and "
+                                   "SE(3) in calm air with ideal motors, for one run and for a batch; --all: "
+                                   "every variant (also disturbed worlds and motor dynamics; ~15-25 s each "
+                                   "to compile, once per machine).")
+    w.add_argument("--all", action="store_true", help="every variant, not only the common ones")
     return p
 
 
@@ -665,8 +670,9 @@ def _cmd_warmup(ns) -> int:
     from quadsim.simulation.warmup import warm_up
 
     t0 = time.perf_counter()
-    warm_up()
-    print(f"kernel ready in {time.perf_counter() - t0:.2f} s")
+    built = warm_up(every_variant=ns.all)
+    names = ", ".join(built)
+    print(f"kernel ready in {time.perf_counter() - t0:.2f} s ({len(built)} variants compiled or loaded: {names})")
     return 0
 
 

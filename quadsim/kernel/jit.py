@@ -17,6 +17,7 @@ import contextlib
 import functools
 import hashlib
 import os
+import types
 from pathlib import Path
 
 JIT_ENABLED = os.environ.get("QUADSIM_NO_JIT", "").strip().lower() in ("", "0", "false", "no")
@@ -63,6 +64,25 @@ def jit(fn=None, *, parallel: bool = False, inline: bool = False):
             numba.config.CACHE_DIR = previous
 
     return wrap if fn is None else wrap(fn)
+
+
+def specialise(template, name: str, *, parallel: bool = False, **constants):
+    """A compiled variant of the function `template` in which the module globals named in
+    `constants` take the given values: compile-time constants to numba, which prunes the branches
+    they decide before typing, so a variant's compiled code holds only the paths it takes. One
+    source: the variant runs template's own code object (plain Python with QUADSIM_NO_JIT=1).
+    Its qualified name `<template>__<name>` gives each variant its own entry in numba's disk
+    cache; a variant compiles, or loads from the cache, on its first call."""
+    scope = dict(template.__globals__)
+    unknown = sorted(set(constants) - set(scope))
+    if unknown:
+        raise ValueError(f"constants: {unknown} are not globals of {template.__qualname__}")
+    scope.update(constants)
+    fn = types.FunctionType(template.__code__, scope, template.__name__, template.__defaults__,
+                            template.__closure__)
+    fn.__qualname__ = f"{template.__qualname__}__{name}"
+    fn.__doc__, fn.__module__ = template.__doc__, template.__module__
+    return jit(fn, parallel=parallel)
 
 
 @contextlib.contextmanager

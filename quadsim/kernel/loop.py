@@ -7,16 +7,24 @@ Timeline (docs/architecture.md §2.2): the run advances in iterations of `sample
 each sample interval, so samples are t = 0, Δ, …, t_end - Δ. After every iteration the goal test
 runs; the run times out after max_iter iterations. Divergence (non-finite state, or tracking error
 beyond diverge_m) is checked at every sample and stops the run at once.
+
+Variants (docs/architecture.md §3.3): `_run_one` and `_run_batch` are templates, compiled per
+feature set (`Variant`: the controller, a calm or disturbed world, ideal motors or motor dynamics,
+recording or metrics only) with those features as compile-time constants, so that a variant's
+loop holds only the paths its runs take: one source, each variant compiled on its first use and
+cached on disk under its own name. `run_one` and `run_batch` choose the variant of their arguments.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from quadsim.kernel.dynamics import actuate, as_tuple, rk4, rk4_rigid, rotor_speed, rotor_wrench, same_vehicle
-from quadsim.kernel.jit import jit, prange
+from quadsim.kernel.jit import jit, prange, specialise
 from quadsim.kernel.laws import controller_inner, controller_outer
 from quadsim.kernel.layout import (
     A_EFFORT,
@@ -28,6 +36,9 @@ from quadsim.kernel.layout import (
     A_SSE,
     A_STATUS,
     A_T_END,
+    CTRL_LQR,
+    CTRL_PD,
+    CTRL_SE3,
     DIVERGED_ERROR,
     DIVERGED_NONFINITE,
     N_ACC,
@@ -40,28 +51,29 @@ from quadsim.kernel.layout import (
     RUNNING,
     TIMEOUT,
 )
-from quadsim.kernel.rng import normal_pair
+from quadsim.kernel.rng import normal
 from quadsim.kernel.rotation import euler_zxy_from_quat
 
 
 @jit(inline=True)
-def _normals5(state, inc):
-    """(next state, 5 standard normals of the stream): the turbulence filter's noise."""
-    state, n0, n1 = normal_pair(state, inc)
-    state, n2, n3 = normal_pair(state, inc)
-    state, n4, _ = normal_pair(state, inc)
-    return state, (n0, n1, n2, n3, n4)
+def _draw(buf, n, state, inc):
+    """Fill buf[:n] with the stream's next n standard normals (in order); the new stream state.
+    One loop: the ziggurat's fast path is compiled in once per caller (`rng.normal`)."""
+    for i in range(n):
+        state, buf[i] = normal(state, inc)
+    return state
 
 
 @jit(inline=True)
-def _turbulence_step(z, world, state, inc):
-    """z ← ad·z + ld·n in place (n: 5 standard normals of the stream); returns the stream state."""
-    state, n = _normals5(state, inc)
+def _turbulence_step(z, world, state, inc, buf):
+    """z ← ad·z + ld·n in place (n: 5 standard normals of the stream, then one more drawn and
+    unused: the stream advances in pairs); returns the stream state."""
+    state = _draw(buf, 6, state, inc)
     z0 = (z[0], z[1], z[2], z[3], z[4])
     for i in range(5):
         acc_i = 0.0
         for j in range(5):
-            acc_i += world.turb_ad[i, j] * z0[j] + world.turb_ld[i, j] * n[j]
+            acc_i += world.turb_ad[i, j] * z0[j] + world.turb_ld[i, j] * buf[j]
         z[i] = acc_i
     return state
 
@@ -78,27 +90,24 @@ def _gust(world, t):
 
 
 @jit(inline=True)
-def _noisy(m, noise, state, inc):
+def _noisy(m, noise, state, inc, buf):
     """The measurement m (13-tuple: p, v, q_wb, ω_b) with Gaussian noise of σ noise (pos, vel, att,
-    rate); the attitude noise is a body-frame rotation δ ~ N(0, σ²I), q ← q ⊗ exp(δ/2). New stream state."""
-    state, a0, a1 = normal_pair(state, inc)
-    state, a2, a3 = normal_pair(state, inc)
-    state, a4, a5 = normal_pair(state, inc)
-    state, b0, b1 = normal_pair(state, inc)
-    state, b2, b3 = normal_pair(state, inc)
-    state, b4, b5 = normal_pair(state, inc)
+    rate); the attitude noise is a body-frame rotation δ ~ N(0, σ²I), q ← q ⊗ exp(δ/2). New stream
+    state. Draws 12 normals (buf: scratch of ≥ 12), in the order position, velocity, attitude, rate."""
+    state = _draw(buf, 12, state, inc)
     sp, sv, sa, sr = noise[0], noise[1], noise[2], noise[3]
     qw, qx, qy, qz = m[6], m[7], m[8], m[9]
     if sa > 0.0:
-        dx, dy, dz = sa * b0, sa * b1, sa * b2
+        dx, dy, dz = sa * buf[6], sa * buf[7], sa * buf[8]
         ang = math.sqrt(dx * dx + dy * dy + dz * dz)
         c = math.cos(0.5 * ang)
         s = 0.5 if ang == 0.0 else math.sin(0.5 * ang) / ang
         ew, ex, ey, ez = c, s * dx, s * dy, s * dz
         qw, qx, qy, qz = (qw * ew - qx * ex - qy * ey - qz * ez, qw * ex + qx * ew + qy * ez - qz * ey,
                           qw * ey - qx * ez + qy * ew + qz * ex, qw * ez + qx * ey - qy * ex + qz * ew)
-    return state, (m[0] + sp * a0, m[1] + sp * a1, m[2] + sp * a2, m[3] + sv * a3, m[4] + sv * a4, m[5] + sv * a5,
-                   qw, qx, qy, qz, m[10] + sr * b3, m[11] + sr * b4, m[12] + sr * b5)
+    return state, (m[0] + sp * buf[0], m[1] + sp * buf[1], m[2] + sp * buf[2], m[3] + sv * buf[3],
+                   m[4] + sv * buf[4], m[5] + sv * buf[5], qw, qx, qy, qz, m[10] + sr * buf[9],
+                   m[11] + sr * buf[10], m[12] + sr * buf[11])
 
 
 @jit(inline=True)
@@ -125,8 +134,7 @@ def measurement(x):
     return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12])
 
 
-@jit
-def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, rec, acc) -> None:
+def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, rec, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,).
 
     veh: the plant (packed Vehicle: the physics); veh_model: the vehicle the controller believes in
@@ -142,35 +150,38 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
     steps_per_sample, samples_per_iter = loop.steps_per_sample, loop.samples_per_iter
     steps_per_outer, steps_per_inner = loop.steps_per_outer, loop.steps_per_inner
     max_iter, goal_from_iter, dt, diverge_m = loop.max_iter, loop.goal_from_iter, loop.dt, loop.diverge_m
-    store = rec.store
     for i in range(N_ACC):
         acc[i] = 0.0
     f_hover = veh[P_MASS] * veh[P_G] / 4.0
     kf = veh[P_KF]
-    lag = veh[P_MOTOR_K] > 0.0
     same = same_vehicle(veh, veh_model)
     sample_dt = dt * steps_per_sample
     y = as_tuple(x)  # the state, as a tuple in the hot loop
-    # --- the world: wind (constant + gust + turbulence, held over each physics step), noise, latency
-    w0, w1, w2 = world.wind[0], world.wind[1], world.wind[2]
-    gusty = world.gust[4] > 0.0
-    turb = world.turb_on
-    windy = gusty or turb or w0 != 0.0 or w1 != 0.0 or w2 != 0.0
-    wind = (w0, w1, w2)
-    z = np.zeros(5)  # turbulence filter state, drawn from its stationary distribution
-    tw = (0.0, 0.0, 0.0)
-    if turb:
-        state, n = _normals5(state, inc)
-        for i in range(5):
-            for j in range(5):
-                z[i] += world.turb_p_chol[i, j] * n[j]
-    to_turb = 0
-    noisy = world.noise[0] > 0.0 or world.noise[1] > 0.0 or world.noise[2] > 0.0 or world.noise[3] > 0.0
-    delay = world.latency_steps
-    hist = np.empty((delay + 1, 13))  # ring buffer of the last delay + 1 rigid-body states
-    for j in range(delay + 1):
-        for i in range(13):
-            hist[j, i] = y[i]
+    wind = (0.0, 0.0, 0.0)
+    if DISTURBED:  # the world: wind (constant + gust + turbulence, held over each physics step), noise, latency
+        w0, w1, w2 = world.wind[0], world.wind[1], world.wind[2]
+        gusty = world.gust[4] > 0.0
+        turb = world.turb_on
+        windy = gusty or turb or w0 != 0.0 or w1 != 0.0 or w2 != 0.0
+        wind = (w0, w1, w2)
+        z = np.zeros(5)  # turbulence filter state, drawn from its stationary distribution
+        tw = (0.0, 0.0, 0.0)
+        buf = np.empty(12)  # the normal numbers of one draw
+        if turb:
+            state = _draw(buf, 6, state, inc)
+            for i in range(5):
+                for j in range(5):
+                    z[i] += world.turb_p_chol[i, j] * buf[j]
+        to_turb = 0
+        if windy and not gusty and not turb:  # a constant wind: the sum the loop would form at every step
+            wind = ((w0 + 0.0) + 0.0, (w1 + 0.0) + 0.0, (w2 + 0.0) + 0.0)
+        noisy = world.noise[0] > 0.0 or world.noise[1] > 0.0 or world.noise[2] > 0.0 or world.noise[3] > 0.0
+        delay = world.latency_steps
+        hist = np.empty((delay + 1, 13))  # ring buffer of the last delay + 1 rigid-body states
+        for j in range(delay + 1):
+            for i in range(13):
+                hist[j, i] = y[i]
+        slot = delay  # k mod (delay + 1) at step k, counted (no division in the loop): -1 mod (delay + 1) before step 0
     s = measurement(y)
     meas = s
     cmd = (0.0, 0.0, 0.0, 0.0, 0.0)
@@ -188,42 +199,47 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
     while status == RUNNING:
         for _ in range(samples_per_iter):
             for sub in range(steps_per_sample):
-                if windy:
+                if DISTURBED:
                     if turb:
                         if to_turb == 0:
                             to_turb = world.turb_every
-                            state = _turbulence_step(z, world, state, inc)
+                            state = _turbulence_step(z, world, state, inc, buf)
                             tw = (world.turb_c[0, 0] * z[0],
                                   world.turb_c[1, 1] * z[1] + world.turb_c[1, 2] * z[2],
                                   world.turb_c[2, 3] * z[3] + world.turb_c[2, 4] * z[4])
+                            if not gusty:  # the wind changes only here: w + gust (0) + turbulence
+                                wind = ((w0 + 0.0) + tw[0], (w1 + 0.0) + tw[1], (w2 + 0.0) + tw[2])
                         to_turb -= 1
-                    g = _gust(world, k * dt) if gusty else (0.0, 0.0, 0.0)
-                    wind = (w0 + g[0] + tw[0], w1 + g[1] + tw[1], w2 + g[2] + tw[2])
-                if delay > 0:
-                    slot = k % (delay + 1)
-                    for i in range(13):
-                        hist[slot, i] = y[i]
+                    if gusty:
+                        g = _gust(world, k * dt)
+                        wind = ((w0 + g[0]) + tw[0], (w1 + g[1]) + tw[1], (w2 + g[2]) + tw[2])
+                    if delay > 0:
+                        slot = 0 if slot == delay else slot + 1  # k mod (delay + 1)
+                        for i in range(13):
+                            hist[slot, i] = y[i]
                 if to_inner == 0:
                     to_inner = steps_per_inner
-                    if delay > 0:
-                        old = (k - delay) % (delay + 1)
-                        s = measurement(hist[old])
+                    if DISTURBED:
+                        if delay > 0:  # the state of step k − delay: slot (k − delay) mod (delay + 1), the next one
+                            s = measurement(hist[0 if slot == delay else slot + 1])
+                        else:
+                            s = measurement(y)
+                        if noisy:
+                            state, s = _noisy(s, world.noise, state, inc, buf)
                     else:
                         s = measurement(y)
-                    if noisy:
-                        state, s = _noisy(s, world.noise, state, inc)
                     meas = s
                     if to_outer == 0:
                         to_outer = inner_per_outer
-                        cmd = controller_outer(ctrl_id, ref, k, s, gains, veh_model, cmd)
+                        cmd = controller_outer(CTRL, ref, k, s, gains, veh_model, cmd)
                     to_outer -= 1
-                    wrench_cmd = controller_inner(ctrl_id, ref, k, cmd, s, gains, veh_model)
+                    wrench_cmd = controller_inner(CTRL, ref, k, cmd, s, gains, veh_model)
                     thrust, wrench, sat = actuate(wrench_cmd, veh, veh_model, same)
-                    if lag:
+                    if LAG:
                         omega_des = rotor_speed(thrust, veh)
                 if sub == 0:
                     # --- sample at t = n_samples·Δ ---
-                    if not lag:  # ideal motors: the rotor states are the commanded speeds
+                    if EXTRAS and not LAG:  # ideal motors: the rotor states are the commanded speeds
                         w = rotor_speed(thrust, veh)
                         y = (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11], y[12],
                              w[0], w[1], w[2], w[3])
@@ -231,31 +247,33 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
                     ey = y[1] - ref[k, 1]
                     ez = y[2] - ref[k, 2]
                     err = math.sqrt(ex * ex + ey * ey + ez * ez)
-                    total = 0.0  # NaN or inf anywhere makes the sum non-finite
-                    for i in range(N_STATE):
-                        total += y[i]
-                    if not math.isfinite(total):
-                        status = DIVERGED_NONFINITE
-                        break
-                    if err > diverge_m:
-                        status = DIVERGED_ERROR
-                        break
+                    if CHECKS:
+                        total = 0.0  # NaN or inf anywhere makes the sum non-finite
+                        for i in range(N_STATE):
+                            total += y[i]
+                        if not math.isfinite(total):
+                            status = DIVERGED_NONFINITE
+                            break
+                        if err > diverge_m:
+                            status = DIVERGED_ERROR
+                            break
                     acc[A_SSE] += ex * ex
                     acc[A_SSE + 1] += ey * ey
                     acc[A_SSE + 2] += ez * ez
-                    if err > acc[A_MAX_ERR]:
-                        acc[A_MAX_ERR] = err
-                    if lag:  # thrust and wrench of the rotor states (the command lags behind)
+                    if LAG:  # thrust and wrench of the rotor states (the command lags behind)
                         f = (kf * y[13] * y[13], kf * y[14] * y[14], kf * y[15] * y[15], kf * y[16] * y[16])
                         w_applied = rotor_wrench(f, wrench[3], veh)
                     else:
                         f = thrust
                         w_applied = wrench
-                    acc[A_EFFORT] += ((f[0] - f_hover) ** 2 + (f[1] - f_hover) ** 2 + (f[2] - f_hover) ** 2
-                                      + (f[3] - f_hover) ** 2) * sample_dt
-                    if sat:
-                        acc[A_N_SAT] += 1.0
-                    if store:
+                    if EXTRAS:
+                        if err > acc[A_MAX_ERR]:
+                            acc[A_MAX_ERR] = err
+                        acc[A_EFFORT] += ((f[0] - f_hover) ** 2 + (f[1] - f_hover) ** 2 + (f[2] - f_hover) ** 2
+                                          + (f[3] - f_hover) ** 2) * sample_dt
+                        if sat:
+                            acc[A_N_SAT] += 1.0
+                    if STORE:
                         for i in range(N_STATE):
                             rec.x[n_samples, i] = y[i]
                         sv = controller_view(y)
@@ -271,7 +289,7 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
                         for i in range(12):
                             rec.meas[n_samples, i] = mv[i]
                     n_samples += 1
-                if lag:
+                if LAG:
                     y = rk4(y, wrench, omega_des, veh, dt, wind)
                 else:
                     y = rk4_rigid(y, wrench, veh, dt, wind) + (y[13], y[14], y[15], y[16])
@@ -282,7 +300,7 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
         if status != RUNNING:
             break
         it += 1
-        if not math.isfinite(y[3] * y[3] + y[4] * y[4] + y[5] * y[5]):
+        if CHECKS and not math.isfinite(y[3] * y[3] + y[4] * y[4] + y[5] * y[5]):
             status = DIVERGED_NONFINITE
         elif it >= goal_from_iter and goal_reached(y, stop, loop.pos_tol, loop.vel_tol):
             status = REACHED_GOAL
@@ -298,15 +316,96 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
     acc[A_FINAL_ERR] = math.sqrt(fx * fx + fy * fy + fz * fz)
 
 
-@jit(parallel=True)
-def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
-              accs) -> None:
-    """run_one for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
+def _run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
+               accs) -> None:
+    """RUN_ONE for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
     (B, 2) in parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
     (B, N_ACC), end states x_final. A run's result depends on its own rows only."""
     for b in prange(x0s.shape[0]):
         x = x0s[b].copy()
         acc = np.zeros(N_ACC)
-        run_one(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
+        RUN_ONE(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
         accs[b] = acc
         x_final[b] = x
+
+
+# ---- the variants ---------------------------------------------------------------------------------
+# The templates above read these module globals as compile-time constants; `variant` binds them per
+# feature set (jit.specialise), so a variant's compiled loop holds only the paths its runs take.
+CTRL = CTRL_PD  # the controller (a CTRL_* id): its laws alone are compiled in
+DISTURBED = True  # the world's paths (wind, gust, turbulence, noise, latency), checked at run time within
+LAG = True  # motor dynamics: the 17-state RK4 and the rotor-speed states (else ideal motors, 13 states)
+STORE = True  # the recorder's writes (else metrics only)
+# Pricing only (benchmarks/bench_sim.py turns them off to measure what they cost; every run keeps them):
+CHECKS = True  # the divergence checks: a non-finite state, the tracking-error bound
+EXTRAS = True  # the accumulators beyond the squared error (max error, effort, saturated samples) and,
+#                with ideal motors, the rotor speeds of each sample
+RUN_ONE = None  # in a batch variant: the one-run variant it calls
+
+
+class Variant(NamedTuple):
+    """A compiled variant's features: the controller id, a disturbed world (else calm: no wind,
+    gust, turbulence, noise or latency), motor dynamics (else ideal motors), recording (else
+    metrics only)."""
+
+    ctrl: int
+    disturbed: bool
+    lag: bool
+    store: bool
+
+    @property
+    def name(self) -> str:
+        """The variant's name, as in its compiled functions' names: e.g. 'pd_calm_ideal_metrics'."""
+        return "_".join((CONTROLLER_NAMES[self.ctrl], "disturbed" if self.disturbed else "calm",
+                         "lag" if self.lag else "ideal", "record" if self.store else "metrics"))
+
+
+CONTROLLER_NAMES = {CTRL_PD: "pd", CTRL_LQR: "lqr", CTRL_SE3: "se3"}
+
+
+def world_is_calm(world) -> bool:
+    """True when a World has no wind, gust, turbulence, sensor noise or latency: the conditions the
+    disturbed variant tests at run time, so the calm variant flies such a world bit for bit alike."""
+    return (not world.turb_on and not world.gust[4] > 0.0 and world.latency_steps == 0
+            and not (world.wind[0] != 0.0 or world.wind[1] != 0.0 or world.wind[2] != 0.0)
+            and not (world.noise[0] > 0.0 or world.noise[1] > 0.0 or world.noise[2] > 0.0
+                     or world.noise[3] > 0.0))
+
+
+def features(ctrl_id, veh, world, rec) -> Variant:
+    """The variant that flies these arguments of `run_one`."""
+    ctrl = int(ctrl_id)
+    if ctrl not in CONTROLLER_NAMES:
+        raise ValueError(f"ctrl_id: unknown controller id {ctrl_id!r}; choose from {sorted(CONTROLLER_NAMES)}")
+    return Variant(ctrl, not world_is_calm(world), bool(veh[P_MOTOR_K] > 0.0), bool(rec.store))
+
+
+@functools.cache
+def one_run(v: Variant, *, checks: bool = True, extras: bool = True):
+    """The compiled one-run loop of variant v (compiled, or loaded from the disk cache, on its first
+    call). checks=False or extras=False leave out those parts: for pricing them only."""
+    name = v.name + ("" if checks else "_nochecks") + ("" if extras else "_noextras")
+    return specialise(_run_one, name, CTRL=v.ctrl, DISTURBED=v.disturbed, LAG=v.lag, STORE=v.store,
+                      CHECKS=checks, EXTRAS=extras)
+
+
+@functools.cache
+def batch_run(v: Variant):
+    """The compiled parallel batch loop of variant v (metrics only)."""
+    return specialise(_run_batch, v.name, parallel=True, RUN_ONE=one_run(v))
+
+
+def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, rec, acc) -> None:
+    """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,): the variant of
+    these arguments' features (`features`) runs `_run_one`, whose docstring describes the arguments."""
+    one_run(features(ctrl_id, veh, world, rec))(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world,
+                                                  stream, rec, acc)
+
+
+def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
+              accs) -> None:
+    """`run_one` for each row of x0s in parallel, metrics only (see `_run_batch`)."""
+    if rec.store:
+        raise ValueError("rec: a batch records nothing; pass layout.no_recorder()")
+    batch_run(features(ctrl_id, veh, world, rec))(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop,
+                                                    world, streams, rec, x_final, accs)

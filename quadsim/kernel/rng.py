@@ -55,15 +55,24 @@ def _uniform(state, inc):
 
 @jit(inline=True)
 def normal(state, inc):
-    """(next state, z): one standard normal number (ziggurat)."""
+    """(next state, z): one standard normal number (ziggurat). The fast path (~98.8 % of the
+    draws: one 32-bit number, a compare and a multiply) is inlined; the rest is a call."""
+    state, a = pcg32(state, inc)
+    hz = a - 4294967296 if a >= 2147483648 else a  # signed 32-bit
+    iz = a & 127
+    mag = -hz if hz < 0 else hz
+    if mag < ZIG_K[iz]:
+        return state, hz * ZIG_W[iz]
+    return _normal_rest(state, inc, hz, iz)
+
+
+@jit
+def _normal_rest(state, inc, hz, iz):
+    """`normal` after a first draw (hz its signed 32-bit value, iz its layer) that missed the
+    fast path: the tail or the wedge test, and on a rejection the next draws, as in Marsaglia and
+    Tsang's loop."""
     while True:
-        state, a = pcg32(state, inc)
-        hz = a - 4294967296 if a >= 2147483648 else a  # signed 32-bit
-        iz = a & 127
-        mag = -hz if hz < 0 else hz
         x = hz * ZIG_W[iz]
-        if mag < ZIG_K[iz]:
-            return state, x
         if iz == 0:  # the tail beyond r: Marsaglia's exponential method
             while True:
                 state, u1 = _uniform(state, inc)
@@ -74,6 +83,12 @@ def normal(state, inc):
         state, u = _uniform(state, inc)
         if ZIG_F[iz] + u * (ZIG_F[iz - 1] - ZIG_F[iz]) < math.exp(-0.5 * x * x):
             return state, x
+        state, a = pcg32(state, inc)
+        hz = a - 4294967296 if a >= 2147483648 else a
+        iz = a & 127
+        mag = -hz if hz < 0 else hz
+        if mag < ZIG_K[iz]:
+            return state, hz * ZIG_W[iz]
 
 
 @jit(inline=True)

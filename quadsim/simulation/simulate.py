@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field, replace
@@ -339,6 +340,22 @@ def reference_table(trajectory: Trajectory, config: SimConfig) -> np.ndarray:
     return table
 
 
+@functools.lru_cache(maxsize=32)
+def sample_reference(trajectory: Trajectory, config: SimConfig) -> FlatOutputs:
+    """The reference at every sample time t = n·Δ of the longest run (read-only arrays): a Result's
+    `ref` is a copy of its first rows, the same numbers as evaluating the trajectory at the run's
+    own sample times (the evaluation is elementwise), without paying that evaluation per run."""
+    ref = trajectory.evaluate(np.arange(config.max_iterations * config.samples_per_iteration) * config.sample_s)
+    for f in dataclasses.fields(ref):
+        getattr(ref, f.name).setflags(write=False)
+    return ref
+
+
+def _first_rows(ref: FlatOutputs, n: int) -> FlatOutputs:
+    """A FlatOutputs of copies of the first n rows of ref."""
+    return FlatOutputs(**{f.name: getattr(ref, f.name)[:n].copy() for f in dataclasses.fields(ref)})
+
+
 def loop_of(scenario: Scenario) -> Loop:
     """The kernel's Loop record (rates, limits, termination) of a scenario."""
     cfg = scenario.config
@@ -471,7 +488,7 @@ def simulate(scenario: Scenario | None = None, *, run_index: int = 0) -> Result:
     metrics = Metrics.from_accumulators(acc, final_pos_m=x[0:3], stop_m=args["stop"])
     n = metrics.n_samples
     t = np.arange(n) * cfg.sample_s
-    ref = sc.trajectory.evaluate(t)
+    ref = _first_rows(sample_reference(sc.trajectory, cfg), n)
     pos, euler, sat = out_x[:n, 0:3].copy(), out_s[:n, 6:9].copy(), out_sat[:n].copy()
     code = int(acc[A_STATUS])
     failure = None

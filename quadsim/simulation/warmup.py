@@ -1,34 +1,71 @@
-"""Compile (or load from numba's cache) the kernel entry points, so the first real run is fast.
-Cheap to call twice; safe from a background thread."""
+"""Build kernel variants ahead of their first real run (compile them, or load them from numba's
+disk cache), so that run starts at once. Cheap to call twice; safe from a background thread.
+
+The kernel compiles one variant per feature set (docs/architecture.md §3.3): controller, calm or
+disturbed world, ideal motors or motor dynamics, recording or metrics only. A process builds a
+variant on its first use anyway; warming up moves that wait to a moment of the caller's choosing,
+the default scenario's variant first.
+"""
 
 from __future__ import annotations
 
+import itertools
 import threading
+from typing import TYPE_CHECKING
 
 from quadsim.model.config import SimConfig
 
+if TYPE_CHECKING:
+    from quadsim.simulation.simulate import Scenario
+
 _lock = threading.Lock()
-_done: set[str] = set()
+_done: set[tuple[str, str, str, str]] = set()
+
+CONTROLLERS = ("pd", "lqr", "se3")
+WORLDS = ("calm", "disturbed")
+MOTORS = ("ideal", "lag")
 
 
-def warm_up(*, batch: bool = True) -> None:
-    """Run a tiny flight with each controller through `simulate` and, with batch, the batch API
-    (its parallel kernel is a separate compile: the app, which never batches, skips it)."""
-    parts = ("simulate", "batch") if batch else ("simulate",)
+def _scenario(controller: str, world: str, motors: str) -> Scenario:
+    from quadsim.model.controllers import GainsRecord, LQRGains, PDGains, SE3Gains
+    from quadsim.model.disturbance import Disturbance
+    from quadsim.model.vehicle import Vehicle
+    from quadsim.simulation.simulate import Scenario
+
+    choices: dict[str, GainsRecord] = {"pd": PDGains(), "lqr": LQRGains.preset("tuned"), "se3": SE3Gains()}
+    gains = choices[controller]
+    return Scenario(gains=gains, config=SimConfig(max_time_s=0.05),
+                    disturbance=Disturbance(wind_mps=(0.1, 0.0, 0.0)) if world == "disturbed" else Disturbance(),
+                    vehicle=Vehicle(motor_lag_per_s=20.0) if motors == "lag" else Vehicle())
+
+
+def warm_up(*, batch: bool = True, every_variant: bool = False) -> list[str]:
+    """Build kernel variants by flying 0.05 s runs: first the default scenario's (PD, calm,
+    ideal motors, recording), then LQR's and SE(3)'s in calm air with ideal motors; with batch,
+    the metrics-only batch variants of the same three too. every_variant=True builds every
+    variant (3 controllers × calm/disturbed × ideal/lag, recording and batch: ~15-25 s each to
+    compile on the 2-core machine, once per machine). Returns the variants built by this call
+    ('pd_calm_ideal_record', 'pd_calm_ideal_batch', …), in the order built."""
+    cases = (list(itertools.product(CONTROLLERS, WORLDS, MOTORS)) if every_variant
+             else [(c, "calm", "ideal") for c in CONTROLLERS])
+    kinds = ("record", "batch") if batch else ("record",)
+    built = []
     with _lock:
-        if _done.issuperset(parts):
-            return
-        from quadsim.model.controllers import LQRGains, PDGains
         from quadsim.simulation.batch import simulate_batch
-        from quadsim.simulation.simulate import Scenario, simulate
+        from quadsim.simulation.simulate import simulate
 
-        cfg = SimConfig(max_time_s=0.05)
-        for gains in (PDGains(), LQRGains.preset("tuned")):
-            sc = Scenario(gains=gains, config=cfg)
-            simulate(sc)
-            if batch:
-                simulate_batch(sc, gains=[gains])
-        _done.update(parts)
+        for kind in kinds:  # every recording variant first: the app and one-off runs need those
+            for case in cases:
+                if (*case, kind) in _done:
+                    continue
+                sc = _scenario(*case)
+                if kind == "record":
+                    simulate(sc)
+                else:
+                    simulate_batch(sc, gains=[sc.gains])
+                _done.add((*case, kind))
+                built.append("_".join((*case, kind)))
+    return built
 
 
 def warm_up_in_background(*, batch: bool = True) -> threading.Thread:
