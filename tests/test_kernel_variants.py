@@ -182,3 +182,19 @@ def test_the_cached_sample_reference_is_the_evaluation_at_the_run_s_own_sample_t
         for f in dataclasses.fields(own):
             assert np.array_equal(getattr(own, f.name), getattr(full, f.name)[:n]), (n, f.name)
     assert not full.pos_m.flags.writeable
+
+
+READY = """
+import json, quadsim
+from quadsim.simulation.simulate import kernel_ready
+sc = quadsim.Scenario(gains=quadsim.SE3Gains(), config=quadsim.SimConfig(max_time_s=0.1))
+before = kernel_ready(sc)
+quadsim.simulate(sc)
+print(json.dumps({'before': before, 'after': kernel_ready(sc),
+                  'other': kernel_ready(sc.with_(disturbance=quadsim.Disturbance(latency_s=0.002)))}))
+"""
+
+
+def test_kernel_ready_says_whether_the_next_run_starts_at_once():
+    out = subprocess.run([sys.executable, "-c", READY], capture_output=True, text=True, timeout=900, check=True)
+    assert json.loads(out.stdout) == {"before": False, "after": True, "other": False}

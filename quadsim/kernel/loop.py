@@ -395,6 +395,12 @@ def batch_run(v: Variant):
     return specialise(_run_batch, v.name, parallel=True, RUN_ONE=one_run(v))
 
 
+def is_built(fn) -> bool:
+    """True when a variant's function (of `one_run` / `batch_run`) holds compiled code in this
+    process: its next call starts at once (plain Python: always)."""
+    return bool(getattr(fn, "signatures", True))
+
+
 def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, rec, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,): the variant of
     these arguments' features (`features`) runs `_run_one`, whose docstring describes the arguments."""
