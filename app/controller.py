@@ -450,10 +450,17 @@ class ControllerFolder:
 
     # ---- writing ---------------------------------------------------------------------------------
 
-    def set_gains(self, gains, *, notify: bool = True) -> None:
+    def links(self, name: str) -> dict[str, bool]:
+        """The link checkboxes of controller `name`: label → checked."""
+        with self._lock:
+            cw = self.controllers.get(name)
+            return {} if cw is None else {cb.label: bool(cb.value) for cb, _ in cw.links}
+
+    def set_gains(self, gains, *, notify: bool = True, links: dict[str, bool] | None = None) -> None:
         """Show `gains` (switching the controller if needed) and rerun once. Only a value beyond
         its slider's range changes the range (widened to the next 1-2-5 step, never clamped);
-        presets fit the default ranges, so a reset changes none."""
+        presets fit the default ranges, so a reset changes none. `links` (label → checked, as
+        `links()` gives) sets those link checkboxes after the gains (an undo restores both)."""
         check_gains(gains)
         with self._lock:
             cw = self.controllers.get(gains.name)
@@ -461,6 +468,9 @@ class ControllerFolder:
                 raise ValueError(f"controller: {gains.name!r} was registered after this tab was built")
             with self._mute:
                 self._write_gains(cw, gains)
+                for cb, _ in cw.links:
+                    if links is not None and cb.label in links and cb.value != links[cb.label]:
+                        cb.value = bool(links[cb.label])
                 self.dropdown.value = cw.label
                 self._show_controller()
         if notify:

@@ -17,7 +17,7 @@ import logging
 from collections.abc import Callable
 from pathlib import Path
 
-from app.export import ExportResult, export_run, gains_text, new_export_dir, png_bytes
+from app.export import ExportResult, export_run, gains_text, new_export_dir, render_scene
 from quadsim.files import gains_file_from_toml, scenario_from_json
 from quadsim.model.controllers import label_of
 
@@ -128,8 +128,7 @@ class FilesFolder:
             warnings = []
             png = None
             try:
-                w, h = EXPORT_SIZE_PX
-                png = png_bytes(self._client.get_render(h, w, transport_format="png", timeout=self.render_timeout_s))
+                png = render_scene(self._client, result, previous, size=EXPORT_SIZE_PX, timeout=self.render_timeout_s)
             except Exception as exc:
                 warnings.append(f"3D view not captured ({type(exc).__name__}: {exc})")
             if png is not None and self._drawn()[0] is not result:

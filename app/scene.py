@@ -40,6 +40,9 @@ TARGET_MAX_T_S = 600.0  # the target line covers at most this long (the panel al
 HANDLE_SCALE_PX = 70.0  # waypoint handles: a fixed on-screen size (drei PivotControls `fixed`: scale in pixels)
 KNOT_COLOR = (20, 30, 120)
 KNOT_SIZE_M = 0.045
+LABEL_MERGE_M = 0.08  # markers closer than this (or 3 % of the grid's width) share one label
+GRID_STEPS_M = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0)  # grid cell sizes: the smallest giving ≤ GRID_MAX_CELLS
+GRID_MAX_CELLS = 32
 
 
 @dataclass(frozen=True)
@@ -122,35 +125,139 @@ def hex_rgb(color: str) -> tuple[int, int, int]:
     return int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)
 
 
-def framing_points(reference_m: np.ndarray, flown_m: np.ndarray | None = None, *,
-                   margin_m: float = 2.0) -> np.ndarray:
-    """Points a camera should frame: the reference, plus the flown path where it stays within
-    margin_m of the reference's bounding box (a run that flew far off must not shrink the
-    reference to a thumbnail)."""
-    ref = np.asarray(reference_m, dtype=float)
+FRAME_FOV_RAD = math.radians(50.0)  # viser's default vertical field of view
+FRAME_FILL = 0.85  # framed content spans at most this share of the view (a margin around it)
+FRAME_MIN_HALF_M = 0.45  # framed at least ±0.45 m around its centre (a step test, a hover: no view of spheres only)
+
+
+def framing_points(reference_m: np.ndarray, flown_m: np.ndarray | None = None) -> np.ndarray:
+    """Points a camera should frame: the reference and the flown path's finite samples (a diverged
+    run's path up to where it stopped, bounded by the divergence checks' 10 m), so neither runs
+    off-screen."""
+    ref = np.asarray(reference_m, dtype=float).reshape(-1, 3)
     ref = ref[np.isfinite(ref).all(axis=1)]
-    if flown_m is None or not len(flown_m) or not len(ref):
+    if flown_m is None or not len(flown_m):
         return ref
-    lo, hi = ref.min(axis=0) - margin_m, ref.max(axis=0) + margin_m
-    p = np.asarray(flown_m, dtype=float)
-    p = p[np.isfinite(p).all(axis=1)]
-    return np.vstack([ref, np.clip(p, lo, hi)])
+    p = np.asarray(flown_m, dtype=float).reshape(-1, 3)
+    return np.vstack([ref, p[np.isfinite(p).all(axis=1)]])
 
 
-def bbox_camera(points: np.ndarray, fov_rad: float = math.radians(50)) -> tuple[np.ndarray, np.ndarray]:
-    """(camera position, look-at point) framing the bounding box of points (N, 3) [m]: looking along
-    the box's thinnest direction (so a planar helix is seen face-on), from slightly above."""
+def camera_basis(position, look_at, up=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(right, up, forward) unit vectors of a camera at `position` looking at `look_at` (z-up world)."""
+    f = np.asarray(look_at, dtype=float) - np.asarray(position, dtype=float)
+    f /= np.linalg.norm(f)
+    r = np.cross(f, np.asarray(up, dtype=float))
+    if np.linalg.norm(r) < 1e-9:  # looking straight down or up
+        r = np.cross(f, np.array([0.0, 1.0, 0.0]))
+    r /= np.linalg.norm(r)
+    return r, np.cross(r, f), f
+
+
+def project(points: np.ndarray, position, look_at, *, fov_rad: float = FRAME_FOV_RAD,
+            aspect: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pinhole projection of points (N, 3) [m] by a camera (vertical field of view fov_rad, width /
+    height aspect): ((N, 2) view coordinates, in [-1, 1] inside the view; (N,) depths [m])."""
+    r, u, f = camera_basis(position, look_at)
+    q = np.asarray(points, dtype=float).reshape(-1, 3) - np.asarray(position, dtype=float)
+    depth = q @ f
+    ty = math.tan(fov_rad / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = np.column_stack([(q @ r) / (depth * ty * aspect), (q @ u) / (depth * ty)])
+    return xy, depth
+
+
+def view_direction(points: np.ndarray) -> np.ndarray:
+    """From the content's centre towards the camera: along the bounding box's thinnest direction
+    (a planar helix is seen face-on), from at least slightly above."""
     lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)
-    center = (lo + hi) / 2.0
     ext = np.maximum(hi - lo, 0.05)
     w = 1.0 / (ext + 0.4 * ext.max())
-    direction = np.array([w[0], -w[1], w[2]])
-    direction /= np.linalg.norm(direction)
-    direction[2] = max(direction[2], 0.45)
-    direction /= np.linalg.norm(direction)
-    radius = 0.5 * float(np.linalg.norm(ext))
-    dist = 0.85 * max(radius, 0.5) / math.tan(fov_rad / 2.0)
-    return center + dist * direction, center
+    d = np.array([w[0], -w[1], w[2]])
+    d /= np.linalg.norm(d)
+    d[2] = max(d[2], 0.45)
+    return d / np.linalg.norm(d)
+
+
+def bbox_camera(points: np.ndarray, fov_rad: float = FRAME_FOV_RAD, *, aspect: float = 1.0,
+                fill: float = FRAME_FILL, min_half_m: float = FRAME_MIN_HALF_M) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, look-at point) whose view (vertical fov_rad, width / height aspect; the
+    default 1 fits any landscape view) contains every point (N, 3) [m] within `fill` of its half
+    widths, at the smallest such distance along `view_direction`. The content is at least
+    ±min_half_m around its centre (the corners of that cube are framed too), so a step test or a
+    hover is not a close-up of its markers.
+
+    Distance: a point q (from the look-at point c) seen from c + D·d has depth D − q·d and view
+    coordinates q·r / (depth·tan(fov_x/2)), q·u / (depth·tan(fov_y/2)); it is inside `fill` when
+    D ≥ q·d + |q·r| / (fill·tan(fov_x/2)) and likewise for u: D is the largest of these bounds."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if not len(pts):
+        pts = np.zeros((1, 3))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    center = (lo + hi) / 2.0
+    half = np.maximum((hi - lo) / 2.0, min_half_m)
+    corners = center + half * np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    pts = np.vstack([pts, corners]) if np.any(half > (hi - lo) / 2.0) else pts
+    d = view_direction(np.vstack([lo, hi]))
+    r, u, _ = camera_basis(center + d, center)
+    q = pts - center
+    ty = fill * math.tan(fov_rad / 2.0)
+    tx = ty * aspect
+    need = q @ d + np.maximum(np.abs(q @ r) / tx, np.abs(q @ u) / ty)
+    dist = float(np.max(need))
+    near = float(np.max(q @ d)) + 0.1  # every point at least 10 cm in front of the camera
+    return center + max(dist, near) * d, center
+
+
+def run_points(result: quadsim.Result, ghost: quadsim.Result | None = None) -> np.ndarray:
+    """What a view of `result` must contain: its reference over the flight (or the trajectory's
+    duration), its start and goal, its flown path up to where it stopped, and the ghost's path."""
+    sc = result.scenario
+    t_end = max(sc.trajectory.duration_s, float(result.t_s[-1]) if len(result.t_s) else 0.0)
+    t_end = min(t_end, TARGET_MAX_T_S) if math.isfinite(t_end) else TARGET_MAX_T_S
+    ref = sc.trajectory.evaluate(np.linspace(0.0, t_end, 400)).pos_m
+    parts = [ref, np.asarray([sc.start, sc.stop], dtype=float), finite_path(result.pos_m, 1)]
+    if ghost is not None:
+        parts.append(finite_path(ghost.pos_m, 1))
+    return framing_points(np.vstack(parts[:2]), np.vstack(parts[2:]))
+
+
+def look_at_wxyz(position, look_at) -> np.ndarray:
+    """viser's camera orientation (OpenCV convention: +x right, +y down, +z forward) of a camera at
+    `position` looking at `look_at` with +z up."""
+    from viser import transforms as tf
+
+    r, u, f = camera_basis(position, look_at)
+    return tf.SO3.from_matrix(np.stack([r, -u, f], axis=1)).wxyz
+
+
+def merge_labels(items, tol_m: float = LABEL_MERGE_M) -> list[tuple[str, list[int]]]:
+    """Labels for markers that may coincide: items = [(text, position)], in priority order. Markers
+    within tol_m of a group's first marker join it: one label per group, its members' texts joined
+    by " = " (a figure-8's start and goal: "start = goal"). Returns [(text, member indices)], the
+    label drawn at the first member."""
+    groups: list[tuple[np.ndarray, list[int]]] = []
+    for k, (_, pos) in enumerate(items):
+        p = np.asarray(pos, dtype=float)
+        for anchor, members in groups:
+            if np.all(np.isfinite(p)) and float(np.linalg.norm(p - anchor)) < tol_m:
+                members.append(k)
+                break
+        else:
+            groups.append((p, [k]))
+    return [(" = ".join(items[k][0] for k in members), members) for _, members in groups]
+
+
+def grid_spacing(width_m: float) -> tuple[float, float]:
+    """(cell size, section size) [m] of a grid width_m across: the smallest GRID_STEPS_M cell
+    giving at most GRID_MAX_CELLS cells, a section (the bold lines) of 4 or 5 cells."""
+    cell = next((c for c in GRID_STEPS_M if width_m / c <= GRID_MAX_CELLS), GRID_STEPS_M[-1])
+    return cell, cell * (4.0 if cell in (0.25, 0.5) else 5.0)
+
+
+def grid_text(cell_m: float, section_m: float) -> str:
+    """The grid's scale label."""
+    return f"grid: {cell_m:g} m squares, bold lines every {section_m:g} m"
 
 
 class SceneView:
@@ -166,8 +273,11 @@ class SceneView:
         scene.configure_environment_map(None)
         scene.configure_default_lights(True, cast_shadow=False)
         scene.add_light_ambient("/lights/ambient", intensity=1.2)
-        self.grid = scene.add_grid("/ground", width=6.0, height=6.0, cell_size=0.25, section_size=1.0,
+        cell, section = grid_spacing(6.0)
+        self.grid = scene.add_grid("/ground", width=6.0, height=6.0, cell_size=cell, section_size=section,
                                    plane="xy", shadow_opacity=0.0)
+        # The grid's scale, at the corner of the drawn content (on a bold line).
+        self.grid_label = scene.add_label("/ground_scale", grid_text(cell, section), position=(-1.0, -1.0, 0.0))
         seg = _segments(np.zeros((2, 3)))
         self.target = scene.add_line_segments("/target", seg, (40, 90, 220), thickness=3.0,
                                               thickness_units="screen")
@@ -192,6 +302,7 @@ class SceneView:
                                            point_shape="circle", point_shading="flat", precision="float32",
                                            visible=False)
         self.waypoint_handles: list = []  # transform controls, one per waypoint (show_waypoints)
+        self.waypoint_labels: list = []  # their labels (numbers; merged into a coincident start/goal label)
         self.dragging: set[str] = set()  # names of the handles being dragged (their positions are the user's)
         self._run_nodes: dict[str, list] = {}  # group → [(key, rgb, line segments handle)] (show_runs)
 
@@ -246,9 +357,66 @@ class SceneView:
         self.start_marker.position = np.asarray(sc.start, dtype=float)
         self.goal_marker.position = np.asarray(sc.stop, dtype=float)
         self._show_knots(sc.trajectory)
-        xy = np.abs(np.vstack([pos, self.target.points.reshape(-1, 3)])[:, :2])
+        content = np.vstack([finite_path(pos, 1), self.target.points.reshape(-1, 3)])
+        xy = np.abs(content[:, :2])
         size = min(max(2.0 * float(np.ceil(np.nanmax(xy) + 0.5)), 4.0), 40.0)
+        self._show_grid(size, content)
+        self.layout_labels()
+
+    def _show_grid(self, size: float, content: np.ndarray) -> None:
+        """The grid size_m across, its cells a 1-2-5 step for that size, and its scale label at
+        the content's lower corner, on the nearest bold line outside it."""
+        cell, section = grid_spacing(size)
         self.grid.width = self.grid.height = size
+        if self.grid.cell_size != cell:
+            self.grid.cell_size = cell
+        if self.grid.section_size != section:
+            self.grid.section_size = section
+        lo = np.nanmin(content[:, :2], axis=0) if len(content) else np.zeros(2)
+        corner = np.maximum(np.floor(lo / section) * section, -size / 2.0)
+        self.grid_label.position = (float(corner[0]), float(corner[1]), 0.0)
+        self.grid_label.text = grid_text(cell, section)
+
+    def layout_labels(self) -> None:
+        """One label per group of coincident markers (start, goal, the waypoints): its members'
+        names joined ("start = goal", "start = waypoint 1"), drawn at the first; the others'
+        labels hidden."""
+        items = [("start", self.start_marker.position), ("goal", self.goal_marker.position)]
+        items += [(f"{i + 1}", h.position) for i, h in enumerate(self.waypoint_handles)]
+        nodes = [self.start_label, self.goal_label, *self.waypoint_labels]
+        for text, members in merge_labels(items, max(LABEL_MERGE_M, 0.03 * float(self.grid.width))):
+            if len(members) > 1:  # a number alone names a waypoint only on its own handle
+                text = " = ".join(items[k][0] if k < 2 else f"waypoint {items[k][0]}" for k in members)
+            for k in members:
+                node = nodes[k]
+                want_text, want_visible = (text, True) if k == members[0] else (node.text, False)
+                if node.text != want_text:
+                    node.text = want_text
+                if node.visible != want_visible:
+                    node.visible = want_visible
+
+    def frame(self, camera, result: quadsim.Result, ghost: quadsim.Result | None = None) -> None:
+        """Aim the tab's camera (its field of view, its canvas's aspect, at most 1: a docked panel
+        may cover the rest) at the reference, the start/goal and the flown path of `result`."""
+        aspect = camera.image_width / camera.image_height if camera.image_height > 0 else 1.0
+        position, look_at = bbox_camera(run_points(result, ghost), float(camera.fov), aspect=min(aspect, 1.0))
+        camera.up_direction = (0.0, 0.0, 1.0)
+        camera.position = position
+        camera.look_at = look_at
+
+    @staticmethod
+    def should_frame(camera, result: quadsim.Result, before: quadsim.Result | None) -> bool:
+        """Whether drawing `result` (after `before`, the run drawn until now) re-aims the camera:
+        the first run, another trajectory, or a diverged run whose path leaves the current view
+        (a view the user chose otherwise stays)."""
+        if before is None or before.scenario.trajectory.name != result.scenario.trajectory.name:
+            return True
+        if result.status != "diverged":
+            return False
+        aspect = camera.image_width / camera.image_height if camera.image_height > 0 else 1.0
+        xy, depth = project(finite_path(result.pos_m), camera.position, camera.look_at, fov_rad=float(camera.fov),
+                            aspect=aspect)
+        return bool(np.any(depth <= 0.0) or np.any(np.abs(xy) > 1.0))
 
     def _show_knots(self, trajectory) -> None:
         """Mark the knots (the waypoints' times) on a minimum-snap target; hidden for others."""
@@ -272,19 +440,21 @@ class SceneView:
         if len(pts) != len(self.waypoint_handles):
             for h in self.waypoint_handles:
                 h.remove()
-            self.waypoint_handles = []
+            self.waypoint_handles, self.waypoint_labels = [], []
             self.dragging.clear()
             for i, p in enumerate(pts):
                 h = self._scene.add_transform_controls(f"/waypoints/wp_{i}", scale=HANDLE_SCALE_PX, fixed=True,
                                                        disable_rotations=True, depth_test=False, position=p)
-                self._scene.add_label(f"/waypoints/wp_{i}/label", f"{i + 1}", position=(0.0, 0.0, 0.05))
+                label = self._scene.add_label(f"/waypoints/wp_{i}/label", f"{i + 1}", position=(0.0, 0.0, 0.05))
                 if on_event is not None:
                     h.on_update(on_event)
                 self.waypoint_handles.append(h)
-            return
-        for h, p in zip(self.waypoint_handles, pts, strict=True):
-            if (force or h.name not in self.dragging) and not np.allclose(h.position, p, rtol=0.0, atol=1e-9):
-                h.position = p
+                self.waypoint_labels.append(label)
+        else:
+            for h, p in zip(self.waypoint_handles, pts, strict=True):
+                if (force or h.name not in self.dragging) and not np.allclose(h.position, p, rtol=0.0, atol=1e-9):
+                    h.position = p
+        self.layout_labels()
 
     def waypoint_positions(self) -> tuple[tuple[float, float, float], ...]:
         """Where the handles are (the browser's last reported pose of each)."""

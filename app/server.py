@@ -25,6 +25,7 @@ import quadsim
 from app.jobs import Scheduler
 from app.scene import bbox_camera
 from app.session import Session
+from app.viser_internals import quiet_bad_frames
 from quadsim.runtime import limit_blas_threads
 from quadsim.simulation.warmup import warm_up_in_background
 
@@ -108,6 +109,7 @@ def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | 
     # the batch kernel (jobs: Run 1000, auto-tune) loads on the first job that needs it, not at start-up
     warm = warm_up_in_background(batch=False) if warm_up else None
     server = viser.ViserServer(host=host, port=port, label="quadsim", verbose=verbose)
+    quiet_bad_frames()  # a malformed websocket frame: one log line, not viser's traceback
     # Server-wide (replayed to each new tab before its session exists): cheap lighting (no HDRI
     # environment map: seconds of load under software WebGL), no share button, an initial camera
     # framing the default trajectory (each session re-aims at its own).

@@ -159,6 +159,7 @@ class Session:
             self.analysis = AnalysisFolder(gui, jobs=self.jobs, order=14, name=f"quadsim-analysis-{client.client_id}",
                                            **drawing)
             self.tune = TuneFolder(gui, jobs=self.jobs, scenario=panel.scenario, apply_gains=self._tuned,
+                                   links=panel.controller.links,
                                    on_best=self._tune_best, order=13)
             self.files = FilesFolder(gui, client=client, gains=panel.controller.gains,
                                      saved_trajectory=self._saved_trajectory, load_gains=panel.load_gains,
@@ -298,12 +299,15 @@ class Session:
             self.previous = self.shown
         diverged = result.status == "diverged"
         ghost = self.last_good if diverged else self.previous
+        before = self.shown
         self.shown, self._shown_since = result, now
         if not diverged:
             self.last_good = result
         drawn_ghost = ghost if ghost is not None and same_course(ghost, result) else None
         self.drawn_ghost = drawn_ghost
         self.scene.show_result(result, drawn_ghost)
+        if self.scene.should_frame(self.client.camera, result, before):  # a new course, a path off-screen
+            self.scene.frame(self.client.camera, result)
         self.playback.show(result)
         self.plots.update(result, self.playback.t)
         self.readout.content = readout_markdown(result, ghost, step=_step_metrics(result))
@@ -349,9 +353,10 @@ class Session:
                 return
             self.scene.show_runs("autotune", [("best so far", TUNE_COLOR, result)])
 
-    def _tuned(self, gains) -> None:
-        """The tuner's result (or an undo): the sliders take it, one rerun; the live path goes."""
+    def _tuned(self, gains, links: dict[str, bool] | None = None) -> None:
+        """The tuner's result (or an undo, with the link checkboxes from before): the sliders take
+        it, one rerun; the live path goes."""
         with self._lock:
             if not self.closed:
                 self.scene.show_runs("autotune", [])
-        self.panel.controller.set_gains(gains)
+        self.panel.controller.set_gains(gains, links=links)

@@ -6,7 +6,9 @@ controller's gains as the start point) and tunes that controller's gains for the
 and budget. After every generation the best-so-far gains are flown (one `simulate` with paths) and
 handed to `on_best`, which shows their path and MSE live; nothing is written to the sliders while
 it runs. At the end (or on Cancel, with the best so far) the sliders take the best gains through
-`apply_gains`, and "Undo auto-tune" gives back the gains from before. A change of the controls
+`apply_gains`, and "Undo auto-tune" gives back exactly what was there: the gains and the link
+checkboxes ("Link roll & pitch": tuned roll and pitch gains differ, which unlinks them, and the
+status line says so). A change of the controls
 while it runs does not stop it: the tuned scenario is the one frozen at the start, and the status
 line says so.
 
@@ -37,18 +39,21 @@ BEST_EVERY_S = 0.25  # at most 4 best-so-far paths drawn per second
 
 class TuneFolder:
     """Widgets of the Auto-tune folder. scenario(): the Scenario the controls describe (ValueError
-    naming the field); apply_gains(gains): show gains on the sliders (and rerun); on_best(result,
-    tune_result): the best-so-far flight, to draw (called on the job's thread); jobs: the tab's
-    share of the scheduler."""
+    naming the field); apply_gains(gains, links=None): show gains on the sliders (and rerun), with
+    the link checkboxes `links` (label → checked) if given; links(controller): those checkboxes now;
+    on_best(result, tune_result): the best-so-far flight, to draw (called on the job's thread);
+    jobs: the tab's share of the scheduler."""
 
     def __init__(self, gui, *, jobs: TabJobs, scenario: Callable[[], quadsim.Scenario],
-                 apply_gains: Callable[[object], None],
+                 apply_gains: Callable[..., None], links: Callable[[str], dict[str, bool]] = lambda name: {},
                  on_best: Callable[[quadsim.Result, TuneResult], None] | None = None, order: float | None = None):
         self._jobs = jobs
         self._scenario, self._apply, self._on_best = scenario, apply_gains, on_best or (lambda r, t: None)
+        self._links = links
         self._lock = threading.Lock()
         self.job: Job | None = None
         self.before = None  # the gains before the last auto-tune (for undo)
+        self.before_links: dict[str, bool] = {}  # and the link checkboxes then
         self.last: TuneResult | None = None
         self._last_flown = 0.0
         self._heading, self._budget = "", 0  # of the job on its way
@@ -87,7 +92,7 @@ class TuneFolder:
                                        "folder (in a calm world every run is the nominal one)")
                 return
             budget = self._budget = int(self.budget.value)
-            self.before = sc.gains
+            self.before, self.before_links = sc.gains, dict(self._links(sc.gains.name))
             self.last, self._last_flown = None, 0.0  # the new job's own best-so-far
             self.progress.value = 0.0
             self.progress.visible = self.cancel_button.visible = True
@@ -107,11 +112,11 @@ class TuneFolder:
 
     def undo(self) -> None:
         with self._lock:
-            before = self.before
+            before, links = self.before, self.before_links
             self.undo_button.visible = False
         if before is not None:
-            self._apply(before)
-            self.status.content = "gains from before the auto-tune restored"
+            self._apply(before, links=links)
+            self.status.content = "gains and links from before the auto-tune restored"
 
     def close(self) -> None:
         with self._lock:
@@ -162,8 +167,11 @@ class TuneFolder:
             if job is not self.job:
                 return
         res: TuneResult | None = job.result
+        unlinked = []
         if res is not None:
             self._apply(res.best_gains)
+            after = self._links(res.best_gains.name)
+            unlinked = [label for label, on in self.before_links.items() if on and not after.get(label, True)]
         with self._lock:
             self.progress.visible = self.cancel_button.visible = False
             self.start_button.disabled = False
@@ -177,8 +185,9 @@ class TuneFolder:
                 how = "cancelled; best so far" if res.stopped else "done"
                 ratio = res.start_cost / res.best_cost if res.best_cost > 0 else math.inf
                 self.undo_button.visible = True
+                note = "".join(f" “{label}” is off: the tuned gains differ." for label in unlinked)
                 self.status.content = (f"{how}: **{res.objective}** {res.best_mse_m2:.4g} m² (cost "
                                        f"{res.best_cost:.4g}, {ratio:.3g}× below the start) after {res.evaluations} "
                                        f"candidates, {res.runs_flown} runs in {res.wall_s:.1f} s. The sliders hold "
-                                       "the result; Undo goes back.")
+                                       f"the result;{note} Undo goes back.")
             self.job = None

@@ -7,6 +7,9 @@ The app needs four things viser has no public API for:
 - the client's stream of GUI updates, to check each value before viser applies it
   (`intercept_gui_updates`), and to send one widget's value back to the tab (`send_value`);
 - whether a tab's connection is gone before viser's disconnect callback runs (`connection_closed`);
+- a websocket frame viser cannot decode ends its connection with the whole traceback logged by
+  websockets (viser decodes inbound frames in its private `_message_consumer`):
+  `quiet_bad_frames()` makes that one log line;
 - for the headless test client only: viser's message classes and its wire format
   (`message`, `decode_frame`).
 
@@ -17,6 +20,7 @@ moves them; pyproject.toml bounds viser to the minor release this was checked ag
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Awaitable, Callable
 from typing import Any
 
@@ -82,6 +86,38 @@ def connection_closed(client) -> bool:
         return False
 
 
+WEBSOCKETS_LOGGER = "websockets.server"  # where websockets logs a connection handler's exception
+_DECODER = "_message_consumer"  # viser's function that decodes a tab's inbound frames
+
+
+class _BadFrameFilter(logging.Filter):
+    """A connection handler's failure raised while viser decoded a frame: one line, no traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if exc is None:
+            return True
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_frame.f_code.co_name != _DECODER:
+            tb = tb.tb_next
+        if tb is None:
+            return True
+        text = " ".join(str(exc).split())[:200]
+        record.msg, record.args = "malformed websocket frame from a tab (%s: %s): connection closed", (
+            type(exc).__name__, text)
+        record.exc_info = record.exc_text = None
+        record.levelno, record.levelname = logging.WARNING, "WARNING"
+        return True
+
+
+def quiet_bad_frames() -> None:
+    """Log a tab's undecodable websocket frame as one warning line instead of the traceback (once
+    per process; other connection failures keep theirs)."""
+    logger = logging.getLogger(WEBSOCKETS_LOGGER)
+    if not any(isinstance(f, _BadFrameFilter) for f in logger.filters):
+        logger.addFilter(_BadFrameFilter())
+
+
 def message(kind: str, **fields) -> Any:
     """One of viser's messages by class name, e.g. message("ViewerCameraMessage", wxyz=..., ...)."""
     return getattr(_messages, kind)(**fields)
@@ -112,6 +148,7 @@ _USED = (
     ("viser._messages", "TransformControlsDragStartMessage"),
     ("viser._messages", "TransformControlsUpdateMessage"),
     ("viser._messages", "TransformControlsDragEndMessage"),
+    ("viser.infra._infra", _DECODER),
     ("ClientHandle", "_websock_connection"),
     ("GuiApi", "_websock_interface"),
     ("GuiApi", "_gui_input_handle_from_uuid"),
@@ -129,6 +166,11 @@ def check(client=None) -> list[str]:
     for owner, attr in _USED:
         if owner == "viser._messages":
             if not hasattr(_messages, attr):
+                missing.append(f"{owner}.{attr}")
+        elif owner == "viser.infra._infra":
+            from viser.infra import _infra
+
+            if not hasattr(_infra, attr):
                 missing.append(f"{owner}.{attr}")
         elif owner == "ClientHandle" and client is not None:
             if not hasattr(client, attr):
