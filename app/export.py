@@ -34,6 +34,7 @@ SCENE_SIZE_PX = (1920, 1080)  # scene.png (width, height), whatever the window s
 TITLE_PX = 64  # the title band above the render
 RENDER_FOV_RAD = 0.9  # the render camera's vertical field of view
 RENDER_FILL = 0.9  # the framed content spans up to this share of the render
+RENDER_MIN_HALF_M = 0.3  # framed at least ±0.3 m around its centre (the 4× vehicle is ~0.5 m across)
 FONT_FILES = ("DejaVuSans.ttf", "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")
 
 
@@ -162,7 +163,8 @@ def compose_scene(render: np.ndarray, title: str, legend: list[tuple[str, object
 def render_pose(result: quadsim.Result, previous: quadsim.Result | None, width: int, height: int,
                 fov_rad: float = RENDER_FOV_RAD) -> dict:
     """get_render's camera (wxyz, position, fov) framing the run at the render's aspect."""
-    position, look_at = bbox_camera(run_points(result, previous), fov_rad, aspect=width / height, fill=RENDER_FILL)
+    position, look_at = bbox_camera(run_points(result, previous), fov_rad, aspect=width / height, fill=RENDER_FILL,
+                                    min_half_m=RENDER_MIN_HALF_M)
     return {"wxyz": look_at_wxyz(position, look_at), "position": position, "fov": fov_rad}
 
 
