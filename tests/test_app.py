@@ -591,14 +591,13 @@ def test_save_gains_is_a_one_click_download(tab):
     assert name.endswith(".toml") and kw.get("save_immediately") is True
 
 
-def test_camera_reset_frames_the_reference_when_a_run_flew_far_off(tab):
+def test_camera_reset_frames_the_reference_and_a_run_that_flew_far_off(tab):
     from app.scene import framing_points
 
     ref = quadsim.DiamondHelix().evaluate(np.linspace(0, 8, 100)).pos_m
-    far = np.vstack([ref, [[9.0, -9.0, 9.0]]])
-    pts = framing_points(ref, far)
-    lo, hi = ref.min(axis=0), ref.max(axis=0)
-    assert np.all(pts.min(axis=0) >= lo - 2.0 - 1e-12) and np.all(pts.max(axis=0) <= hi + 2.0 + 1e-12)
+    far = np.vstack([ref, [[9.0, -9.0, 9.0]], [[np.nan, 0.0, 0.0]]])
+    pts = framing_points(ref, far)  # the whole finite path: a diverged run must not run off-screen
+    assert np.isfinite(pts).all() and [9.0, -9.0, 9.0] in pts.tolist() and len(pts) == 2 * len(ref) + 1
     assert framing_points(ref, None).shape == ref.shape
 
 

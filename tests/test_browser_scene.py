@@ -1,0 +1,110 @@
+"""The 3D view in headless Chromium at 1600×1000 (Playwright, Debian's /usr/bin/chromium, software
+WebGL): scene.png framed to the run with its title and legend; an auto-tune leaves no
+"non-existent component" error in the console."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, wait_for
+
+from app.export import TITLE_PX
+from app.server import create_app
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
+]
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
+    yield a
+    a.stop()
+
+
+@pytest.fixture(scope="module")
+def context():
+    from playwright.sync_api import sync_playwright
+
+    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                   headless=True, viewport={"width": 1600, "height": 1000})
+        try:
+            yield ctx
+        finally:
+            ctx.close()
+            shutil.rmtree(user_data, ignore_errors=True)
+
+
+@pytest.fixture
+def tab(app, context):
+    """(page, session, console messages [(type, text)]) of a page showing its first result."""
+    before = set(app.sessions)
+    page = context.new_page()
+    console: list[tuple[str, str]] = []
+    page.on("console", lambda m: console.append((m.type, m.text)))
+    page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+    (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+    session = app.sessions[cid]
+    assert session.worker.wait_idle(180)
+    wait_for(lambda: session.shown is not None, LOAD_TIMEOUT_S, "the first run")
+    yield page, session, console
+    page.close()
+
+
+def test_scene_png_is_framed_to_the_run_with_title_and_legend(tab):
+    from PIL import Image
+
+    page, s, _ = tab
+    time.sleep(1.0)  # let the GLB meshes decode (get_render does not wait for asset loads)
+    res = s.files.export()
+    png = res.folder / "scene.png"
+    assert png in res.files, res.warnings
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    assert img.shape[:2] == (1080, 1920)
+    # the title band: dark text on white
+    band = img[:TITLE_PX]
+    assert (band.min(axis=2) < 100).sum() > 500
+    # the content: saturated pixels (the blue reference, the green→red path, the markers) outside
+    # the legend box; its bounding box fills most of the render
+    body = img[TITLE_PX:]
+    sat = body.max(axis=2) - body.min(axis=2) > 70
+    legend = sat[:320, :620].copy()
+    assert legend.sum() > 200  # the legend's colour swatches
+    sat[:320, :620] = False
+    ys, xs = np.nonzero(sat)
+    assert len(xs) > 2000, "no coloured content in the render"
+    w = (np.percentile(xs, 99.5) - np.percentile(xs, 0.5)) / body.shape[1]
+    h = (np.percentile(ys, 99.5) - np.percentile(ys, 0.5)) / body.shape[0]
+    assert max(w, h) > 0.6 and w * h > 0.25, f"the run fills {w:.0%} × {h:.0%} of the render"
+    blue = (np.abs(body - (40, 90, 220)).sum(axis=2) < 90)
+    blue[:320, :620] = False
+    assert blue.sum() > 500  # the reference line is drawn
+
+
+def test_no_non_existent_component_error_after_an_auto_tune(tab):
+    page, s, console = tab
+    p = s.panel.trajectory
+    p.dropdown.value = next(label for label, n in p._by_label.items() if n == "hover")
+    p.input("duration_s").value = 2.0  # a short mission: the tuning's 200 candidates fly quickly
+    assert s.worker.wait_idle(60)
+    page.get_by_text("Auto-tune").first.click()  # open the folder, then tune from the page
+    s.tune.budget.value = "200"
+    page.get_by_role("button", name="Auto-tune").click()
+    wait_for(lambda: s.tune.job is not None or s.tune.last is not None, 30, "the tuning to start")
+    wait_for(lambda: s.tune.job is None, 600, "the tuning to finish")
+    page.get_by_text("Undo goes back").wait_for(timeout=30000)
+    page.get_by_role("button", name="Undo auto-tune").click()
+    page.get_by_text("restored").wait_for(timeout=30000)
+    time.sleep(2.0)  # any update still on its way has arrived
+    bad = [text for kind, text in console if "non-existent component" in text]
+    assert not bad, bad[:3]
+    assert not [text for kind, text in console if kind == "error"], console[-5:]
