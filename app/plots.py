@@ -57,15 +57,23 @@ def _num(x, fmt: str) -> str:
     return format(x, fmt) if x is not None and math.isfinite(x) else "—"
 
 
-def step_markdown(step: dict | None) -> str:
-    """The step-test metrics (`quadsim.simulation.metrics.step_response`) as one readout line ("" for None)."""
+def step_markdown(step: dict | None, result: quadsim.Result | None = None) -> str:
+    """The step-test metrics (`quadsim.simulation.metrics.step_response`) as one readout line ("" for None).
+    A response that has not entered the 2 % band for good by its last sample has no settling time:
+    with the run (`result`) the line says so, with when the run ended and why (a run ends at its
+    goal test, which allows goal_pos_tol_m, more than 2 % of a step up to 2.5 m)."""
     if not step:
         return ""
     unit = "rad" if step["axis"] == "yaw" else "m"
+    settling = f"**{_num(step['settling_time_s'], '.3g')} s**"
+    if result is not None and len(result.t_s) and not math.isfinite(step["settling_time_s"]):
+        why = {"reached_goal": f"it stopped on reaching the goal (within {result.scenario.config.goal_pos_tol_m:g} m "
+                               "and its speed tolerance)",
+               "timeout": "it timed out"}.get(result.status, result.status)
+        settling = f"**not settled by the end of the run** (t = {float(result.t_s[-1]):.2f} s: {why})"
     return (f"step {step['axis']} {step['size']:+g} {unit}: rise **{_num(step['rise_time_s'], '.3g')} s** · "
-            f"overshoot **{_num(step['overshoot_pct'], '.3g')} %** · settling (2 %) "
-            f"**{_num(step['settling_time_s'], '.3g')} s** · steady-state error "
-            f"**{_num(step['steady_state_error'], '.3g')} {unit}**")
+            f"overshoot **{_num(step['overshoot_pct'], '.3g')} %** · settling (2 %) {settling} · steady-state "
+            f"error **{_num(step['steady_state_error'], '.3g')} {unit}**")
 
 
 def warnings_of(result: quadsim.Result) -> list[str]:
@@ -116,7 +124,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         f"rotor at limit **{100.0 * m.rotor_limit_fraction:.1f} %** of samples",
     ]
     if step:
-        lines += ["", step_markdown(step)]
+        lines += ["", step_markdown(step, result)]
     for w in warnings_of(result):
         lines += ["", f'<span style="color:#b26a00">⚠ {html.escape(w)}</span>']
     lines += ["", f"<small>{label_of(sc.gains.name)} · {html.escape(course_name(result))} · "

@@ -810,3 +810,21 @@ def test_a_thousand_runs_with_progress_and_cancel(tab):
     assert scenario == s.shown.scenario and len(metrics) == 1000
     assert "1000 runs" in s.montecarlo.big_md.content and s.montecarlo.histogram.visible
     assert metrics[7] == quadsim.simulate(scenario, run_index=7).metrics
+
+
+def test_a_step_that_has_not_settled_by_the_end_of_its_run_says_so_and_why():
+    from app.plots import readout_markdown
+    from quadsim.simulation.metrics import step_response
+
+    r = quadsim.simulate(quadsim.Scenario(trajectory=quadsim.Step.along("x", 1.0)))
+    step = step_response(r)
+    off = abs(r.pos_m[-1, 0] - r.scenario.trajectory.to_m[0])
+    assert off > 0.02 * 1.0  # independent truth: the last sample is outside the 2 % band
+    assert r.status == "reached_goal" and off < r.scenario.config.goal_pos_tol_m  # the goal test ended it
+    text = readout_markdown(r, step=step)
+    assert f"**not settled by the end of the run** (t = {r.t_s[-1]:.2f} s: it stopped on reaching the goal" in text
+    assert "settling (2 %) **—" not in text
+    settled = quadsim.simulate(quadsim.Scenario(trajectory=quadsim.Step.along("y", 1.0)))  # settles within its run
+    s2 = step_response(settled)
+    assert math.isfinite(s2["settling_time_s"])
+    assert f"settling (2 %) **{s2['settling_time_s']:.3g} s**" in readout_markdown(settled, step=s2)
