@@ -34,7 +34,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
-from quadsim.simulation.batch import simulate_batch
+from quadsim.simulation.batch import batch_ready, simulate_batch
 from quadsim.simulation.metrics import Metrics
 
 log = logging.getLogger(__name__)
@@ -44,6 +44,7 @@ FINISHED = (DONE, CANCELLED, FAILED)
 CHUNK_S = 0.1  # the wall time a batch chunk aims at: how long a pending interactive run may wait for a core
 FIRST_CHUNK = 4  # runs in a job's first chunk, before it has measured how long one run takes
 MAX_CHUNK = 500
+BUILD_NOTE_EVERY_S = 1.0  # while a chunk compiles the batch kernel, the job's note (elapsed time) is renewed this often
 
 
 def ordinal(n: int) -> str:
@@ -111,6 +112,7 @@ class Job:
         self.state = NEW
         self.place = 0  # 1-based place in the queue while queued, else 0
         self.progress = 0.0  # 0 … 1, as the work reports it
+        self.note = ""  # what the work is doing besides progressing (e.g. compiling the batch kernel), for the folder
         self.result = None
         self.error: str | None = None
         self._scheduler: Scheduler | None = None
@@ -154,17 +156,51 @@ class Job:
             self._scheduler.interactive.wait_clear(self._cancel)
         return not self._cancel.is_set()
 
-    def report(self, fraction: float) -> None:
-        """The work's progress, 0 … 1 (delivered to on_update)."""
-        self.progress = min(1.0, max(0.0, float(fraction)))
+    def report(self, fraction: float | None = None, *, note: str | None = None) -> None:
+        """The work's progress, 0 … 1, and/or its note (delivered to on_update)."""
+        if fraction is not None:
+            self.progress = min(1.0, max(0.0, float(fraction)))
+        if note is not None:
+            self.note = note
         if self._scheduler is not None:
             self._scheduler._notify(self)
+
+    @contextlib.contextmanager
+    def _building(self, scenario):
+        """While the batch kernel variant of `scenario` is not loaded in this process, the chunk in
+        this block first compiles it (or loads it from the disk cache): the job's note says so,
+        with the elapsed time, renewed every BUILD_NOTE_EVERY_S. Yields whether it was not loaded."""
+        if batch_ready(scenario):
+            yield False
+            return
+        t0 = time.monotonic()
+        done = threading.Event()
+
+        def tick() -> None:
+            while True:
+                s = time.monotonic() - t0
+                self.report(note=f"compiling the batch simulator for this controller and world: {s:.0f} s "
+                                 "(first use on this machine only; minutes on a busy 2-core machine; "
+                                 "then loaded from the disk cache in about a second)")
+                if done.wait(BUILD_NOTE_EVERY_S):
+                    return
+
+        ticker = threading.Thread(target=tick, name=f"quadsim-{self.name}-build", daemon=True)
+        ticker.start()
+        try:
+            yield True
+        finally:
+            done.set()
+            ticker.join()
+            self.report(note="")
 
     def batch(self, scenario, *, run_indices: Sequence[int], gains: Sequence | None = None,
               on_chunk: Callable[[int], None] | None = None, stop_on_cancel: bool = True) -> list[Metrics]:
         """`simulate_batch(scenario, gains=…, run_indices=…)` in chunks of about CHUNK_S each (the
         first FIRST_CHUNK runs measure how long a run takes), each on the cores it may use, with
-        `proceed()` before each chunk; on_chunk(runs done) after each. Cancelled: the runs done so
+        `proceed()` before each chunk; on_chunk(runs done) after each. A chunk that must first
+        build the batch kernel variant (`batch_ready`) sets the job's `note` meanwhile (elapsed
+        time) and stays FIRST_CHUNK runs long, so progress is reported soon after the build. Cancelled: the runs done so
         far (or, with stop_on_cancel=False, all of them: e.g. a tuner's generation it must finish)."""
         indices = list(run_indices)
         all_gains = None if gains is None else list(gains)
@@ -175,13 +211,16 @@ class Job:
                 break
             a = len(out)
             b = min(len(indices), a + size)
-            with self._cores() as threads:
-                t0 = time.perf_counter()
-                res = simulate_batch(scenario, gains=None if all_gains is None else all_gains[a:b],
-                                     run_indices=indices[a:b], threads=threads)
-                per_run = threads * (time.perf_counter() - t0) / (b - a)  # core-seconds: the share may change
+            with self._building(scenario) as building:
+                # the compile is single-threaded: a chunk that builds the kernel borrows no cores
+                with contextlib.nullcontext(1) if building else self._cores() as threads:
+                    t0 = time.perf_counter()
+                    res = simulate_batch(scenario, gains=None if all_gains is None else all_gains[a:b],
+                                         run_indices=indices[a:b], threads=threads)
+                    per_run = threads * (time.perf_counter() - t0) / (b - a)  # core-seconds: the share may change
             out.extend(res.metrics)
-            size = max(1, min(MAX_CHUNK, int(CHUNK_S / max(per_run, 1e-6))))
+            if not building:  # a chunk that compiled the kernel says nothing about how long a run takes
+                size = max(1, min(MAX_CHUNK, int(CHUNK_S / max(per_run, 1e-6))))
             if on_chunk is not None:
                 on_chunk(len(out))
         return out

@@ -121,6 +121,7 @@ class MonteCarloFolder:
         self.bundle_job: Job | None = None
         self.big_job: Job | None = None  # the running or queued 1000-run job
         self.big_result: quadsim.MonteCarloResult | None = None  # the last finished one
+        self._big_finished = ""  # when it finished (HH:MM:SS, for the histogram's label)
         self._big_scenario: quadsim.Scenario | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → bundle drawn
         self.summary = self.envelope = None
@@ -262,6 +263,7 @@ class MonteCarloFolder:
         self.envelope.visible = True
         if self.big_result is None:
             self.histogram.data = histogram_series(bundle.mse_m2)
+            self._label_histogram(f"the {len(bundle.results)} Monte-Carlo runs of the drawn run")
             self.histogram.visible = True
 
     def _settings_changed(self) -> None:
@@ -284,7 +286,7 @@ class MonteCarloFolder:
             self.big_progress.value = 0.0
             self.big_progress.visible = self.big_cancel.visible = True
             self.big_button.disabled = True
-            self.big_md.content = f"Flying {BIG_RUNS} runs…"
+            self.big_md.content = f"Flying {BIG_RUNS} runs…" + self._previous_note()
             self.big_md.visible = True
             self._big_scenario = sc
             self.big_job = self._jobs.submit(Job(lambda job: fly_many(job, sc, BIG_RUNS), name=f"run-{BIG_RUNS}",
@@ -302,11 +304,26 @@ class MonteCarloFolder:
             if job.state == QUEUED:
                 text = f"{BIG_RUNS} runs: {job.queue_text()}"
             else:
-                text = f"Flying {BIG_RUNS} runs…"
+                done = round(job.progress * BIG_RUNS)
+                text = f"Flying {BIG_RUNS} runs… {done} done" + (f"<br><small>{html.escape(job.note)}</small>"
+                                                                 if job.note else "")
                 if job.state == RUNNING:
                     self.big_progress.value = round(100.0 * job.progress, 1)
+            text += self._previous_note()
             if self.big_md.content != text:
                 self.big_md.content = text
+
+    def _previous_note(self) -> str:
+        """What the histogram shows while a newer Run 1000 flies or after it was cancelled (lock held)."""
+        if self.big_result is None or not self.histogram.visible:
+            return ""
+        return (f"<br><small>The histogram shows the previous {BIG_RUNS} runs of this scenario (finished "
+                f"{self._big_finished}).</small>")
+
+    def _label_histogram(self, what: str) -> None:
+        title = f"MSE histogram: {what}"
+        if self.histogram.title != title:
+            self.histogram.title = title
 
     def _big_done(self, job: Job) -> None:
         with self._lock:
@@ -316,7 +333,9 @@ class MonteCarloFolder:
                 self.big_progress.visible = self.big_cancel.visible = False
                 self.big_button.disabled = False
                 if job.state == CANCELLED:
-                    self.big_md.content = f"{BIG_RUNS}-run job cancelled."
+                    done = round(job.progress * BIG_RUNS)
+                    self.big_md.content = (f"{BIG_RUNS}-run job cancelled after {done} runs (not kept)."
+                                           + self._previous_note())
                     return
                 if job.state == FAILED:
                     self.big_md.content = f"{BIG_RUNS}-run job failed: {html.escape(job.error)}."
@@ -324,7 +343,9 @@ class MonteCarloFolder:
                 mc = self.big_result = job.result
                 shown = self._shown()
                 self.big_md.content = summary_markdown(mc, shown.metrics.mse_m2 if shown is not None else math.nan)
+                self._big_finished = time.strftime("%H:%M:%S")
                 self.histogram.data = histogram_series(mc.mse_m2)
+                self._label_histogram(f"Run {BIG_RUNS} of the drawn scenario (finished {self._big_finished})")
                 self.histogram.visible = True
             finally:
                 self.big_job = None  # last: whoever sees the job gone sees what it left on the panel

@@ -371,3 +371,94 @@ def test_closing_a_tab_cancels_its_queued_and_running_jobs(app):
         release.set()
         for c in clients:
             c.close()
+
+
+# ---- Run 1000: progress from the first chunk, a build said, a cancelled run's leftovers labelled ----
+
+
+class _Batch:
+    def __init__(self, n):
+        self.metrics = [object()] * n
+
+
+def test_a_chunk_that_builds_the_batch_kernel_says_so_and_the_first_chunk_stays_short(scheduler, monkeypatch):
+    sched = scheduler(1)
+    built = threading.Event()
+    sizes: list[int] = []
+    notes: list[str] = []
+
+    def fake_batch(scenario, *, gains=None, run_indices, threads):
+        if not built.is_set():  # the first chunk "compiles" until its note has been delivered twice
+            wait_for(lambda: len([n for n in notes if "compiling" in n]) >= 2, 20, "the build note")
+            built.set()
+        sizes.append(len(run_indices))
+        return _Batch(len(run_indices))
+
+    monkeypatch.setattr(jobs, "simulate_batch", fake_batch)
+    monkeypatch.setattr(jobs, "batch_ready", lambda sc: built.is_set())
+    monkeypatch.setattr(jobs, "BUILD_NOTE_EVERY_S", 0.05)
+    chunks: list[int] = []
+
+    def work(job):
+        return job.batch("scenario", run_indices=range(100), on_chunk=lambda n: (chunks.append(n), job.report(n / 100)))
+
+    job = sched.submit(Job(work, on_update=lambda j: notes.append(j.note)))
+    assert job.wait(30) and job.state == DONE and len(job.result) == 100
+    building = [n for n in notes if n]
+    assert building and all(n.startswith("compiling the batch simulator") for n in building)
+    assert job.note == ""  # said only while it built
+    assert sizes[0] == jobs.FIRST_CHUNK  # a build is not a measurement: the first chunk stays short
+    assert chunks[0] == jobs.FIRST_CHUNK and chunks[-1] == 100 and job.progress == 1.0  # from the first chunk on
+
+
+def test_run_1000_progress_moves_before_the_job_ends_and_a_cancel_labels_the_histogram(app):
+    from app.montecarlo import BIG_RUNS, histogram_series
+
+    clients: list = []
+    try:
+        s = open_tab(app, clients)
+        mc = s.montecarlo
+        seen: list[tuple[str, float]] = []
+        original = mc._big_update
+
+        pause = threading.Event()  # set: hold the jobs at their next chunk once this one has progressed
+
+        def record(job):
+            original(job)
+            seen.append((job.state, mc.big_progress.value))
+            if pause.is_set() and job.progress > 0 and not gate_held.is_set():
+                app.scheduler.interactive.enter()  # as a tab's pending run does: the job waits at its next chunk
+                gate_held.set()
+
+        gate_held = threading.Event()
+
+        mc._big_update = record  # start_big hands the folder's handler to the job
+        mc.big_button.value = True
+        job = mc.big_job
+        wait_for(lambda: mc.big_job is None, 300, "the 1000 runs")
+        assert job.state == DONE and len(mc.big_result.metrics) == BIG_RUNS
+        running = [p for state, p in seen if state == RUNNING]
+        first_chunk = 100.0 * jobs.FIRST_CHUNK / BIG_RUNS
+        assert first_chunk in running  # the bar moves with the first chunk
+        assert any(0.0 < p < 100.0 for p in running) and running == sorted(running)
+        assert mc.histogram.visible and "Run 1000 of the drawn scenario (finished" in mc.histogram.title
+        first = mc.big_result
+
+        pause.set()
+        mc.big_button.value = True  # a second Run 1000, cancelled once it has started
+        assert gate_held.wait(120), "the second run never progressed"
+        try:
+            wait_for(lambda: "previous 1000 runs of this scenario" in mc.big_md.content, 10, "the label while it flies")
+            mc.big_cancel.value = True
+            wait_for(lambda: mc.big_job is None, 60, "the cancelled job's folder")
+        finally:
+            app.scheduler.interactive.leave()
+        text = mc.big_md.content
+        assert "cancelled after" in text and "not kept" in text
+        assert "The histogram shows the previous 1000 runs of this scenario (finished" in text
+        assert mc.big_result is first and mc.histogram.visible and "(finished" in mc.histogram.title
+        x, y = histogram_series(first.mse_m2)
+        assert (mc.histogram.data[0] == x).all() and (mc.histogram.data[1] == y).all()
+    finally:
+        for c in clients:
+            c.close()

@@ -142,4 +142,14 @@ def simulate_batch(base: Scenario, *, gains: Sequence[Gains] | None = None,
     return BatchResult(metrics=metrics, final_state=x_final)
 
 
-__all__ = ["BatchResult", "simulate_batch"]
+def batch_ready(scenario: Scenario) -> bool:
+    """True when the compiled batch variant that `simulate_batch(scenario, …)` runs is loaded in
+    this process, so its first chunk starts at once; False when that call will first compile it
+    (a parallel variant: tens of seconds to minutes on a busy 2-core machine, once per machine) or
+    load it from the disk cache (about a second). Loads numba (not the variant)."""
+    args = kernel_args(scenario)
+    loop = kernel.load()
+    return loop.is_built(loop.batch_run(loop.features(args["ctrl_id"], args["veh"], args["world"], no_recorder())))
+
+
+__all__ = ["BatchResult", "batch_ready", "simulate_batch"]
