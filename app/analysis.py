@@ -31,7 +31,7 @@ import numpy as np
 
 import quadsim
 from app.jobs import FAILED, QUEUED, Job, TabJobs
-from app.plots import _series
+from app.plots import PADDING, _series, x_axis, y_axis
 from app.worker import Request, Worker
 from quadsim.analysis import (
     GM_WARN_DB,
@@ -50,8 +50,24 @@ TITLE = "Analysis"
 HEIGHT_PX = 190
 _C = ("#1f77b4", "#d62728", "#777777", "#2ca02c")
 _LOG_X = {"x": {"time": False, "distr": 3}}
-_GRID = {"grid": {"stroke": "#eeeeee", "width": 0.5}, "ticks": {"size": 4, "width": 0.5}}
-_X_AXIS = {"label": "ω [rad/s]", **_GRID}
+_GRID = {"grid": {"stroke": "#eeeeee", "width": 0.5}}
+_NO_ZOOM = {"drag": {"x": False, "y": False}}  # static decade ticks: the Bode plots are not zoomed
+
+
+def si_label(x: float) -> str:
+    """A decade's tick label: 0.01, 0.1, 1, 10, 100, 1k, 10k, 100k, 1M, …"""
+    for div, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if x >= div:
+            return f"{x / div:g}{prefix}"
+    return f"{x:g}"
+
+
+def decade_axis(w: np.ndarray) -> dict:
+    """The Bode plots' ω axis: a tick and a grid line at each decade of w only (uPlot's log axis
+    draws a grid line at every 1…9 × 10ⁿ), labelled with SI prefixes; static, as JSON allows."""
+    lo, hi = math.ceil(math.log10(float(w[0])) - 1e-9), math.floor(math.log10(float(w[-1])) + 1e-9)
+    splits = [10.0 ** k for k in range(lo, hi + 1)]
+    return x_axis("ω [rad/s]", splits=splits, values=[si_label(v) for v in splits], **_GRID)
 
 
 MC_PLANTS = 100  # draws of the Monte-Carlo margins (≈ 0.5 s per analysis, off by default)
@@ -131,23 +147,24 @@ class AnalysisPanel:
                                          hint="the loop of the Bode plot (where it is broken: see the docs)")
             empty = (np.array([W_MIN_RPS, 1e4]),) + (np.zeros(2),) * 2
             w = {"label": "ω [rad/s]"}
+            x = decade_axis(empty[0])
             self.magnitude = gui.add_uplot(
                 empty, (w, _series("|L|", _C[0]), _series("0 dB", _C[2], dash=True, width=1.0)),
-                title="Bode magnitude [dB]", scales=_LOG_X,
-                axes=(_X_AXIS, {"label": "dB", "size": 50}), height=height)
+                title="Bode magnitude [dB]", scales=_LOG_X, axes=(x, y_axis("|L| [dB]", **_GRID)), height=height,
+                padding=PADDING, cursor=_NO_ZOOM)
             self.phase = gui.add_uplot(
                 (empty[0],) + (np.zeros(2),) * 3,
                 (w, _series("∠L", _C[0]), _series("∠L no delay", _C[0], dash=True, width=1.0),
                  _series("−180°", _C[1], dash=True, width=1.0)),
-                title="Bode phase [deg]", scales=_LOG_X,
-                axes=(_X_AXIS, {"label": "deg", "size": 50}), height=height)
+                title="Bode phase [deg]", scales=_LOG_X, axes=(x, y_axis("∠L [deg]", **_GRID)), height=height,
+                padding=PADDING, cursor=_NO_ZOOM)
             points = {"show": True, "size": 8, "width": 1, "stroke": _C[1], "fill": _C[1]}
             self.poles = gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 ({"label": "Re [1/s]"}, {"label": "poles", "stroke": "rgba(0,0,0,0)", "width": 1, "points": points}),
                 title="Closed-loop poles (delay free; asinh axes)", scales=_pole_scales(np.zeros(1), np.zeros(1)),
-                axes=({"label": "Re [1/s]", **_GRID}, {"label": "Im [1/s]", "size": 56, **_GRID}),
-                height=height, cursor={"drag": {"x": False, "y": False}})
+                axes=(x_axis("Re [1/s]", **_GRID), y_axis("Im [1/s]", **_GRID)), height=height, padding=PADDING,
+                cursor=_NO_ZOOM)
         self.loop.on_update(lambda _e: None if self._muted else self._draw_bode())
 
     # ---- updates ---------------------------------------------------------------------------------
@@ -236,6 +253,10 @@ class AnalysisPanel:
         finite = np.concatenate([ph[np.isfinite(ph)], ph0, [-180.0]])
         lo, hi = float(finite.min()), float(finite.max())
         pad = max(10.0, 0.05 * (hi - lo))
+        x = decade_axis(w)
+        if self.magnitude.axes[0] != x:  # a wider grid (a high crossover): more decades
+            self.magnitude.axes = (x, self.magnitude.axes[1])
+            self.phase.axes = (x, self.phase.axes[1])
         self.magnitude.title = f"Bode magnitude [dB]: {name} (ωc {_num(m.wc_rps, 1.0, '.4g')} rad/s)"
         self.magnitude.data = (w, _finite(mag), np.zeros(len(w)))
         self.phase.title = f"Bode phase [deg]: {name} (PM {_num(m.pm_deg)}°, GM {_num(m.gm_db)} dB)"

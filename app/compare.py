@@ -4,15 +4,16 @@
 error plot; up to MAX_PINS). "Fly all controllers" flies the controls' scenario with every
 registered controller (each with the gains its folder holds, `gains_of`) as a job on the server's
 scheduler (latest-wins: a newer request replaces it) and shows each in its colour, the overlaid
-error norms and `Comparison.markdown()`. It is only drawn while the controls still describe it:
-any change marks it stale (table kept, marked; paths and series removed, a job still on its way
-cancelled), and a comparison overtaken by a change while flying is not shown.
+error norms and the metrics table (`table_html`: compact, no number broken). It is only drawn
+while the controls still describe it: any change marks it stale (table kept, marked; paths and
+series removed, a job still on its way cancelled), and a comparison overtaken by a change while flying is not shown.
 """
 
 from __future__ import annotations
 
 import collections
 import html
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -43,6 +44,38 @@ def fly_plan(job: Job, plan: tuple, known: quadsim.Result | None) -> tuple | Non
     results = job.map(lambda sc: known if known is not None and known.scenario == sc else quadsim.simulate(sc),
                       [sc for _, sc in plan])
     return None if results is None else tuple((name, r) for (name, _), r in zip(plan, results, strict=True))
+
+
+# (key, header, unit) of the table: short headers, the unit on a second line, so a header is two lines
+TABLE_COLUMNS = (("mse_m2", "MSE", "m²"), ("max_error_m", "max err", "m"), ("rotor_limit_pct", "at limit", "%"),
+                 ("flight_time_s", "time", "s"), ("control_effort_N2s", "effort", "N²·s"))
+STATUS_SHORT = {"reached_goal": "goal", "timeout": "timeout", "diverged": "diverged"}
+_NOWRAP = "white-space:nowrap;padding:1px 4px"
+
+
+def _cell(key: str, value) -> str:
+    if not isinstance(value, float):
+        return html.escape(str(value))
+    if not math.isfinite(value):
+        return "n/a"
+    return f"{value:.3e}" if key == "mse_m2" else f"{value:.3g}"
+
+
+def table_html(comparison: Comparison) -> str:
+    """The comparison's metrics (`Comparison.rows`) as a compact HTML table: one line per run, no
+    cell broken inside a number (nowrap), two-line headers (name, unit); the status abbreviated
+    (its full reason in the cell's tooltip). `Comparison.markdown()` stays the CLI's table."""
+    head = "".join(f'<th style="{_NOWRAP};text-align:right">{html.escape(h)}<br><small>{html.escape(u)}</small></th>'
+                   for _, h, u in TABLE_COLUMNS)
+    rows = []
+    for name, row in zip(comparison.results, comparison.rows(), strict=True):
+        label = label_of(name) if name in REGISTRY else name
+        status = STATUS_SHORT.get(row["status"], row["status"])
+        cells = "".join(f'<td style="{_NOWRAP};text-align:right">{_cell(k, row[k])}</td>' for k, _, _ in TABLE_COLUMNS)
+        rows.append(f'<tr><td style="{_NOWRAP}">{html.escape(label)}</td><td style="{_NOWRAP}" '
+                    f'title="{html.escape(row["reason"])}">{html.escape(status)}</td>{cells}</tr>')
+    return (f'<table style="font-size:0.8em;border-collapse:collapse"><thead><tr><th style="{_NOWRAP}">run</th>'
+            f'<th style="{_NOWRAP}">status</th>{head}</tr></thead><tbody>{"".join(rows)}</tbody></table>')
 
 
 def _swatch(color: str, label: str) -> str:
@@ -244,7 +277,7 @@ class CompareFolder:
                 head = (f"**Controllers compared**: {html.escape(course_name(first))}, start {tuple(sc.start)} → "
                         f"goal {tuple(sc.stop)}")
             legend = " · ".join(_swatch(controller_color(n), label_of(n)) for n in c.results)
-            parts += [head, "", legend, "", c.markdown()]
+            parts += [head, "", legend, "", table_html(c)]
         self.md.content = "\n".join(parts) + self._pins_markdown()
         self.md.visible = bool(self.md.content)
 
@@ -256,7 +289,7 @@ class CompareFolder:
         other = [label for label, _, r in self.pins if shown is not None and not same_course(r, shown)]
         note = (f"<br/><small>Other trajectory than the drawn run: {html.escape(', '.join(other))}</small>"
                 if other else "")
-        table = Comparison({label: r for label, _, r in self.pins}).markdown()
+        table = table_html(Comparison({label: r for label, _, r in self.pins}))
         return f"\n\n**Pinned runs**\n\n{legend}{note}\n\n{table}"
 
     def _draw_overlay(self) -> None:

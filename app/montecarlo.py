@@ -27,6 +27,7 @@ import numpy as np
 
 import quadsim
 from app.jobs import CANCELLED, FAILED, QUEUED, RUNNING, Job, TabJobs
+from app.plots import PADDING, x_axis, y_axis
 from app.viser_internals import widget_id
 
 DEFAULT_RUNS = 50
@@ -98,6 +99,23 @@ def histogram_series(mse_m2: np.ndarray, bins: int = HIST_BINS):
     return np.r_[edges[0], x, edges[-1]], np.r_[0.0, y, 0.0]
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def histogram_display(mse_m2: np.ndarray, bins: int = HIST_BINS):
+    """(x, counts, exponent) of the histogram as drawn: x in units of 10^exponent m², the exponent
+    that of the histogram's span, so the tick labels (uPlot's, 3 decimals at most) stay distinct."""
+    x, y = histogram_series(mse_m2, bins)
+    span = float(x.max() - x.min()) if len(x) else 0.0
+    e = math.floor(math.log10(span)) if span > 0 and math.isfinite(span) else 0
+    return x / 10.0 ** e, y, e
+
+
+def mse_axis_label(exponent: int) -> str:
+    """"MSE [m²]", or "MSE [10⁻³ m²]" for values in units of 10⁻³ m²."""
+    return "MSE [m²]" if exponent == 0 else f"MSE [10{str(exponent).translate(_SUPERSCRIPT)} m²]"
+
+
 def summary_markdown(mc: quadsim.MonteCarloResult, nominal_mse: float) -> str:
     """The summary line of Monte-Carlo runs: MSE mean and p95 (against the nominal run), success."""
     s = mc.summary()
@@ -140,7 +158,7 @@ class MonteCarloFolder:
                 (np.zeros(2), np.zeros(2)), ({"label": "MSE [m²]"}, {"label": "runs", "stroke": "#1f77b4",
                                                                      "fill": "rgba(31,119,180,0.25)"}),
                 title="MSE histogram of the Monte-Carlo runs", scales={"x": {"time": False, "auto": True}},
-                height=150, visible=False)
+                axes=(x_axis(mse_axis_label(0)), y_axis("runs")), padding=PADDING, height=170, visible=False)
         self.limits = {widget_id(self.runs): (2, MAX_RUNS)}
         self.enabled.on_update(lambda _e: self._settings_changed())
         self.runs.on_update(lambda _e: self._settings_changed())
@@ -162,7 +180,7 @@ class MonteCarloFolder:
             bands=({"series": (4, 3), "fill": "rgba(31,119,180,0.15)"},),
             title="Tracking error ‖p − p_des‖ [mm]: nominal, Monte-Carlo median and p5–p95",
             scales={"x": {"time": False, "auto": True}}, cursor={"sync": {"key": "quadsim-time"}},
-            axes=({"label": "t [s]"}, {"label": "mm", "size": 56}), height=height, visible=False)
+            axes=(x_axis("t [s]"), y_axis("‖error‖ [mm]")), padding=PADDING, height=height, visible=False)
 
     def wait_idle(self, timeout: float = 60.0) -> bool:
         """Block until the newest bundle job has finished and been drawn (True) or the timeout passes."""
@@ -262,7 +280,7 @@ class MonteCarloFolder:
         self.envelope.data = (t, 1e3 * nom, 1e3 * med, 1e3 * p5, 1e3 * p95)
         self.envelope.visible = True
         if self.big_result is None:
-            self.histogram.data = histogram_series(bundle.mse_m2)
+            self._draw_histogram(bundle.mse_m2)
             self._label_histogram(f"the {len(bundle.results)} Monte-Carlo runs of the drawn run")
             self.histogram.visible = True
 
@@ -320,6 +338,13 @@ class MonteCarloFolder:
         return (f"<br><small>The histogram shows the previous {BIG_RUNS} runs of this scenario (finished "
                 f"{self._big_finished}).</small>")
 
+    def _draw_histogram(self, mse_m2: np.ndarray) -> None:
+        x, y, e = histogram_display(mse_m2)
+        axes = (x_axis(mse_axis_label(e)), y_axis("runs"))
+        if self.histogram.axes != axes:
+            self.histogram.axes = axes
+        self.histogram.data = (x, y)
+
     def _label_histogram(self, what: str) -> None:
         title = f"MSE histogram: {what}"
         if self.histogram.title != title:
@@ -344,7 +369,7 @@ class MonteCarloFolder:
                 shown = self._shown()
                 self.big_md.content = summary_markdown(mc, shown.metrics.mse_m2 if shown is not None else math.nan)
                 self._big_finished = time.strftime("%H:%M:%S")
-                self.histogram.data = histogram_series(mc.mse_m2)
+                self._draw_histogram(mc.mse_m2)
                 self._label_histogram(f"Run {BIG_RUNS} of the drawn scenario (finished {self._big_finished})")
                 self.histogram.visible = True
             finally:

@@ -31,6 +31,24 @@ _CURSOR = "#555555"
 CURSOR_OFF, CURSOR_ON = -1.0, 2.0  # the cursor series on its [0, 1] scale: hidden below, spike above
 _X_SCALE = {"x": {"time": False, "auto": True}}
 _CURSOR_SYNC = {"sync": {"key": "quadsim-time"}}
+# Axes readable at the default size (uPlot options are JSON here: sizes and spacings, no formatters).
+# A y tick label is centred on its tick, so the top one needs room above the plotting area (PADDING's
+# top); a compact x axis (values, then its label) leaves the plotting area ~120 px of a 170 px plot,
+# and a y tick at least every Y_SPACE_PX gives it ≥ 3 labelled ticks whatever the data's range
+# (uPlot's nice increments 1, 2, 2.5, 5 are at most 2.5× apart).
+PADDING = (10, 24, 0, 0)  # top, right, bottom, left [px]
+Y_SPACE_PX = 15
+_AXIS_FONT = {"ticks": {"size": 4, "width": 0.5}}
+
+
+def x_axis(label: str, **extra) -> dict:
+    """A bottom axis: its label with the unit ("t [s]"), values close under the plot."""
+    return {"label": label, "size": 28, "labelSize": 16, "gap": 3, **_AXIS_FONT, **extra}
+
+
+def y_axis(label: str, *, size: int = 58, **extra) -> dict:
+    """A left axis: its label with the unit ("F [N]"), a labelled tick at least every Y_SPACE_PX."""
+    return {"label": label, "size": size, "labelSize": 16, "gap": 3, "space": Y_SPACE_PX, **_AXIS_FONT, **extra}
 
 
 def fmt_mse(x: float) -> str:
@@ -155,7 +173,7 @@ def _clean(y: np.ndarray, decimals: int) -> np.ndarray:
 class _Plot:
     """One uPlot: its series data, and the time-cursor insertion."""
 
-    def __init__(self, gui, title: str, unit: str, series: list[dict], *, decimals: int, height: int, order):
+    def __init__(self, gui, title: str, y_label: str, series: list[dict], *, decimals: int, height: int, order):
         self.n = len(series)
         self.decimals = decimals
         t = {"label": "t [s]"}
@@ -165,7 +183,7 @@ class _Plot:
         empty = (np.zeros(2),) * (self.n + 2)
         scales = {**_X_SCALE, "cursor": {"auto": False, "range": [0.0, 1.0]}}
         self.handle = gui.add_uplot(empty, (t, *series, cursor), title=title, scales=scales,
-                                    axes=({"label": "t [s]"}, {"label": unit, "size": 56}), height=height,
+                                    axes=(x_axis("t [s]"), y_axis(y_label)), height=height, padding=PADDING,
                                     cursor=_CURSOR_SYNC, order=order)
         self._t = np.zeros(0)
         self._ys: list[np.ndarray] = []
@@ -208,17 +226,17 @@ class Plots:
         def plot(title, unit, series, decimals):
             return _Plot(gui, title, unit, series, decimals=decimals, height=height, order=order)
 
-        self.error = plot("Position error p − p_des [mm]", "mm",
+        self.error = plot("Position error p − p_des [mm]", "error [mm]",
                           [_series(f"e{a}", _C[i]) for i, a in enumerate("xyz")], 2)
-        self.position = plot("Position: actual (solid) vs desired (dashed) [m]", "m", pos, 4)
-        self.velocity = plot("Velocity: actual (solid) vs desired (dashed) [m/s]", "m/s", vel, 4)
-        self.attitude = plot("Attitude (Z-X-Y Euler) [deg]", "deg",
+        self.position = plot("Position: actual (solid) vs desired (dashed) [m]", "position [m]", pos, 4)
+        self.velocity = plot("Velocity: actual (solid) vs desired (dashed) [m/s]", "velocity [m/s]", vel, 4)
+        self.attitude = plot("Attitude (Z-X-Y Euler) [deg]", "angle [deg]",
                              [_series(n, _C[i]) for i, n in enumerate(("roll φ", "pitch θ", "yaw ψ"))], 3)
-        self.thrust_total = plot("Collective thrust F [N] (dashed: m·g)", "N",
+        self.thrust_total = plot("Collective thrust F [N] (dashed: m·g)", "F [N]",
                                  [_series("F", _C[0]), _series("m·g", "#777777", dash=True, width=1.0)], 5)
-        self.moments = plot("Body moments M [mN·m]", "mN·m",
+        self.moments = plot("Body moments M [mN·m]", "M [mN·m]",
                             [_series(n, _C[i]) for i, n in enumerate(("M1 roll", "M2 pitch", "M3 yaw"))], 4)
-        self.thrust = plot("Rotor thrusts vs limits [N]", "N",
+        self.thrust = plot("Rotor thrusts vs limits [N]", "f [N]",
                            [*(_series(f"f{i + 1}", _C[i], width=1.2, dash=i % 2 == 1) for i in range(4)),
                             _series("min", "#777777", dash=True, width=1.0),
                             _series("max", "#777777", dash=True, width=1.0)], 5)
@@ -294,8 +312,8 @@ class OverlayPlot:
                 self.plot = None
             if runs:
                 with self._container:
-                    self.plot = _Plot(self._gui, self.title, "mm", [_series(lb, c) for lb, c in key], decimals=2,
-                                      height=self.height, order=self.order)
+                    self.plot = _Plot(self._gui, self.title, "‖error‖ [mm]", [_series(lb, c) for lb, c in key],
+                                      decimals=2, height=self.height, order=self.order)
             self._key, self.labels = key, tuple(label for label, _ in key)
         if not runs:
             return

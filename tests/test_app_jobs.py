@@ -412,7 +412,7 @@ def test_a_chunk_that_builds_the_batch_kernel_says_so_and_the_first_chunk_stays_
 
 
 def test_run_1000_progress_moves_before_the_job_ends_and_a_cancel_labels_the_histogram(app):
-    from app.montecarlo import BIG_RUNS, histogram_series
+    from app.montecarlo import BIG_RUNS, histogram_display
 
     clients: list = []
     try:
@@ -457,7 +457,7 @@ def test_run_1000_progress_moves_before_the_job_ends_and_a_cancel_labels_the_his
         assert "cancelled after" in text and "not kept" in text
         assert "The histogram shows the previous 1000 runs of this scenario (finished" in text
         assert mc.big_result is first and mc.histogram.visible and "(finished" in mc.histogram.title
-        x, y = histogram_series(first.mse_m2)
+        x, y, _ = histogram_display(first.mse_m2)
         assert (mc.histogram.data[0] == x).all() and (mc.histogram.data[1] == y).all()
     finally:
         for c in clients:

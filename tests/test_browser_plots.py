@@ -1,0 +1,136 @@
+"""The plots' axes as rendered in headless Chromium at 1600×1000 (Playwright, /usr/bin/chromium):
+every axis of the error plots, the Monte-Carlo histogram, the compare overlay and Bode has at least
+three labelled ticks, no tick label outside its canvas (clipped), and the Bode frequency axis ticks
+only decades. The ticks are read off the uPlot instances viser registers for tests
+(window.__viserTestpoints.uplots: the axis' splits and rendered values, positions by valToPos,
+label widths measured with the axis font)."""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, wait_for
+
+from app.server import create_app
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
+]
+
+MSE_RE = re.compile(r"MSE (\S+) m²")
+AXES_JS = """() => {
+  const reg = (window.__viserTestpoints || {}).uplots || {};
+  const ctx = document.createElement("canvas").getContext("2d");
+  return Object.values(reg).map(({chart: u}) => {
+    const ratio = u.ctx.canvas.width / u.width;
+    return {
+      title: (u.root.querySelector(".u-title") || {}).textContent || "",
+      width: u.width, height: u.height, left: u.bbox.left / ratio, top: u.bbox.top / ratio,
+      axes: u.axes.map(a => {
+        const sc = u.scales[a.scale];
+        ctx.font = a.font[0];
+        const fontPx = a.font[1] / ratio;
+        return {side: a.side, min: sc.min, max: sc.max, size: a._size, fontPx,
+                ticks: (a._splits || []).map((v, k) => {
+                  const text = a._values ? a._values[k] : null;
+                  return {v, text: text == null ? "" : String(text), pos: u.valToPos(v, a.scale),
+                          width: text == null ? 0 : ctx.measureText(String(text)).width / ratio};
+                })};
+      })};
+  });
+}"""
+
+
+def labelled(axis) -> list[dict]:
+    lo, hi = sorted((axis["min"], axis["max"]))
+    eps = 1e-9 * max(abs(lo), abs(hi), 1e-300)
+    return [t for t in axis["ticks"] if t["text"].strip() and lo - eps <= t["v"] <= hi + eps]
+
+
+def clipped(plot, axis, tick) -> bool:
+    """A tick label drawn (partly) outside the plot's canvas."""
+    if axis["side"] in (0, 2):  # top / bottom: centred on its x
+        x = plot["left"] + tick["pos"]
+        return x - tick["width"] / 2 < 0 or x + tick["width"] / 2 > plot["width"] + 0.5
+    y = plot["top"] + tick["pos"]  # left / right: centred on its y, right-aligned within the axis
+    half = axis["fontPx"] / 2
+    return y - half < -0.5 or y + half > plot["height"] + 0.5 or tick["width"] > axis["size"]
+
+
+def check(plot) -> list[str]:
+    problems = []
+    for i, a in enumerate(plot["axes"]):
+        ticks = labelled(a)
+        if len(ticks) < 3:
+            problems.append(f"{plot['title']!r} axis {i}: {len(ticks)} labelled ticks {[t['text'] for t in ticks]}")
+        problems += [f"{plot['title']!r} axis {i}: tick {t['text']!r} clipped" for t in ticks if clipped(plot, a, t)]
+        texts = [t["text"] for t in ticks]
+        if len(set(texts)) != len(texts):
+            problems.append(f"{plot['title']!r} axis {i}: repeated labels {texts}")
+    return problems
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
+    yield a
+    a.stop()
+
+
+def test_every_plot_axis_has_three_labelled_unclipped_ticks_and_bode_ticks_decades(app):
+    from playwright.sync_api import sync_playwright
+
+    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
+    errors: list[str] = []
+    try:
+        with sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                       headless=True, viewport={"width": 1600, "height": 1000})
+            try:
+                before = set(app.sessions)
+                page = ctx.new_page()
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+                (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+                s = app.sessions[cid]
+                assert s.worker.wait_idle(600)
+                page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
+                s.panel.world.preset.value = "indoor"  # a random world: the bundle's histogram
+                wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
+                         and s.shown.scenario.disturbance.random, 600, "the indoor run")
+                assert s.montecarlo.wait_idle(600)
+                for name in ("Robustness", "Analysis", "Compare controllers"):
+                    page.get_by_text(name, exact=False).first.click()
+                page.get_by_role("button", name="Fly all controllers").click()
+                wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 600, "the comparison")
+                wait_for(lambda: s.analysis.magnitude.title.startswith("Bode magnitude [dB]: "), 600, "the analysis")
+                wanted = ("Position error", "MSE histogram", "compared and pinned runs", "Bode magnitude",
+                          "Bode phase", "Closed-loop poles", "Tracking error ‖p − p_des‖ [mm]: nominal")
+
+                def plots():
+                    got = {pl["title"]: pl for pl in page.evaluate(AXES_JS)}
+                    found = {w: next((pl for t, pl in got.items() if w in t), None) for w in wanted}
+                    return found if all(pl is not None and pl["axes"][0]["ticks"] for pl in found.values()) else None
+
+                found = wait_for(plots, 60, "the plots rendered")
+                time.sleep(1.0)
+                found = plots()
+                problems = [msg for pl in found.values() for msg in check(pl)]
+                assert not problems, "\n".join(problems)
+                for w in ("Bode magnitude", "Bode phase"):  # only decades on ω, each labelled
+                    ticks = found[w]["axes"][0]["ticks"]
+                    assert all(abs(math.log10(t["v"]) - round(math.log10(t["v"]))) < 1e-9 for t in ticks)
+                    assert all(t["text"] for t in ticks)
+                page.close()
+            finally:
+                ctx.close()
+    finally:
+        shutil.rmtree(user_data, ignore_errors=True)
+    assert not errors, f"JavaScript errors in the page: {errors[:3]}"
