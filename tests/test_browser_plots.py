@@ -84,6 +84,7 @@ def app(tmp_path_factory):
     a.stop()
 
 
+@pytest.mark.timeout(1500)  # on a cold cache the indoor world and the comparison compile kernel variants first
 def test_every_plot_axis_has_three_labelled_unclipped_ticks_and_bode_ticks_decades(app):
     from playwright.sync_api import sync_playwright
 
