@@ -27,6 +27,7 @@ import numpy as np
 
 import quadsim
 from app.jobs import CANCELLED, FAILED, QUEUED, RUNNING, Job, TabJobs
+from app.plots import PADDING, x_axis, y_axis
 from app.viser_internals import widget_id
 
 DEFAULT_RUNS = 50
@@ -98,6 +99,23 @@ def histogram_series(mse_m2: np.ndarray, bins: int = HIST_BINS):
     return np.r_[edges[0], x, edges[-1]], np.r_[0.0, y, 0.0]
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def histogram_display(mse_m2: np.ndarray, bins: int = HIST_BINS):
+    """(x, counts, exponent) of the histogram as drawn: x in units of 10^exponent m², the exponent
+    that of the histogram's span, so the tick labels (uPlot's, 3 decimals at most) stay distinct."""
+    x, y = histogram_series(mse_m2, bins)
+    span = float(x.max() - x.min()) if len(x) else 0.0
+    e = math.floor(math.log10(span)) if span > 0 and math.isfinite(span) else 0
+    return x / 10.0 ** e, y, e
+
+
+def mse_axis_label(exponent: int) -> str:
+    """"MSE [m²]", or "MSE [10⁻³ m²]" for values in units of 10⁻³ m²."""
+    return "MSE [m²]" if exponent == 0 else f"MSE [10{str(exponent).translate(_SUPERSCRIPT)} m²]"
+
+
 def summary_markdown(mc: quadsim.MonteCarloResult, nominal_mse: float) -> str:
     """The summary line of Monte-Carlo runs: MSE mean and p95 (against the nominal run), success."""
     s = mc.summary()
@@ -121,6 +139,7 @@ class MonteCarloFolder:
         self.bundle_job: Job | None = None
         self.big_job: Job | None = None  # the running or queued 1000-run job
         self.big_result: quadsim.MonteCarloResult | None = None  # the last finished one
+        self._big_finished = ""  # when it finished (HH:MM:SS, for the histogram's label)
         self._big_scenario: quadsim.Scenario | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → bundle drawn
         self.summary = self.envelope = None
@@ -139,7 +158,7 @@ class MonteCarloFolder:
                 (np.zeros(2), np.zeros(2)), ({"label": "MSE [m²]"}, {"label": "runs", "stroke": "#1f77b4",
                                                                      "fill": "rgba(31,119,180,0.25)"}),
                 title="MSE histogram of the Monte-Carlo runs", scales={"x": {"time": False, "auto": True}},
-                height=150, visible=False)
+                axes=(x_axis(mse_axis_label(0)), y_axis("runs")), padding=PADDING, height=170, visible=False)
         self.limits = {widget_id(self.runs): (2, MAX_RUNS)}
         self.enabled.on_update(lambda _e: self._settings_changed())
         self.runs.on_update(lambda _e: self._settings_changed())
@@ -161,7 +180,7 @@ class MonteCarloFolder:
             bands=({"series": (4, 3), "fill": "rgba(31,119,180,0.15)"},),
             title="Tracking error ‖p − p_des‖ [mm]: nominal, Monte-Carlo median and p5–p95",
             scales={"x": {"time": False, "auto": True}}, cursor={"sync": {"key": "quadsim-time"}},
-            axes=({"label": "t [s]"}, {"label": "mm", "size": 56}), height=height, visible=False)
+            axes=(x_axis("t [s]"), y_axis("‖error‖ [mm]")), padding=PADDING, height=height, visible=False)
 
     def wait_idle(self, timeout: float = 60.0) -> bool:
         """Block until the newest bundle job has finished and been drawn (True) or the timeout passes."""
@@ -261,7 +280,8 @@ class MonteCarloFolder:
         self.envelope.data = (t, 1e3 * nom, 1e3 * med, 1e3 * p5, 1e3 * p95)
         self.envelope.visible = True
         if self.big_result is None:
-            self.histogram.data = histogram_series(bundle.mse_m2)
+            self._draw_histogram(bundle.mse_m2)
+            self._label_histogram(f"the {len(bundle.results)} Monte-Carlo runs of the drawn run")
             self.histogram.visible = True
 
     def _settings_changed(self) -> None:
@@ -284,7 +304,7 @@ class MonteCarloFolder:
             self.big_progress.value = 0.0
             self.big_progress.visible = self.big_cancel.visible = True
             self.big_button.disabled = True
-            self.big_md.content = f"Flying {BIG_RUNS} runs…"
+            self.big_md.content = f"Flying {BIG_RUNS} runs…" + self._previous_note()
             self.big_md.visible = True
             self._big_scenario = sc
             self.big_job = self._jobs.submit(Job(lambda job: fly_many(job, sc, BIG_RUNS), name=f"run-{BIG_RUNS}",
@@ -302,11 +322,33 @@ class MonteCarloFolder:
             if job.state == QUEUED:
                 text = f"{BIG_RUNS} runs: {job.queue_text()}"
             else:
-                text = f"Flying {BIG_RUNS} runs…"
+                done = round(job.progress * BIG_RUNS)
+                text = f"Flying {BIG_RUNS} runs… {done} done" + (f"<br><small>{html.escape(job.note)}</small>"
+                                                                 if job.note else "")
                 if job.state == RUNNING:
                     self.big_progress.value = round(100.0 * job.progress, 1)
+            text += self._previous_note()
             if self.big_md.content != text:
                 self.big_md.content = text
+
+    def _previous_note(self) -> str:
+        """What the histogram shows while a newer Run 1000 flies or after it was cancelled (lock held)."""
+        if self.big_result is None or not self.histogram.visible:
+            return ""
+        return (f"<br><small>The histogram shows the previous {BIG_RUNS} runs of this scenario (finished "
+                f"{self._big_finished}).</small>")
+
+    def _draw_histogram(self, mse_m2: np.ndarray) -> None:
+        x, y, e = histogram_display(mse_m2)
+        axes = (x_axis(mse_axis_label(e)), y_axis("runs"))
+        if self.histogram.axes != axes:
+            self.histogram.axes = axes
+        self.histogram.data = (x, y)
+
+    def _label_histogram(self, what: str) -> None:
+        title = f"MSE histogram: {what}"
+        if self.histogram.title != title:
+            self.histogram.title = title
 
     def _big_done(self, job: Job) -> None:
         with self._lock:
@@ -316,7 +358,9 @@ class MonteCarloFolder:
                 self.big_progress.visible = self.big_cancel.visible = False
                 self.big_button.disabled = False
                 if job.state == CANCELLED:
-                    self.big_md.content = f"{BIG_RUNS}-run job cancelled."
+                    done = round(job.progress * BIG_RUNS)
+                    self.big_md.content = (f"{BIG_RUNS}-run job cancelled after {done} runs (not kept)."
+                                           + self._previous_note())
                     return
                 if job.state == FAILED:
                     self.big_md.content = f"{BIG_RUNS}-run job failed: {html.escape(job.error)}."
@@ -324,7 +368,9 @@ class MonteCarloFolder:
                 mc = self.big_result = job.result
                 shown = self._shown()
                 self.big_md.content = summary_markdown(mc, shown.metrics.mse_m2 if shown is not None else math.nan)
-                self.histogram.data = histogram_series(mc.mse_m2)
+                self._big_finished = time.strftime("%H:%M:%S")
+                self._draw_histogram(mc.mse_m2)
+                self._label_histogram(f"Run {BIG_RUNS} of the drawn scenario (finished {self._big_finished})")
                 self.histogram.visible = True
             finally:
                 self.big_job = None  # last: whoever sees the job gone sees what it left on the panel

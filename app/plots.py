@@ -31,6 +31,24 @@ _CURSOR = "#555555"
 CURSOR_OFF, CURSOR_ON = -1.0, 2.0  # the cursor series on its [0, 1] scale: hidden below, spike above
 _X_SCALE = {"x": {"time": False, "auto": True}}
 _CURSOR_SYNC = {"sync": {"key": "quadsim-time"}}
+# Axes readable at the default size (uPlot options are JSON here: sizes and spacings, no formatters).
+# A y tick label is centred on its tick, so the top one needs room above the plotting area (PADDING's
+# top); a compact x axis (values, then its label) leaves the plotting area ~120 px of a 170 px plot,
+# and a y tick at least every Y_SPACE_PX gives it ≥ 3 labelled ticks whatever the data's range
+# (uPlot's nice increments 1, 2, 2.5, 5 are at most 2.5× apart).
+PADDING = (10, 24, 0, 0)  # top, right, bottom, left [px]
+Y_SPACE_PX = 15
+_AXIS_FONT = {"ticks": {"size": 4, "width": 0.5}}
+
+
+def x_axis(label: str, **extra) -> dict:
+    """A bottom axis: its label with the unit ("t [s]"), values close under the plot."""
+    return {"label": label, "size": 28, "labelSize": 16, "gap": 3, **_AXIS_FONT, **extra}
+
+
+def y_axis(label: str, *, size: int = 58, **extra) -> dict:
+    """A left axis: its label with the unit ("F [N]"), a labelled tick at least every Y_SPACE_PX."""
+    return {"label": label, "size": size, "labelSize": 16, "gap": 3, "space": Y_SPACE_PX, **_AXIS_FONT, **extra}
 
 
 def fmt_mse(x: float) -> str:
@@ -57,15 +75,23 @@ def _num(x, fmt: str) -> str:
     return format(x, fmt) if x is not None and math.isfinite(x) else "—"
 
 
-def step_markdown(step: dict | None) -> str:
-    """The step-test metrics (`quadsim.simulation.metrics.step_response`) as one readout line ("" for None)."""
+def step_markdown(step: dict | None, result: quadsim.Result | None = None) -> str:
+    """The step-test metrics (`quadsim.simulation.metrics.step_response`) as one readout line ("" for None).
+    A response that has not entered the 2 % band for good by its last sample has no settling time:
+    with the run (`result`) the line says so, with when the run ended and why (a run ends at its
+    goal test, which allows goal_pos_tol_m, more than 2 % of a step up to 2.5 m)."""
     if not step:
         return ""
     unit = "rad" if step["axis"] == "yaw" else "m"
+    settling = f"**{_num(step['settling_time_s'], '.3g')} s**"
+    if result is not None and len(result.t_s) and not math.isfinite(step["settling_time_s"]):
+        why = {"reached_goal": f"it stopped on reaching the goal (within {result.scenario.config.goal_pos_tol_m:g} m "
+                               "and its speed tolerance)",
+               "timeout": "it timed out"}.get(result.status, result.status)
+        settling = f"**not settled by the end of the run** (t = {float(result.t_s[-1]):.2f} s: {why})"
     return (f"step {step['axis']} {step['size']:+g} {unit}: rise **{_num(step['rise_time_s'], '.3g')} s** · "
-            f"overshoot **{_num(step['overshoot_pct'], '.3g')} %** · settling (2 %) "
-            f"**{_num(step['settling_time_s'], '.3g')} s** · steady-state error "
-            f"**{_num(step['steady_state_error'], '.3g')} {unit}**")
+            f"overshoot **{_num(step['overshoot_pct'], '.3g')} %** · settling (2 %) {settling} · steady-state "
+            f"error **{_num(step['steady_state_error'], '.3g')} {unit}**")
 
 
 def warnings_of(result: quadsim.Result) -> list[str]:
@@ -116,7 +142,7 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         f"rotor at limit **{100.0 * m.rotor_limit_fraction:.1f} %** of samples",
     ]
     if step:
-        lines += ["", step_markdown(step)]
+        lines += ["", step_markdown(step, result)]
     for w in warnings_of(result):
         lines += ["", f'<span style="color:#b26a00">⚠ {html.escape(w)}</span>']
     lines += ["", f"<small>{label_of(sc.gains.name)} · {html.escape(course_name(result))} · "
@@ -147,7 +173,7 @@ def _clean(y: np.ndarray, decimals: int) -> np.ndarray:
 class _Plot:
     """One uPlot: its series data, and the time-cursor insertion."""
 
-    def __init__(self, gui, title: str, unit: str, series: list[dict], *, decimals: int, height: int, order):
+    def __init__(self, gui, title: str, y_label: str, series: list[dict], *, decimals: int, height: int, order):
         self.n = len(series)
         self.decimals = decimals
         t = {"label": "t [s]"}
@@ -157,7 +183,7 @@ class _Plot:
         empty = (np.zeros(2),) * (self.n + 2)
         scales = {**_X_SCALE, "cursor": {"auto": False, "range": [0.0, 1.0]}}
         self.handle = gui.add_uplot(empty, (t, *series, cursor), title=title, scales=scales,
-                                    axes=({"label": "t [s]"}, {"label": unit, "size": 56}), height=height,
+                                    axes=(x_axis("t [s]"), y_axis(y_label)), height=height, padding=PADDING,
                                     cursor=_CURSOR_SYNC, order=order)
         self._t = np.zeros(0)
         self._ys: list[np.ndarray] = []
@@ -200,17 +226,17 @@ class Plots:
         def plot(title, unit, series, decimals):
             return _Plot(gui, title, unit, series, decimals=decimals, height=height, order=order)
 
-        self.error = plot("Position error p − p_des [mm]", "mm",
+        self.error = plot("Position error p − p_des [mm]", "error [mm]",
                           [_series(f"e{a}", _C[i]) for i, a in enumerate("xyz")], 2)
-        self.position = plot("Position: actual (solid) vs desired (dashed) [m]", "m", pos, 4)
-        self.velocity = plot("Velocity: actual (solid) vs desired (dashed) [m/s]", "m/s", vel, 4)
-        self.attitude = plot("Attitude (Z-X-Y Euler) [deg]", "deg",
+        self.position = plot("Position: actual (solid) vs desired (dashed) [m]", "position [m]", pos, 4)
+        self.velocity = plot("Velocity: actual (solid) vs desired (dashed) [m/s]", "velocity [m/s]", vel, 4)
+        self.attitude = plot("Attitude (Z-X-Y Euler) [deg]", "angle [deg]",
                              [_series(n, _C[i]) for i, n in enumerate(("roll φ", "pitch θ", "yaw ψ"))], 3)
-        self.thrust_total = plot("Collective thrust F [N] (dashed: m·g)", "N",
+        self.thrust_total = plot("Collective thrust F [N] (dashed: m·g)", "F [N]",
                                  [_series("F", _C[0]), _series("m·g", "#777777", dash=True, width=1.0)], 5)
-        self.moments = plot("Body moments M [mN·m]", "mN·m",
+        self.moments = plot("Body moments M [mN·m]", "M [mN·m]",
                             [_series(n, _C[i]) for i, n in enumerate(("M1 roll", "M2 pitch", "M3 yaw"))], 4)
-        self.thrust = plot("Rotor thrusts vs limits [N]", "N",
+        self.thrust = plot("Rotor thrusts vs limits [N]", "f [N]",
                            [*(_series(f"f{i + 1}", _C[i], width=1.2, dash=i % 2 == 1) for i in range(4)),
                             _series("min", "#777777", dash=True, width=1.0),
                             _series("max", "#777777", dash=True, width=1.0)], 5)
@@ -286,8 +312,8 @@ class OverlayPlot:
                 self.plot = None
             if runs:
                 with self._container:
-                    self.plot = _Plot(self._gui, self.title, "mm", [_series(lb, c) for lb, c in key], decimals=2,
-                                      height=self.height, order=self.order)
+                    self.plot = _Plot(self._gui, self.title, "‖error‖ [mm]", [_series(lb, c) for lb, c in key],
+                                      decimals=2, height=self.height, order=self.order)
             self._key, self.labels = key, tuple(label for label, _ in key)
         if not runs:
             return
