@@ -17,3 +17,17 @@ _JS = ("if(!window.__quadsimSliderKeys){window.__quadsimSliderKeys=1;"
        "/^(Arrow(Up|Down|Left|Right)|Page(Up|Down)|Home|End|[wasdqeWASDQE])$/.test(e.key)){e.stopPropagation();}});}")
 
 KEYBOARD_FIX_HTML = f'<img alt="" src="data:image/gif;base64," style="display:none" onerror="{_JS}">'
+
+
+# The Result folder stays in view while the panel below it scrolls (docs/architecture.md §4.3): viser
+# offers no pinned area, so a style rule makes the folder that holds this marker sticky at the top of
+# the control panel's scroll area. Its ancestors up to that area clip instead of hiding their
+# overflow (`overflow: hidden` would make each a scroll container of its own, and sticky would
+# stick to that one, which never scrolls).
+PIN_RESULT_MARKER = "quadsim-pinned-result"
+PIN_RESULT_HTML = (
+    f'<span class="{PIN_RESULT_MARKER}" style="display:none"></span><style>'
+    f".mantine-ScrollArea-content div:has(.{PIN_RESULT_MARKER}){{overflow:clip!important}}"
+    f".mantine-ScrollArea-content .mantine-Paper-root:has(.{PIN_RESULT_MARKER}){{position:sticky!important;"
+    "top:10px;z-index:20;background:var(--mantine-color-body);box-shadow:0 2px 4px rgba(0,0,0,0.12)}"
+    "</style>")

@@ -16,6 +16,7 @@ gigabytes to simulate and draw).
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections.abc import Callable
 
@@ -33,11 +34,12 @@ class Panel:
     on_change(): the scenario may have changed (the tab reruns). on_reject(field, text): a typed
     value was refused (the tab names it in its error line; nothing changes). on_shape(): the
     selected trajectory or the waypoint list changed (the tab redraws the waypoint handles); called
-    before the on_change() of the same change."""
+    before the on_change() of the same change. world_container: where the World folder goes (a tab;
+    default: beside the others)."""
 
     def __init__(self, gui, *, on_change: Callable[[], None], order: float = 10.0,
                  on_reject: Callable[[str, str], None] | None = None,
-                 on_shape: Callable[[], None] | None = None):
+                 on_shape: Callable[[], None] | None = None, world_container=None):
         self._on_change = on_change
         self._mute = Mute()
         self._lock = threading.RLock()
@@ -45,7 +47,9 @@ class Panel:
         shared = {"lock": self._lock, "mute": self._mute}
         self.trajectory = TrajectoryFolder(gui, changed=self._changed, shape_changed=on_shape, rejected=on_reject,
                                            order=order + 1, **shared)
-        self.world = WorldFolder(gui, changed=self._changed, mute=self._mute, order=order + 2)
+        with world_container if world_container is not None else contextlib.nullcontext():
+            self.world = WorldFolder(gui, changed=self._changed, mute=self._mute, order=order + 2,
+                                     expand_by_default=world_container is not None)
         self.controller = ControllerFolder(gui, changed=self._changed, rejected=on_reject, vehicle=self.vehicle,
                                            order=order, **shared)
         self.limits: dict[str, tuple] = {**self.trajectory.limits, **self.world.limits, **self.controller.limits}

@@ -48,7 +48,7 @@ from app.compare import CompareFolder
 from app.files import FilesFolder
 from app.guard import install_guard
 from app.jobs import Scheduler
-from app.keys import KEYBOARD_FIX_HTML
+from app.keys import KEYBOARD_FIX_HTML, PIN_RESULT_HTML
 from app.montecarlo import MonteCarloFolder
 from app.panel import Panel
 from app.playback import PlaybackFolder
@@ -71,6 +71,8 @@ LEGEND_MD = ("<small><b>3D view:</b> <span style='color:#285adc'>■</span> targ
              "where a run diverged · <span style='color:#141e78'>●</span> minimum-snap knots (drag the numbered "
              "handles to move the waypoints). Plots: drag to zoom (all follow), double-click to reset.</small>")
 TUNE_COLOR = "#e377c2"  # the auto-tuner's best-so-far path
+# The right panel: the Result pinned on top, then one tab per kind of work.
+TAB_NAMES = ("Tune", "World", "Compare", "Analysis", "Auto-tune", "Files")
 
 
 def _error_markdown(text: str, note: str = "") -> str:
@@ -142,28 +144,44 @@ class Session:
             gui.main_panel.dock_right()
             gui.add_html(KEYBOARD_FIX_HTML)
             self.scene = SceneView(client.scene, assets=load_assets(), vehicle_scale=vehicle_scale)
-            self.panel = panel = Panel(gui, on_change=self.request_run, order=10, on_reject=self._rejected,
-                                       on_shape=lambda: self.waypoints.redraw())
-            self.montecarlo = MonteCarloFolder(gui, jobs=self.jobs, scene=self.scene, order=13, **drawing)
-            with gui.add_folder("Result", order=0):
+            # The result first, pinned above the tabs: whatever is being edited, it stays in view.
+            result = gui.add_folder("Result", order=0)
+            with result:
+                gui.add_html(PIN_RESULT_HTML)
                 self.readout = gui.add_markdown(readout_markdown(None, None))
+            self.tabs = gui.add_tab_group(order=1)
+            tab = {name: self.tabs.add_tab(name) for name in TAB_NAMES}
+            with tab["Tune"]:
+                self.panel = panel = Panel(gui, on_change=self.request_run, order=10, on_reject=self._rejected,
+                                           on_shape=lambda: self.waypoints.redraw(), world_container=tab["World"])
+            with tab["World"]:
+                self.montecarlo = MonteCarloFolder(gui, jobs=self.jobs, scene=self.scene, order=13, **drawing)
+            with result:
                 self.montecarlo.add_summary(gui)  # the Monte-Carlo summary, beside the MSE
                 self.error_md = gui.add_markdown("", visible=False)
-            self.compare = CompareFolder(gui, jobs=self.jobs, scene=self.scene, read_lock=self._submit_lock,
-                                         scenario=panel.scenario, gains_of=panel.controller.gains_of,
-                                         preset_name=panel.controller.preset_name,
-                                         playback_time=lambda: self.playback.t, order=12.5, **drawing)
-            self.playback = PlaybackFolder(gui, scene=self.scene, cursor=self._cursor, vehicle_scale=vehicle_scale,
-                                           trajectory=panel.trajectory.trajectory, scenario=panel.scenario,
-                                           order=15, **drawing)
-            self.analysis = AnalysisFolder(gui, jobs=self.jobs, order=14, name=f"quadsim-analysis-{client.client_id}",
-                                           **drawing)
-            self.tune = TuneFolder(gui, jobs=self.jobs, scenario=panel.scenario, apply_gains=self._tuned,
-                                   on_best=self._tune_best, order=13)
-            self.files = FilesFolder(gui, client=client, gains=panel.controller.gains,
-                                     saved_trajectory=self._saved_trajectory, load_gains=panel.load_gains,
-                                     load_scenario=panel.load_scenario, drawn=self._drawn, show_error=self.show_error,
-                                     exports_root=exports_root, render_timeout_s=render_timeout_s, order=20)
+            with tab["Compare"]:
+                self.compare = CompareFolder(gui, jobs=self.jobs, scene=self.scene, read_lock=self._submit_lock,
+                                             scenario=panel.scenario, gains_of=panel.controller.gains_of,
+                                             preset_name=panel.controller.preset_name,
+                                             playback_time=lambda: self.playback.t, order=12.5, **drawing)
+                self.compare.folder.expand_by_default = True
+            with tab["Tune"]:
+                self.playback = PlaybackFolder(gui, scene=self.scene, cursor=self._cursor,
+                                               vehicle_scale=vehicle_scale, trajectory=panel.trajectory.trajectory,
+                                               scenario=panel.scenario, order=15, **drawing)
+            with tab["Analysis"]:
+                self.analysis = AnalysisFolder(gui, jobs=self.jobs, order=14,
+                                               name=f"quadsim-analysis-{client.client_id}", **drawing)
+                self.analysis.folder.expand_by_default = True
+            with tab["Auto-tune"]:
+                self.tune = TuneFolder(gui, jobs=self.jobs, scenario=panel.scenario, apply_gains=self._tuned,
+                                       on_best=self._tune_best, order=13)
+            with tab["Files"]:
+                self.files = FilesFolder(gui, client=client, gains=panel.controller.gains,
+                                         saved_trajectory=self._saved_trajectory, load_gains=panel.load_gains,
+                                         load_scenario=panel.load_scenario, drawn=self._drawn,
+                                         show_error=self.show_error, exports_root=exports_root,
+                                         render_timeout_s=render_timeout_s, order=20)
             self._limits.update(panel.limits)
             self._limits.update(self.montecarlo.limits)
             self._build_plots(gui, client, plots_panel)

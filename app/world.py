@@ -47,12 +47,13 @@ WIND_LIMITS = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
 class WorldFolder:
     """The Disturbances folder under `gui` → Disturbance and plant/model (module docstring)."""
 
-    def __init__(self, gui, *, changed: Callable[[], None], mute: Mute | None = None, order: float = 12.0):
+    def __init__(self, gui, *, changed: Callable[[], None], mute: Mute | None = None, order: float = 12.0,
+                 expand_by_default: bool = False):
         self._changed_cb = changed
         self._mute = mute or Mute()  # the panel's: bulk writes end in one changed()
         self.limits: dict[str, tuple] = {}
         calm = Disturbance()
-        self.folder = gui.add_folder("Disturbances: calm", order=order, expand_by_default=False)
+        self.folder = gui.add_folder("Disturbances: calm", order=order, expand_by_default=expand_by_default)
         with self.folder:
             self.preset = gui.add_dropdown("Preset", (*PRESETS, CUSTOM), initial_value="calm",
                                            hint="calm: the report's perfect world; indoor: motion-capture "
