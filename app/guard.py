@@ -7,12 +7,17 @@ would feed it to `type(current)(value)` and to our callbacks: tracebacks, a `Key
 unknown option, an `OverflowError` from 10**1e308 on a log slider.
 
 `install_guard(client, on_reject)` puts `check_value` in front of viser's handler of the client's
-`GuiUpdateMessage`s. A rejected message never reaches the widget: the server keeps the last valid
+`GuiUpdateMessage`s. A browser sends a typed number per keystroke (typing "500" sends 5, 50, 500),
+so a value of a box one types into (number box, vector, text: `typed_value`) is committed only
+once typing pauses: it is held for TYPING_COMMIT_S and dropped when a newer value of that widget
+arrives meanwhile; only the last is checked and applied. Sliders are applied at once (they run
+live while dragged). A rejected message never reaches the widget: the server keeps the last valid
 value; `on_reject(field, reason)` tells the session, which names the field in its error line and
-keeps the last good result on screen; the log gets one line. The sender's widget is sent the last
-valid value back; for a finite number outside the widget's range, which is what a browser sends
-while the user types (`typed_out_of_range`), only after a TYPING_PAUSE_S pause with no newer value
-from that widget, so the write-back never fights the typing. A valid message goes on to viser
+keeps the last good result on screen; the log gets one line; the field's own note (a markdown
+handle attached with `attach_note`) shows the reason under it, until a valid value of that widget
+arrives. A typed number or vector outside the app's range (`typed_out_of_range`) is not written
+back: the user's text stays visible with the reason until they change it. Anything else refused
+(NaN, a string, an unknown option) is written back at once. A valid message goes on to viser
 unchanged.
 
 Taking over the update stream needs viser internals, all behind app.viser_internals:
@@ -22,6 +27,7 @@ Taking over the update stream needs viser internals, all behind app.viser_intern
 from __future__ import annotations
 
 import asyncio
+import html
 import logging
 import math
 from collections.abc import Callable
@@ -29,16 +35,47 @@ from concurrent.futures import ThreadPoolExecutor
 
 import viser
 
-from app.viser_internals import intercept_gui_updates, widget_id
+from app.viser_internals import intercept_gui_updates, widget_id, widget_removed
 
 log = logging.getLogger(__name__)
 
 # Rejections are reported to the sessions off the event loop, one at a time, in arrival order.
 _REPORTER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="quadsim-guard")
 MAX_TEXT = 200
-TYPING_PAUSE_S = 1.5  # a refused number being typed is written back after this pause
+TYPING_PAUSE_S = 1.5  # a refused weight being typed is written back after this pause (app/controller.py)
+TYPING_COMMIT_S = 0.6  # a typed value is committed once typing has paused this long
 _NUMBER_HANDLES = (viser.GuiSliderHandle, viser.GuiNumberHandle)
 _OPTION_HANDLES = (viser.GuiDropdownHandle, viser.GuiButtonGroupHandle)
+
+
+def typed_value(handle, value) -> bool:
+    """True for what a browser sends while the user types into a box (number box: a finite number;
+    vector: three; text: a string): committed once typing pauses. Anything else is checked at once."""
+    if isinstance(handle, viser.GuiNumberHandle):
+        return _finite(value)
+    if isinstance(handle, viser.GuiVector3Handle):
+        return isinstance(value, list | tuple) and len(value) == 3 and all(_finite(v) for v in value)
+    if isinstance(handle, viser.GuiTextHandle):
+        return isinstance(value, str)
+    return False
+
+
+def attach_note(handle, note) -> None:
+    """Give the input `handle` a note (a hidden markdown handle under it) where the guard shows why a
+    value of it was refused, until a valid one arrives."""
+    handle.quadsim_note = note
+
+
+def _set_note(handle, text: str | None) -> None:
+    note = getattr(handle, "quadsim_note", None)
+    if note is None or widget_removed(note):
+        return
+    if text is None:
+        if note.visible:
+            note.visible = False
+        return
+    note.content = f'<small style="color:#c62828">{html.escape(text)}</small>'
+    note.visible = True
 
 
 def field_name(handle) -> str:
@@ -136,22 +173,25 @@ def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[st
         except Exception as exc:  # the tab may be closing
             log.warning("client %s: could not report a rejected value (%s: %s)", client_id, type(exc).__name__, exc)
 
-    seq: dict[str, int] = {}  # messages seen per widget: a write-back is for the newest one only
+    seq: dict[str, int] = {}  # messages seen per widget: a write-back or a commit is for the newest one only
+    pending: set = set()  # the held commits (tasks), referenced until done
+
+    def clear_note(handle) -> None:
+        if getattr(handle, "quadsim_note", None) is not None:
+            _REPORTER.submit(_set_note, handle, None)
 
     def make_guarded(updates):
         def write_back(handle, uuid: str, n: int) -> None:
             if seq.get(uuid) == n:
                 updates.send_value(handle)  # skipped for a widget removed meanwhile
 
-        async def guarded(client_id, message) -> None:
+        async def commit_later(client_id, message, handle, n: int) -> None:
+            await asyncio.sleep(TYPING_COMMIT_S)
+            if seq.get(message.uuid) == n:  # no newer value arrived: typing paused
+                await check_and_apply(client_id, message, handle)
+
+        async def check_and_apply(client_id, message, handle) -> None:
             uuid = message.uuid
-            handle = updates.handle(uuid)
-            if handle is None:
-                if isinstance(uuid, str):
-                    return await updates.apply(client_id, message)  # unknown or removed: viser ignores it
-                log.warning("client %s: rejected a GUI update for widget id %s", client_id, short(uuid))
-                return
-            seq[uuid] = seq.get(uuid, 0) + 1
             upd = message.updates if isinstance(message.updates, dict) else {}
             if not upd:
                 problem, shown = "empty update", short(message.updates)
@@ -161,19 +201,39 @@ def install_guard(client, on_reject: Callable[[str, str], None], limits: dict[st
                 shown = short(upd["value"])
                 problem = check_value(handle, upd["value"], limits.get(uuid))
             if problem is None:
+                clear_note(handle)
                 return await updates.apply(client_id, message)
             field = field_name(handle)
             log.warning("client %s: rejected %s = %s: %s", client_id, field, shown, problem)
+            text = f"rejected {shown}: {problem}"
             if not isinstance(handle, viser.GuiButtonHandle | viser.GuiUploadButtonHandle):
-                # The server still holds the last valid value; put it back in the sender's widget: at
-                # once, or, for what may be a number being typed, once the typing has paused.
+                # The server still holds the last valid value. A number being typed keeps the user's
+                # text (the note under it says why it is not used); anything else gets the value back.
                 if typed_out_of_range(handle, upd.get("value")):
-                    asyncio.get_running_loop().call_later(TYPING_PAUSE_S, write_back, handle, uuid, seq[uuid])
+                    text += "; the run keeps the last valid value until you change it"
                 else:
                     write_back(handle, uuid, seq[uuid])
+                _REPORTER.submit(_set_note, handle, text)
             # The session takes its lock (held while a run is applied): report from a worker thread, so
             # the event loop never waits on it.
-            _REPORTER.submit(report, client_id, field, f"rejected {shown}: {problem}")
+            _REPORTER.submit(report, client_id, field, text)
+
+        async def guarded(client_id, message) -> None:
+            uuid = message.uuid
+            handle = updates.handle(uuid)
+            if handle is None:
+                if isinstance(uuid, str):
+                    return await updates.apply(client_id, message)  # unknown or removed: viser ignores it
+                log.warning("client %s: rejected a GUI update for widget id %s", client_id, short(uuid))
+                return
+            n = seq[uuid] = seq.get(uuid, 0) + 1
+            upd = message.updates if isinstance(message.updates, dict) else {}
+            if set(upd) == {"value"} and typed_value(handle, upd["value"]):
+                task = asyncio.get_running_loop().create_task(commit_later(client_id, message, handle, n))
+                pending.add(task)
+                task.add_done_callback(pending.discard)
+                return
+            await check_and_apply(client_id, message, handle)
 
         return guarded
 

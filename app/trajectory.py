@@ -39,7 +39,7 @@ from app.limits import (
     UNIT_MAX,
     check_limit,
 )
-from app.widgets import Mute, capitalised, number_input, vector_input
+from app.widgets import Mute, capitalised, number_input, show_number, vector_input
 from quadsim.model.trajectories import TRAJECTORIES, YAW_MODES, Step, parameters
 
 log = logging.getLogger(__name__)
@@ -425,8 +425,9 @@ class TrajectoryFolder:
         if name == "step":
             axis, size = as_step_test(t)
             w["axis"].value, w["size"].value = axis, float(size)
-            w["step_time_s"].value, w["duration_s"].value = float(t.step_time_s), float(t.duration_s)
-            w["at"].value = tuple(float(x) for x in t.from_m)
+            show_number(w["step_time_s"], float(t.step_time_s))
+            show_number(w["duration_s"], float(t.duration_s))
+            show_number(w["at"], tuple(float(x) for x in t.from_m))
         else:
             for f in parameters(TRAJECTORIES[name]):
                 kind, value = f.metadata.get("kind", "float"), getattr(t, f.name)
@@ -435,14 +436,14 @@ class TrajectoryFolder:
                 elif kind == "optional":
                     w[f.name + OPTIONAL].value = value is not None
                     if value is not None:
-                        w[f.name].value = float(value)
+                        show_number(w[f.name], float(value))
                     w[f.name].visible = value is not None
                 elif kind == "choice":
                     w[f.name].value = value
                 elif kind == "vec3":
-                    w[f.name].value = tuple(float(x) for x in value)
+                    show_number(w[f.name], tuple(float(x) for x in value))
                 else:
-                    w[f.name].value = float(value)
+                    show_number(w[f.name], float(value))
         self.dropdown.value = self._label[name]
         self._show_trajectory_group()
 
@@ -451,7 +452,8 @@ class TrajectoryFolder:
         mode = self.start_stop_of(sc)
         self.start_stop.value = mode
         if mode == START_STOP_CUSTOM:
-            self.start.value, self.stop.value = tuple(sc.start), tuple(sc.stop)
+            show_number(self.start, tuple(float(x) for x in sc.start))
+            show_number(self.stop, tuple(float(x) for x in sc.stop))
         self.start.visible = self.stop.visible = mode == START_STOP_CUSTOM
 
     def set_waypoints(self, points, *, notify: bool = True, shape: bool = True) -> None:

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import quadsim
 from app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
-from app.widgets import Mute, capitalised, number_input, vector_input
+from app.widgets import Mute, capitalised, number_input, show_number, vector_input
 from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
 from quadsim.model.fields import specs
 
@@ -42,6 +42,7 @@ CUSTOM = "custom"
 
 
 WIND_LIMITS = ((-WIND_MAX_MPS,) * 3, (WIND_MAX_MPS,) * 3)
+NOISE_STEP = 0.001
 
 
 class WorldFolder:
@@ -70,7 +71,7 @@ class WorldFolder:
                                            visible=False, hint=_doc(Gust, "start_s"))
             self.gust_length = self._number(gui, _label(Gust, "length_s"), gust.length_s, (0.01, 60.0), 0.1,
                                             visible=False, hint=_doc(Gust, "length_s"))
-            self.noise = {name: self._number(gui, _label(Disturbance, name), 0.0, (0.0, NOISE_MAX[name]), 0.001,
+            self.noise = {name: self._number(gui, _label(Disturbance, name), 0.0, (0.0, NOISE_MAX[name]), NOISE_STEP,
                                              hint=_doc(Disturbance, name)) for name in NOISE_MAX}
             self.latency = self._number(gui, _label(Disturbance, "latency_s", unit="ms"), 0.0, (0.0, LATENCY_MAX_MS),
                                         1.0, hint=_doc(Disturbance, "latency_s").replace("physics steps", "ms"))
@@ -147,14 +148,15 @@ class WorldFolder:
 
     def show(self, d: Disturbance) -> None:
         """Write a Disturbance into the widgets (muted by the caller)."""
-        self.wind.value = tuple(d.wind_mps)
+        show_number(self.wind, tuple(float(x) for x in d.wind_mps))
         self.turbulence.value = "none" if d.turbulence is None else d.turbulence.severity
         self.gust_on.value = d.gust is not None
         if d.gust is not None:
-            self.gust_amp.value = tuple(d.gust.amplitude_mps)
-            self.gust_start.value, self.gust_length.value = d.gust.start_s, d.gust.length_s
+            show_number(self.gust_amp, tuple(float(x) for x in d.gust.amplitude_mps))
+            show_number(self.gust_start, d.gust.start_s)
+            show_number(self.gust_length, d.gust.length_s)
         for name, h in self.noise.items():
-            h.value = float(getattr(d, name))
+            show_number(h, float(getattr(d, name)))
         self.latency.value = round(1000.0 * d.latency_s, 6)
         self.seed.value = d.seed
         self._gust_visible()

@@ -87,6 +87,15 @@ def test_tampered_corpus_is_rejected_without_tracebacks(app_process):
                 tab.set_value(uuid, value)
                 sent += 1
         assert sent == len(widgets) * len(CORPUS)
+        # A value a browser sends while typing into a box (a finite number, three of them, a string) is
+        # committed only once typing pauses: the corpus's later values overtake those, never checked.
+        typed = {"GuiNumberMessage": lambda v: isinstance(v, float) and math.isfinite(v),
+                 "GuiVector3Message": lambda v: isinstance(v, list) and len(v) == 3 and all(
+                     isinstance(x, float) and math.isfinite(x) for x in v),
+                 "GuiTextMessage": lambda v: isinstance(v, str)}
+        overtaken = sum(1 for w in widgets.values() if w["type"] in typed for v in CORPUS if typed[w["type"]](v))
+        assert overtaken > 0
+        sent -= overtaken
 
         def rejected() -> int:
             return log.read_text(encoding="utf-8", errors="replace").count(": rejected ")
