@@ -4,7 +4,8 @@ export the drawn run.
 "Save gains" downloads the selected controller's gains as the TOML file `quadsim run --gains`
 reads, with the minimum-snap trajectory (its waypoints) as its [trajectory] table. "Load gains or
 run" takes such a file (its [trajectory] and [disturbance] tables are shown too) or an exported
-summary.json (the whole run); every error in it is listed in the tab's error line. "Export run"
+summary.json (the whole run); every error in it is listed under the Load button and in the tab's
+error line. "Export run"
 asks the browser for a 1920×1080 render of the 3D view, writes `export_run`'s files into
 `exports_root/<timestamp>/` and offers them as a zip download. Downloads use `save_immediately`
 (one click, no notification).
@@ -109,8 +110,12 @@ class FilesFolder:
             errors = getattr(exc, "errors", None) or [str(exc) if isinstance(exc, ValueError)
                                                        else f"{type(exc).__name__}: {exc}"]
             head = f"could not load {name}: " + (f"{len(errors)} errors" if len(errors) > 1 else errors[0])
-            self._show_error("\n".join([head, *(f"• {e}" for e in errors)] if len(errors) > 1 else [head]))
-            self.file_md.visible = False
+            text = "\n".join([head, *(f"• {e}" for e in errors)] if len(errors) > 1 else [head])
+            self._show_error(text)
+            # ... and under the Load button, where the file was given
+            body = "<br/>".join(html.escape(line) for line in text.splitlines())
+            self.file_md.content = f'<small style="color:#c62828">{body}</small>'
+            self.file_md.visible = True
             return
         self._note(f"Loaded {what} from {name}.")
 

@@ -24,9 +24,11 @@ ValueError) draw no run: the error is named, the last run stays only as the grey
 plots are cleared. A value the input guard refuses never reaches the controls, so the run on screen
 still matches them.
 
-The ghost ("previous") is the last non-diverged run that stayed on screen for at least
-`ghost_settle_s` (while a slider is dragged it keeps showing the run from before the drag), drawn
-only when it flew the same trajectory; otherwise the readout names its trajectory.
+The ghost ("previous") is the last non-diverged run drawn before the current gesture began (a
+gesture: changes less than `ghost_settle_s` apart, such as a slider drag), so after a drag it is
+the run from before the drag, not an in-between value; drawn only when it flew the same
+trajectory; otherwise the readout names its trajectory. While a run waits on its kernel variant
+being compiled (`kernel_ready`), the result line says so and counts the seconds.
 
 Locks: the session `_lock` (handed to every folder that draws) is innermost but for the
 scheduler's. Panel methods are never called while it is held (the panel runs our callbacks with
@@ -38,6 +40,7 @@ from __future__ import annotations
 import collections
 import html
 import logging
+import math
 import threading
 import time
 from pathlib import Path
@@ -61,6 +64,7 @@ from app.waypoints import WaypointHandles
 from app.worker import Request, Worker
 from quadsim.model.controllers import label_of
 from quadsim.simulation.metrics import step_response
+from quadsim.simulation.simulate import kernel_ready
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +95,14 @@ def _no_run_markdown(last: quadsim.Result | None) -> str:
     return f"**No run**: the controls describe no valid flight (see the error below).{grey}"
 
 
+def compiling_markdown(what: str, elapsed_s: float) -> str:
+    """The result line while a run waits on its kernel variant being compiled (or loaded)."""
+    return (f"⏳ **Compiling the simulator** (or loading it from the disk cache) for the {html.escape(what)}: "
+            f"{elapsed_s:.0f} s. The first run of a "
+            "controller / world / motor model on this machine compiles its kernel (about 15-25 s here); later "
+            "starts load it from the disk cache in about a second.")
+
+
 def _step_metrics(result: quadsim.Result) -> dict | None:
     try:
         return step_response(result)
@@ -116,13 +128,17 @@ class Session:
         self.last_request: Request | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → run drawn
         self._error_seq = 0  # a shown non-run error stays until a run submitted after it is applied
-        self._shown_since = 0.0
+        self._shown_seq = 0  # the request seq of the drawn run
+        self._gesture_seq = 1  # the first request of the current gesture (changes less than ghost_settle_s apart)
+        self._last_request_t = -math.inf
         # The scheduler and the worker first: a widget callback may fire as soon as the widget
         # exists. If building the tab fails after that, nothing of it may outlive the session.
         self._own_scheduler = scheduler is None
         self.scheduler = Scheduler(name=f"quadsim-jobs-{client.client_id}") if scheduler is None else scheduler
         self.jobs = self.scheduler.tab(self)
-        self.worker = Worker(self._apply, compute=simulate, name=f"quadsim-worker-{client.client_id}",
+        self._simulate = simulate
+        self.compiling_since: float | None = None  # monotonic time a run began waiting on a kernel compile
+        self.worker = Worker(self._apply, compute=self._compute, name=f"quadsim-worker-{client.client_id}",
                              gate=self.scheduler.interactive)
         try:
             self._limits: dict[str, tuple] = {}  # the folders' app limits, read by the guard per message
@@ -148,6 +164,7 @@ class Session:
             result = gui.add_folder("Result", order=0)
             with result:
                 gui.add_html(PIN_RESULT_HTML)
+                self.status_md = gui.add_markdown("", visible=False)  # "compiling the simulator… 7 s"
                 self.readout = gui.add_markdown(readout_markdown(None, None))
             self.tabs = gui.add_tab_group(order=1)
             tab = {name: self.tabs.add_tab(name) for name in TAB_NAMES}
@@ -262,6 +279,10 @@ class Session:
         read that was overtaken must not be submitted last (latest-wins would keep a stale run)."""
         t_event = time.time()
         with self._submit_lock:
+            now = time.monotonic()
+            if now - self._last_request_t >= self.ghost_settle_s:  # a new gesture: "previous" is the run before it
+                self._gesture_seq = self.worker.last_submitted_seq + 1
+            self._last_request_t = now
             try:
                 self.panel.controller.refresh_label()
                 scenario = self.panel.scenario()
@@ -274,6 +295,40 @@ class Session:
                 return self.worker.submit(error=f"internal error: {type(exc).__name__}: {exc}", t_event=t_event)
             self.compare.controls_changed(scenario)
             return self.worker.submit(scenario, t_event=t_event)
+
+    def _compute(self, scenario: quadsim.Scenario) -> quadsim.Result:
+        """The worker's simulate: when the run must first compile (or load from the disk cache) its
+        kernel variant, the result line says so and counts the seconds until the run is drawn."""
+        try:
+            ready = kernel_ready(scenario)
+        except Exception:  # the question must never cost the run
+            log.exception("kernel_ready failed")
+            ready = True
+        if ready:
+            return self._simulate(scenario)
+        start = self.compiling_since = time.monotonic()
+        ticker = threading.Thread(target=self._count_compile, args=(start, scenario), daemon=True,
+                                  name=f"quadsim-compiling-{self.client.client_id}")
+        ticker.start()
+        try:
+            return self._simulate(scenario)
+        finally:
+            with self._lock:
+                self.compiling_since = None
+                if not self.closed:
+                    self.status_md.visible = False
+
+    def _count_compile(self, start: float, scenario: quadsim.Scenario) -> None:
+        """Once a second while the run waits on its kernel: the elapsed time in the result line."""
+        what = f"{label_of(scenario.gains.name)} controller"
+        while True:
+            with self._lock:
+                if self.compiling_since != start or self.closed:
+                    return
+                elapsed = time.monotonic() - start
+                self.status_md.content = compiling_markdown(what, elapsed)
+                self.status_md.visible = True
+            time.sleep(1.0)
 
     def _apply(self, request: Request, result: quadsim.Result | None, error: str | None) -> None:
         with self._lock:
@@ -310,13 +365,12 @@ class Session:
         if request.seq > self._error_seq:
             self.error = None
             self.error_md.visible = False
-        now = time.monotonic()
         if (self.shown is not None and self.shown.status != "diverged"
-                and (self.previous is None or now - self._shown_since >= self.ghost_settle_s)):
-            self.previous = self.shown
+                and self._shown_seq < self._gesture_seq <= request.seq):
+            self.previous = self.shown  # the first run of a gesture: the one before it becomes "previous"
         diverged = result.status == "diverged"
         ghost = self.last_good if diverged else self.previous
-        self.shown, self._shown_since = result, now
+        self.shown, self._shown_seq = result, request.seq
         if not diverged:
             self.last_good = result
         drawn_ghost = ghost if ghost is not None and same_course(ghost, result) else None

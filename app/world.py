@@ -138,12 +138,13 @@ class WorldFolder:
 
     def show_loaded(self, d: Disturbance, errors: dict | None = None) -> None:
         """A loaded world (checked by `check`): its values, the plant errors {mass_pct, inertia_pct}
-        if given, and the preset "custom" (lock held, muted)."""
+        if given, and the preset they equal (seed aside) or "custom" (lock held, muted)."""
         self.show(d)
         if errors is not None:
             self.mass_error.value = errors["mass_pct"]
             self.inertia_error.value = errors["inertia_pct"]
-        self.preset.value = CUSTOM
+        # the preset the loaded values equal (seed aside), as the heading names it; else "custom"
+        self.preset.value = next((p for p, v in PRESETS.items() if v == d.with_(seed=0)), CUSTOM)
         self.refresh_label()
 
     def show(self, d: Disturbance) -> None:

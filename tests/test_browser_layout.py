@@ -1,0 +1,188 @@
+"""The right panel in headless Chromium at 1600×1000 (issue 18): the result pinned above the tabs,
+typed numbers committed once typing pauses, number boxes showing the digits of their value, and
+"previous" after a slider drag being the run from before the drag.
+
+The server runs in-process, so a test can wrap the tab's simulate and see every run it flew."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, settle, wait_for
+
+from app.plots import fmt_mse
+from app.server import create_app
+from app.viser_internals import widget_id
+from quadsim.model.disturbance import PRESETS
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
+]
+
+MSE_RE = re.compile(r"MSE (\S+) m²")
+VIEWPORT = {"width": 1600, "height": 1000}
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
+    yield a
+    a.stop()
+
+
+@pytest.fixture(scope="module")
+def context():
+    from playwright.sync_api import sync_playwright
+
+    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                   headless=True, viewport=VIEWPORT)
+        try:
+            yield ctx
+        finally:
+            ctx.close()
+            shutil.rmtree(user_data, ignore_errors=True)
+
+
+class Flown:
+    """Wraps a session's simulate: every scenario it flew and its result, in order."""
+
+    def __init__(self, session):
+        self.runs: list = []
+        self._lock = threading.Lock()
+        inner = session._simulate
+
+        def simulate(scenario):
+            result = inner(scenario)
+            with self._lock:
+                self.runs.append((scenario, result))
+            return result
+
+        session._simulate = simulate
+
+    def durations(self) -> list[float]:
+        with self._lock:
+            return [sc.trajectory.duration_s for sc, _ in self.runs]
+
+
+@pytest.fixture
+def tab(app, context):
+    before = set(app.sessions)
+    page = context.new_page()
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+    (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+    session = app.sessions[cid]
+    assert session.worker.wait_idle(180)
+    page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
+    yield page, session
+    page.close()
+    assert not errors, f"JavaScript errors in the page: {errors[:3]}"
+
+
+def in_viewport(page, locator) -> bool:
+    box = locator.bounding_box()
+    return box is not None and box["y"] >= 0 and box["y"] + box["height"] <= VIEWPORT["height"] and box["height"] > 0
+
+
+def box_of(page, handle):
+    return page.locator(f"[id='{widget_id(handle)}']")
+
+
+def test_the_result_stays_in_view_while_a_world_value_is_edited(tab):
+    page, s = tab
+    page.get_by_role("tab", name="World").click()
+    s.panel.world.gust_on.value = True  # three more fields: the World tab is taller than the window
+    assert s.worker.wait_idle(300)  # a disturbed world's kernel variant may compile first
+    last = s.panel.world.inertia_error  # the World tab's last field: the panel scrolls to reach it
+    field = box_of(page, last)
+    field.wait_for(timeout=20000)
+    page.evaluate("() => document.querySelectorAll('.mantine-ScrollArea-viewport')"
+                  ".forEach(v => { if (v.textContent.includes('Inertia error')) v.scrollTop = 1e6; })")
+    field.scroll_into_view_if_needed()
+    field.click()
+    field.press("Control+a")
+    field.press_sequentially("10", delay=50)
+    wait_for(lambda: s.shown is not None and s.shown.scenario.vehicle.inertia_kgm2[0]
+             != s.panel.vehicle.inertia_kgm2[0] and s.worker.wait_idle(1), 30, "the run with the inertia error")
+    want = f"MSE {fmt_mse(s.shown.metrics.mse_m2)} m²"
+    mse = page.get_by_text(want).first
+    mse.wait_for(timeout=20000)
+    assert in_viewport(page, field), field.bounding_box()
+    assert in_viewport(page, mse), mse.bounding_box()
+    scrolled = page.evaluate("() => Math.max(...[...document.querySelectorAll('.mantine-ScrollArea-viewport')]"
+                             ".map(v => v.scrollTop))")
+    assert scrolled > 0, "the edited field was in view without scrolling: the test shows nothing"
+
+
+def test_typing_a_duration_character_by_character_flies_only_the_final_value(tab):
+    page, s = tab
+    flown = Flown(s)
+    duration = s.panel.trajectory.inputs["diamond"]["duration_s"]
+    field = box_of(page, duration)
+    field.scroll_into_view_if_needed()
+    field.click()
+    field.press("Control+a")
+    field.press_sequentially("12", delay=150)  # "1" is a valid 1 s diamond of its own
+    wait_for(lambda: 12.0 in flown.durations() and s.worker.wait_idle(1), 30, "the 12 s run")
+    time.sleep(1.0)
+    assert flown.durations() == [12.0]
+
+    field.press("Control+a")
+    field.press_sequentially("500", delay=150)  # 5 and 50 are valid; 500 is beyond the app's 120 s
+    note = page.get_by_text(re.compile(r"rejected 500\.?0?: must be within \[0\.5, 120\]"))
+    note.first.wait_for(timeout=20000)
+    time.sleep(1.0)
+    settle(s)
+    assert flown.durations() == [12.0], "a half-typed duration was flown"
+    assert field.input_value() == "500", "the refused text must stay visible"
+    assert duration.value == 12.0 and s.shown.scenario.trajectory.duration_s == 12.0
+    assert in_viewport(page, note.first)  # under the field (the pinned error line says it too)
+
+
+def test_indoor_noise_boxes_show_the_values_they_hold(tab):
+    page, s = tab
+    page.get_by_role("tab", name="World").click()
+    s.panel.world.preset.value = "indoor"
+    assert s.worker.wait_idle(300)
+    indoor = PRESETS["indoor"]
+    pos, att = s.panel.world.noise["noise_pos_m"], s.panel.world.noise["noise_att_rad"]
+    wait_for(lambda: box_of(page, pos).input_value() not in ("", "0"), 20, "the preset in the boxes")
+    assert box_of(page, pos).input_value() == "0.0005"
+    shown = box_of(page, att).input_value()
+    assert shown.startswith("0.00349") and abs(float(shown) - indoor.noise_att_rad) < 1e-8, shown
+
+
+def test_previous_after_a_slider_drag_is_the_run_before_the_drag(tab):
+    page, s = tab
+    settle(s)
+    time.sleep(1.0)  # the drag is a gesture of its own
+    before = s.shown.metrics.mse_m2
+    flown = Flown(s)
+    slider = page.get_by_role("slider").first  # the thumb of Kp x, the Tune tab's first slider
+    slider.scroll_into_view_if_needed()
+    box = slider.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for i in range(1, 9):  # each in-between value is flown and on screen for a moment
+        page.mouse.move(x + 12 * i, y, steps=2)
+        time.sleep(0.25)
+    page.mouse.up()
+    wait_for(lambda: len(flown.runs) >= 3 and s.worker.wait_idle(1), 30, "the runs of the drag")
+    time.sleep(1.0)
+    settle(s)
+    mses = [r.metrics.mse_m2 for _, r in flown.runs]
+    assert len(set(fmt_mse(m) for m in mses[:-1]) - {fmt_mse(before)}) >= 1, mses  # in-between values flown
+    assert s.previous is not None and s.previous.metrics.mse_m2 == before
+    readout = s.readout.content
+    assert f"previous **{fmt_mse(before)}**" in readout, readout
