@@ -143,7 +143,7 @@ class MonteCarloFolder:
         self._big_scenario: quadsim.Scenario | None = None
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → bundle drawn
         self.summary = self.envelope = None
-        with gui.add_folder("Robustness", order=order, expand_by_default=False):
+        with gui.add_folder("Robustness", order=order, expand_by_default=True):  # open in the World tab
             self.enabled = gui.add_checkbox("Monte-Carlo runs", True,
                                             hint="fly the scenario N more times under its random disturbance "
                                                  "(turbulence, noise) after each change")

@@ -126,7 +126,12 @@ def readout_markdown(result: quadsim.Result | None, previous: quadsim.Result | N
         lines += [f"**{result.reason}**", ""]
     prev = ""
     if previous is not None:
-        other = "" if same_course(previous, result) else f" ({course_name(previous)}, not drawn)"
+        if same_course(previous, result):
+            other = ""
+        elif type(previous.scenario.trajectory) is type(result.scenario.trajectory):  # the same kind, changed
+            other = f" (another {course_name(previous)}: its parameters differ, not drawn)"
+        else:
+            other = f" ({course_name(previous)}, not drawn)"
         prev = f" · previous{other} **{fmt_mse(previous.metrics.mse_m2)}**"
     part = " up to the divergence" if diverged else ""
     ax = ", ".join(f"{a} {fmt_mse(v)}" for a, v in zip("xyz", m.mse_axis_m2, strict=True))

@@ -57,7 +57,7 @@ class TuneFolder:
         self.last: TuneResult | None = None
         self._last_flown = 0.0
         self._heading, self._budget = "", 0  # of the job on its way
-        with gui.add_folder("Auto-tune", expand_by_default=False, order=order):
+        with gui.add_folder("Auto-tune", expand_by_default=True, order=order):  # the Auto-tune tab's only folder
             self.objective = gui.add_dropdown("Objective", OBJECTIVES, initial_value="nominal",
                                               hint="nominal: the MSE in this world; robust-mean / robust-p95: "
                                                    f"mean / 95th percentile over {ROBUST_RUNS} Monte-Carlo runs "

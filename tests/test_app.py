@@ -572,6 +572,10 @@ def test_the_ghost_is_drawn_only_for_the_same_trajectory(tab):
     settle(s)
     assert s.previous.scenario.trajectory == quadsim.CircleHelix() and s.scene.ghost.visible
     assert "not drawn" not in s.readout.content
+    s.panel.trajectory.input("radius_m", "circle").value = 1.5  # the same kind, another course
+    settle(s)
+    assert not s.scene.ghost.visible
+    assert "previous (another circular helix: its parameters differ, not drawn)" in s.readout.content
 
 
 def test_result_box_shows_rmse_max_error_and_effort(tab):

@@ -208,6 +208,7 @@ def test_the_pool_runs_at_most_its_workers_and_never_more_threads_than_cores(sch
         return Batch(len(run_indices))
 
     monkeypatch.setattr(jobs, "simulate_batch", fake_batch)
+    monkeypatch.setattr(jobs, "batch_ready", lambda scenario: True)  # the fake needs no compiled kernel
 
     def work(job):
         with lock:

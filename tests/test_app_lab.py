@@ -148,7 +148,7 @@ def test_compare_flies_every_controller_and_a_change_marks_it_stale(tab):
         ref = quadsim.simulate(scn)
         assert r.metrics.mse_m2 == ref.metrics.mse_m2
         assert f"{ref.metrics.mse_m2:.3e}" in md, (name, md)
-        assert f"| {label_of(name)} |" in md
+        assert f">{label_of(name)}</td>" in md  # its row of the table
     assert c.results["pd"] is s.shown  # the drawn controller's run is the drawn run, not flown again
     # 3D: one coloured path per controller, distinct colours; the overlay plot: one series each
     nodes = s.scene._run_nodes["compare"]

@@ -164,6 +164,7 @@ def test_export_saves_a_png_of_the_scene(tab):
     page, session = tab
     wait_for(lambda: session.shown is not None, 30.0, "a result")
     time.sleep(1.0)  # let the GLB meshes decode (get_render does not wait for asset loads)
+    page.get_by_role("tab", name="Files", exact=True).click()  # the Export folder lives in the Files tab
     page.get_by_role("button", name="Export run").click()
     res = wait_for(lambda: session.files.last_export, 60.0, "the export")
     png = res.folder / "scene.png"
@@ -240,7 +241,7 @@ def test_the_plots_follow_a_change(tab):
 
 def test_a_disturbance_preset_brings_the_monte_carlo_bundle(tab):
     page, session = tab
-    page.get_by_text("Disturbances: calm").click()  # open the folder
+    page.get_by_role("tab", name="World", exact=True).click()  # the World tab opens its folders
     dropdown = page.locator(f'[id="{widget_id(session.panel.world.preset)}"]')
     dropdown.scroll_into_view_if_needed()
     dropdown.click()

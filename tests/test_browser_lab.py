@@ -84,7 +84,7 @@ def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
                 wait_for(lambda: gizmo_pixels(page, box) > n0 + 250, 30.0, "the waypoint handles in the WebGL canvas")
 
                 # fly all controllers: the side-by-side table appears
-                page.get_by_text("Compare controllers").click()  # open the folder
+                page.get_by_role("tab", name="Compare", exact=True).click()  # its tab opens the folder
                 button = page.get_by_role("button", name="Fly all controllers")
                 button.scroll_into_view_if_needed()
                 button.click()

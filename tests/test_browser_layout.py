@@ -101,9 +101,8 @@ def box_of(page, handle):
 def test_the_result_stays_in_view_while_a_world_value_is_edited(tab):
     page, s = tab
     page.get_by_role("tab", name="World", exact=True).click()
-    s.panel.world.gust_on.value = True  # three more fields and the Robustness folder open: the World
+    s.panel.world.gust_on.value = True  # three more fields (the Robustness folder is open): the World
     assert s.worker.wait_idle(300)  # tab is taller than the window (a disturbed world may compile first)
-    page.get_by_text("Robustness", exact=True).first.click()
     page.wait_for_timeout(500)
     last = s.panel.world.inertia_error  # the World tab's last field: the panel scrolls to reach it
     field = box_of(page, last)

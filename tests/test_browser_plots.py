@@ -107,22 +107,28 @@ def test_every_plot_axis_has_three_labelled_unclipped_ticks_and_bode_ticks_decad
                 wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
                          and s.shown.scenario.disturbance.random, 600, "the indoor run")
                 assert s.montecarlo.wait_idle(600)
-                for name in ("Robustness", "Analysis", "Compare controllers"):
-                    page.get_by_text(name, exact=False).first.click()
+                page.get_by_role("tab", name="Compare", exact=True).click()  # its tab opens the folder
                 page.get_by_role("button", name="Fly all controllers").click()
                 wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 600, "the comparison")
+                page.get_by_role("tab", name="Analysis", exact=True).click()
                 wait_for(lambda: s.analysis.magnitude.title.startswith("Bode magnitude [dB]: "), 600, "the analysis")
-                wanted = ("Position error", "MSE histogram", "compared and pinned runs", "Bode magnitude",
-                          "Bode phase", "Closed-loop poles", "Tracking error ‖p − p_des‖ [mm]: nominal")
+                # the plots of the left panel always, and those of the tab on show: each tab in turn
+                left = ("Position error", "Tracking error ‖p − p_des‖ [mm]: nominal")
+                per_tab = {"World": ("MSE histogram",), "Compare": ("compared and pinned runs",),
+                           "Analysis": ("Bode magnitude", "Bode phase", "Closed-loop poles")}
+                found = {}
+                for tab_name, in_tab in per_tab.items():
+                    page.get_by_role("tab", name=tab_name, exact=True).click()
+                    wanted = left + in_tab
 
-                def plots():
-                    got = {pl["title"]: pl for pl in page.evaluate(AXES_JS)}
-                    found = {w: next((pl for t, pl in got.items() if w in t), None) for w in wanted}
-                    return found if all(pl is not None and pl["axes"][0]["ticks"] for pl in found.values()) else None
+                    def plots(wanted=wanted):
+                        got = {pl["title"]: pl for pl in page.evaluate(AXES_JS)}
+                        hits = {w: next((pl for t, pl in got.items() if w in t), None) for w in wanted}
+                        return hits if all(pl is not None and pl["axes"][0]["ticks"] for pl in hits.values()) else None
 
-                found = wait_for(plots, 60, "the plots rendered")
-                time.sleep(1.0)
-                found = plots()
+                    wait_for(plots, 60, f"the plots of the {tab_name} tab rendered")
+                    time.sleep(1.0)
+                    found.update(plots())
                 problems = [msg for pl in found.values() for msg in check(pl)]
                 assert not problems, "\n".join(problems)
                 for w in ("Bode magnitude", "Bode phase"):  # only decades on ω, each labelled

@@ -96,8 +96,8 @@ def test_no_non_existent_component_error_after_an_auto_tune(tab):
     p.dropdown.value = next(label for label, n in p._by_label.items() if n == "hover")
     p.input("duration_s").value = 2.0  # a short mission: the tuning's 200 candidates fly quickly
     assert s.worker.wait_idle(60)
-    page.get_by_text("Auto-tune").first.click()  # open the folder, then tune from the page
     s.tune.budget.value = "200"
+    page.get_by_role("tab", name="Auto-tune", exact=True).click()
     page.get_by_role("button", name="Auto-tune").click()
     wait_for(lambda: s.tune.job is not None or s.tune.last is not None, 30, "the tuning to start")
     wait_for(lambda: s.tune.job is None, 600, "the tuning to finish")
