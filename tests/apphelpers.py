@@ -1,5 +1,8 @@
 """Helpers shared by the app tests (a real viser server, app.testing.HeadlessClient tabs)."""
 
+import contextlib
+import shutil
+import tempfile
 import time
 
 # headless Chromium for the browser tests: Debian's package, software WebGL
@@ -9,6 +12,25 @@ CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "-
                  "--disable-component-update", "--disable-sync", "--disable-quic"]
 VIEWPORT = {"width": 1400, "height": 850}
 LOAD_TIMEOUT_S = 60.0
+
+
+@contextlib.contextmanager
+def chromium(viewport: dict | None = None):
+    """A headless Chromium browser context (Playwright, CHROMIUM with CHROMIUM_ARGS) on a throw-away
+    profile, at `viewport` (default VIEWPORT)."""
+    from playwright.sync_api import sync_playwright
+
+    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
+    try:
+        with sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                                       headless=True, viewport=viewport or VIEWPORT)
+            try:
+                yield ctx
+            finally:
+                ctx.close()
+    finally:
+        shutil.rmtree(user_data, ignore_errors=True)
 
 
 def new_session(app, before: set):

@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import io
 import re
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, settled_box, wait_for
+from apphelpers import CHROMIUM, LOAD_TIMEOUT_S, VIEWPORT, chromium, settled_box, wait_for
 
 import quadsim
 from app.plots import fmt_mse
@@ -39,17 +37,8 @@ def app(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def context():
-    from playwright.sync_api import sync_playwright
-
-    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
-    with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
-                                                   headless=True, viewport=VIEWPORT)
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-            shutil.rmtree(user_data, ignore_errors=True)
+    with chromium(VIEWPORT) as ctx:
+        yield ctx
 
 
 @pytest.fixture

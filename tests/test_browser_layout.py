@@ -7,14 +7,12 @@ The server runs in-process, so a test can wrap the tab's simulate and see every 
 from __future__ import annotations
 
 import re
-import shutil
-import tempfile
 import threading
 import time
 from pathlib import Path
 
 import pytest
-from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, settle, wait_for
+from apphelpers import CHROMIUM, LOAD_TIMEOUT_S, chromium, settle, wait_for
 
 from app.plots import fmt_mse
 from app.server import create_app
@@ -39,17 +37,8 @@ def app(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def context():
-    from playwright.sync_api import sync_playwright
-
-    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
-    with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
-                                                   headless=True, viewport=VIEWPORT)
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-            shutil.rmtree(user_data, ignore_errors=True)
+    with chromium(VIEWPORT) as ctx:
+        yield ctx
 
 
 class Flown:

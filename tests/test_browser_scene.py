@@ -4,14 +4,12 @@ WebGL): scene.png framed to the run with its title and legend; an auto-tune leav
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, wait_for
+from apphelpers import CHROMIUM, LOAD_TIMEOUT_S, chromium, wait_for
 
 from app.export import TITLE_PX
 from app.server import create_app
@@ -31,17 +29,8 @@ def app(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def context():
-    from playwright.sync_api import sync_playwright
-
-    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
-    with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
-                                                   headless=True, viewport={"width": 1600, "height": 1000})
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-            shutil.rmtree(user_data, ignore_errors=True)
+    with chromium({"width": 1600, "height": 1000}) as ctx:
+        yield ctx
 
 
 @pytest.fixture
