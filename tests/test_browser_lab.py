@@ -6,14 +6,12 @@ from __future__ import annotations
 
 import io
 import re
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, VIEWPORT, wait_for
+from apphelpers import CHROMIUM, LOAD_TIMEOUT_S, VIEWPORT, chromium, wait_for
 
 import quadsim
 from app.server import create_app
@@ -51,55 +49,44 @@ def app(tmp_path_factory):
 
 
 def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):
-    from playwright.sync_api import sync_playwright
-
-    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
     errors: list[str] = []
-    try:
-        with sync_playwright() as p:
-            ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
-                                                       headless=True, viewport=VIEWPORT)
-            try:
-                before = set(app.sessions)
-                page = ctx.new_page()
-                page.on("pageerror", lambda e: errors.append(str(e)))
-                page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
-                (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
-                s = app.sessions[cid]
-                assert s.worker.wait_idle(180)  # the first run may wait for a cold numba compile
-                page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
-                box = canvas_box(page)
-                time.sleep(1.0)
-                n0 = gizmo_pixels(page, box)  # the diamond: no handles (a few path or propeller pixels)
+    with chromium(VIEWPORT) as ctx:
+        before = set(app.sessions)
+        page = ctx.new_page()
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+        (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+        s = app.sessions[cid]
+        assert s.worker.wait_idle(180)  # the first run may wait for a cold numba compile
+        page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
+        box = canvas_box(page)
+        time.sleep(1.0)
+        n0 = gizmo_pixels(page, box)  # the diamond: no handles (a few path or propeller pixels)
 
-                # switch to the minimum-snap trajectory: one handle per waypoint, drawn
-                dropdown = page.locator(f'[id="{widget_id(s.panel.trajectory.dropdown)}"]')
-                dropdown.scroll_into_view_if_needed()
-                dropdown.click()
-                page.get_by_role("option", name="Minimum-snap", exact=True).click()
-                wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
-                         and s.shown.scenario.trajectory.name == "minsnap", 30.0, "the minimum-snap run")
-                assert len(s.scene.waypoint_handles) == 4
-                page.get_by_text("minimum-snap", exact=False).first.wait_for(timeout=20000)
-                wait_for(lambda: gizmo_pixels(page, box) > n0 + 250, 30.0, "the waypoint handles in the WebGL canvas")
+        # switch to the minimum-snap trajectory: one handle per waypoint, drawn
+        dropdown = page.locator(f'[id="{widget_id(s.panel.trajectory.dropdown)}"]')
+        dropdown.scroll_into_view_if_needed()
+        dropdown.click()
+        page.get_by_role("option", name="Minimum-snap", exact=True).click()
+        wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
+                 and s.shown.scenario.trajectory.name == "minsnap", 30.0, "the minimum-snap run")
+        assert len(s.scene.waypoint_handles) == 4
+        page.get_by_text("minimum-snap", exact=False).first.wait_for(timeout=20000)
+        wait_for(lambda: gizmo_pixels(page, box) > n0 + 250, 30.0, "the waypoint handles in the WebGL canvas")
 
-                # fly all controllers: the side-by-side table appears
-                page.get_by_role("tab", name="Compare", exact=True).click()  # its tab opens the folder
-                button = page.get_by_role("button", name="Fly all controllers")
-                button.scroll_into_view_if_needed()
-                button.click()
-                wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 60.0, "the comparison")
-                page.get_by_text("Controllers compared").wait_for(timeout=30000)
-                for name, r in s.compare.comparison.results.items():
-                    assert r.metrics.mse_m2 == quadsim.simulate(r.scenario).metrics.mse_m2
-                    cell = page.get_by_role("cell", name=f"{r.metrics.mse_m2:.3e}", exact=True)
-                    cell.first.wait_for(timeout=20000)
-                    assert page.get_by_role("cell", name=label_of(name), exact=True).first.is_visible()
-                page.get_by_text(re.compile(r"Tracking error .* compared and pinned runs")).wait_for(timeout=20000)
-                time.sleep(1.0)  # the overlay plot and the three coloured paths render
-                page.close()
-            finally:
-                ctx.close()
-    finally:
-        shutil.rmtree(user_data, ignore_errors=True)
+        # fly all controllers: the side-by-side table appears
+        page.get_by_role("tab", name="Compare", exact=True).click()  # its tab opens the folder
+        button = page.get_by_role("button", name="Fly all controllers")
+        button.scroll_into_view_if_needed()
+        button.click()
+        wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 60.0, "the comparison")
+        page.get_by_text("Controllers compared").wait_for(timeout=30000)
+        for name, r in s.compare.comparison.results.items():
+            assert r.metrics.mse_m2 == quadsim.simulate(r.scenario).metrics.mse_m2
+            cell = page.get_by_role("cell", name=f"{r.metrics.mse_m2:.3e}", exact=True)
+            cell.first.wait_for(timeout=20000)
+            assert page.get_by_role("cell", name=label_of(name), exact=True).first.is_visible()
+        page.get_by_text(re.compile(r"Tracking error .* compared and pinned runs")).wait_for(timeout=20000)
+        time.sleep(1.0)  # the overlay plot and the three coloured paths render
+        page.close()
     assert not errors, f"JavaScript errors in the page: {errors[:3]}"

@@ -1,4 +1,4 @@
-"""The right panel in headless Chromium at 1600×1000 (issue 18): the result pinned above the tabs,
+"""The right panel in headless Chromium at 1600×1000: the result pinned above the tabs,
 typed numbers committed once typing pauses, number boxes showing the digits of their value, and
 "previous" after a slider drag being the run from before the drag.
 

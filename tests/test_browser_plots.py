@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import math
 import re
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import pytest
-from apphelpers import CHROMIUM, CHROMIUM_ARGS, LOAD_TIMEOUT_S, wait_for
+from apphelpers import CHROMIUM, LOAD_TIMEOUT_S, chromium, wait_for
 
 from app.server import create_app
 
@@ -86,58 +84,47 @@ def app(tmp_path_factory):
 
 @pytest.mark.timeout(1500)  # on a cold cache the indoor world and the comparison compile kernel variants first
 def test_every_plot_axis_has_three_labelled_unclipped_ticks_and_bode_ticks_decades(app):
-    from playwright.sync_api import sync_playwright
-
-    user_data = tempfile.mkdtemp(prefix="quadsim-chromium-")
     errors: list[str] = []
-    try:
-        with sync_playwright() as p:
-            ctx = p.chromium.launch_persistent_context(user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS,
-                                                       headless=True, viewport={"width": 1600, "height": 1000})
-            try:
-                before = set(app.sessions)
-                page = ctx.new_page()
-                page.on("pageerror", lambda e: errors.append(str(e)))
-                page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
-                (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
-                s = app.sessions[cid]
-                assert s.worker.wait_idle(600)
-                page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
-                s.panel.world.preset.value = "indoor"  # a random world: the bundle's histogram
-                wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
-                         and s.shown.scenario.disturbance.random, 600, "the indoor run")
-                assert s.montecarlo.wait_idle(600)
-                page.get_by_role("tab", name="Compare", exact=True).click()  # its tab opens the folder
-                page.get_by_role("button", name="Fly all controllers").click()
-                wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 600, "the comparison")
-                page.get_by_role("tab", name="Analysis", exact=True).click()
-                wait_for(lambda: s.analysis.magnitude.title.startswith("Bode magnitude [dB]: "), 600, "the analysis")
-                # the plots of the left panel always, and those of the tab on show: each tab in turn
-                left = ("Position error", "Tracking error ‖p − p_des‖ [mm]: nominal")
-                per_tab = {"World": ("MSE histogram",), "Compare": ("compared and pinned runs",),
-                           "Analysis": ("Bode magnitude", "Bode phase", "Closed-loop poles")}
-                found = {}
-                for tab_name, in_tab in per_tab.items():
-                    page.get_by_role("tab", name=tab_name, exact=True).click()
-                    wanted = left + in_tab
+    with chromium({"width": 1600, "height": 1000}) as ctx:
+        before = set(app.sessions)
+        page = ctx.new_page()
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(app.url, timeout=LOAD_TIMEOUT_S * 1000)
+        (cid,) = wait_for(lambda: sorted(set(app.sessions) - before), LOAD_TIMEOUT_S, "the session")
+        s = app.sessions[cid]
+        assert s.worker.wait_idle(600)
+        page.get_by_text(MSE_RE).first.wait_for(timeout=LOAD_TIMEOUT_S * 1000)
+        s.panel.world.preset.value = "indoor"  # a random world: the bundle's histogram
+        wait_for(lambda: s.worker.wait_idle(1) and s.shown is not None
+                 and s.shown.scenario.disturbance.random, 600, "the indoor run")
+        assert s.montecarlo.wait_idle(600)
+        page.get_by_role("tab", name="Compare", exact=True).click()  # its tab opens the folder
+        page.get_by_role("button", name="Fly all controllers").click()
+        wait_for(lambda: s.compare.wait_idle(1) and s.compare.fresh, 600, "the comparison")
+        page.get_by_role("tab", name="Analysis", exact=True).click()
+        wait_for(lambda: s.analysis.magnitude.title.startswith("Bode magnitude [dB]: "), 600, "the analysis")
+        # the plots of the left panel always, and those of the tab on show: each tab in turn
+        left = ("Position error", "Tracking error ‖p − p_des‖ [mm]: nominal")
+        per_tab = {"World": ("MSE histogram",), "Compare": ("compared and pinned runs",),
+                   "Analysis": ("Bode magnitude", "Bode phase", "Closed-loop poles")}
+        found = {}
+        for tab_name, in_tab in per_tab.items():
+            page.get_by_role("tab", name=tab_name, exact=True).click()
+            wanted = left + in_tab
 
-                    def plots(wanted=wanted):
-                        got = {pl["title"]: pl for pl in page.evaluate(AXES_JS)}
-                        hits = {w: next((pl for t, pl in got.items() if w in t), None) for w in wanted}
-                        return hits if all(pl is not None and pl["axes"][0]["ticks"] for pl in hits.values()) else None
+            def plots(wanted=wanted):
+                got = {pl["title"]: pl for pl in page.evaluate(AXES_JS)}
+                hits = {w: next((pl for t, pl in got.items() if w in t), None) for w in wanted}
+                return hits if all(pl is not None and pl["axes"][0]["ticks"] for pl in hits.values()) else None
 
-                    wait_for(plots, 60, f"the plots of the {tab_name} tab rendered")
-                    time.sleep(1.0)
-                    found.update(plots())
-                problems = [msg for pl in found.values() for msg in check(pl)]
-                assert not problems, "\n".join(problems)
-                for w in ("Bode magnitude", "Bode phase"):  # only decades on ω, each labelled
-                    ticks = found[w]["axes"][0]["ticks"]
-                    assert all(abs(math.log10(t["v"]) - round(math.log10(t["v"]))) < 1e-9 for t in ticks)
-                    assert all(t["text"] for t in ticks)
-                page.close()
-            finally:
-                ctx.close()
-    finally:
-        shutil.rmtree(user_data, ignore_errors=True)
+            wait_for(plots, 60, f"the plots of the {tab_name} tab rendered")
+            time.sleep(1.0)
+            found.update(plots())
+        problems = [msg for pl in found.values() for msg in check(pl)]
+        assert not problems, "\n".join(problems)
+        for w in ("Bode magnitude", "Bode phase"):  # only decades on ω, each labelled
+            ticks = found[w]["axes"][0]["ticks"]
+            assert all(abs(math.log10(t["v"]) - round(math.log10(t["v"]))) < 1e-9 for t in ticks)
+            assert all(t["text"] for t in ticks)
+        page.close()
     assert not errors, f"JavaScript errors in the page: {errors[:3]}"
