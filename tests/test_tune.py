@@ -101,8 +101,13 @@ def test_cli_tune_writes_a_file_that_run_and_montecarlo_reproduce(tmp_path, caps
     sc = files.load_scenario(d["scenario_file"])  # the robust cost: run r on the r-th drawn plant
     mse = [simulate_batch(s, run_indices=[r]).mse_m2[0] for r, s in enumerate(robust_scenarios(sc, 3))]
     assert np.mean(mse) == pytest.approx(d["best_mse_m2"], rel=1e-12)
-    assert main(["tune", "--objective", "robust-mean", "--budget", "10"]) == 2
-    assert "needs a disturbance" in capsys.readouterr().err
+    # a calm world's robust runs differ by their plants; the pre-stage's flights count
+    assert main(["tune", "--objective", "robust-mean", "--runs", "2", "--budget", "4", "--warm-start", "21",
+                 "--max-time", "12", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["warm_start_evaluations"] == 21 and d["runs_flown"] == 2 * d["evaluations"] + 21  # 1 + 20 (a generation)
+    assert main(["tune", "--objective", "robust-mean", "--warm-start", "1"]) == 2
+    assert "--warm-start" in capsys.readouterr().err
 
 
 def test_sweep_grid_rows_and_files(tmp_path):

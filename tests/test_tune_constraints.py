@@ -10,11 +10,13 @@ import pytest
 import quadsim as q
 from quadsim.analysis import analyze
 from quadsim.cli import main
+from quadsim.simulation.batch import simulate_batch
 from quadsim.studies.tune import (
     INFEASIBLE_COST,
     Constraints,
     check_constraints,
     costs,
+    fresh_check,
     penalised,
     plant_draws,
     robust_scenarios,
@@ -100,8 +102,50 @@ def test_link_keeps_roll_equal_pitch_and_bounds_are_named():
     # a start at the top of kp_pos[2]'s box that nothing beats: named as at a bound
     top = HOVER.with_(gains=q.PDGains(kp_pos=(6.19, 6.19, 60.0)))
     res = tune(top, budget=3, method="random", seed=0)
-    if res.best_gains == top.gains:
-        assert "kp_pos[2]" in res.at_bounds and "at a search bound" in res.message
+    assert res.best_gains == top.gains  # the start wins this seed's two random points
+    at = tuple(n for d in search_space(top.gains, link=True) for n in d.names
+               if getattr(top.gains, d.field)[d.index] in (d.lo, d.hi))  # from the field metadata
+    assert res.at_bounds == at == ("kp_pos[2]",) and "at a search bound: kp_pos[2]" in res.message
+    inner = tune(HOVER, budget=3, method="random", seed=0)  # the report's gains are inside the box
+    assert inner.best_gains == HOVER.gains and inner.at_bounds == () and "search bound" not in inner.message
+
+
+def test_fresh_check_is_the_robust_flights_on_fresh_seeds_and_counts_a_crash_as_infinite():
+    sc = q.Scenario(config=SHORT, disturbance=q.Disturbance.preset("outdoor-light"))
+    g = [q.PDGains(), q.PDGains(kp_pos=(5.0, 5.0, 18.5))]
+    a, b = fresh_check(sc, g, runs=5, seed=31)
+    world = sc.with_(disturbance=sc.disturbance.with_(seed=31))  # run r on plant r of seed 31, streams of seed 31
+    for got, gains in ((a, g[0]), (b, g[1])):
+        ms = [simulate_batch(s.with_(gains=gains), run_indices=[r]).metrics[0]
+              for r, s in enumerate(robust_scenarios(world, 5, seed=31))]
+        mse = [m.mse_m2 for m in ms]
+        assert got.mean_mse_m2 == np.mean(mse) == got.mean_flown_mse_m2 and got.p95_mse_m2 == max(mse)
+        assert got.success_share == 1.0 and got.reached_goal_share == np.mean([m.status == "reached_goal" for m in ms])
+        assert got.rotor_limit_share == np.mean([m.rotor_limit_fraction for m in ms])
+    assert fresh_check(sc, g[:1], runs=5, seed=32)[0] != a  # another seed, other plants and streams
+    # the report's PD on a Crazyflie 2.x with 136 ms motors: every run diverges
+    cf = q.Scenario(config=SHORT, vehicle=q.Vehicle.preset("cf2x_L250"))
+    (c,) = fresh_check(cf, [q.PDGains()], runs=3)
+    assert c.success_share == 0.0 and math.isinf(c.mean_mse_m2) and math.isinf(c.p95_mse_m2)
+    assert math.isnan(c.mean_flown_mse_m2) and c.to_dict()["mean_mse_m2"] == "inf"
+    with pytest.raises(ValueError, match="runs"):
+        fresh_check(sc, g, runs=0)
+
+
+def test_a_robust_tune_warm_starts_from_a_nominal_one():
+    sc = q.Scenario(config=SHORT)  # a calm world: the robust runs differ by their drawn plants
+    pre = tune(sc, budget=81, popsize=8, seed=4)  # the pre-stage, as it runs inside
+    res = tune(sc, objective="robust-mean", runs=3, budget=9, popsize=8, seed=4, warm_start=81)
+    assert res.warm_start_evaluations == pre.evaluations == 81 and res.runs_flown == 3 * res.evaluations + 81
+    assert pre.improved and pre.best_gains != sc.gains
+    start, warm = costs(sc, [sc.gains, pre.best_gains], objective="robust-mean", runs=3, seed=4)
+    assert res.start_cost == start  # the user's gains, not the pre-stage's, are the start
+    assert res.history[0] == (2, min(start, warm)) and res.best_cost <= min(start, warm)
+    cold = tune(sc, objective="robust-mean", runs=3, budget=9, popsize=8, seed=4, warm_start=0)
+    assert cold.warm_start_evaluations == 0 and cold.history[0] == (1, start)
+    assert tune(sc, budget=9, popsize=8, seed=4, warm_start=81).warm_start_evaluations == 0  # nominal: none
+    with pytest.raises(ValueError, match="warm_start"):
+        tune(sc, objective="robust-mean", warm_start=1)
 
 
 def test_a_tune_that_cannot_improve_says_so():

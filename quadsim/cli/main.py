@@ -329,9 +329,9 @@ def _build_parser() -> _Parser:
     _add_scenario_args(tu)
     tu.add_argument("--objective", choices=list(OBJECTIVES), default="nominal",
                     help="nominal (one run, the scenario's world; no plant draws); robust-*: the mean / 95th "
-                         "percentile over --runs Monte-Carlo runs under the disturbance, run r on a plant drawn "
-                         "around the vehicle (mass ±10 %%, inertia ±10 %%, kF ±5 %%, motor dynamics ±30 %%; the "
-                         "same streams and plants for every candidate, fixed by --tune-seed)")
+                         "percentile over --runs Monte-Carlo runs in the scenario's world (calm too), run r on a "
+                         "plant drawn around the vehicle (mass ±10 %%, inertia ±10 %%, kF ±5 %%, motor dynamics "
+                         "±30 %%; the same streams and plants for every candidate, fixed by --tune-seed)")
     tu.add_argument("--constraints", default="default", metavar="default|none",
                     help="default: every loop's disk margin ≥ 0.35 and delay margin ≥ 2 × (its delay + 5 ms), "
                          "the sampled closed loop stable, ≤ 5 %% of samples with a rotor at a limit (graded "
@@ -342,6 +342,9 @@ def _build_parser() -> _Parser:
                     help="candidates to fly at most (default 2000)")
     tu.add_argument("--runs", type=_nonneg_int, default=16,
                     help="Monte-Carlo runs per candidate (robust objectives; default 16)")
+    tu.add_argument("--warm-start", type=_nonneg_int, default=None, metavar="EVALS",
+                    help="robust objectives: first a nominal tune of EVALS candidates (one flight each), the "
+                         "robust search then starts from its best (default 1000; 0: none)")
     tu.add_argument("--tune-seed", type=_nonneg_int, default=0, metavar="S",
                     help="seed of the optimiser (default 0; --seed is the disturbance's)")
     tu.add_argument("--method", choices=list(METHODS), default="cma-es",
@@ -594,10 +597,9 @@ def _cmd_tune(ns) -> int:
 
     if ns.constraints not in ("default", "none"):
         raise _UsageError(f"--constraints: expected default or none, got {ns.constraints!r}")
+    if ns.warm_start == 1:
+        raise _UsageError("--warm-start: expected 0 or at least 2 candidates, got 1")
     sc = _scenario(ns)
-    if ns.objective != "nominal" and sc.disturbance.calm:
-        raise _UsageError(f"--objective {ns.objective}: needs a disturbance (--disturbance PRESET or its options); "
-                          "in a calm world every run is the nominal one")
     bar = None
     if sys.stderr.isatty() and not ns.json and available("tqdm"):  # a progress bar when tqdm is there
         from tqdm import tqdm
@@ -621,7 +623,8 @@ def _cmd_tune(ns) -> int:
     try:
         res = tune(sc, objective=ns.objective, budget=ns.budget, runs=ns.runs, seed=ns.tune_seed, method=ns.method,
                    on_generation=progress, should_stop=stop, backend=backend,
-                   constraints=Constraints() if ns.constraints == "default" else None, link=not ns.no_link)
+                   constraints=Constraints() if ns.constraints == "default" else None, link=not ns.no_link,
+                   warm_start=ns.warm_start)
     finally:
         signal.signal(signal.SIGINT, old)
         backend.close()

@@ -65,6 +65,8 @@ VIOLATION_SCALE = 1e4  # the cost of one unit of violation, above INFEASIBLE_COS
 IMPROVE_REL = 1e-3  # improved: best_cost < (1 − IMPROVE_REL)·start_cost
 PLANT_SPREAD_PCT = {"mass": 10.0, "inertia": 10.0, "k_f": 5.0, "motor": 30.0}  # uniform ± these [%]
 POSITION_LINK = (("kp_pos", (0, 1)), ("kd_pos", (0, 1)), ("kx", (0, 1)), ("kv", (0, 1)))  # x = y
+WARM_START = 1000  # the robust objectives' nominal pre-stage: candidates, one flight each
+WARM_SIGMA = 0.1  # CMA-ES's step after a warm start (a share of the box; 0.25 from a cold one)
 LOG_FLOOR = 1e-3  # a log-space gain's lower bound, as a fraction of its upper bound, when the metadata says 0
 
 
@@ -224,6 +226,84 @@ def _costs_and_mse(scenario: Scenario, candidates: Sequence[Gains], objective: s
     if objective == "robust-p95":
         return np.percentile(c, 95, axis=1), np.percentile(mse, 95, axis=1)
     return c.mean(axis=1), mse.mean(axis=1)
+
+
+FRESH_SEED = 987_654  # the fresh checks' default seed: never a tune's (tune seeds its plants with its own seed)
+
+
+@dataclass(frozen=True)
+class FreshCheck:
+    """How one gain set flies on plants and world streams never used in tuning (`fresh_check`).
+
+    A diverged flight is a crash, not a large error: it makes mean_mse_m2 infinite, and p95_mse_m2
+    too when more than 5 % of the runs diverge; mean_flown_mse_m2 is the mean over the others.
+
+    Attributes
+    ----------
+    runs, seed : int
+        The runs flown and the seed of their plants and streams.
+    mean_mse_m2, p95_mse_m2 : float
+        Mean and 95th percentile of the runs' MSE [m²] (∞ for a diverged run).
+    mean_flown_mse_m2 : float
+        The mean MSE of the runs that did not diverge [m²] (NaN when all did).
+    success_share : float
+        The share of runs that did not diverge.
+    reached_goal_share : float
+        The share that reached the goal (status 'reached_goal').
+    rotor_limit_share : float
+        The mean share of samples with a rotor at a limit.
+    """
+
+    runs: int
+    seed: int
+    mean_mse_m2: float
+    p95_mse_m2: float
+    mean_flown_mse_m2: float
+    success_share: float
+    reached_goal_share: float
+    rotor_limit_share: float
+
+    def to_dict(self) -> dict[str, float | str]:
+        """JSON-ready (∞ and NaN as the strings 'inf' and 'nan')."""
+        return {k: (v if math.isfinite(v) else str(v)) for k, v in self.__dict__.items()}
+
+
+def fresh_check(scenario: Scenario, gains: Sequence[Gains], *, runs: int = 400, seed: int = FRESH_SEED,
+                threads: int | None = None, backend: Backend | None = None) -> tuple[FreshCheck, ...]:
+    """Fly each gains record in `gains` `runs` times on fresh draws: run r on the r-th plant of
+    `plant_draws(scenario.vehicle, runs, seed)` in the scenario's world reseeded with `seed` (its
+    run-r streams), the controller keeping the scenario's model — the robust objectives' flights,
+    on seeds a tune does not use. Every gain set flies the same plants and streams.
+
+    Examples
+    --------
+    >>> from quadsim import Hover, PDGains, Scenario
+    >>> from quadsim.studies.tune import fresh_check
+    >>> a, = fresh_check(Scenario(trajectory=Hover(duration_s=0.5), start_m=(0.1, 0.0, 1.0)), [PDGains()], runs=4)
+    >>> a.runs, a.success_share, a.mean_mse_m2 == a.mean_flown_mse_m2
+    (4, 1.0, True)
+    """
+    if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
+        raise ValueError(f"runs: expected an integer ≥ 1, got {runs!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**32:
+        raise ValueError(f"seed: expected an integer in [0, 2³² − 1], got {seed!r}")
+    world = scenario.with_(disturbance=scenario.disturbance.with_(seed=int(seed)))
+    n = len(gains)
+    by_run = [_metrics(world.with_(vehicle=v, controller_vehicle=world.design_vehicle), list(gains), [k] * n,
+                       backend, threads) for k, v in enumerate(plant_draws(scenario.vehicle, int(runs), int(seed)))]
+    out = []
+    for i in range(n):
+        ms = [by_run[k][i] for k in range(int(runs))]
+        div = np.array([m.status == "diverged" or not math.isfinite(m.mse_m2) for m in ms])
+        mse = np.where(div, np.inf, [m.mse_m2 for m in ms])
+        flown = mse[~div]
+        out.append(FreshCheck(runs=int(runs), seed=int(seed), mean_mse_m2=float(np.mean(mse)),
+                              p95_mse_m2=float(np.percentile(mse, 95, method="higher")),
+                              mean_flown_mse_m2=float(np.mean(flown)) if flown.size else math.nan,
+                              success_share=float(1.0 - div.mean()),
+                              reached_goal_share=float(np.mean([m.status == "reached_goal" for m in ms])),
+                              rotor_limit_share=float(np.mean([m.rotor_limit_fraction for m in ms]))))
+    return tuple(out)
 
 
 def _check_objective(objective: str) -> None:
@@ -404,6 +484,9 @@ class TuneResult:
         'cma-es' or 'random'.
     history : tuple of (int, float)
         (evaluations, best cost) after each generation.
+    warm_start_evaluations : int
+        The candidates of the nominal pre-stage (`tune(warm_start=...)`; not in evaluations, one
+        flight each, in runs_flown).
     stopped : bool
         True if should_stop ended it early.
     constrained : bool
@@ -452,6 +535,7 @@ class TuneResult:
     runs: int
     method: str
     history: tuple[tuple[int, float], ...] = field(default=())
+    warm_start_evaluations: int = 0
     stopped: bool = False
     constrained: bool = False
     feasible: bool = True
@@ -467,7 +551,8 @@ class TuneResult:
         return {"best_mse_m2": self.best_mse_m2, "best_cost": self.best_cost, "start_cost": self.start_cost,
                 "evaluations": self.evaluations,
                 "runs_flown": self.runs_flown, "wall_s": self.wall_s, "objective": self.objective, "runs": self.runs,
-                "method": self.method, "stopped": self.stopped, "controller": self.best_gains.name,
+                "method": self.method, "warm_start_evaluations": self.warm_start_evaluations,
+                "stopped": self.stopped, "controller": self.best_gains.name,
                 "gains": self.best_gains.to_dict(), "history": [list(h) for h in self.history],
                 "constrained": self.constrained, "feasible": self.feasible, "violations": list(self.violations),
                 "margins": self.margins, "at_bounds": list(self.at_bounds), "improved": self.improved,
@@ -497,7 +582,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
          on_generation: Callable[[TuneResult], None] | None = None,
          should_stop: Callable[[], bool] | None = None, threads: int | None = None,
          backend: Backend | None = None, constraints: Constraints | None = _DEFAULT,
-         link: bool = True) -> TuneResult:
+         link: bool = True, warm_start: int | None = None) -> TuneResult:
     """Tune a scenario's gains against a simulated mission (module docstring: costs, objectives).
 
     The start point is scenario.gains; the search space is every numeric gain of its record
@@ -519,7 +604,8 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     popsize : int, optional
         CMA-ES's population (≥ 2; default 4 + ⌊3 ln n⌋ doubled, n the number of gains searched).
     sigma : float, optional
-        CMA-ES's initial step as a share of the search box, in (0, 1] (default ¼).
+        CMA-ES's initial step as a share of the search box, in (0, 1] (default ¼; WARM_SIGMA = 0.1
+        after a warm start).
     method : {"cma-es", "random"}, default "cma-es"
         Seeded CMA-ES (the `cmaes` package: the `tune` extra), or uniform samples in the search
         box with the same budget (the baseline; no extra needed).
@@ -538,6 +624,13 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
         For a vehicle with Ixx = Iyy (plant and model): roll = pitch gains and x = y position
         gains, one searched dimension each (`search_space(link=True)`); False searches them
         apart.
+    warm_start : int, optional
+        For the robust objectives: first tune the nominal objective (one flight per candidate,
+        the same constraints, seed and link) with this many candidates, then start the robust
+        search from its best gains with the narrower WARM_SIGMA, unless the start's own gains
+        cost less (both are flown first). A robust candidate costs `runs` flights, so the
+        pre-stage finds the basin at 1/runs of the price. Default WARM_START (1000) for the
+        robust objectives; 0 (and always for nominal): none.
 
     Returns
     -------
@@ -548,7 +641,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     ------
     ValueError
         For an unknown objective or method, a scenario that is not a Scenario, or a budget,
-        runs, seed, popsize or sigma out of its range.
+        runs, seed, popsize, sigma or warm_start out of its range.
     quadsim.extras.MissingExtra
         For method "cma-es" without the cmaes package (before anything is flown).
 
@@ -567,6 +660,10 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     _check(scenario, budget, runs, popsize, seed, sigma)
     if method not in METHODS:
         raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
+    if warm_start is not None and (isinstance(warm_start, bool) or not isinstance(warm_start, int | np.integer)
+                                   or warm_start < 0 or warm_start == 1):
+        raise ValueError(f"warm_start: expected 0 or an integer ≥ 2 (candidates), got {warm_start!r}")
+    n_warm = 0 if objective == "nominal" else int(WARM_START if warm_start is None else warm_start)
     base = scenario.gains
     sym = all(v.inertia_kgm2[0] == v.inertia_kgm2[1] for v in (scenario.vehicle, scenario.design_vehicle))
     dims = search_space(base, link=bool(link) and sym)
@@ -611,16 +708,28 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
                 incumbent = min(incumbent, c[i])
         return c, mse
 
-    c0, m0 = evaluate([base], math.inf)
+    warm: Gains | None = None
+    pre_runs = 0
+    if n_warm:
+        pre = tune(scenario, objective="nominal", budget=n_warm, seed=seed, popsize=popsize, sigma=sigma,
+                   method=method, should_stop=should_stop, threads=threads, backend=backend, constraints=constraints,
+                   link=link)
+        pre_runs = pre.evaluations
+        warm = pre.best_gains if pre.best_gains != base else None
+        if sigma is None and warm is not None:
+            sigma = WARM_SIGMA
+    first = [base] if warm is None else [base, warm]
+    c0, m0 = evaluate(first, math.inf)
     start_cost = float(c0[0])
-    best_cost, best_gains, best_mse = start_cost, base, float(m0[0])
-    evals, history, stopped = 1, [(1, start_cost)], False
+    i0 = int(np.argmin(c0))
+    best_cost, best_gains, best_mse = float(c0[i0]), first[i0], float(m0[i0])
+    evals, history, stopped = len(first), [(len(first), best_cost)], False
     rng = np.random.default_rng(seed)
     lam = popsize or 2 * (4 + int(3 * math.log(len(dims))))
     opt = None
     if method == "cma-es":
         width = bounds[:, 1] - bounds[:, 0]
-        x0 = np.clip(_to_search(dims, base), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)
+        x0 = np.clip(_to_search(dims, best_gains), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)
         # a per-dimension scale through the bounds: CMA's sigma is relative to the box
         opt = CMA(mean=(x0 - bounds[:, 0]) / width, sigma=0.25 if sigma is None else float(sigma),
                   bounds=np.column_stack([np.zeros(len(dims)), np.ones(len(dims))]), seed=int(seed),
@@ -651,9 +760,10 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
         if at:
             msg += f"; at a search bound: {', '.join(at)}"
         return TuneResult(best_gains=best_gains, best_cost=best_cost, best_mse_m2=best_mse, start_cost=start_cost,
-                          evaluations=evals, runs_flown=evals * n_runs, wall_s=time.perf_counter() - t0,
+                          evaluations=evals, runs_flown=evals * n_runs + pre_runs, wall_s=time.perf_counter() - t0,
                           objective=objective,
-                          runs=n_runs, method=method, history=tuple(history), stopped=stopped,
+                          runs=n_runs, method=method, history=tuple(history), warm_start_evaluations=pre_runs,
+                          stopped=stopped,
                           constrained=constraints is not None, feasible=feasible, violations=violations,
                           margins=margins, at_bounds=at, improved=improved, message=msg)
 
@@ -684,6 +794,7 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     return snapshot()
 
 
-__all__ = ["DIVERGED_COST", "INFEASIBLE_COST", "METHODS", "OBJECTIVES", "PLANT_SPREAD_PCT", "SAT_WEIGHT",
-           "VIOLATION_SCALE", "Constraints", "Dimension", "TuneResult", "analysable", "check_constraints", "costs",
-           "gains_at", "penalised", "plant_draws", "robust_scenarios", "run_cost", "search_space", "tune"]
+__all__ = ["DIVERGED_COST", "FRESH_SEED", "INFEASIBLE_COST", "METHODS", "OBJECTIVES", "PLANT_SPREAD_PCT",
+           "SAT_WEIGHT", "VIOLATION_SCALE", "WARM_SIGMA", "WARM_START", "Constraints", "Dimension", "FreshCheck",
+           "TuneResult", "analysable", "check_constraints", "costs", "fresh_check", "gains_at", "penalised",
+           "plant_draws", "robust_scenarios", "run_cost", "search_space", "tune"]
