@@ -198,3 +198,18 @@ print(json.dumps({'before': before, 'after': kernel_ready(sc),
 def test_kernel_ready_says_whether_the_next_run_starts_at_once():
     out = subprocess.run([sys.executable, "-c", READY], capture_output=True, text=True, timeout=900, check=True)
     assert json.loads(out.stdout) == {"before": False, "after": True, "other": False}
+
+
+def test_warm_up_parts_share_out_every_variant_once_and_the_cli_runs_them_side_by_side(capsys):
+    from quadsim.cli import main
+    from quadsim.simulation.warmup import _todo
+
+    whole = _todo(True, True, (0, 1))
+    assert len(whole) == 40 and [k for k, _ in whole[:20]] == ["record"] * 20  # recordings first
+    parts = [_todo(True, True, (i, 3)) for i in range(3)]
+    assert sorted(x for p in parts for x in p) == sorted(whole) and sum(map(len, parts)) == 40  # each once
+    with pytest.raises(ValueError, match="part"):
+        _todo(True, True, (2, 2))
+    assert main(["warmup", "--jobs", "2"]) == 0  # the common variants, already built here: loaded
+    assert "in 2 processes" in capsys.readouterr().out
+    assert main(["warmup", "--part", "2/2"]) == 2 and "--part" in capsys.readouterr().err

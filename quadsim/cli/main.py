@@ -381,6 +381,9 @@ def _build_parser() -> _Parser:
                                    "every variant (also disturbed worlds and motor dynamics; ~15-25 s each "
                                    "to compile, once per machine).")
     w.add_argument("--all", action="store_true", help="every variant, not only the common ones")
+    w.add_argument("--jobs", type=_nonneg_int, default=1, metavar="N",
+                   help="build them in N processes side by side (default 1; one per core is the fastest)")
+    w.add_argument("--part", default=None, help=argparse.SUPPRESS)  # i/n: one of --jobs' processes
 
     fw = sub.add_parser("firmware-params", help="write Mellinger gains as Crazyflie firmware parameters (ctrlMel)")
     fw.add_argument("--gains", metavar="FILE", required=True, help="a mellinger gains file (TOML)")
@@ -774,7 +777,35 @@ def _cmd_warmup(ns) -> int:
     from quadsim.simulation.warmup import warm_up
 
     t0 = time.perf_counter()
-    built = warm_up(every_variant=ns.all)
+    if ns.jobs < 1:
+        raise _UsageError(f"--jobs: expected at least 1, got {ns.jobs}")
+    if ns.jobs > 1:  # n processes, each its share; numba's cache keeps each variant in its own entry
+        import subprocess
+
+        args = [sys.executable, "-m", "quadsim", "warmup", *(["--all"] if ns.all else [])]
+        procs = [subprocess.Popen([*args, "--part", f"{i}/{ns.jobs}"], stdout=subprocess.PIPE, text=True)
+                 for i in range(ns.jobs)]
+        outs = [p.communicate()[0] for p in procs]
+        failed = [i for i, p in enumerate(procs) if p.returncode != 0]
+        if failed:
+            print(f"quadsim warmup: part {failed[0]}/{ns.jobs} failed (exit {procs[failed[0]].returncode})",
+                  file=sys.stderr)
+            return 1
+        n = sum(int(o.split("(")[1].split()[0]) for o in outs if "(" in o)
+        print(f"kernel ready in {time.perf_counter() - t0:.2f} s ({n} variants compiled or loaded in {ns.jobs} "
+              "processes)")
+        return 0
+    part = (0, 1)
+    if ns.part is not None:
+        try:
+            i, n = (int(x) for x in ns.part.split("/"))
+        except ValueError:
+            raise _UsageError(f"--part: expected i/n, got {ns.part!r}") from None
+        part = (i, n)
+    try:
+        built = warm_up(every_variant=ns.all, part=part)
+    except ValueError as exc:
+        raise _UsageError(f"--{exc}") from None
     names = ", ".join(built)
     print(f"kernel ready in {time.perf_counter() - t0:.2f} s ({len(built)} variants compiled or loaded: {names})")
     return 0

@@ -48,32 +48,42 @@ def _scenario(controller: str, world: str, motors: str) -> Scenario:
                     vehicle=vehicle[motors])
 
 
-def warm_up(*, batch: bool = True, every_variant: bool = False) -> list[str]:
+def _todo(batch: bool, every_variant: bool, part: tuple[int, int]) -> list[tuple[str, tuple[str, str, str]]]:
+    """(kind, case) of the variants warm_up(batch, every_variant, part) builds, in order: every
+    recording variant first (the app and one-off runs need those), then the batch ones."""
+    i, n = part
+    if isinstance(i, bool) or isinstance(n, bool) or not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
+        raise ValueError(f"part: expected (i, n) with 0 ≤ i < n, got {part!r}")
+    kinds = ("record", "batch") if batch else ("record",)
+    return [(kind, case) for kind in kinds for case in _cases(every_variant)][i::n]
+
+
+def warm_up(*, batch: bool = True, every_variant: bool = False, part: tuple[int, int] = (0, 1)) -> list[str]:
     """Build kernel variants by flying 0.05 s runs: first the default scenario's (PD, calm,
     ideal motors, recording), then LQR's and SE(3)'s in calm air with ideal motors; with batch,
     the metrics-only batch variants of the same three too. every_variant=True builds every
     variant (PD, LQR, SE(3) × calm/disturbed × ideal/lag/identified rotors, and the Mellinger ×
     calm/disturbed on identified rotors; recording and batch: ~15-25 s each to compile on the
-    2-core machine, once per machine). Returns the variants built by this call
-    ('pd_calm_ideal_record', 'pd_calm_ideal_batch', …), in the order built."""
-    cases = _cases(every_variant)
-    kinds = ("record", "batch") if batch else ("record",)
+    2-core machine, once per machine). part=(i, n): only every n-th of them from the i-th, so that
+    n processes can build them side by side (`quadsim warmup --jobs n`; numba's cache keeps each
+    variant in its own entry). Returns the variants built by this call ('pd_calm_ideal_record',
+    'pd_calm_ideal_batch', …), in the order built."""
+    todo = _todo(batch, every_variant, part)
     built = []
     with _lock:
         from quadsim.simulation.batch import simulate_batch
         from quadsim.simulation.simulate import simulate
 
-        for kind in kinds:  # every recording variant first: the app and one-off runs need those
-            for case in cases:
-                if (*case, kind) in _done:
-                    continue
-                sc = _scenario(*case)
-                if kind == "record":
-                    simulate(sc)
-                else:
-                    simulate_batch(sc, gains=[sc.gains])
-                _done.add((*case, kind))
-                built.append("_".join((*case, kind)))
+        for kind, case in todo:
+            if (*case, kind) in _done:
+                continue
+            sc = _scenario(*case)
+            if kind == "record":
+                simulate(sc)
+            else:
+                simulate_batch(sc, gains=[sc.gains])
+            _done.add((*case, kind))
+            built.append("_".join((*case, kind)))
     return built
 
 
