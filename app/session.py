@@ -256,7 +256,8 @@ class Session:
                 self.analysis.folder.expand_by_default = True
             with tab["Auto-tune"]:
                 self.tune = TuneFolder(gui, jobs=self.jobs, scenario=panel.scenario, apply_gains=self._tuned,
-                                       links=panel.controller.links, on_best=self._tune_best, order=13)
+                                       links=panel.controller.links, on_best=self._tune_best,
+                                       on_discard=self._tune_dropped, order=13)
             with tab["Files"]:
                 self.files = FilesFolder(gui, client=client, gains=panel.controller.gains,
                                          saved_trajectory=self._saved_trajectory, load_gains=panel.load_gains,
@@ -678,10 +679,14 @@ class Session:
                 return
             self.scene.show_runs("autotune", [("best so far", TUNE_COLOR, result)])
 
-    def _tuned(self, gains, links: dict[str, bool] | None = None) -> None:
-        """The tuner's result (or an undo, with the link checkboxes from before): the sliders take
-        it, one rerun; the live path goes."""
+    def _tune_dropped(self) -> None:
+        """The tuned gains were not taken ("Keep current gains", a new auto-tune): their path goes."""
         with self._lock:
             if not self.closed:
                 self.scene.show_runs("autotune", [])
+
+    def _tuned(self, gains, links: dict[str, bool] | None = None) -> None:
+        """The tuned gains taken ("Take tuned gains"; or an undo, with the link checkboxes from
+        before): the sliders take them, one rerun; the tuner's path goes."""
+        self._tune_dropped()
         self.panel.controller.set_gains(gains, links=links)

@@ -190,6 +190,8 @@ def test_undo_after_auto_tune_restores_the_link_checkbox(tab):
     t.start()
     wait_for(lambda: t.job is None, 600, "the tuning to finish")
     tuned = t.last.best_gains
+    assert c.gains() == before  # the preview: the sliders take the result on "Take tuned gains" only
+    t.take()
     wait_for(lambda: c.gains() == tuned)
     # the link on: the tuner keeps roll = pitch (and x = y), so the checkbox stays on
     assert all(getattr(tuned, f)[0] == getattr(tuned, f)[1] for f in ("kp_att", "kd_att")) and tuned != before

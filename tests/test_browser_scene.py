@@ -83,6 +83,8 @@ def test_no_non_existent_component_error_after_an_auto_tune(tab):
     page.get_by_role("button", name="Auto-tune").click()
     wait_for(lambda: s.tune.job is not None or s.tune.last is not None, 30, "the tuning to start")
     wait_for(lambda: s.tune.job is None, 600, "the tuning to finish")
+    page.get_by_text("Tuned vs current gains").wait_for(timeout=30000)  # the preview; the sliders wait
+    page.get_by_role("button", name="Take tuned gains").click()
     page.get_by_text("Undo goes back").wait_for(timeout=30000)
     page.get_by_role("button", name="Undo auto-tune").click()
     page.get_by_text("restored").wait_for(timeout=30000)
