@@ -199,6 +199,22 @@ def test_cancel_during_the_tuning_still_checks_the_best_so_far(tab):
     assert isinstance(s.panel.controller.gains(), q.PDGains)
 
 
+def test_cancel_during_the_check_skips_it_and_keeps_the_margins(tab, monkeypatch):
+    _, s = tab
+    short_hover(s)
+    t = s.tune
+    monkeypatch.setattr(app_tune, "PREVIEW_RUNS", 5000)  # a check long enough to cancel in
+    t.objective.value = "nominal, constrained"
+    t.budget.value = "200"
+    t.start()
+    wait_for(lambda: t._checking and "fresh runs" in t.status.content, 120, "the check to start")
+    t.cancel()
+    wait_for(lambda: t.job is None, 60)
+    p = t.preview
+    assert p is not None and p.cancelled and p.current.stats is None and p.tuned.stats is None
+    assert p.tuned.worst_disk is not None and "skipped" in t.status.content and t.take_button.visible
+
+
 def test_a_failed_check_is_named_and_the_folder_is_free(tab, monkeypatch):
     _, s = tab
     short_hover(s)
