@@ -15,10 +15,11 @@ written to the sliders while it runs. A change of the controls while it runs doe
 tuned scenario is the one frozen at the start.
 
 When the tuning ends (or on Cancel, with the best so far) the same job checks both gain sets, the
-current (the start point) and the tuned, on what the tuning never saw (`fresh_scenarios`):
-PREVIEW_RUNS runs on plants drawn with another seed, under the world's streams of another seed
-(`simulate_batch`'s metrics: mean and p95 MSE, the share that reached the goal, the share that
-diverged, the rotor-limit share), and their margins on the vehicle (`check_constraints` with the
+current (the start point) and the tuned, on what the tuning never saw
+(`quadsim.studies.tune.fresh_scenarios`): PREVIEW_RUNS runs on plants drawn with another seed,
+under the world's streams of another seed (`FreshCheck`: mean and p95 MSE with a crash counted as
+an infinite error, the runs without a crash, the share that reached the goal, the rotor-limit
+share), and their margins on the vehicle (`check_constraints` with the
 default `Constraints`: the worst loop's disk margin α, the worst delay margin over its requirement,
 the sampled closed loop's stability). The folder shows them side by side with the tuner's own
 verdict (`TuneResult.message`: improved or not, feasible or its violations, gains at a bound), and a
@@ -45,8 +46,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 import quadsim
 from app.jobs import CANCELLED, FAILED, QUEUED, Job, JobBackend, TabJobs
 from app.plots import fmt_mse
@@ -54,11 +53,13 @@ from quadsim.model.controllers import label_of
 from quadsim.simulation.metrics import Metrics
 from quadsim.simulation.simulate import Gains
 from quadsim.studies.tune import (
+    FRESH_SEED,
     PLANT_SPREAD_PCT,
     Constraints,
+    FreshCheck,
     TuneResult,
     check_constraints,
-    robust_scenarios,
+    fresh_scenarios,
     tune,
 )
 
@@ -75,26 +76,12 @@ DEFAULT_CHOICE = next(iter(OBJECTIVE_CHOICES))
 BUDGETS = ("200", "500", "1000", "2000")
 ROBUST_RUNS = 8  # a budget-500 robust tune of the default mission: 10-12 s in the app on 2 shared cores
 PREVIEW_RUNS = 32  # the check on fresh runs, per gain set
-FRESH_SEED = 1_000_003  # the check's plant seed and world-seed offset (the tuner: plant seed 0, the world's seed)
 BEST_EVERY_S = 0.25  # at most 4 best-so-far paths drawn per second
 
 
 def _spreads() -> str:
     names = {"mass": "mass", "inertia": "inertia", "k_f": "kF", "motor": "motor dynamics"}
     return ", ".join(f"{names.get(k, k)} ±{v:g} %" for k, v in PLANT_SPREAD_PCT.items())
-
-
-def fresh_world(disturbance: quadsim.Disturbance) -> quadsim.Disturbance:
-    """The world of the check on fresh runs: its seed + FRESH_SEED (the tuner flies its own seed)."""
-    return disturbance.with_(seed=(disturbance.seed + FRESH_SEED) % 2**63)
-
-
-def fresh_scenarios(scenario: quadsim.Scenario, runs: int | None = None) -> tuple[quadsim.Scenario, ...]:
-    """The scenarios of the check on fresh runs (default PREVIEW_RUNS; fly scenario r at run index
-    r): run r on the r-th plant of `plant_draws(vehicle, runs, seed=FRESH_SEED)` (the tuner draws
-    with seed 0) in `fresh_world`; the controller keeps the scenario's model (`robust_scenarios`)."""
-    n = PREVIEW_RUNS if runs is None else runs
-    return robust_scenarios(scenario.with_(disturbance=fresh_world(scenario.disturbance)), n, seed=FRESH_SEED)
 
 
 @dataclass(frozen=True)
@@ -141,29 +128,14 @@ class Checked:
         return None if cl is None else bool(cl["stable"])
 
     @property
-    def stats(self) -> dict[str, float] | None:
-        """mse_mean, mse_p95 [m²] (of the finite MSEs, as `MonteCarloResult.summary` takes them),
-        success and diverged (shares of the runs that reached the goal / diverged), rotor_limit (the
-        mean share of samples with a rotor at a limit); None when the runs were not flown."""
-        if not self.runs:
-            return None
-        mse = np.array([m.mse_m2 for m in self.runs])
-        finite = mse[np.isfinite(mse)]
-        status = np.array([m.status for m in self.runs])
-        nan = float("nan")
-        return {"mse_mean": float(np.mean(finite)) if len(finite) else nan,
-                "mse_p95": float(np.percentile(finite, 95)) if len(finite) else nan,
-                "success": float(np.mean(status == "reached_goal")), "diverged": float(np.mean(status == "diverged")),
-                "rotor_limit": rotor_share(self.runs)}
+    def fresh(self) -> FreshCheck | None:
+        """The fresh runs' statistics (`FreshCheck`: a crash is an infinite error); None when the
+        runs were not flown."""
+        return FreshCheck.of(self.runs, FRESH_SEED) if self.runs else None
 
 
 def _worst_first(x: float) -> float:
     return -math.inf if math.isnan(x) else x
-
-
-def rotor_share(runs: tuple[Metrics, ...] | list[Metrics]) -> float:
-    """The mean share of samples with a rotor at a limit over runs (0 for none)."""
-    return float(np.mean([m.rotor_limit_fraction for m in runs])) if runs else 0.0
 
 
 @dataclass(frozen=True)
@@ -186,11 +158,14 @@ class Preview:
         out = [(f"worst disk margin α (≥ {c.disk_margin:g})", _disk(cur), _disk(tun)),
                ("worst delay margin / required (≥ 1)", _delay(cur), _delay(tun)),
                ("sampled closed loop stable", _stable(cur), _stable(tun))]
-        a, b = cur.stats, tun.stats
-        for key, what, fmt in (("mse_mean", "MSE mean [m²]", fmt_mse), ("mse_p95", "MSE p95 [m²]", fmt_mse),
-                               ("success", "reached the goal", _pct), ("diverged", "diverged", _pct),
-                               ("rotor_limit", f"rotor at a limit (≤ {100 * c.rotor_limit_share:g} %)", _pct)):
-            out.append((what, "—" if a is None else fmt(a[key]), "—" if b is None else fmt(b[key])))
+        a, b = cur.fresh, tun.fresh
+        for key, what, fmt in (("mean_mse_m2", "MSE mean [m²] (a crash: ∞)", _mse),
+                               ("p95_mse_m2", "MSE p95 [m²]", _mse),
+                               ("mean_flown_mse_m2", "MSE mean without the crashes [m²]", _mse),
+                               ("success_share", "no crash (not diverged)", _pct),
+                               ("reached_goal_share", "reached the goal", _pct),
+                               ("rotor_limit_share", f"rotor at a limit (≤ {100 * c.rotor_limit_share:g} %)", _pct)):
+            out.append((what, "—" if a is None else fmt(getattr(a, key)), "—" if b is None else fmt(getattr(b, key))))
         return out
 
     def markdown(self) -> str:
@@ -200,7 +175,7 @@ class Preview:
         elif self.cancelled:
             runs = f"the {self.fresh_runs} fresh runs were skipped (cancelled)"
         else:
-            d = fresh_world(self.scenario.disturbance)
+            d = fresh_scenarios(self.scenario, 1)[0].disturbance
             world = (f"the world's random streams of seed {d.seed}" if d.random
                      else "a world without random streams (the plants differ)")
             runs = (f"{self.fresh_runs} fresh runs, none flown in the tuning: plants drawn with seed {FRESH_SEED} "
@@ -220,12 +195,12 @@ class Preview:
             out.append("**infeasible**: " + "; ".join(r.violations))
         elif self.tuned.violations:
             out.append("**outside the margin constraints**: " + "; ".join(self.tuned.violations))
-        ct, tt = self.current.stats, self.tuned.stats
+        ct, tt = self.current.fresh, self.tuned.fresh
         if ct is not None and tt is not None:
-            if tt["diverged"] > ct["diverged"]:
+            if tt.success_share < ct.success_share:
                 out.append("**more fresh runs diverge** with the tuned gains")
-            elif tt["mse_mean"] > ct["mse_mean"]:
-                out.append("**worse on the fresh runs**: a higher mean MSE than the current gains")
+            elif tt.p95_mse_m2 > ct.p95_mse_m2 or tt.mean_flown_mse_m2 > ct.mean_flown_mse_m2:
+                out.append("**worse on the fresh runs**: a higher MSE than the current gains")
         return out
 
 
@@ -252,6 +227,10 @@ def _num(x: float) -> str:
     return f"{x:.3g}"
 
 
+def _mse(x: float) -> str:
+    return _num(x) if not math.isfinite(x) else fmt_mse(x)
+
+
 def _pct(x: float) -> str:
     return "—" if math.isnan(x) else f"{100 * x:.3g} %"
 
@@ -259,7 +238,7 @@ def _pct(x: float) -> str:
 def check_gains(scenario: quadsim.Scenario, gains: Gains, runs: list[Metrics]) -> Checked:
     """`Checked` of gains on the frozen scenario, with its fresh runs (maybe none)."""
     ok, _, msgs, margins = check_constraints(scenario.with_(gains=gains), Constraints(),
-                                             rotor_limit_share=rotor_share(runs))
+                                             rotor_limit_share=FreshCheck.of(runs).rotor_limit_share if runs else 0.0)
     return Checked(gains=gains, runs=tuple(runs), feasible=ok, violations=tuple(msgs), margins=margins)
 
 
@@ -442,7 +421,7 @@ class TuneFolder:
         error, cancelled = None, False
         scenarios: tuple[quadsim.Scenario, ...] = ()
         try:
-            scenarios = fresh_scenarios(scenario)
+            scenarios = fresh_scenarios(scenario, PREVIEW_RUNS)
             job.report(0.0)
             for k, sc in enumerate(scenarios):
                 got = job.batch(sc, gains=[current, tuned], run_indices=[k, k])

@@ -82,8 +82,8 @@ def test_the_preview_holds_both_gain_sets_as_quadsim_computes_them_and_take_appl
     assert "sliders are unchanged" in t.status.content and res.message in t.table.content
 
     # the same numbers, recomputed with quadsim: fresh seeds for the world and the plants
-    world = sc.disturbance.with_(seed=sc.disturbance.seed + 1_000_003)
-    plants = plant_draws(sc.vehicle, 32, seed=1_000_003)
+    world = sc.disturbance.with_(seed=sc.disturbance.seed + 987_654)  # quadsim.studies.tune.FRESH_SEED
+    plants = plant_draws(sc.vehicle, 32, seed=987_654)
     assert world.random and world.seed != sc.disturbance.seed
     runs = {before: [], res.best_gains: []}
     for k, v in enumerate(plants):
@@ -95,14 +95,15 @@ def test_the_preview_holds_both_gain_sets_as_quadsim_computes_them_and_take_appl
     for side, g in ((p.current, before), (p.tuned, res.best_gains)):
         ms = runs[g]
         assert side.gains == g and side.runs == tuple(ms)
-        mse = np.array([m.mse_m2 for m in ms])
-        mse = mse[np.isfinite(mse)]  # as MonteCarloResult.summary: the diverged share says the rest
         status = np.array([m.status for m in ms])
+        mse = np.where(status == "diverged", np.inf, [m.mse_m2 for m in ms])  # a crash is an infinite error
         share = float(np.mean([m.rotor_limit_fraction for m in ms]))
-        stats = {"mse_mean": float(np.mean(mse)), "mse_p95": float(np.percentile(mse, 95)),
-                 "success": float(np.mean(status == "reached_goal")), "diverged": float(np.mean(status == "diverged")),
-                 "rotor_limit": share}
-        assert side.stats == stats  # exactly
+        stats = {"mean_mse_m2": float(np.mean(mse)), "p95_mse_m2": float(np.percentile(mse, 95, method="higher")),
+                 "mean_flown_mse_m2": float(np.mean(mse[status != "diverged"])),
+                 "success_share": float(np.mean(status != "diverged")),
+                 "reached_goal_share": float(np.mean(status == "reached_goal")), "rotor_limit_share": share}
+        f = side.fresh
+        assert f is not None and {k: getattr(f, k) for k in stats} == stats  # exactly
         ok, _, msgs, margins = check_constraints(sc.with_(gains=g), Constraints(), rotor_limit_share=share)
         assert side.margins == margins and side.feasible == ok and side.violations == tuple(msgs)
         loops = {k: m for k, m in margins.items() if k not in ("closed_loop", "rotor_limit_share")}
@@ -111,11 +112,12 @@ def test_the_preview_holds_both_gain_sets_as_quadsim_computes_them_and_take_appl
         want_rows.append([f"{loops[disk]['disk_margin']:.3g} ({disk})",
                           f"{loops[delay]['dm_s'] / loops[delay]['dm_required_s']:.3g} ({delay})",
                           "yes" if margins["closed_loop"]["stable"] else "**no**",
-                          f"{stats['mse_mean']:.4g}", f"{stats['mse_p95']:.4g}", f"{100 * stats['success']:.3g} %",
-                          f"{100 * stats['diverged']:.3g} %", f"{100 * share:.3g} %"])
+                          f"{stats['mean_mse_m2']:.4g}", f"{stats['p95_mse_m2']:.4g}",
+                          f"{stats['mean_flown_mse_m2']:.4g}", f"{100 * stats['success_share']:.3g} %",
+                          f"{100 * stats['reached_goal_share']:.3g} %", f"{100 * share:.3g} %"])
     rows = p.rows()
     assert [r[1] for r in rows] == want_rows[0] and [r[2] for r in rows] == want_rows[1]
-    assert [r[0] for r in rows][3:5] == ["MSE mean [m²]", "MSE p95 [m²]"]
+    assert [r[0] for r in rows][3:5] == ["MSE mean [m²] (a crash: ∞)", "MSE p95 [m²]"]
     shown = wait_for(lambda: [w["props"]["_markdown"] for w in client.widgets.values()
                               if "Tuned vs current" in str(w["props"].get("_markdown", ""))], 20, "the table")
     for what, cur, tun in rows:  # what the tab shows
@@ -192,7 +194,7 @@ def test_cancel_during_the_tuning_still_checks_the_best_so_far(tab):
     wait_for(lambda: t.job is None, 120)
     p = t.preview
     assert t.last.stopped and t.last.evaluations < 2000 and "cancelled" in t.status.content
-    assert p is not None and not p.cancelled and p.tuned.stats is not None and p.current.stats is not None
+    assert p is not None and not p.cancelled and p.tuned.fresh is not None and p.current.fresh is not None
     assert s.panel.controller.gains() == before
     t.take()
     wait_for(lambda: s.panel.controller.gains() == t.last.best_gains)
@@ -211,7 +213,7 @@ def test_cancel_during_the_check_skips_it_and_keeps_the_margins(tab, monkeypatch
     t.cancel()
     wait_for(lambda: t.job is None, 60)
     p = t.preview
-    assert p is not None and p.cancelled and p.current.stats is None and p.tuned.stats is None
+    assert p is not None and p.cancelled and p.current.fresh is None and p.tuned.fresh is None
     assert p.tuned.worst_disk is not None and "skipped" in t.status.content and t.take_button.visible
 
 
@@ -224,12 +226,12 @@ def test_a_failed_check_is_named_and_the_folder_is_free(tab, monkeypatch):
     t.objective.value = "nominal, constrained"
     p = tune_to_preview(t)
     assert p.error is not None and t.status.content.startswith("⚠") and "failed" in t.status.content
-    assert p.current.stats is None and "—" in t.table.content
+    assert p.current.fresh is None and "—" in t.table.content
     assert t.job is None and not t.start_button.disabled and not t.progress.visible
     assert s.panel.controller.gains() == before
     monkeypatch.undo()
     p = tune_to_preview(t)  # the next run goes through
-    assert p.error is None and p.tuned.stats is not None
+    assert p.error is None and p.tuned.fresh is not None
 
 
 def test_a_tuned_gains_file_brings_its_world(tab):

@@ -17,6 +17,7 @@ from quadsim.studies.tune import (
     check_constraints,
     costs,
     fresh_check,
+    fresh_scenarios,
     penalised,
     plant_draws,
     robust_scenarios,
@@ -111,10 +112,11 @@ def test_link_keeps_roll_equal_pitch_and_bounds_are_named():
 
 
 def test_fresh_check_is_the_robust_flights_on_fresh_seeds_and_counts_a_crash_as_infinite():
-    sc = q.Scenario(config=SHORT, disturbance=q.Disturbance.preset("outdoor-light"))
+    sc = q.Scenario(config=SHORT, disturbance=q.Disturbance.preset("outdoor-light").with_(seed=5))
     g = [q.PDGains(), q.PDGains(kp_pos=(5.0, 5.0, 18.5))]
     a, b = fresh_check(sc, g, runs=5, seed=31)
-    world = sc.with_(disturbance=sc.disturbance.with_(seed=31))  # run r on plant r of seed 31, streams of seed 31
+    world = sc.with_(disturbance=sc.disturbance.with_(seed=36))  # run r on plant r of seed 31, streams of 5 + 31
+    assert [s.vehicle for s in fresh_scenarios(sc, 5, seed=31)] == list(plant_draws(sc.vehicle, 5, seed=31))
     for got, gains in ((a, g[0]), (b, g[1])):
         ms = [simulate_batch(s.with_(gains=gains), run_indices=[r]).metrics[0]
               for r, s in enumerate(robust_scenarios(world, 5, seed=31))]

@@ -228,7 +228,7 @@ def _costs_and_mse(scenario: Scenario, candidates: Sequence[Gains], objective: s
     return c.mean(axis=1), mse.mean(axis=1)
 
 
-FRESH_SEED = 987_654  # the fresh checks' default seed: never a tune's (tune seeds its plants with its own seed)
+FRESH_SEED = 987_654  # the fresh checks' default seed (a tune seeds its plants with its own seed, 0 by default)
 
 
 @dataclass(frozen=True)
@@ -241,7 +241,7 @@ class FreshCheck:
     Attributes
     ----------
     runs, seed : int
-        The runs flown and the seed of their plants and streams.
+        The runs flown and the seed of their plants and streams (`fresh_scenarios`).
     mean_mse_m2, p95_mse_m2 : float
         Mean and 95th percentile of the runs' MSE [m²] (∞ for a diverged run).
     mean_flown_mse_m2 : float
@@ -263,17 +263,46 @@ class FreshCheck:
     reached_goal_share: float
     rotor_limit_share: float
 
+    @classmethod
+    def of(cls, metrics: Sequence[Metrics], seed: int = FRESH_SEED) -> FreshCheck:
+        """The statistics of the metrics of the runs of `fresh_scenarios` (run order)."""
+        if not metrics:
+            raise ValueError("metrics: expected the metrics of at least one run")
+        div = np.array([m.status == "diverged" or not math.isfinite(m.mse_m2) for m in metrics])
+        mse = np.where(div, np.inf, [m.mse_m2 for m in metrics])
+        flown = mse[~div]
+        return cls(runs=len(metrics), seed=int(seed), mean_mse_m2=float(np.mean(mse)),
+                   p95_mse_m2=float(np.percentile(mse, 95, method="higher")),
+                   mean_flown_mse_m2=float(np.mean(flown)) if flown.size else math.nan,
+                   success_share=float(1.0 - div.mean()),
+                   reached_goal_share=float(np.mean([m.status == "reached_goal" for m in metrics])),
+                   rotor_limit_share=float(np.mean([m.rotor_limit_fraction for m in metrics])))
+
     def to_dict(self) -> dict[str, float | str]:
         """JSON-ready (∞ and NaN as the strings 'inf' and 'nan')."""
         return {k: (v if math.isfinite(v) else str(v)) for k, v in self.__dict__.items()}
 
 
+def fresh_scenarios(scenario: Scenario, runs: int, seed: int = FRESH_SEED) -> tuple[Scenario, ...]:
+    """The scenarios of a check on fresh runs (fly scenario r at run index r): run r on the r-th
+    plant of `plant_draws(scenario.vehicle, runs, seed)`, in the scenario's world with its seed
+    shifted by `seed` (its run-r streams), the controller keeping the scenario's model — the
+    robust objectives' flights (`robust_scenarios`) on plants and streams a tune with another seed
+    never flies."""
+    if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
+        raise ValueError(f"runs: expected an integer ≥ 1, got {runs!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**32:
+        raise ValueError(f"seed: expected an integer in [0, 2³² − 1], got {seed!r}")
+    d = scenario.disturbance
+    return robust_scenarios(scenario.with_(disturbance=d.with_(seed=(d.seed + int(seed)) % 2**63)), int(runs),
+                            int(seed))
+
+
 def fresh_check(scenario: Scenario, gains: Sequence[Gains], *, runs: int = 400, seed: int = FRESH_SEED,
                 threads: int | None = None, backend: Backend | None = None) -> tuple[FreshCheck, ...]:
-    """Fly each gains record in `gains` `runs` times on fresh draws: run r on the r-th plant of
-    `plant_draws(scenario.vehicle, runs, seed)` in the scenario's world reseeded with `seed` (its
-    run-r streams), the controller keeping the scenario's model — the robust objectives' flights,
-    on seeds a tune does not use. Every gain set flies the same plants and streams.
+    """Fly each gains record in `gains` on the `runs` scenarios of `fresh_scenarios(scenario, runs,
+    seed)` (one batch per plant, every gain set on the same plants and streams) and summarise each
+    (`FreshCheck`).
 
     Examples
     --------
@@ -283,27 +312,10 @@ def fresh_check(scenario: Scenario, gains: Sequence[Gains], *, runs: int = 400, 
     >>> a.runs, a.success_share, a.mean_mse_m2 == a.mean_flown_mse_m2
     (4, 1.0, True)
     """
-    if isinstance(runs, bool) or not isinstance(runs, int | np.integer) or runs < 1:
-        raise ValueError(f"runs: expected an integer ≥ 1, got {runs!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed < 2**32:
-        raise ValueError(f"seed: expected an integer in [0, 2³² − 1], got {seed!r}")
-    world = scenario.with_(disturbance=scenario.disturbance.with_(seed=int(seed)))
     n = len(gains)
-    by_run = [_metrics(world.with_(vehicle=v, controller_vehicle=world.design_vehicle), list(gains), [k] * n,
-                       backend, threads) for k, v in enumerate(plant_draws(scenario.vehicle, int(runs), int(seed)))]
-    out = []
-    for i in range(n):
-        ms = [by_run[k][i] for k in range(int(runs))]
-        div = np.array([m.status == "diverged" or not math.isfinite(m.mse_m2) for m in ms])
-        mse = np.where(div, np.inf, [m.mse_m2 for m in ms])
-        flown = mse[~div]
-        out.append(FreshCheck(runs=int(runs), seed=int(seed), mean_mse_m2=float(np.mean(mse)),
-                              p95_mse_m2=float(np.percentile(mse, 95, method="higher")),
-                              mean_flown_mse_m2=float(np.mean(flown)) if flown.size else math.nan,
-                              success_share=float(1.0 - div.mean()),
-                              reached_goal_share=float(np.mean([m.status == "reached_goal" for m in ms])),
-                              rotor_limit_share=float(np.mean([m.rotor_limit_fraction for m in ms]))))
-    return tuple(out)
+    by_run = [_metrics(sc, list(gains), [k] * n, backend, threads)
+              for k, sc in enumerate(fresh_scenarios(scenario, runs, seed))]
+    return tuple(FreshCheck.of([r[i] for r in by_run], seed) for i in range(n))
 
 
 def _check_objective(objective: str) -> None:
@@ -796,5 +808,5 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
 
 __all__ = ["DIVERGED_COST", "FRESH_SEED", "INFEASIBLE_COST", "METHODS", "OBJECTIVES", "PLANT_SPREAD_PCT",
            "SAT_WEIGHT", "VIOLATION_SCALE", "WARM_SIGMA", "WARM_START", "Constraints", "Dimension", "FreshCheck",
-           "TuneResult", "analysable", "check_constraints", "costs", "fresh_check", "gains_at", "penalised",
-           "plant_draws", "robust_scenarios", "run_cost", "search_space", "tune"]
+           "TuneResult", "analysable", "check_constraints", "costs", "fresh_check", "fresh_scenarios", "gains_at",
+           "penalised", "plant_draws", "robust_scenarios", "run_cost", "search_space", "tune"]
