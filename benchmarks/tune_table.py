@@ -155,16 +155,38 @@ def markdown(done: dict) -> str:
     return "\n".join(lines)
 
 
+def cell(e: dict | None) -> str:
+    if e is None:
+        return "—"
+    f = e["fresh"]
+    return f"{fmt(f['mean_mse_m2'])} · {fmt(f['p95_mse_m2'])} · {100 * f['success_share']:.1f} %"
+
+
+def summary(done: dict) -> str:
+    """One row per vehicle, world and controller: each gain set's mean · p95 MSE [m²] · runs
+    without a crash."""
+    lines = ["| vehicle | world | controller | (a) default | (b) firmware Mellinger | (c) nominal-tuned | "
+             "(d) robust-constrained |", "|" + "---|" * 7]
+    for vname in VEHICLES:
+        for world in WORLDS:
+            mel = done.get(f"mellinger/{vname}/{world}", {}).get("b_firmware")
+            for ctrl in CONTROLLERS:
+                case = done.get(f"{ctrl}/{vname}/{world}")
+                if case is None:
+                    continue
+                lines.append(f"| {vname} | {world} | {NAMES[ctrl]} | {cell(case['a_default'])} | {cell(mel)} | "
+                             f"{cell(case['c_nominal'])} | **{cell(case['d_robust'])}** |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--markdown", action="store_true", help="print the table of the saved results")
+    ap.add_argument("--markdown", action="store_true", help="print the tables of the saved results")
     ns = ap.parse_args()
     done = json.loads(OUT.read_text())["cases"] if OUT.exists() else {}
-    if ns.markdown:
-        print(markdown(done))
-        return
-    run(done)
-    print(markdown(done))
+    if not ns.markdown:
+        run(done)
+    print(summary(done), markdown(done), sep="\n\n")
 
 
 if __name__ == "__main__":
