@@ -151,7 +151,7 @@ def markdown(done: dict) -> str:
                                  f"{fmt(f['p95_mse_m2'])} | {fmt(f['mean_flown_mse_m2'])} | "
                                  f"{100 * f['success_share']:.1f} % | {fmt(st['mean_mse_m2'])} / "
                                  f"{100 * st['success_share']:.1f} % | {disk} | {dm} | "
-                                 f"{'yes' if m['feasible'] else 'no'} |")
+                                 f"{'yes' if m['feasible'] else 'no'}{'' if 'disk_margin' in m else ' (rotors)'} |")
     return "\n".join(lines)
 
 
