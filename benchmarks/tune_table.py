@@ -15,9 +15,13 @@ constraints ask the gains to survive: a radio link, a slower estimator), and by 
 
     python benchmarks/tune_table.py                  # ~30-60 min on the 2-core machine
     python benchmarks/tune_table.py --markdown       # the README's table from the saved results
+    python benchmarks/tune_table.py --structure      # (d)'s SE(3) and the Mellinger on cf2x_L250, indoors,
+                                                     # on the nominal plant and with ±10 % mass
 
 Results go to benchmarks/results/tune_table.json, one entry per case as it finishes; a rerun
-skips the cases already there (delete the file to start over).
+skips the cases already there (delete the file to start over). `--robust-runs N --only CASE …`
+tunes (d) with N runs per candidate for the cases named (e.g. se3/report/outdoor-moderate) into
+benchmarks/results/tune_table_runsN.json.
 """
 
 from __future__ import annotations
@@ -74,13 +78,13 @@ def check(sc: q.Scenario, gains: list) -> list:
                     strict=True))
 
 
-def run(done: dict) -> None:
+def run(done: dict, only: list[str] | None = None) -> None:
     for vname in VEHICLES:
         v = q.Vehicle.preset(vname)
         mel = spec_of("mellinger")
         for world in WORLDS:
             key = f"mellinger/{vname}/{world}"
-            if key in done or not mel.flies(v):
+            if key in done or not mel.flies(v) or only is not None:
                 continue
             sc = q.Scenario(trajectory=q.DiamondHelix(), vehicle=v, disturbance=q.Disturbance.preset(world),
                             gains=mel.preset_for(v))
@@ -93,7 +97,7 @@ def run(done: dict) -> None:
             nom = None
             for world in WORLDS:
                 key = f"{ctrl}/{vname}/{world}"
-                if key in done:
+                if key in done or (only is not None and key not in only):
                     continue
                 if nom is None:
                     nom = tune(calm, budget=NOMINAL_BUDGET, seed=0, constraints=None)
@@ -179,13 +183,41 @@ def summary(done: dict) -> str:
     return "\n".join(lines)
 
 
+def structure(done: dict) -> list[dict]:
+    """(d)'s SE(3) gains and the firmware Mellinger on cf2x_L250 indoors (run 0), on the nominal
+    plant and with a ±10 % mass error: the MSE per axis."""
+    v = q.Vehicle.preset("cf2x_L250")
+    d = done["se3/cf2x_L250/indoor"]["d_robust"]["gains"]
+    se3 = q.SE3Gains(**{k: tuple(x) if isinstance(x, list) else x for k, x in d.items()})
+    out = []
+    for name, g in (("se3 (d)", se3), ("mellinger (b)", spec_of("mellinger").preset_for(v))):
+        for mass in (0.0, 10.0, -10.0):
+            sc = q.Scenario(trajectory=q.DiamondHelix(), vehicle=v.with_errors(mass_pct=mass), controller_vehicle=v,
+                            gains=g, disturbance=q.Disturbance.preset("indoor"))
+            m = q.simulate(sc).metrics
+            out.append({"gains": name, "mass_error_pct": mass, "mse_m2": m.mse_m2, "mse_axis_m2": m.mse_axis_m2,
+                        "status": m.status})
+    return out
+
+
 def main() -> None:
+    global OUT, ROBUST_RUNS
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--markdown", action="store_true", help="print the tables of the saved results")
+    ap.add_argument("--structure", action="store_true", help="(d)'s SE(3) against the Mellinger, per axis")
+    ap.add_argument("--robust-runs", type=int, default=ROBUST_RUNS, help="(d)'s runs per candidate")
+    ap.add_argument("--only", nargs="+", default=None, metavar="CASE", help="only these cases (ctrl/vehicle/world)")
     ns = ap.parse_args()
+    if ns.robust_runs != ROBUST_RUNS:
+        ROBUST_RUNS = ns.robust_runs
+        OUT = OUT.with_name(f"tune_table_runs{ROBUST_RUNS}.json")
     done = json.loads(OUT.read_text())["cases"] if OUT.exists() else {}
+    if ns.structure:
+        for row in structure(done):
+            print(json.dumps(row))
+        return
     if not ns.markdown:
-        run(done)
+        run(done, ns.only)
     print(summary(done), markdown(done), sep="\n\n")
 
 
