@@ -74,7 +74,7 @@ OBJECTIVE_CHOICES: dict[str, tuple[str, bool]] = {
 }
 DEFAULT_CHOICE = next(iter(OBJECTIVE_CHOICES))
 BUDGETS = ("200", "500", "1000", "2000")
-ROBUST_RUNS = 8  # a budget-500 robust tune of the default mission: 10-12 s in the app on 2 shared cores
+ROBUST_RUNS = 8  # a budget-500 robust tune of the default mission, warm start included: 14.6 s on 2 cores at load 7
 PREVIEW_RUNS = 32  # the check on fresh runs, per gain set
 BEST_EVERY_S = 0.25  # at most 4 best-so-far paths drawn per second
 
