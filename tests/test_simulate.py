@@ -366,3 +366,13 @@ def test_importing_quadsim_and_building_records_loads_no_numba():
             "assert 'numba' in sys.modules; print('ok')")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]
+
+
+def test_the_reference_integrator_refuses_what_it_does_not_model():
+    from quadsim.simulation.reference import simulate_reference
+
+    cf = q.Vehicle.preset("cf2x_L250")
+    with pytest.raises(ValueError, match="^vehicle: .*identified"):
+        simulate_reference(q.Scenario(vehicle=cf))
+    with pytest.raises(ValueError, match="^controller_vehicle: "):
+        simulate_reference(q.Scenario(controller_vehicle=cf))

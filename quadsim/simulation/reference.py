@@ -37,8 +37,19 @@ class ReferenceRun:
     nfev: int
 
 
+def _check(scenario: Scenario) -> None:
+    """The reference flies the report's rotor model only (so never the Mellinger, which flies
+    identified vehicles only, its integrators being state the right-hand side does not carry)."""
+    for name, v in (("vehicle", scenario.vehicle), ("controller_vehicle", scenario.design_vehicle)):
+        if v.rotor_model != "report":
+            raise ValueError(f"{name}: the reference integrator flies the report's rotor model (kF·ω², kM·ω²), "
+                             f"not an identified vehicle's ({v.rotor_model!r})")
+
+
 def continuous_rhs(scenario: Scenario) -> Callable[[float, np.ndarray], np.ndarray]:
-    """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x)."""
+    """f(t, x) -> ẋ (N_STATE,) with the controller of `scenario` evaluated at (t, x) (ValueError for
+    an identified vehicle or the Mellinger: `simulate_reference`)."""
+    _check(scenario)
     veh = scenario.vehicle.packed()
     veh_model = scenario.design_vehicle.packed()
     same = same_vehicle(veh, veh_model)  # the kernel's test
@@ -86,6 +97,12 @@ def simulate_reference(scenario: Scenario, *, rtol: float = 1e-10, atol: float =
     ReferenceRun
         Samples t_s (N,) [s], pos_m (N, 3) [m], pos_des_m (N, 3) [m]; status, iterations, mse_m2
         [m²] and nfev (right-hand-side evaluations).
+
+    Raises
+    ------
+    ValueError
+        For an identified vehicle (naming `vehicle` or `controller_vehicle`; the Mellinger flies
+        only those): the reference flies the report's rotor model.
 
     Examples
     --------
