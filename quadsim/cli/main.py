@@ -458,8 +458,8 @@ def _scenario(ns):
 def _trajectory(ns, base):
     """The trajectory of --trajectory, --waypoints and --traj-param, over the gains file's
     [trajectory] (`base`, used when --trajectory is not given)."""
+    from quadsim.model.fields import fields_dict
     from quadsim.model.trajectories import make_trajectory
-    from quadsim.simulation.serialize import fields_dict
 
     name = ns.trajectory
     if ns.waypoints is not None:

@@ -43,9 +43,10 @@ from quadsim.model._validate import FieldError
 from quadsim.model.config import SimConfig
 from quadsim.model.controllers import REGISTRY, gain_fields
 from quadsim.model.disturbance import Disturbance, Gust, Turbulence
+from quadsim.model.fields import fields_dict
 from quadsim.model.trajectories import TRAJECTORIES, DiamondHelix
 from quadsim.model.vehicle import Vehicle
-from quadsim.simulation.serialize import SCENARIO_KEYS, disturbance_to_dict, fields_dict, scenario_to_dict
+from quadsim.simulation.serialize import SCENARIO_KEYS, disturbance_to_dict, scenario_to_dict
 from quadsim.simulation.simulate import Scenario, scenario_rule_errors
 
 

@@ -170,3 +170,13 @@ def parse_value(f: dataclasses.Field, value):
     if not isinstance(value, float | int) or isinstance(value, bool):
         raise ValueError(f"{f.name}: expected a number, got {value!r}")
     return int(value) if m["kind"] == "integer" and float(value).is_integer() else float(value)
+
+
+def fields_dict(rec) -> dict:
+    """Every constructor field of a record, tuples as lists (JSON-ready)."""
+    return {f.name: listed(getattr(rec, f.name)) for f in dataclasses.fields(rec) if f.init}
+
+
+def listed(val):
+    """Tuples (nested too) as lists."""
+    return [listed(x) for x in val] if isinstance(val, tuple) else val

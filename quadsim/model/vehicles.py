@@ -23,8 +23,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
+from quadsim.model.fields import fields_dict
 from quadsim.model.registry import Registry
 from quadsim.model.vehicle import CATALOGUE, Vehicle
 
@@ -115,7 +116,7 @@ def vehicle_table() -> list[dict]:
     the rotor rates at hover (`rotor_rates_at_hover`) and every Vehicle field (`quadsim vehicles --json`)."""
     return [{"name": name, "title": e.title, "source": e.source, "layout": e.vehicle.layout,
              "hover_rotor_speed_rpm": float(e.vehicle.rotor_speed_rpm(e.vehicle.hover_thrust_N / 4.0)),
-             "rotor_rate_at_hover_per_s": rotor_rates_at_hover(e.vehicle), "parameters": _fields(e.vehicle)}
+             "rotor_rate_at_hover_per_s": rotor_rates_at_hover(e.vehicle), "parameters": fields_dict(e.vehicle)}
             for name, e in VEHICLES.items()]
 
 
@@ -130,10 +131,3 @@ def rotor_rates_at_hover(vehicle: Vehicle) -> list[float] | None:
     k_up1, k_up2, k_dn1, k_dn2 = vehicle.rotor_dynamics
     return [k_up1 + 2.0 * k_up2 * w, k_dn1 + 2.0 * k_dn2 * w]
 
-
-def _lists(x):
-    return [_lists(e) for e in x] if isinstance(x, tuple | list) else x
-
-
-def _fields(vehicle: Vehicle) -> dict:
-    return {f.name: _lists(getattr(vehicle, f.name)) for f in fields(vehicle)}

@@ -4,10 +4,10 @@ describe itself (`Result.summary`) without the file layer."""
 
 from __future__ import annotations
 
-from dataclasses import fields
 from typing import TYPE_CHECKING, Any
 
 from quadsim._version import __version__
+from quadsim.model.fields import fields_dict
 
 if TYPE_CHECKING:
     from quadsim.model.disturbance import Disturbance
@@ -20,16 +20,6 @@ def quadsim_version() -> str:
 
 SCENARIO_KEYS = ("quadsim_version", "trajectory", "controller", "vehicle", "config", "start_m", "stop_m", "model",
                  "disturbance", "initial_euler_rad", "initial_velocity_mps")
-
-
-def fields_dict(rec: Any) -> dict[str, Any]:
-    """Every constructor field of a record, tuples as lists."""
-    return {f.name: listed(getattr(rec, f.name)) for f in fields(rec) if f.init}
-
-
-def listed(val: Any) -> Any:
-    """Tuples (nested too) as lists."""
-    return [listed(x) for x in val] if isinstance(val, tuple) else val
 
 
 def scenario_to_dict(sc: Any) -> dict[str, Any]:  # a Scenario (simulate.py imports this module)
