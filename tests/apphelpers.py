@@ -5,6 +5,9 @@ import re
 import shutil
 import tempfile
 import time
+from pathlib import Path
+
+import pytest
 
 # headless Chromium for the browser tests: Debian's package, software WebGL
 CHROMIUM = "/usr/bin/chromium"
@@ -14,6 +17,24 @@ CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "-
 VIEWPORT = {"width": 1400, "height": 850}
 LOAD_TIMEOUT_S = 60.0
 MSE_RE = re.compile(r"MSE (\S+) m²")
+# the marks of a browser test module (`pytestmark = BROWSER`)
+BROWSER = [pytest.mark.browser,
+           pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get chromium)")]
+
+
+def app_fixture(**options):
+    """A module-scoped fixture of a real app server on a free loopback port (app.server.create_app
+    with `options`, exports to a temporary directory), stopped after the module (`app = app_fixture()`)."""
+
+    @pytest.fixture(scope="module")
+    def app(tmp_path_factory):
+        from app.server import create_app
+
+        a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"), **options)
+        yield a
+        a.stop()
+
+    return app
 
 
 @contextlib.contextmanager

@@ -9,29 +9,20 @@ from __future__ import annotations
 import io
 import re
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import CHROMIUM, MSE_RE, VIEWPORT, chromium, open_page, settled_box, wait_for
+from apphelpers import BROWSER, MSE_RE, VIEWPORT, app_fixture, chromium, open_page, settled_box, wait_for
 
 import quadsim
 from app.plots import fmt_mse
-from app.server import create_app
 from app.viser_internals import widget_id
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
-]
+pytestmark = BROWSER
 
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
-    yield a
-    a.stop()
+app = app_fixture()
 
 
 @pytest.fixture(scope="module")

@@ -7,23 +7,17 @@ from __future__ import annotations
 import io
 import re
 import time
-from pathlib import Path
 
 import numpy as np
-import pytest
-from apphelpers import CHROMIUM, VIEWPORT, chromium, open_page, wait_for
+from apphelpers import BROWSER, VIEWPORT, app_fixture, chromium, open_page, wait_for
 
 import quadsim
-from app.server import create_app
 from app.viser_internals import widget_id
 from quadsim.model.controllers import label_of
 
 GIZMO_RED = np.array([255, 32, 96])  # drei PivotControls' x-axis colour (nothing else in the scene is near it)
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
-]
+pytestmark = BROWSER
 
 
 def canvas_box(page) -> dict:
@@ -40,11 +34,7 @@ def gizmo_pixels(page, box) -> int:
     return int((np.abs(img - GIZMO_RED).max(axis=2) < 25).sum())
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
-    yield a
-    a.stop()
+app = app_fixture()
 
 
 def test_minsnap_handles_render_and_the_comparison_shows_its_table(app):

@@ -9,29 +9,20 @@ from __future__ import annotations
 import re
 import threading
 import time
-from pathlib import Path
 
 import pytest
-from apphelpers import CHROMIUM, chromium, open_page, settle, wait_for
+from apphelpers import BROWSER, app_fixture, chromium, open_page, settle, wait_for
 
 from app.plots import fmt_mse
-from app.server import create_app
 from app.viser_internals import widget_id
 from quadsim.model.disturbance import PRESETS
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
-]
+pytestmark = BROWSER
 
 VIEWPORT = {"width": 1600, "height": 1000}
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
-    yield a
-    a.stop()
+app = app_fixture()
 
 
 @pytest.fixture(scope="module")

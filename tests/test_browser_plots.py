@@ -9,17 +9,11 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import pytest
-from apphelpers import CHROMIUM, chromium, open_page, wait_for
+from apphelpers import BROWSER, app_fixture, chromium, open_page, wait_for
 
-from app.server import create_app
-
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
-]
+pytestmark = BROWSER
 
 AXES_JS = """() => {
   const reg = (window.__viserTestpoints || {}).uplots || {};
@@ -73,11 +67,7 @@ def check(plot) -> list[str]:
     return problems
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
-    yield a
-    a.stop()
+app = app_fixture()
 
 
 @pytest.mark.timeout(1500)  # on a cold cache the indoor world and the comparison compile kernel variants first

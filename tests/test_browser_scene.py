@@ -5,26 +5,17 @@ WebGL): scene.png framed to the run with its title and legend; an auto-tune leav
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from apphelpers import CHROMIUM, chromium, open_page, wait_for
+from apphelpers import BROWSER, app_fixture, chromium, open_page, wait_for
 
 from app.export import TITLE_PX
-from app.server import create_app
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
-]
+pytestmark = BROWSER
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"), render_timeout_s=60.0)
-    yield a
-    a.stop()
+app = app_fixture(render_timeout_s=60.0)
 
 
 @pytest.fixture(scope="module")

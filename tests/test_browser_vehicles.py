@@ -5,28 +5,17 @@ also looks at the session); every wait is explicit."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import pytest
-from apphelpers import CHROMIUM, VIEWPORT, chromium, open_page, wait_for
+from apphelpers import BROWSER, VIEWPORT, app_fixture, chromium, open_page, wait_for
 
 from app.plots import fmt_mse
-from app.server import create_app
 from app.viser_internals import widget_id
 from app.world import vehicle_option
 from quadsim import Vehicle
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed (apt-get install chromium)"),
-]
+pytestmark = BROWSER
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"))
-    yield a
-    a.stop()
+app = app_fixture()
 
 
 def pick(page, handle, option: str) -> None:
