@@ -55,6 +55,7 @@ from quadsim.simulation.simulate import Gains
 from quadsim.studies.tune import (
     FRESH_SEED,
     PLANT_SPREAD_PCT,
+    WARM_START,
     Constraints,
     FreshCheck,
     TuneResult,
@@ -330,7 +331,8 @@ class TuneFolder:
             self.undo_button.visible = False
             self._heading = (f"tuning **{label_of(sc.gains.name)}** on the {sc.trajectory.title} for "
                              f"**{objective}**{'' if constrained else ', unconstrained'}, {self.budget.value} "
-                             "candidates")
+                             "candidates" + ("" if objective == "nominal" else
+                                             f" (after a nominal warm start of {WARM_START} one-run candidates)"))
             self.status.content = self._heading + " …"
             link = all(self.before_links.values())  # "Link roll & pitch" on: the tuner keeps them equal
             stop = self._stop
