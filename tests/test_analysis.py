@@ -398,3 +398,19 @@ def test_se3_hover_linearisation_is_the_compiled_laws_jacobian():
                                trajectory=hover, config=cfg))
     assert se3.loops["x"].pm_deg > pd.loops["x"].pm_deg + 1.0  # 0.5 ms of hold, not the PD's 5 ms
     assert se3.loops["roll"].pm_deg == pytest.approx(pd.loops["roll"].pm_deg, rel=1e-12)
+
+
+# ---- pinned numbers ---------------------------------------------------------------------------
+
+def test_pinned_analyses_are_unchanged():
+    """Every output recorded in tests/data/analysis_pinned.json (tests/analysis_pins.py: the
+    benchmark's four scenarios, the CLI's PD and SE(3) at motor lags 13.9 and 7.36 1/s, the lifted
+    multirate, latency, identified-vehicle, no-drag and parameter-error paths; the margins under
+    errors and the tuner's constraint check) is computed again: numbers to a relative 1e-9
+    (absolute 1e-12), booleans, strings and the inf / nan distinction exactly."""
+    import analysis_pins as pins
+
+    recorded = json.loads(pins.PATH.read_text(encoding="utf-8"))
+    today = json.loads(json.dumps(pins.compute()))  # as the file holds it (tuples as lists)
+    bad = pins.mismatches(today, recorded)
+    assert not bad, "\n".join(bad[:40])
