@@ -512,28 +512,34 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     """An upper bound of the structured singular value μ(M) for diagonal complex scalar
     uncertainty, per frequency (M (N, n, n)): min over positive diagonal D of σ̄(D·M·D⁻¹), D from
     the Perron vector of |M| (Safonov's scaling), then refined by Nelder–Mead at the worst few
-    frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D)."""
+    frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D).
+
+    The Perron vectors are those of 30 power iterations from ones, x ∝ (|M| + ε)³⁰·1 and
+    y ∝ ((|M| + ε)ᵀ)³⁰·1 = ((|M| + ε)³⁰)ᵀ·1, the power formed by four squarings (each scaled by
+    its largest entry) and three products: 7 batched products instead of 60 matrix-vector ones,
+    in nonnegative arithmetic (no cancellation), so the same vectors to a few ulps. σ̄ is
+    √λ_max(Mₛᴴ·Mₛ) (a batched Hermitian eigenvalue problem: ~5× faster than the batched SVD)."""
     from scipy.optimize import minimize
 
-    A = np.abs(M)
     n = M.shape[-1]
-    # Perron vectors of |M| and of |M|ᵀ: D = sqrt(y/x) balances |M|
-    x = np.ones(A.shape[:2])
-    y = np.ones(A.shape[:2])
-    At = np.swapaxes(A, 1, 2) + 1e-12
-    A1 = A + 1e-12
-    for _ in range(30):  # power iterations: the Perron vectors of |M| and |M|ᵀ (any D gives a bound)
-        x = np.einsum("kij,kj->ki", A1, x)
-        x /= x.max(axis=1, keepdims=True)
-        y = np.einsum("kij,kj->ki", At, y)
-        y /= y.max(axis=1, keepdims=True)
-    x, y = x + 1e-300, y + 1e-300
+    A1 = np.abs(M) + 1e-12
+
+    def scaled(X: np.ndarray) -> np.ndarray:  # by a positive scalar per frequency: directions kept
+        return X / X.max(axis=(1, 2), keepdims=True)
+
+    A2 = scaled(A1 @ A1)
+    A4 = scaled(A2 @ A2)
+    A8 = scaled(A4 @ A4)
+    P = scaled(A8 @ A8) @ (A8 @ (A4 @ A2))  # ∝ (|M| + ε)³⁰
+    x, y = P.sum(axis=2), P.sum(axis=1)  # ∝ the 30th power iterates of |M| + ε and of its transpose
+    x = x / x.max(axis=1, keepdims=True) + 1e-300
+    y = y / y.max(axis=1, keepdims=True) + 1e-300
     d = np.sqrt(y / x)
     Ms = d[:, :, None] * M / d[:, None, :]
-    ub = np.linalg.norm(Ms, 2, axis=(1, 2))
+    ub = np.sqrt(np.maximum(np.linalg.eigvalsh(np.conj(np.swapaxes(Ms, 1, 2)) @ Ms)[:, -1], 0.0))
     for k in np.argsort(-ub)[:2]:
         def f(ld, k=k):
-            dd = np.exp(np.r_[0.0, ld])
+            dd = np.exp(np.concatenate(([0.0], ld)))
             return float(np.linalg.norm(dd[:, None] * M[k] / dd[None, :], 2))
         r = minimize(f, np.log(d[k][1:] / d[k][0]), method="Nelder-Mead",
                      options={"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n})
