@@ -496,10 +496,19 @@ def mimo_loop_at_input(p: _Pair, K: np.ndarray, ctx: _Ctx, w: np.ndarray, delay:
     """L(jω) (N, 4, 4) of the loop broken at the plant input (the commanded wrench u, all four
     channels at once): L = K·D(s)·(sI − A)⁻¹·B·E(s), E the channels' actuator gain and motor lag,
     D the delays on the measured states (position and velocity: `outer_delay_s`, the outer hold
-    and the position source's latency and hold; attitude and rates: `inner_delay_s`), exact."""
+    and the position source's latency and hold; attitude and rates: `inner_delay_s`), exact; by the
+    hover model's closed form (`_hover_terms`), else by a batched solve."""
     s = 1j * np.asarray(w, dtype=float)
-    G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
     E = p.act / (p.tau * s[:, None] + 1.0)  # (N, 4)
+    terms = _hover_terms(p.A, p.B, K)
+    if terms is not None:  # the closed form: the delays scale the position and the attitude terms
+        coefficients, S, _ = terms
+        c = coefficients(s)
+        if delay:
+            c[:, :12] *= np.asarray(_delay(s, ctx.outer_delay_s, True)).reshape(-1, 1)
+            c[:, 12:] *= np.asarray(_delay(s, ctx.inner_delay_s, True)).reshape(-1, 1)
+        return (c @ S).reshape(-1, 4, 4) * E[:, None, :]
+    G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
     Kd = np.broadcast_to(K, (len(s), 4, 12)).astype(complex)
     if delay:
         Kd = Kd.copy()
@@ -681,12 +690,14 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
 # LQR
 # ---------------------------------------------------------------------------------------------
 
-def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
-    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> (4, 4)). For the hover
-    model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
-    ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
-    (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
-    sum of 14 fixed 4×4 matrices (~20× a batched solve); any other A by a batched solve."""
+def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[[np.ndarray], np.ndarray],
+                                                                         np.ndarray, np.ndarray] | None:
+    """K·(sI − A)⁻¹·B of the hover model in closed form (`_loop_gain_fn`), as (coefficients, S, λ):
+    s (N,) -> coefficients(s) (N, 14) and S (14, 16), K·(sI − A)⁻¹·B = (coefficients(s) @ S)
+    reshaped (N, 4, 4), λ (3,) the eigenvalues of A_vv (the drag's poles); None when A, B are not
+    of the hover model's form. The first 12 terms are the position and velocity feedback's (K_p,
+    K_v), the last 2 the attitude and rate feedback's (K_a, K_ω): a delay on either group of
+    measured states scales its coefficients."""
     Z = np.zeros((12, 12), dtype=bool)
     Z[0:3, 3:6] = Z[3:6, 3:9] = Z[6:9, 9:12] = True
     Avv = A[3:6, 3:6]
@@ -694,12 +705,7 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
              and np.allclose(Avv, Avv.T, rtol=0.0, atol=1e-12 * (1.0 + np.abs(Avv).max()))
              and not np.any(B[0:3]) and not np.any(B[6:9]))
     if not hover:
-        eye = np.eye(12)
-
-        def solve(s):
-            return K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
-
-        return solve, lambda x: solve(np.array([complex(x)]))[0]
+        return None
     lam, U = np.linalg.eigh(0.5 * (Avv + Avv.T))
     Bw = B[9:12]
     P1, P2 = K[:, 0:3] @ U, K[:, 3:6] @ U
@@ -707,13 +713,33 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
     # G0(s) = Σ_k [P1_k Q1_k/s³ + P2_k Q1_k/s² + P1_k Q2_k/s + P2_k Q2_k]/(s − λ_k) + R1/s² + R2/s
     terms = [np.outer(P[:, k], Q[k]) for k in range(3) for P, Q in ((P1, Q1), (P2, Q1), (P1, Q2), (P2, Q2))]
     S = np.array([*terms, K[:, 6:9] @ Bw, K[:, 9:12] @ Bw]).reshape(14, 16)
-    lam_l = [float(v) for v in lam]
 
-    def coefficients(s):  # (N, 14)
+    def coefficients(s: np.ndarray) -> np.ndarray:  # (N, 14)
         s = s[:, None]
         d = 1.0 / (s - lam[None, :])  # (N, 3)
         pw = np.concatenate([s**-3, s**-2, s**-1, np.ones_like(s)], axis=1)  # (N, 4)
         return np.concatenate([(d[:, :, None] * pw[:, None, :]).reshape(-1, 12), s**-2, s**-1], axis=1)
+
+    return coefficients, S, lam
+
+
+def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
+    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> (4, 4)). For the hover
+    model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
+    ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
+    (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
+    sum of 14 fixed 4×4 matrices (~20× a batched solve; `_hover_terms`); any other A by a batched
+    solve."""
+    terms = _hover_terms(A, B, K)
+    if terms is None:
+        eye = np.eye(12)
+
+        def solve(s):
+            return K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
+
+        return solve, lambda x: solve(np.array([complex(x)]))[0]
+    coefficients, S, lam = terms
+    lam_l = [float(v) for v in lam]
 
     def G0(s):
         return (coefficients(s) @ S).reshape(-1, 4, 4)

@@ -210,3 +210,27 @@ def test_stable_agrees_with_the_nonlinear_flights():
     assert len(cases) - len(verdicts) == 2
     assert all(s == f for s, f, _ in verdicts), verdicts
     assert {s for s, _, _ in verdicts} == {True, False}
+
+
+def test_mimo_loop_closed_form_is_the_batched_solve():
+    """The loop broken at the four plant inputs by the hover model's closed form equals
+    K·D(s)·(sI − A)⁻¹·B·E(s) by a batched solve (PD, LQR with drag at a yaw, SE(3) with a motor
+    lag and latencies), with and without the delays."""
+    cases = [q.Scenario(), q.Scenario(gains=q.LQRGains.preset("tuned"), trajectory=q.Hover(yaw_rad=0.7)),
+             q.Scenario(gains=q.SE3Gains(), vehicle=q.Vehicle(motor_lag_per_s=30.0),
+                        disturbance=q.Disturbance(latency_s=0.003, position_latency_s=0.02, position_rate_hz=50.0))]
+    w = an.frequency_grid()
+    s = 1j * w
+    for sc in cases:
+        parts, _, _ = an._parts_of(sc, None, True)
+        p, K, ctx = parts.pair, parts.K_law, parts.ctx
+        G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
+        E = p.act / (p.tau * s[:, None] + 1.0)
+        for delay in (True, False):
+            D = np.ones((len(s), 12), complex)
+            if delay:
+                D[:, :6] = np.exp(-s * ctx.outer_delay_s)[:, None]
+                D[:, 6:] = np.exp(-s * ctx.inner_delay_s)[:, None]
+            want = ((K[None] * D[:, None, :]) @ G) * E[:, None, :]
+            got = an.mimo_loop_at_input(p, K, ctx, w, delay=delay)
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
