@@ -164,6 +164,21 @@ def _scalar(L: LoopFn) -> Callable[[float], complex]:
     return lambda w: complex(np.asarray(L(np.array([1j * w])))[0])
 
 
+def _memo(f: Callable[[float], complex]) -> Callable[[float], complex]:
+    """f remembered per frequency: the sign checks, the root finder's end points and the margin at
+    the root it returns evaluate the same few frequencies."""
+    seen: dict[float, complex] = {}
+
+    def g(x: float) -> complex:
+        x = float(x)
+        v = seen.get(x)
+        if v is None:
+            v = seen[x] = f(x)
+        return v
+
+    return g
+
+
 def margins(L: LoopFn, w: np.ndarray | None = None, *, Lw: np.ndarray | None = None,
             at: Callable[[float], complex] | None = None) -> dict:
     """Stability margins of the loop L (a function of complex s, vectorised; negative feedback 1 + L).
@@ -199,7 +214,7 @@ def margins(L: LoopFn, w: np.ndarray | None = None, *, Lw: np.ndarray | None = N
         w = frequency_grid(L)
     w = np.asarray(w, dtype=float)
     Lw = L(1j * w) if Lw is None else np.asarray(Lw)
-    f = _scalar(L) if at is None else at
+    f = _memo(_scalar(L) if at is None else at)
     with np.errstate(divide="ignore", invalid="ignore"):
         lm = np.log(np.abs(Lw))
         im = Lw.imag / np.abs(Lw)
@@ -671,6 +686,39 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
         "pitch": lambda s, delay=True: attitude(1, s, delay),
         "yaw": lambda s, delay=True: attitude(2, s, delay),
     }
+    # the same loops at one frequency ω, in Python complex arithmetic (the root finder's: ~10×
+    # faster than a one-element array)
+    f_act, f_tau, f_ir, f_drag = ([float(v) for v in a] for a in (p.act, p.tau, p.i_ratio, p.drag))
+    f_kp, f_kd, f_ka, f_kr = ([float(v) for v in a] for a in (kp, kd, ka, kr))
+    f_m, f_g = float(p.m_ratio), float(p.g_ratio)
+
+    def dl(x: complex, tau: float, on: bool) -> complex:
+        return cmath.exp(-x * tau) if on and tau > 0.0 else 1.0
+
+    def attitude_at(axis: int, w: float, delay: bool) -> complex:
+        x = 1j * w
+        return (f_ir[axis] * (f_act[axis + 1] / (f_tau[axis + 1] * x + 1.0)) * (f_kr[axis] * x + f_ka[axis])
+                * dl(x, di, delay) / x**2)
+
+    def position_at(axis: int, att: int, w: float, delay: bool) -> complex:
+        x = 1j * w
+        a = f_ir[att] * (f_act[att + 1] / (f_tau[att + 1] * x + 1.0))
+        t_att = a * f_ka[att] * dl(x, do, delay) / (x**2 + a * dl(x, di, delay) * (f_kr[att] * x + f_ka[att]))
+        return f_g * (f_kd[axis] * x + f_kp[axis]) * t_att / (x * (x + f_drag[axis]))
+
+    def z_at(w: float, delay: bool = True) -> complex:
+        x = 1j * w
+        return (f_m * (f_act[0] / (f_tau[0] * x + 1.0)) * (f_kd[2] * x + f_kp[2]) * dl(x, do, delay)
+                / (x * (x + f_drag[2])))
+
+    scalars = {
+        "x": lambda w, delay=True: position_at(0, 1, w, delay),
+        "y": lambda w, delay=True: position_at(1, 0, w, delay),
+        "z": z_at,
+        "roll": lambda w, delay=True: attitude_at(0, w, delay),
+        "pitch": lambda w, delay=True: attitude_at(1, w, delay),
+        "yaw": lambda w, delay=True: attitude_at(2, w, delay),
+    }
     desc = {
         "x": "x position through pitch, broken at θ_des (attitude loop closed)",
         "y": "y position through roll, broken at φ_des (attitude loop closed)",
@@ -683,7 +731,7 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
     A_cl, B_ref = _closed_loop(p, K)
     delays = {k: do if k in ("x", "y", "z") else di for k in loops}
     return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=None, delays=delays,
-                  pair=p, ctx=ctx)
+                  scalars=scalars, pair=p, ctx=ctx)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1104,8 +1152,8 @@ def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
             w = max((frequency_grid(f, at=at.get(k)) for k, f in fns.items()), key=len)
             vals = parts.grid_values(w, delay)
             out[delay] = {k: margins(f, w, Lw=vals[k], at=at.get(k)) for k, f in fns.items()}
-        else:
-            out[delay] = {k: margins(f) for k, f in fns.items()}
+        else:  # each loop on its own grid
+            out[delay] = {k: margins(f, frequency_grid(f, at=at.get(k)), at=at.get(k)) for k, f in fns.items()}
     return out
 
 

@@ -234,3 +234,18 @@ def test_mimo_loop_closed_form_is_the_batched_solve():
             want = ((K[None] * D[:, None, :]) @ G) * E[:, None, :]
             got = an.mimo_loop_at_input(p, K, ctx, w, delay=delay)
             np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+
+
+def test_scalar_loop_functions_are_the_vectorised_ones():
+    """The root finder's one-frequency loop functions (`_Parts.scalars`: Python complex arithmetic)
+    equal the vectorised loops, with and without the delays, for the PD and the LQR."""
+    w = np.logspace(-2, 4, 37)
+    for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
+               q.Scenario(gains=q.LQRGains.preset("tuned"), vehicle=q.Vehicle(motor_lag_per_s=30.0))):
+        parts, _, _ = an._parts_of(sc, None, True)
+        assert parts.scalars is not None and set(parts.scalars) == set(parts.loops)
+        for k, L in parts.loops.items():
+            for delay in (True, False):
+                want = L(1j * w, delay)
+                got = np.array([parts.scalars[k](x, delay) for x in w])
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=0.0)
