@@ -538,37 +538,47 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     the Perron vector of |M| (Safonov's scaling), then refined by Nelder–Mead at the worst few
     frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D).
 
-    The Perron vectors are those of 30 power iterations from ones, x ∝ (|M| + ε)³⁰·1 and
-    y ∝ ((|M| + ε)ᵀ)³⁰·1 = ((|M| + ε)³⁰)ᵀ·1, the power formed by four squarings (each scaled by
-    its largest entry) and three products: 7 batched products instead of 60 matrix-vector ones,
-    in nonnegative arithmetic (no cancellation), so the same vectors to a few ulps. σ̄ is
-    √λ_max(Mₛᴴ·Mₛ) (a batched Hermitian eigenvalue problem: ~5× faster than the batched SVD)."""
+    The Perron vectors are those of 30 power iterations from ones, x ∝ A³⁰·1 and
+    y ∝ (Aᵀ)³⁰·1 = (A³⁰)ᵀ·1 for A = |M| + ε, the power formed by four squarings and three
+    products of A scaled by its largest entry (so no power overflows): 7 batched products
+    instead of 60 matrix-vector ones, in nonnegative arithmetic (no cancellation), so the same D
+    to a few ulps (D is free of a scalar per frequency). σ̄ is √λ_max(Mₛᴴ·Mₛ) (a batched
+    Hermitian eigenvalue problem: ~5× faster than the batched SVD)."""
     from scipy.optimize import minimize
 
     n = M.shape[-1]
     A1 = np.abs(M) + 1e-12
-
-    def scaled(X: np.ndarray) -> np.ndarray:  # by a positive scalar per frequency: directions kept
-        return X / X.max(axis=(1, 2), keepdims=True)
-
-    A2 = scaled(A1 @ A1)
-    A4 = scaled(A2 @ A2)
-    A8 = scaled(A4 @ A4)
-    P = scaled(A8 @ A8) @ (A8 @ (A4 @ A2))  # ∝ (|M| + ε)³⁰
-    x, y = P.sum(axis=2), P.sum(axis=1)  # ∝ the 30th power iterates of |M| + ε and of its transpose
-    x = x / x.max(axis=1, keepdims=True) + 1e-300
-    y = y / y.max(axis=1, keepdims=True) + 1e-300
-    d = np.sqrt(y / x)
-    Ms = d[:, :, None] * M / d[:, None, :]
+    A1 /= _max_entry(A1)[:, None, None]  # entries in (0, 1]: A³⁰ ≤ n²⁹
+    A2 = A1 @ A1
+    A4 = A2 @ A2
+    A8 = A4 @ A4
+    P = (A8 @ A8) @ (A8 @ (A4 @ A2))  # A³⁰
+    x, y = P[:, :, 0], P[:, 0, :]  # its row and column sums (explicit: a reduction over a short axis is slow)
+    for j in range(1, n):
+        x, y = x + P[:, :, j], y + P[:, j, :]
+    d = np.sqrt((y + 1e-300) / (x + 1e-300))
+    Ms = M * (d[:, :, None] / d[:, None, :])
     ub = np.sqrt(np.maximum(np.linalg.eigvalsh(np.conj(np.swapaxes(Ms, 1, 2)) @ Ms)[:, -1], 0.0))
     for k in np.argsort(-ub)[:2]:
-        def f(ld, k=k):
+        def f(ld, k=k):  # σ̄: the largest singular value, as np.linalg.norm(·, 2) gives it, without its wrapper
             dd = np.exp(np.concatenate(([0.0], ld)))
-            return float(np.linalg.norm(dd[:, None] * M[k] / dd[None, :], 2))
+            return float(np.linalg.svd(dd[:, None] * M[k] / dd[None, :], compute_uv=False)[0])
         r = minimize(f, np.log(d[k][1:] / d[k][0]), method="Nelder-Mead",
                      options={"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n})
         ub[k] = min(ub[k], float(r.fun))
     return ub
+
+
+def _max_entry(X: np.ndarray) -> np.ndarray:
+    """The largest entry of each matrix of X (N, n, n) (explicit maxima: faster than a reduction
+    over the two short axes)."""
+    rows = X[:, 0, :]
+    for i in range(1, X.shape[1]):
+        rows = np.maximum(rows, X[:, i, :])
+    m = rows[:, 0]
+    for j in range(1, X.shape[2]):
+        m = np.maximum(m, rows[:, j])
+    return m
 
 
 def simultaneous_disk_margin(Lw: np.ndarray, w: np.ndarray) -> dict:
@@ -772,7 +782,8 @@ def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[
 
 
 def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
-    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> (4, 4)). For the hover
+    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> its 16 entries, row by row
+    (a list of complex)). For the hover
     model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
     ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
     (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
@@ -785,9 +796,10 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
         def solve(s):
             return K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
 
-        return solve, lambda x: solve(np.array([complex(x)]))[0]
+        return solve, lambda x: solve(np.array([complex(x)]))[0].reshape(16).tolist()
     coefficients, S, lam = terms
     lam_l = [float(v) for v in lam]
+    Sc = S.astype(complex)  # what a complex product would convert S to at every call
 
     def G0(s):
         return (coefficients(s) @ S).reshape(-1, 4, 4)
@@ -797,9 +809,31 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
         i2 = i1 * i1
         pw = (i2 * i1, i2, i1, 1.0)
         c = [pw[j] / (x - lk) for lk in lam_l for j in range(4)]
-        return (np.array([*c, i2, i1]) @ S).reshape(4, 4)
+        return (np.array([*c, i2, i1]) @ Sc).tolist()
 
     return G0, G0_scalar
+
+
+def _schur_at(i: int) -> Callable[[list], complex]:
+    """`_schur(G, i)` for one frequency, G a flat row-major list of 16 complex numbers: the same
+    operations in the same order, without the nested lists (the root finder's)."""
+    o0, o1, o2 = (j for j in range(4) if j != i)
+    ia, ib, ic, id_, ie, if_, ig, ih, ik = (4 * r + q for r in (o0, o1, o2) for q in (o0, o1, o2))
+    iy0, iy1, iy2, iii, ir0, ir1, ir2 = 4 * o0 + i, 4 * o1 + i, 4 * o2 + i, 5 * i, 4 * i + o0, 4 * i + o1, 4 * i + o2
+
+    def schur(G: list) -> complex:
+        a, b, c = G[ia] + 1.0, G[ib] + 0.0, G[ic] + 0.0
+        d, e, f = G[id_] + 0.0, G[ie] + 1.0, G[if_] + 0.0
+        g, h, k = G[ig] + 0.0, G[ih] + 0.0, G[ik] + 1.0
+        y0, y1, y2 = G[iy0], G[iy1], G[iy2]
+        c0, c1, c2 = e * k - f * h, f * g - d * k, d * h - e * g
+        det = a * c0 + b * c1 + c * c2
+        x0 = (y0 * c0 + b * (f * y2 - y1 * k) + c * (y1 * h - e * y2)) / det
+        x1 = (a * (y1 * k - f * y2) + y0 * (f * g - d * k) + c * (d * y2 - y1 * g)) / det
+        x2 = (a * (e * y2 - y1 * h) + b * (y1 * g - d * y2) + y0 * (d * h - e * g)) / det
+        return G[iii] - (G[ir0] * x0 + G[ir1] * x1 + G[ir2] * x2)
+
+    return schur
 
 
 def _schur(G, i: int):
@@ -834,7 +868,8 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
         return last["G0"] * E[:, None, :]
 
     def channel(G, i):
-        return _schur([[G[:, r, c] for c in range(4)] for r in range(4)], i)
+        Gt = np.ascontiguousarray(G.transpose(1, 2, 0))  # each entry's values contiguous (faster arithmetic)
+        return _schur([[Gt[r, c] for c in range(4)] for r in range(4)], i)
 
     def make(i):
         def L(s, delay=True):
@@ -843,12 +878,14 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
         return L
 
     def make_scalar(i):
+        schur = _schur_at(i)
+
         def f(w: float, delay: bool = True) -> complex:
             x = 1j * w
             dl = cmath.exp(-x * td) if delay and td > 0.0 else 1.0
             e = [act[c] * dl / (tau[c] * x + 1.0) for c in range(4)]
-            G = (G0_scalar(x) * np.array(e)).tolist()
-            return _schur(G, i)
+            g = G0_scalar(x)
+            return schur([g[m] * e[m & 3] for m in range(16)])
         return f
 
     loops = {name: make(i) for i, name in enumerate(LQR_LOOPS)}
@@ -857,7 +894,9 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
 
     def grid_values(w, delay=True):
         G = G_of(1j * np.asarray(w, dtype=float), delay)
-        return {name: channel(G, i) for i, name in enumerate(LQR_LOOPS)}
+        Gt = np.ascontiguousarray(G.transpose(1, 2, 0))
+        rows = [[Gt[r, c] for c in range(4)] for r in range(4)]
+        return {name: _schur(rows, i) for i, name in enumerate(LQR_LOOPS)}
 
     A_cl, B_ref = _closed_loop(p, K)
     return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=K.copy(),
