@@ -544,8 +544,6 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     instead of 60 matrix-vector ones, in nonnegative arithmetic (no cancellation), so the same D
     to a few ulps (D is free of a scalar per frequency). σ̄ is √λ_max(Mₛᴴ·Mₛ) (a batched
     Hermitian eigenvalue problem: ~5× faster than the batched SVD)."""
-    from scipy.optimize import minimize
-
     n = M.shape[-1]
     A1 = np.abs(M) + 1e-12
     A1 /= _max_entry(A1)[:, None, None]  # entries in (0, 1]: A³⁰ ≤ n²⁹
@@ -563,10 +561,68 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
         def f(ld, k=k):  # σ̄: the largest singular value, as np.linalg.norm(·, 2) gives it, without its wrapper
             dd = np.exp(np.concatenate(([0.0], ld)))
             return float(np.linalg.svd(dd[:, None] * M[k] / dd[None, :], compute_uv=False)[0])
-        r = minimize(f, np.log(d[k][1:] / d[k][0]), method="Nelder-Mead",
-                     options={"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n})
-        ub[k] = min(ub[k], float(r.fun))
+        ub[k] = min(ub[k], _nelder_mead(f, np.log(d[k][1:] / d[k][0]), xatol=1e-4, fatol=1e-8, maxiter=60 * n))
     return ub
+
+
+def _nelder_mead(f: Callable[[np.ndarray], float], x0: np.ndarray, *, xatol: float, fatol: float,
+                 maxiter: int) -> float:
+    """min f of `scipy.optimize.minimize(f, x0, method="Nelder-Mead", options={"xatol": xatol,
+    "fatol": fatol, "maxiter": maxiter}).fun`, step for step (scipy's `_minimize_neldermead`
+    without bounds, adaptive steps or a callback: the same simplex, the same comparisons, the same
+    value), without its per-call validation and wrappers (most of its time on a 3-dimensional f)."""
+    x0 = np.asarray(x0, dtype=float).ravel()
+    N = len(x0)
+    rho, chi, psi, sigma = 1, 2, 0.5, 0.5
+    sim = np.empty((N + 1, N))
+    sim[0] = x0
+    for k in range(N):
+        y = np.array(x0, copy=True)
+        y[k] = (1 + 0.05) * y[k] if y[k] != 0 else 0.00025
+        sim[k + 1] = y
+    fsim = np.full((N + 1,), np.inf)
+    for k in range(N + 1):
+        fsim[k] = f(sim[k].copy())
+    for _ in range(2):  # scipy sorts twice
+        ind = np.argsort(fsim)
+        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+    iterations = 1
+    while iterations < maxiter:
+        if np.max(np.abs(sim[1:] - sim[0])) <= xatol and np.max(np.abs(fsim[0] - fsim[1:])) <= fatol:
+            break
+        xbar = np.add.reduce(sim[:-1], 0) / N
+        xr = (1 + rho) * xbar - rho * sim[-1]
+        fxr = f(xr)
+        if fxr < fsim[0]:
+            xe = (1 + rho * chi) * xbar - rho * chi * sim[-1]
+            fxe = f(xe)
+            sim[-1], fsim[-1] = (xe, fxe) if fxe < fxr else (xr, fxr)
+        elif fxr < fsim[-2]:
+            sim[-1], fsim[-1] = xr, fxr
+        else:
+            shrink = False
+            if fxr < fsim[-1]:  # outside contraction
+                xc = (1 + psi * rho) * xbar - psi * rho * sim[-1]
+                fxc = f(xc)
+                if fxc <= fxr:
+                    sim[-1], fsim[-1] = xc, fxc
+                else:
+                    shrink = True
+            else:  # inside contraction
+                xcc = (1 - psi) * xbar + psi * sim[-1]
+                fxcc = f(xcc)
+                if fxcc < fsim[-1]:
+                    sim[-1], fsim[-1] = xcc, fxcc
+                else:
+                    shrink = True
+            if shrink:
+                for j in range(1, N + 1):
+                    sim[j] = sim[0] + sigma * (sim[j] - sim[0])
+                    fsim[j] = f(sim[j].copy())
+        iterations += 1
+        ind = np.argsort(fsim)
+        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+    return float(np.min(fsim))
 
 
 def _max_entry(X: np.ndarray) -> np.ndarray:

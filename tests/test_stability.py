@@ -249,3 +249,28 @@ def test_scalar_loop_functions_are_the_vectorised_ones():
                 want = L(1j * w, delay)
                 got = np.array([parts.scalars[k](x, delay) for x in w])
                 np.testing.assert_allclose(got, want, rtol=1e-12, atol=0.0)
+
+
+def test_nelder_mead_is_scipys_step_for_step():
+    """The μ bound's Nelder–Mead (`_nelder_mead`) returns exactly scipy.optimize.minimize's value,
+    on the D-scaling objective and on a bumpy one, from nonzero and zero starts, to convergence and
+    stopped by maxiter."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(3)
+    for trial in range(40):
+        n = 2 + trial % 3
+        M = rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n))
+
+        def sigma(ld, M=M):
+            dd = np.exp(np.concatenate(([0.0], ld)))
+            return float(np.linalg.svd(dd[:, None] * M / dd[None, :], compute_uv=False)[0])
+
+        def bumpy(z):
+            return float(np.sum((z - 1.0) ** 2) + np.sin(5.0 * z).sum())
+
+        x0 = rng.standard_normal(n - 1) * (trial % 4 != 0)
+        for f, opts in ((sigma, {"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n}),
+                        (bumpy, {"xatol": 1e-6, "fatol": 1e-10, "maxiter": 12})):
+            want = minimize(f, x0, method="Nelder-Mead", options=opts).fun
+            assert an._nelder_mead(f, x0, **opts) == want
