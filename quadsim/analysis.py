@@ -144,9 +144,19 @@ LoopFn = Callable[[np.ndarray], np.ndarray]  # L(s) on a complex array s (any sh
 
 
 def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: float = W_MAX_RPS,
-                   points: int = W_POINTS, *, at: Callable[[float], complex] | None = None) -> np.ndarray:
+                   points: int = W_POINTS, *, at: Callable[[float], complex] | None = None,
+                   top: float | None = None) -> np.ndarray:
     """The log grid [rad/s] of the margins; with L (or at: ω -> L(jω)), extended by decades (same
-    density) while |L(jω)| > 1 at the top, up to W_TOP_LIMIT_RPS (a crossover above the default range)."""
+    density) while |L(jω)| > 1 at the top, up to W_TOP_LIMIT_RPS (a crossover above the default
+    range); top: the grid's top, given (a whole number of decades above w_max)."""
+    if top is None:
+        top = _grid_top(L, at, w_max)
+    n = points if top == w_max else int(round(points + _PER_DECADE * math.log10(top / w_max)))
+    return np.logspace(math.log10(w_min), math.log10(top), n)
+
+
+def _grid_top(L: LoopFn | None, at: Callable[[float], complex] | None = None, w_max: float = W_MAX_RPS) -> float:
+    """The top of `frequency_grid(L, at=at)`: w_max times the decades while |L| > 1 there."""
     top = w_max
     if L is not None or at is not None:
         if at is not None:
@@ -156,8 +166,7 @@ def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: flo
             f = _scalar(L)
         while top < W_TOP_LIMIT_RPS and abs(f(top)) > 1.0:
             top *= 10.0
-    n = points if top == w_max else int(round(points + _PER_DECADE * math.log10(top / w_max)))
-    return np.logspace(math.log10(w_min), math.log10(top), n)
+    return top
 
 
 def _scalar(L: LoopFn) -> Callable[[float], complex]:
@@ -697,7 +706,8 @@ class _Parts:
     B_ref: np.ndarray
     K: np.ndarray | None
     delays: dict  # name -> the hold and latency delay on the loop's path [s]
-    grid_values: Callable | None = None  # w -> {name: L(jw)} (shared work), or None
+    grid_values: Callable | None = None  # (w, delay) -> {name: L(jw)} (shared work), or None
+    own_grids: bool = False  # each loop's margins on its own grid (else all on the longest)
     scalars: dict | None = None  # name -> f(ω [rad/s], delay) = L(jω), fast, for the root finder
     pair: _Pair | None = None  # the plant's small-signal numbers (the sampled closed loop, the MIMO loop)
     ctx: _Ctx | None = None  # the rates, delays and timing (with the law's outer rate)
@@ -752,6 +762,22 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
         "pitch": lambda s, delay=True: attitude(1, s, delay),
         "yaw": lambda s, delay=True: attitude(2, s, delay),
     }
+    def grid_values(w, delay=True):  # the loops above on one grid, their common factors formed once
+        s = 1j * np.asarray(w, dtype=float)
+        d_in, d_out = _delay(s, di, delay), _delay(s, do, delay)
+        e = [act(c, s) for c in range(4)]
+        ia = [p.i_ratio[ax] * e[ax + 1] for ax in range(3)]  # a·E of each attitude axis
+        pd_ = [kr[ax] * s + ka[ax] for ax in range(3)]
+        s2 = s**2
+        att = {name: ia[ax] * pd_[ax] * d_in / s2 for ax, name in enumerate(("roll", "pitch", "yaw"))}
+
+        def pos(axis, a_):
+            t_att = ia[a_] * ka[a_] * d_out / (s2 + ia[a_] * d_in * pd_[a_])
+            return p.g_ratio * (kd[axis] * s + kp[axis]) * t_att / (s * (s + p.drag[axis]))
+
+        z = p.m_ratio * e[0] * (kd[2] * s + kp[2]) * d_out / (s * (s + p.drag[2]))
+        return {"x": pos(0, 1), "y": pos(1, 0), "z": z, **att}
+
     # the same loops at one frequency ω, in Python complex arithmetic (the root finder's: ~10×
     # faster than a one-element array)
     f_act, f_tau, f_ir, f_drag = ([float(v) for v in a] for a in (p.act, p.tau, p.i_ratio, p.drag))
@@ -797,7 +823,7 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
     A_cl, B_ref = _closed_loop(p, K)
     delays = {k: do if k in ("x", "y", "z") else di for k in loops}
     return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=None, delays=delays,
-                  scalars=scalars, pair=p, ctx=ctx)
+                  scalars=scalars, grid_values=grid_values, own_grids=True, pair=p, ctx=ctx)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -831,8 +857,12 @@ def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[
     def coefficients(s: np.ndarray) -> np.ndarray:  # (N, 14)
         s = s[:, None]
         d = 1.0 / (s - lam[None, :])  # (N, 3)
-        pw = np.concatenate([s**-3, s**-2, s**-1, np.ones_like(s)], axis=1)  # (N, 4)
-        return np.concatenate([(d[:, :, None] * pw[:, None, :]).reshape(-1, 12), s**-2, s**-1], axis=1)
+        out = np.empty((len(s), 14), dtype=complex)
+        out[:, 3:12:4] = 1.0
+        out[:, 12:13], out[:, 13:14] = s**-2, s**-1
+        out[:, 0:12:4], out[:, 1:12:4], out[:, 2:12:4] = s**-3, out[:, 12:13], out[:, 13:14]
+        out[:, :12] *= np.repeat(d, 4, axis=1)  # [d_k·s⁻³, d_k·s⁻², d_k·s⁻¹, d_k] for k = 0, 1, 2
+        return out
 
     return coefficients, S, lam
 
@@ -878,15 +908,16 @@ def _schur_at(i: int) -> Callable[[list], complex]:
     iy0, iy1, iy2, iii, ir0, ir1, ir2 = 4 * o0 + i, 4 * o1 + i, 4 * o2 + i, 5 * i, 4 * i + o0, 4 * i + o1, 4 * i + o2
 
     def schur(G: list) -> complex:
-        a, b, c = G[ia] + 1.0, G[ib] + 0.0, G[ic] + 0.0
-        d, e, f = G[id_] + 0.0, G[ie] + 1.0, G[if_] + 0.0
-        g, h, k = G[ig] + 0.0, G[ih] + 0.0, G[ik] + 1.0
+        a, b, c = G[ia] + 1.0, G[ib], G[ic]
+        d, e, f = G[id_], G[ie] + 1.0, G[if_]
+        g, h, k = G[ig], G[ih], G[ik] + 1.0
         y0, y1, y2 = G[iy0], G[iy1], G[iy2]
         c0, c1, c2 = e * k - f * h, f * g - d * k, d * h - e * g
         det = a * c0 + b * c1 + c * c2
-        x0 = (y0 * c0 + b * (f * y2 - y1 * k) + c * (y1 * h - e * y2)) / det
-        x1 = (a * (y1 * k - f * y2) + y0 * (f * g - d * k) + c * (d * y2 - y1 * g)) / det
-        x2 = (a * (e * y2 - y1 * h) + b * (y1 * g - d * y2) + y0 * (d * h - e * g)) / det
+        u, v, t = f * y2 - y1 * k, y1 * h - e * y2, d * y2 - y1 * g
+        x0 = (y0 * c0 + b * u + c * v) / det
+        x1 = (y0 * c1 - a * u + c * t) / det
+        x2 = (y0 * c2 - (a * v + b * t)) / det
         return G[iii] - (G[ir0] * x0 + G[ir1] * x1 + G[ir2] * x2)
 
     return schur
@@ -894,15 +925,17 @@ def _schur_at(i: int) -> Callable[[list], complex]:
 
 def _schur(G, i: int):
     """G_ii − G_io·(I + G_oo)⁻¹·G_oi of a 4×4 nested list G[r][c] of complex numbers or of equal
-    arrays (elementwise; Cramer's rule on the 3×3 block)."""
+    arrays (elementwise; Cramer's rule on the 3×3 block, each cofactor difference formed once: the
+    written-out rule's values, as a − b = −(b − a) and a·(−b) = −(a·b) exactly)."""
     o = [j for j in range(4) if j != i]
-    (a, b, c), (d, e, f), (g, h, k) = ([G[r][q] + (1.0 if r == q else 0.0) for q in o] for r in o)
+    (a, b, c), (d, e, f), (g, h, k) = ([G[r][q] + 1.0 if r == q else G[r][q] for q in o] for r in o)
     y0, y1, y2 = (G[r][i] for r in o)
     c0, c1, c2 = e * k - f * h, f * g - d * k, d * h - e * g
     det = a * c0 + b * c1 + c * c2
-    x0 = (y0 * c0 + b * (f * y2 - y1 * k) + c * (y1 * h - e * y2)) / det
-    x1 = (a * (y1 * k - f * y2) + y0 * (f * g - d * k) + c * (d * y2 - y1 * g)) / det
-    x2 = (a * (e * y2 - y1 * h) + b * (y1 * g - d * y2) + y0 * (d * h - e * g)) / det
+    u, v, t = f * y2 - y1 * k, y1 * h - e * y2, d * y2 - y1 * g  # each cofactor difference once (±)
+    x0 = (y0 * c0 + b * u + c * v) / det
+    x1 = (y0 * c1 - a * u + c * t) / det
+    x2 = (y0 * c2 - (a * v + b * t)) / det
     return G[i][i] - (G[i][o[0]] * x0 + G[i][o[1]] * x1 + G[i][o[2]] * x2)
 
 
@@ -1236,19 +1269,26 @@ def _parts_of(scenario, plant: Vehicle | None, drag: bool) -> tuple[_Parts, _Ctx
 
 
 def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
-    """name -> (margins with delay, margins without) on a shared grid."""
+    """{True: name -> margins with the delays, False: without}: each loop on its own grid
+    (`_Parts.own_grids`) or all on the longest, a grid's values by `_Parts.grid_values` when given."""
     out = {}
     for delay, on in ((True, with_delay), (False, no_delay)):
         if not on:
             continue
         fns = {k: functools.partial(f, delay=delay) for k, f in parts.loops.items()}
         at = {k: functools.partial(g, delay=delay) for k, g in (parts.scalars or {}).items()}
-        if parts.grid_values is not None:
-            w = max((frequency_grid(f, at=at.get(k)) for k, f in fns.items()), key=len)
-            vals = parts.grid_values(w, delay)
-            out[delay] = {k: margins(f, w, Lw=vals[k], at=at.get(k)) for k, f in fns.items()}
-        else:  # each loop on its own grid
-            out[delay] = {k: margins(f, frequency_grid(f, at=at.get(k)), at=at.get(k)) for k, f in fns.items()}
+        tops = {k: _grid_top(f, at.get(k)) for k, f in fns.items()}  # the loops' grids differ by their tops only
+        if parts.grid_values is None:
+            out[delay] = {k: margins(f, frequency_grid(top=tops[k]), at=at.get(k)) for k, f in fns.items()}
+            continue
+        if not parts.own_grids:  # all on the longest
+            tops = dict.fromkeys(tops, max(tops.values()))
+        vals: dict = {}
+        for top in set(tops.values()):
+            w = frequency_grid(top=top)
+            got = parts.grid_values(w, delay)
+            vals.update({k: (w, got[k]) for k in fns if tops[k] == top})
+        out[delay] = {k: margins(f, vals[k][0], Lw=vals[k][1], at=at.get(k)) for k, f in fns.items()}
     return out
 
 

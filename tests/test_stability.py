@@ -274,3 +274,17 @@ def test_nelder_mead_is_scipys_step_for_step():
                         (bumpy, {"xatol": 1e-6, "fatol": 1e-10, "maxiter": 12})):
             want = minimize(f, x0, method="Nelder-Mead", options=opts).fun
             assert an._nelder_mead(f, x0, **opts) == want
+
+
+def test_grid_values_are_the_loop_functions():
+    """The loops on a grid with their common factors formed once (`_Parts.grid_values`) are the loop
+    functions' values, bit for bit (the same operations), with and without the delays."""
+    w = an.frequency_grid()
+    for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
+               q.Scenario(gains=q.SE3Gains()), q.Scenario(gains=q.LQRGains.preset("tuned"))):
+        parts, _, _ = an._parts_of(sc, None, True)
+        assert parts.grid_values is not None
+        for delay in (True, False):
+            got = parts.grid_values(w, delay)
+            for k, L in parts.loops.items():
+                assert np.array_equal(got[k], L(1j * w, delay)), k
