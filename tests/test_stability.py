@@ -288,3 +288,24 @@ def test_grid_values_are_the_loop_functions():
             got = parts.grid_values(w, delay)
             for k, L in parts.loops.items():
                 assert np.array_equal(got[k], L(1j * w, delay)), k
+
+
+def test_lambda_max_is_eigvalsh_to_a_few_ulps():
+    """The μ bound's largest eigenvalue of Hermitian matrices (`_lambda_max`: Jacobi rotations until
+    the off-diagonal part is below half an ulp of the diagonal) agrees with np.linalg.eigvalsh to a
+    few ulps: dense, nearly diagonal with a degenerate pair (the LQR's roll and pitch), exactly
+    diagonal, zero; and the matrices still undone after max_sweeps are eigvalsh's."""
+    rng = np.random.default_rng(5)
+    X = rng.standard_normal((500, 4, 4)) + 1j * rng.standard_normal((500, 4, 4))
+    X *= np.exp(rng.uniform(-3.0, 3.0, (500, 1, 4)))
+    dense = np.conj(np.swapaxes(X, 1, 2)) @ X
+    diag = np.zeros((500, 4, 4), complex)
+    diag[:, range(4), range(4)] = rng.uniform(0.0, 1.0, (500, 4))
+    diag[:, 1, 1] = diag[:, 2, 2]
+    E = 1e-11 * (rng.standard_normal((500, 4, 4)) + 1j * rng.standard_normal((500, 4, 4)))
+    near = diag + E + np.conj(np.swapaxes(E, 1, 2))
+    for G in (dense, near, diag, np.zeros((3, 4, 4), complex), dense[:, :3, :3]):
+        want = np.linalg.eigvalsh(G)[:, -1]
+        np.testing.assert_allclose(an._lambda_max(G), want, rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(an._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1], rtol=1e-14)
+    assert np.array_equal(an._lambda_max(diag), diag[:, range(4), range(4)].real.max(axis=1))
