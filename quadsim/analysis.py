@@ -545,7 +545,8 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     """An upper bound of the structured singular value μ(M) for diagonal complex scalar
     uncertainty, per frequency (M (N, n, n)): min over positive diagonal D of σ̄(D·M·D⁻¹), D from
     the Perron vector of |M| (Safonov's scaling), then refined by Nelder–Mead at the worst few
-    frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D).
+    frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D). Where M is diagonal the
+    bound is μ itself, max |M_ii|, with no scaling to search.
 
     The Perron vectors are those of 30 power iterations from ones, x ∝ A³⁰·1 and
     y ∝ (Aᵀ)³⁰·1 = (A³⁰)ᵀ·1 for A = |M| + ε, the power formed by four squarings and three
@@ -554,8 +555,18 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     to a few ulps (D is free of a scalar per frequency). σ̄ is √λ_max(Mₛᴴ·Mₛ) (`_lambda_max`:
     the batched SVD's value to a few ulps, 4-8× faster than np.linalg.eigvalsh on the nearly
     diagonal S of the hover loops)."""
-    n = M.shape[-1]
-    A1 = np.abs(M) + 1e-12
+    N, n = M.shape[0], M.shape[-1]
+    ub = np.empty(N)
+    # where M is diagonal (the PD's and SE(3)'s decoupled channels), μ = σ̄ = max |M_ii| for every D
+    diagonal = np.ones(N, dtype=bool)
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                diagonal &= M[:, i, j] == 0.0
+    ub[diagonal] = np.abs(np.diagonal(M[diagonal], axis1=1, axis2=2)).max(axis=1, initial=0.0)
+    rest = np.nonzero(~diagonal)[0]
+    Mr = M[rest]
+    A1 = np.abs(Mr) + 1e-12
     A1 /= _max_entry(A1)[:, None, None]  # entries in (0, 1]: A³⁰ ≤ n²⁹
     A2 = A1 @ A1
     A4 = A2 @ A2
@@ -565,13 +576,18 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     for j in range(1, n):
         x, y = x + P[:, :, j], y + P[:, j, :]
     d = np.sqrt((y + 1e-300) / (x + 1e-300))
-    Ms = M * (d[:, :, None] / d[:, None, :])
-    ub = np.sqrt(np.maximum(_lambda_max(np.conj(np.swapaxes(Ms, 1, 2)) @ Ms), 0.0))
+    Ms = Mr * (d[:, :, None] / d[:, None, :])
+    ub[rest] = np.sqrt(np.maximum(_lambda_max(np.conj(np.swapaxes(Ms, 1, 2)) @ Ms), 0.0))
+    at = {int(k): r for r, k in enumerate(rest)}
     for k in np.argsort(-ub)[:2]:
+        if k not in at:  # diagonal: no scaling lowers it
+            continue
+        dk = d[at[k]]
+
         def f(ld, k=k):  # σ̄: the largest singular value, as np.linalg.norm(·, 2) gives it, without its wrapper
             dd = np.exp(np.concatenate(([0.0], ld)))
             return float(np.linalg.svd(dd[:, None] * M[k] / dd[None, :], compute_uv=False)[0])
-        ub[k] = min(ub[k], _nelder_mead(f, np.log(d[k][1:] / d[k][0]), xatol=1e-4, fatol=1e-8, maxiter=60 * n))
+        ub[k] = min(ub[k], _nelder_mead(f, np.log(dk[1:] / dk[0]), xatol=1e-4, fatol=1e-8, maxiter=60 * n))
     return ub
 
 

@@ -309,3 +309,17 @@ def test_lambda_max_is_eigvalsh_to_a_few_ulps():
         np.testing.assert_allclose(an._lambda_max(G), want, rtol=1e-14, atol=1e-300)
     np.testing.assert_allclose(an._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1], rtol=1e-14)
     assert np.array_equal(an._lambda_max(diag), diag[:, range(4), range(4)].real.max(axis=1))
+
+
+def test_mu_bound_of_a_diagonal_matrix_is_its_largest_entry():
+    """Where S − I/2 is diagonal (the PD's decoupled channels) μ is max |M_ii|, with no scaling to
+    search; a matrix off the diagonal by round-off gives the same bound to round-off."""
+    rng = np.random.default_rng(2)
+    M = np.zeros((50, 4, 4), complex)
+    M[:, range(4), range(4)] = rng.standard_normal((50, 4)) + 1j * rng.standard_normal((50, 4))
+    want = np.abs(np.diagonal(M, axis1=1, axis2=2)).max(axis=1)
+    assert np.array_equal(an._mu_upper(M), want)
+    near = M + 1e-18 * (rng.standard_normal((50, 4, 4)) + 1j * rng.standard_normal((50, 4, 4)))
+    np.testing.assert_allclose(an._mu_upper(near), want, rtol=1e-12)
+    mixed = np.concatenate([M[:25], near[25:]])
+    np.testing.assert_allclose(an._mu_upper(mixed), want, rtol=1e-12)
