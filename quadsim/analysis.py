@@ -578,11 +578,10 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     d = np.sqrt((y + 1e-300) / (x + 1e-300))
     Ms = Mr * (d[:, :, None] / d[:, None, :])
     ub[rest] = np.sqrt(np.maximum(_lambda_max(np.conj(np.swapaxes(Ms, 1, 2)) @ Ms), 0.0))
-    at = {int(k): r for r, k in enumerate(rest)}
     for k in np.argsort(-ub)[:2]:
-        if k not in at:  # diagonal: no scaling lowers it
+        if diagonal[k]:  # no scaling lowers it
             continue
-        dk = d[at[k]]
+        dk = d[np.searchsorted(rest, k)]
 
         def f(ld, k=k):  # σ̄: the largest singular value, as np.linalg.norm(·, 2) gives it, without its wrapper
             dd = np.exp(np.concatenate(([0.0], ld)))
