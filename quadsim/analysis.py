@@ -565,19 +565,24 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
                 diagonal &= M[:, i, j] == 0.0
     ub[diagonal] = np.abs(np.diagonal(M[diagonal], axis1=1, axis2=2)).max(axis=1, initial=0.0)
     rest = np.nonzero(~diagonal)[0]
-    Mr = M[rest]
-    A1 = np.abs(Mr) + 1e-12
+    Mr = M if len(rest) == N else M[rest]
+    # (few large temporaries, reused: a fresh page costs more than the arithmetic on it)
+    A1 = np.abs(Mr)
+    A1 += 1e-12
     A1 /= _max_entry(A1)[:, None, None]  # entries in (0, 1]: A³⁰ ≤ n²⁹
     A2 = A1 @ A1
     A4 = A2 @ A2
     A8 = A4 @ A4
-    P = (A8 @ A8) @ (A8 @ (A4 @ A2))  # A³⁰
+    A6 = np.matmul(A4, A2, out=A1)
+    A14 = np.matmul(A8, A6, out=A2)
+    A16 = np.matmul(A8, A8, out=A4)
+    P = np.matmul(A16, A14, out=A8)  # A³⁰ = A¹⁶·(A⁸·(A⁴·A²))
     x, y = P[:, :, 0], P[:, 0, :]  # its row and column sums (explicit: a reduction over a short axis is slow)
     for j in range(1, n):
         x, y = x + P[:, :, j], y + P[:, j, :]
     d = np.sqrt((y + 1e-300) / (x + 1e-300))
-    Ms = Mr * (d[:, :, None] / d[:, None, :])
-    ub[rest] = np.sqrt(np.maximum(_lambda_max(np.conj(np.swapaxes(Ms, 1, 2)) @ Ms), 0.0))
+    Ms = Mr * np.divide(d[:, :, None], d[:, None, :], out=A1)
+    ub[rest] = np.sqrt(np.maximum(_lambda_max(np.matmul(np.swapaxes(np.conj(Ms), 1, 2), Ms)), 0.0))
     for k in np.argsort(-ub)[:2]:
         if diagonal[k]:  # no scaling lowers it
             continue
