@@ -531,7 +531,9 @@ def mimo_loop_at_input(p: _Pair, K: np.ndarray, ctx: _Ctx, w: np.ndarray, delay:
         if delay:
             c[:, :12] *= np.asarray(_delay(s, ctx.outer_delay_s, True)).reshape(-1, 1)
             c[:, 12:] *= np.asarray(_delay(s, ctx.inner_delay_s, True)).reshape(-1, 1)
-        return (c @ S).reshape(-1, 4, 4) * E[:, None, :]
+        G = (c @ S).reshape(-1, 4, 4)
+        G *= E[:, None, :]
+        return G
     G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
     Kd = np.broadcast_to(K, (len(s), 4, 12)).astype(complex)
     if delay:
@@ -581,8 +583,11 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     for j in range(1, n):
         x, y = x + P[:, :, j], y + P[:, j, :]
     d = np.sqrt((y + 1e-300) / (x + 1e-300))
+    del A2, A4, A8, A6, A14, A16, P, x, y  # their memory for what follows
     Ms = Mr * np.divide(d[:, :, None], d[:, None, :], out=A1)
+    del A1
     ub[rest] = np.sqrt(np.maximum(_lambda_max(np.matmul(np.swapaxes(np.conj(Ms), 1, 2), Ms)), 0.0))
+    del Ms
     for k in np.argsort(-ub)[:2]:
         if diagonal[k]:  # no scaling lowers it
             continue
@@ -747,8 +752,9 @@ def simultaneous_disk_margin(Lw: np.ndarray, w: np.ndarray) -> dict:
 
     Returns {"disk_margin", "disk_gm_db", "disk_pm_deg", "disk_w_rps", "per_input": [α_i...]}."""
     n = Lw.shape[-1]
-    S = np.linalg.inv(np.eye(n) + Lw)
-    T = S - 0.5 * np.eye(n)
+    T = np.linalg.inv(np.eye(n) + Lw)  # S
+    for i in range(n):
+        T[:, i, i] -= 0.5  # S − I/2, in place
     diag = np.abs(np.diagonal(T, axis1=1, axis2=2))  # (N, n)
     with np.errstate(divide="ignore"):
         per = [float(np.min(1.0 / diag[:, i])) for i in range(n)]
@@ -950,7 +956,8 @@ def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[
         out[:, 3:12:4] = 1.0
         out[:, 12:13], out[:, 13:14] = s**-2, s**-1
         out[:, 0:12:4], out[:, 1:12:4], out[:, 2:12:4] = s**-3, out[:, 12:13], out[:, 13:14]
-        out[:, :12] *= np.repeat(d, 4, axis=1)  # [d_k·s⁻³, d_k·s⁻², d_k·s⁻¹, d_k] for k = 0, 1, 2
+        for k in range(3):  # [d_k·s⁻³, d_k·s⁻², d_k·s⁻¹, d_k] for k = 0, 1, 2
+            out[:, 4 * k:4 * k + 4] *= d[:, k:k + 1]
         return out
 
     return coefficients, S, lam
@@ -976,8 +983,11 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
     lam_l = [float(v) for v in lam]
     Sc = S.astype(complex)  # what a complex product would convert S to at every call
 
-    def G0(s):
-        return (coefficients(s) @ S).reshape(-1, 4, 4)
+    def G0(s, out=None):  # out: a (16, N) array to hold the entries, row-major, each contiguous
+        if out is None:
+            return (coefficients(s) @ S).reshape(-1, 4, 4)
+        np.matmul(coefficients(s), S, out=out.T)
+        return out
 
     def G0_scalar(x):
         i1 = 1.0 / x
@@ -1032,27 +1042,30 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
     K = law.gain_matrix(model, ctx.yaw_rad)
     p = _pair(model, plant, ctx.yaw_rad, ctx.drag)
     G0, G0_scalar = _loop_gain_fn(p.A, p.B, K)
+    terms = _hover_terms(p.A, p.B, K) is not None  # G0 takes out=
     act, tau, td = [float(v) for v in p.act], [float(v) for v in p.tau], ctx.inner_delay_s
     last: dict[str, np.ndarray] = {}  # the grid's K(sI − A)⁻¹B, shared by the margins with and without delays
 
-    def G_of(s, delay):
-        """G(s) (N, 4, 4) = K (sI − A)⁻¹ B E(s), s (N,)."""
+    def entries(s, delay):
+        """The 16 entries G_rc(s) (N,) of G(s) = K (sI − A)⁻¹ B E(s), s (N,), as rows[r][c]
+        (contiguous vectors: faster arithmetic than strided ones)."""
         s = np.asarray(s, dtype=complex).reshape(-1)
         E = p.act / (p.tau * s[:, None] + 1.0) * np.asarray(_delay(s, td, delay)).reshape(-1, 1)
         if s.size < 16:
-            return G0(s) * E[:, None, :]
+            G = G0(s) * E[:, None, :]
+            return [[G[:, r, c] for c in range(4)] for r in range(4)]
         if last.get("s") is None or last["s"].shape != s.shape or not np.array_equal(last["s"], s):
-            last["s"], last["G0"] = s, G0(s)
-        return last["G0"] * E[:, None, :]
-
-    def channel(G, i):
-        Gt = np.ascontiguousarray(G.transpose(1, 2, 0))  # each entry's values contiguous (faster arithmetic)
-        return _schur([[Gt[r, c] for c in range(4)] for r in range(4)], i)
+            last["s"] = s
+            last["G0t"] = G0(s, np.empty((16, s.size), dtype=complex)) if terms else \
+                np.ascontiguousarray(G0(s).reshape(-1, 16).T)  # (16, N)
+        G0t = last["G0t"]
+        Et = [np.ascontiguousarray(E[:, c]) for c in range(4)]
+        return [[G0t[4 * r + c] * Et[c] for c in range(4)] for r in range(4)]
 
     def make(i):
         def L(s, delay=True):
             s = np.asarray(s)
-            return channel(G_of(s, delay), i).reshape(s.shape)
+            return _schur(entries(s, delay), i).reshape(s.shape)
         return L
 
     def make_scalar(i):
@@ -1071,9 +1084,7 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
     desc = {name: f"{name} input, loop at a time (the other channels closed)" for name in LQR_LOOPS}
 
     def grid_values(w, delay=True):
-        G = G_of(1j * np.asarray(w, dtype=float), delay)
-        Gt = np.ascontiguousarray(G.transpose(1, 2, 0))
-        rows = [[Gt[r, c] for c in range(4)] for r in range(4)]
+        rows = entries(1j * np.asarray(w, dtype=float), delay)
         return {name: _schur(rows, i) for i, name in enumerate(LQR_LOOPS)}
 
     A_cl, B_ref = _closed_loop(p, K)
