@@ -964,8 +964,8 @@ def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[
 
 
 def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
-    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> its 16 entries, row by row
-    (a list of complex)). For the hover
+    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4) (with out: written into out (16, N), its entries row by
+    row), the same for one complex s -> its 16 entries, row by row (a list of complex)). For the hover
     model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
     ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
     (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
@@ -975,8 +975,12 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
     if terms is None:
         eye = np.eye(12)
 
-        def solve(s):
-            return K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
+        def solve(s, out=None):
+            G = K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
+            if out is None:
+                return G
+            out[...] = G.reshape(-1, 16).T
+            return out
 
         return solve, lambda x: solve(np.array([complex(x)]))[0].reshape(16).tolist()
     coefficients, S, lam = terms
@@ -1042,7 +1046,6 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
     K = law.gain_matrix(model, ctx.yaw_rad)
     p = _pair(model, plant, ctx.yaw_rad, ctx.drag)
     G0, G0_scalar = _loop_gain_fn(p.A, p.B, K)
-    terms = _hover_terms(p.A, p.B, K) is not None  # G0 takes out=
     act, tau, td = [float(v) for v in p.act], [float(v) for v in p.tau], ctx.inner_delay_s
     last: dict[str, np.ndarray] = {}  # the grid's K(sI − A)⁻¹B, shared by the margins with and without delays
 
@@ -1056,8 +1059,7 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
             return [[G[:, r, c] for c in range(4)] for r in range(4)]
         if last.get("s") is None or last["s"].shape != s.shape or not np.array_equal(last["s"], s):
             last["s"] = s
-            last["G0t"] = G0(s, np.empty((16, s.size), dtype=complex)) if terms else \
-                np.ascontiguousarray(G0(s).reshape(-1, 16).T)  # (16, N)
+            last["G0t"] = G0(s, np.empty((16, s.size), dtype=complex))  # (16, N)
         G0t = last["G0t"]
         Et = [np.ascontiguousarray(E[:, c]) for c in range(4)]
         return [[G0t[4 * r + c] * Et[c] for c in range(4)] for r in range(4)]

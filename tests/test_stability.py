@@ -323,3 +323,20 @@ def test_mu_bound_of_a_diagonal_matrix_is_its_largest_entry():
     np.testing.assert_allclose(an._mu_upper(near), want, rtol=1e-12)
     mixed = np.concatenate([M[:25], near[25:]])
     np.testing.assert_allclose(an._mu_upper(mixed), want, rtol=1e-12)
+
+
+def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
+    """K·(sI − A)⁻¹·B by the hover closed form, by the batched-solve fallback (an A outside the hover
+    form), on a grid, into a (16, N) array and at one frequency."""
+    parts, _, _ = an._parts_of(q.Scenario(gains=q.LQRGains.preset("tuned")), None, True)
+    A, B, K = parts.pair.A, parts.pair.B, parts.K_law
+    s = 1j * np.logspace(-1, 3, 50)
+    for A_ in (A, A + np.diag(np.full(12, -1e-3))):  # the second is not of the hover form
+        assert (an._hover_terms(A_, B, K) is None) == (A_ is not A)
+        want = K @ np.linalg.solve(s[:, None, None] * np.eye(12) - A_, np.broadcast_to(B, (len(s), 12, 4)))
+        G0, G0_scalar = an._loop_gain_fn(A_, B, K)
+        np.testing.assert_allclose(G0(s), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+        out = G0(s, np.empty((16, len(s)), complex))
+        np.testing.assert_allclose(out.T.reshape(-1, 4, 4), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_allclose(np.array(G0_scalar(s[7])).reshape(4, 4), want[7], rtol=1e-9,
+                                   atol=1e-12 * np.abs(want).max())
