@@ -527,11 +527,11 @@ def mimo_loop_at_input(p: _Pair, K: np.ndarray, ctx: _Ctx, w: np.ndarray, delay:
     terms = _hover_terms(p.A, p.B, K)
     if terms is not None:  # the closed form: the delays scale the position and the attitude terms
         coefficients, S, _ = terms
-        c = coefficients(s)
+        c = coefficients(s)  # (14, N)
         if delay:
-            c[:, :12] *= np.asarray(_delay(s, ctx.outer_delay_s, True)).reshape(-1, 1)
-            c[:, 12:] *= np.asarray(_delay(s, ctx.inner_delay_s, True)).reshape(-1, 1)
-        G = (c @ S).reshape(-1, 4, 4)
+            c[:12] *= _delay(s, ctx.outer_delay_s, True)
+            c[12:] *= _delay(s, ctx.inner_delay_s, True)
+        G = (c.T @ S).reshape(-1, 4, 4)
         G *= E[:, None, :]
         return G
     G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
@@ -928,7 +928,7 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
 def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[[np.ndarray], np.ndarray],
                                                                          np.ndarray, np.ndarray] | None:
     """K·(sI − A)⁻¹·B of the hover model in closed form (`_loop_gain_fn`), as (coefficients, S, λ):
-    s (N,) -> coefficients(s) (N, 14) and S (14, 16), K·(sI − A)⁻¹·B = (coefficients(s) @ S)
+    s (N,) -> coefficients(s) (14, N) and S (14, 16), K·(sI − A)⁻¹·B = (coefficients(s).T @ S)
     reshaped (N, 4, 4), λ (3,) the eigenvalues of A_vv (the drag's poles); None when A, B are not
     of the hover model's form. The first 12 terms are the position and velocity feedback's (K_p,
     K_v), the last 2 the attitude and rate feedback's (K_a, K_ω): a delay on either group of
@@ -949,15 +949,15 @@ def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[
     terms = [np.outer(P[:, k], Q[k]) for k in range(3) for P, Q in ((P1, Q1), (P2, Q1), (P1, Q2), (P2, Q2))]
     S = np.array([*terms, K[:, 6:9] @ Bw, K[:, 9:12] @ Bw]).reshape(14, 16)
 
-    def coefficients(s: np.ndarray) -> np.ndarray:  # (N, 14)
-        s = s[:, None]
-        d = 1.0 / (s - lam[None, :])  # (N, 3)
-        out = np.empty((len(s), 14), dtype=complex)
-        out[:, 3:12:4] = 1.0
-        out[:, 12:13], out[:, 13:14] = s**-2, s**-1
-        out[:, 0:12:4], out[:, 1:12:4], out[:, 2:12:4] = s**-3, out[:, 12:13], out[:, 13:14]
-        for k in range(3):  # [d_k·s⁻³, d_k·s⁻², d_k·s⁻¹, d_k] for k = 0, 1, 2
-            out[:, 4 * k:4 * k + 4] *= d[:, k:k + 1]
+    def coefficients(s: np.ndarray) -> np.ndarray:  # (14, N): each term's weights contiguous
+        pw = (s**-3, s**-2, s**-1)
+        out = np.empty((14, len(s)), dtype=complex)
+        for k in range(3):  # [s⁻³, s⁻², s⁻¹, 1]·d_k, d_k = 1/(s − λ_k)
+            dk = 1.0 / (s - lam[k])
+            for j in range(3):
+                np.multiply(pw[j], dk, out=out[4 * k + j])
+            out[4 * k + 3] = dk
+        out[12], out[13] = pw[1], pw[2]
         return out
 
     return coefficients, S, lam
@@ -989,8 +989,8 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
 
     def G0(s, out=None):  # out: a (16, N) array to hold the entries, row-major, each contiguous
         if out is None:
-            return (coefficients(s) @ S).reshape(-1, 4, 4)
-        np.matmul(coefficients(s), S, out=out.T)
+            return (coefficients(s).T @ S).reshape(-1, 4, 4)
+        np.matmul(coefficients(s).T, S, out=out.T)
         return out
 
     def G0_scalar(x):
