@@ -1003,25 +1003,26 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
     return G0, G0_scalar
 
 
-def _schur_at(i: int) -> Callable[[list], complex]:
-    """`_schur(G, i)` for one frequency, G a flat row-major list of 16 complex numbers: the same
-    operations in the same order, without the nested lists (the root finder's)."""
+def _schur_at(i: int) -> Callable[[list, list], complex]:
+    """`_schur(G, i)` for one frequency, G_rc = g[4r + c]·e[c] (g: 16 complex numbers row by row, e:
+    the 4 channels' factors): the same operations in the same order, without the nested lists (the
+    root finder's)."""
     o0, o1, o2 = (j for j in range(4) if j != i)
-    ia, ib, ic, id_, ie, if_, ig, ih, ik = (4 * r + q for r in (o0, o1, o2) for q in (o0, o1, o2))
-    iy0, iy1, iy2, iii, ir0, ir1, ir2 = 4 * o0 + i, 4 * o1 + i, 4 * o2 + i, 5 * i, 4 * i + o0, 4 * i + o1, 4 * i + o2
 
-    def schur(G: list) -> complex:
-        a, b, c = G[ia] + 1.0, G[ib], G[ic]
-        d, e, f = G[id_], G[ie] + 1.0, G[if_]
-        g, h, k = G[ig], G[ih], G[ik] + 1.0
-        y0, y1, y2 = G[iy0], G[iy1], G[iy2]
-        c0, c1, c2 = e * k - f * h, f * g - d * k, d * h - e * g
+    def schur(g: list, e: list) -> complex:
+        ei, e0, e1, e2 = e[i], e[o0], e[o1], e[o2]
+        r0, r1, r2, ri = 4 * o0, 4 * o1, 4 * o2, 4 * i
+        a, b, c = g[r0 + o0] * e0 + 1.0, g[r0 + o1] * e1, g[r0 + o2] * e2
+        d, e_, f = g[r1 + o0] * e0, g[r1 + o1] * e1 + 1.0, g[r1 + o2] * e2
+        g_, h, k = g[r2 + o0] * e0, g[r2 + o1] * e1, g[r2 + o2] * e2 + 1.0
+        y0, y1, y2 = g[r0 + i] * ei, g[r1 + i] * ei, g[r2 + i] * ei
+        c0, c1, c2 = e_ * k - f * h, f * g_ - d * k, d * h - e_ * g_
         det = a * c0 + b * c1 + c * c2
-        u, v, t = f * y2 - y1 * k, y1 * h - e * y2, d * y2 - y1 * g
+        u, v, t = f * y2 - y1 * k, y1 * h - e_ * y2, d * y2 - y1 * g_
         x0 = (y0 * c0 + b * u + c * v) / det
         x1 = (y0 * c1 - a * u + c * t) / det
         x2 = (y0 * c2 - (a * v + b * t)) / det
-        return G[iii] - (G[ir0] * x0 + G[ir1] * x1 + G[ir2] * x2)
+        return g[ri + i] * ei - (g[ri + o0] * e0 * x0 + g[ri + o1] * e1 * x1 + g[ri + o2] * e2 * x2)
 
     return schur
 
@@ -1077,8 +1078,7 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
             x = 1j * w
             dl = cmath.exp(-x * td) if delay and td > 0.0 else 1.0
             e = [act[c] * dl / (tau[c] * x + 1.0) for c in range(4)]
-            g = G0_scalar(x)
-            return schur([g[m] * e[m & 3] for m in range(16)])
+            return schur(G0_scalar(x), e)
         return f
 
     loops = {name: make(i) for i, name in enumerate(LQR_LOOPS)}
