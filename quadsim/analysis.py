@@ -4,6 +4,8 @@ and the margins under random plant-parameter errors.
 
     a = quadsim.analysis.analyze(scenario)
     a.loops["z"].pm_deg, a.bode("roll"), a.poles, a.format_table(), a.to_dict()
+    quadsim.analysis.loop_margins(scenario)   # what a tuner reads of it: disk, delay, phase and gain
+                                              # margins per loop and the sampled stability, faster
 
 **Linear model.** The hover linearisation of `controllers.lqr.hover_linearization` (12 states
 q = (r, ṙ, (φ, θ, ψ), (p, q, r)), inputs u = (F − m·g, M1, M2, M3)) of the *plant*
@@ -1464,6 +1466,83 @@ def analyze(scenario, *, drag: bool = True) -> Analysis:
                     stable=stable, max_abs_pole_z=disc["max_abs_pole_z"], pole_re_per_s=disc["re_per_s"],
                     worst_loop=worst, simultaneous=sim, sampled={k: v for k, v in disc.items() if k != "poles_z"},
                     poles_z=disc["poles_z"], _fns=dict(parts.loops))
+
+
+@dataclass(frozen=True)
+class MarginSummary:
+    """The stability numbers of a scenario's loops that a tuner's constraints read, as
+    `loop_margins` returns them: each the same number as `analyze` gives.
+
+    Attributes
+    ----------
+    controller : str
+        The controller's registry name.
+    loops : dict
+        Loop name → {"disk_margin", "dm_s", "delay_s", "pm_deg", "gm_db"}: the loop's disk margin α,
+        delay margin [s], hold and latency delay [s], phase margin [deg] and gain margin [dB], with
+        all delays (`LoopMargins`).
+    stable : bool
+        The sampled closed loop's poles inside the unit circle (`Analysis.stable`).
+    max_abs_pole_z : float
+        Its largest |z| per inner period.
+    pole_re_per_s : float
+        ln|z|/T [1/s] of that pole.
+    """
+
+    controller: str
+    loops: dict[str, dict[str, float]]
+    stable: bool
+    max_abs_pole_z: float
+    pole_re_per_s: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready (non-finite numbers as None)."""
+        return _json({"controller": self.controller, "loops": self.loops, "stable": bool(self.stable),
+                      "max_abs_pole_z": self.max_abs_pole_z, "pole_re_per_s": self.pole_re_per_s})
+
+
+def loop_margins(scenario: Scenario, *, drag: bool = True) -> MarginSummary:
+    """Each loop's disk, delay, phase and gain margin (with all delays) and the sampled closed
+    loop's stability of `scenario`: the numbers of `analyze` that a tuner's margin constraints read
+    (`quadsim.studies.tune.check_constraints`), without the rest (the delay-free margins, the
+    closed-loop poles, the simultaneous disk margin): a few times faster.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The flight to analyse (`analyze` reads the same of it: `depends_on`).
+    drag : bool, default True
+        Include the plant's linear drag.
+
+    Returns
+    -------
+    MarginSummary
+        Per loop disk_margin, dm_s [s], delay_s [s], pm_deg, gm_db; stable, max_abs_pole_z,
+        pole_re_per_s.
+
+    Raises
+    ------
+    ValueError
+        For a controller without a linear analysis.
+
+    Examples
+    --------
+    >>> from quadsim.analysis import analyze, loop_margins
+    >>> from quadsim.simulation.simulate import Scenario
+    >>> m = loop_margins(Scenario())
+    >>> m.stable, list(m.loops), round(m.loops["roll"]["disk_margin"], 3), round(1e3 * m.loops["roll"]["dm_s"], 2)
+    (True, ['x', 'y', 'z', 'roll', 'pitch', 'yaw'], 1.552, 17.01)
+    >>> m.loops["z"]["pm_deg"] == analyze(Scenario()).loops["z"].pm_deg
+    True
+    """
+    parts, _, name = _parts_of(scenario, None, drag)
+    m = _loop_margins(parts, with_delay=True, no_delay=False)[True]
+    assert parts.pair is not None and parts.ctx is not None  # every law's parts carry them
+    disc = sampled_closed_loop(parts.pair, parts.K_law, parts.ctx)
+    loops = {k: {"disk_margin": m[k]["disk_margin"], "dm_s": m[k]["dm_s"], "delay_s": parts.delays[k],
+                 "pm_deg": m[k]["pm_deg"], "gm_db": m[k]["gm_db"]} for k in parts.loops}
+    return MarginSummary(controller=name, loops=loops, stable=bool(disc["stable"]),
+                         max_abs_pole_z=float(disc["max_abs_pole_z"]), pole_re_per_s=float(disc["re_per_s"]))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -414,3 +414,20 @@ def test_pinned_analyses_are_unchanged():
     today = json.loads(json.dumps(pins.compute()))  # as the file holds it (tuples as lists)
     bad = pins.mismatches(today, recorded)
     assert not bad, "\n".join(bad[:40])
+
+
+def test_loop_margins_are_analyzes_numbers():
+    """`loop_margins` (what the tuner's constraints read) gives exactly the numbers of `analyze`:
+    per loop disk_margin, dm_s, delay_s, pm_deg, gm_db, and the sampled closed loop's stability."""
+    for sc in (q.Scenario(), q.Scenario(gains=q.LQRGains.preset("tuned")),
+               q.Scenario(gains=q.SE3Gains(), vehicle=q.Vehicle(motor_lag_per_s=13.9)),
+               q.Scenario(disturbance=q.Disturbance(latency_s=0.01, position_latency_s=0.05, position_rate_hz=10.0),
+                          config=q.SimConfig(outer_rate_hz=100.0, inner_rate_hz=500.0))):
+        a, m = an.analyze(sc), an.loop_margins(sc)
+        assert m.controller == a.controller and list(m.loops) == list(a.loops)
+        assert (m.stable, m.max_abs_pole_z, m.pole_re_per_s) == (a.stable, a.max_abs_pole_z, a.pole_re_per_s)
+        for k, d in m.loops.items():
+            assert d == {f: getattr(a.loops[k], f) for f in ("disk_margin", "dm_s", "delay_s", "pm_deg", "gm_db")}
+        assert json.loads(json.dumps(m.to_dict(), allow_nan=False))["stable"] == a.stable
+    with pytest.raises(ValueError, match="no linear analysis"):
+        an.loop_margins(q.Scenario(gains=q.default_gains("mellinger"), vehicle=q.Vehicle.preset("cf2x_L250")))

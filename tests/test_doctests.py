@@ -50,7 +50,7 @@ DOCUMENTED = {
                                   "default_gains"],
     "quadsim.model.trajectories": ["CircleHelix", "DiamondHelix", "FigureEight", "MinimumSnap", "Hover", "Step",
                                    "make_trajectory", "Trajectory.evaluate"],
-    "quadsim.analysis": ["analyze", "Analysis", "margins_under_errors", "margins"],
+    "quadsim.analysis": ["analyze", "Analysis", "margins_under_errors", "margins", "loop_margins"],
     "quadsim.files.formats": ["gains_to_toml", "gains_from_toml", "gains_file_from_toml", "save_gains", "load_gains",
                               "load_gains_file", "scenario_from_dict", "save_scenario", "load_scenario", "write_csv",
                               "FileErrors"],

@@ -20,12 +20,13 @@ the divergence bound can cost. Each generation is one compiled batch
 (`batch.simulate_batch`) on all cores per plant (nominal: one).
 
 Constraints (`Constraints`, on by default; None: unconstrained): per loop of the linear analysis
-on the scenario's vehicle (`quadsim.analysis.analyze`), a disk margin α ≥ 0.35 and a delay margin
-≥ 2 × (the loop's delay + 5 ms of latency the gains must survive), the sampled closed loop
-stable, and at most 5 % of samples with a rotor at a limit in the flights. A point that breaks one
+on the scenario's vehicle (`quadsim.analysis.loop_margins`: the numbers of `analyze` the
+constraints read), a disk margin α ≥ 0.35 and a delay margin ≥ 2 × (the loop's delay + 5 ms of
+latency the gains must survive), the sampled closed loop stable, and at most 5 % of samples with
+a rotor at a limit in the flights. A point that breaks one
 costs INFEASIBLE_COST + VIOLATION_SCALE · (its violation, a sum of relative shortfalls), so every
 feasible point beats every infeasible one and the infeasible ones are ordered by how far they
-are from the feasible set. The analysis (40-130 ms) is run only for candidates whose flight cost
+are from the feasible set. The analysis (2-5 ms) is run only for candidates whose flight cost
 could beat the incumbent, cheapest first, and cached by `quadsim.analysis.depends_on`.
 
     import quadsim
@@ -54,6 +55,7 @@ from quadsim.simulation.metrics import Metrics
 from quadsim.simulation.simulate import Gains, Scenario
 
 if TYPE_CHECKING:
+    from quadsim.analysis import MarginSummary
     from quadsim.studies.sweep import Backend
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
@@ -380,24 +382,13 @@ def _shortfall(value: float, need: float) -> float:
     return max(0.0, 1.0 - value / need)
 
 
-_ANALYSES: dict[Any, Any] = {}  # depends_on key -> Analysis (bounded: cleared when it grows past _CACHE_MAX)
+_ANALYSES: dict[Any, Any] = {}  # depends_on key -> MarginSummary (bounded: cleared when it grows past _CACHE_MAX)
 _CACHE_MAX = 4096
 
 
-@dataclass(frozen=True)
-class _Margins:
-    """What the constraints read of `quadsim.analysis.analyze` (loops: name → dict of disk_margin,
-    dm_s, delay_s, pm_deg, gm_db; stable, max_abs_pole_z, pole_re_per_s), computed by its own
-    steps without what they do not read (the delay-free margins, the MIMO disk margin): ~6×
-    faster, the same numbers."""
-
-    loops: dict[str, Any]
-    stable: bool
-    max_abs_pole_z: float
-    pole_re_per_s: float
-
-
-def _analysis(scenario: Scenario) -> _Margins:
+def _analysis(scenario: Scenario) -> MarginSummary:
+    """`quadsim.analysis.loop_margins` of the scenario (what the constraints read of `analyze`:
+    the same numbers, without the delay-free margins and the MIMO disk margin), cached."""
     from quadsim import analysis as an
 
     key = an.depends_on(scenario)
@@ -405,14 +396,7 @@ def _analysis(scenario: Scenario) -> _Margins:
     if a is None:
         if len(_ANALYSES) >= _CACHE_MAX:
             _ANALYSES.clear()
-        parts, _, _ = an._parts_of(scenario, None, True)
-        m = an._loop_margins(parts, with_delay=True, no_delay=False)[True]
-        assert parts.pair is not None and parts.ctx is not None
-        disc = an.sampled_closed_loop(parts.pair, parts.K_law, parts.ctx)
-        loops = {k: {"disk_margin": m[k]["disk_margin"], "dm_s": m[k]["dm_s"], "delay_s": parts.delays[k],
-                     "pm_deg": m[k]["pm_deg"], "gm_db": m[k]["gm_db"]} for k in parts.loops}
-        a = _ANALYSES[key] = _Margins(loops, bool(disc["stable"]), float(disc["max_abs_pole_z"]),
-                                      float(disc["re_per_s"]))
+        a = _ANALYSES[key] = an.loop_margins(scenario)
     return a
 
 
