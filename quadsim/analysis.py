@@ -561,12 +561,7 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     diagonal S of the hover loops)."""
     N, n = M.shape[0], M.shape[-1]
     ub = np.empty(N)
-    # where M is diagonal (the PD's and SE(3)'s decoupled channels), μ = σ̄ = max |M_ii| for every D
-    diagonal = np.ones(N, dtype=bool)
-    for i in range(n):
-        for j in range(n):
-            if i != j:
-                diagonal &= M[:, i, j] == 0.0
+    diagonal = _diagonal(M)  # there (the PD's and SE(3)'s decoupled channels) μ = σ̄ = max |M_ii| for every D
     ub[diagonal] = np.abs(np.diagonal(M[diagonal], axis1=1, axis2=2)).max(axis=1, initial=0.0)
     rest = np.nonzero(~diagonal)[0]
     Mr = M if len(rest) == N else M[rest]
@@ -730,6 +725,17 @@ def _lambda_max(G: np.ndarray, max_sweeps: int = 10) -> np.ndarray:
     return out
 
 
+def _diagonal(M: np.ndarray) -> np.ndarray:
+    """(N,) bool: which matrices of M (N, n, n) are diagonal (every off-diagonal entry zero)."""
+    n = M.shape[-1]
+    out = np.ones(M.shape[0], dtype=bool)
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                out &= M[:, i, j] == 0.0
+    return out
+
+
 def _max_entry(X: np.ndarray) -> np.ndarray:
     """The largest entry of each matrix of X (N, n, n) (explicit maxima: faster than a reduction
     over the two short axes)."""
@@ -754,8 +760,13 @@ def simultaneous_disk_margin(Lw: np.ndarray, w: np.ndarray) -> dict:
 
     Returns {"disk_margin", "disk_gm_db", "disk_pm_deg", "disk_w_rps", "per_input": [α_i...]}."""
     n = Lw.shape[-1]
-    T = np.linalg.inv(np.eye(n) + Lw)  # S
+    diagonal = _diagonal(Lw)  # decoupled channels: S = diag(1/(1 + L_ii))
+    T = np.zeros_like(Lw, dtype=complex)
+    if not diagonal.all():
+        rest = ~diagonal
+        T[rest] = np.linalg.inv(np.eye(n) + Lw[rest])  # S
     for i in range(n):
+        T[diagonal, i, i] = 1.0 / (1.0 + Lw[diagonal, i, i])
         T[:, i, i] -= 0.5  # S − I/2, in place
     diag = np.abs(np.diagonal(T, axis1=1, axis2=2))  # (N, n)
     with np.errstate(divide="ignore"):

@@ -340,3 +340,19 @@ def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
         np.testing.assert_allclose(out.T.reshape(-1, 4, 4), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
         np.testing.assert_allclose(np.array(G0_scalar(s[7])).reshape(4, 4), want[7], rtol=1e-9,
                                    atol=1e-12 * np.abs(want).max())
+
+
+def test_simultaneous_disk_margin_of_decoupled_channels():
+    """Where the loop at the plant input is diagonal (the PD's channels at hover) S = diag(1/(1 + L_ii))
+    without an inverse: the same margins as through the inverse (an off-diagonal at round-off)."""
+    parts, _, _ = an._parts_of(q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0)), None, True)
+    w = an.frequency_grid()
+    Lw = an.mimo_loop_at_input(parts.pair, parts.K_law, parts.ctx, w)
+    assert an._diagonal(Lw).all()
+    got = an.simultaneous_disk_margin(Lw, w)
+    coupled = Lw.copy()
+    coupled[::2, 0, 1] = 1e-200  # not diagonal at every other frequency: the inverse there
+    want = an.simultaneous_disk_margin(coupled, w)
+    assert got["disk_w_rps"] == want["disk_w_rps"]
+    assert got["disk_margin"] == pytest.approx(want["disk_margin"], rel=1e-12)
+    assert got["per_input"] == pytest.approx(want["per_input"], rel=1e-12)
