@@ -3,7 +3,7 @@
 `margins_under_errors` with 200 plant draws (target: one analysis of one gain set <= 20 ms;
 never asserted in tests).
 
-    python benchmarks/bench_analysis.py          # ~20 s
+    python benchmarks/bench_analysis.py          # ~8 s
 
 Times are over repeated calls in this process after one warm-up call (the LQR design is cached by
 `LQRGains.design`, so the LQR figures are the margins and poles alone, as in the app, where the
