@@ -4,6 +4,8 @@ and the margins under random plant-parameter errors.
 
     a = quadsim.analysis.analyze(scenario)
     a.loops["z"].pm_deg, a.bode("roll"), a.poles, a.format_table(), a.to_dict()
+    quadsim.analysis.loop_margins(scenario)   # what a tuner reads of it: disk, delay, phase and gain
+                                              # margins per loop and the sampled stability, faster
 
 **Linear model.** The hover linearisation of `controllers.lqr.hover_linearization` (12 states
 q = (r, ṙ, (φ, θ, ψ), (p, q, r)), inputs u = (F − m·g, M1, M2, M3)) of the *plant*
@@ -144,9 +146,19 @@ LoopFn = Callable[[np.ndarray], np.ndarray]  # L(s) on a complex array s (any sh
 
 
 def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: float = W_MAX_RPS,
-                   points: int = W_POINTS, *, at: Callable[[float], complex] | None = None) -> np.ndarray:
+                   points: int = W_POINTS, *, at: Callable[[float], complex] | None = None,
+                   top: float | None = None) -> np.ndarray:
     """The log grid [rad/s] of the margins; with L (or at: ω -> L(jω)), extended by decades (same
-    density) while |L(jω)| > 1 at the top, up to W_TOP_LIMIT_RPS (a crossover above the default range)."""
+    density) while |L(jω)| > 1 at the top, up to W_TOP_LIMIT_RPS (a crossover above the default
+    range); top: the grid's top, given (a whole number of decades above w_max)."""
+    if top is None:
+        top = _grid_top(L, at, w_max)
+    n = points if top == w_max else int(round(points + _PER_DECADE * math.log10(top / w_max)))
+    return np.logspace(math.log10(w_min), math.log10(top), n)
+
+
+def _grid_top(L: LoopFn | None, at: Callable[[float], complex] | None = None, w_max: float = W_MAX_RPS) -> float:
+    """The top of `frequency_grid(L, at=at)`: w_max times the decades while |L| > 1 there."""
     top = w_max
     if L is not None or at is not None:
         if at is not None:
@@ -156,12 +168,26 @@ def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: flo
             f = _scalar(L)
         while top < W_TOP_LIMIT_RPS and abs(f(top)) > 1.0:
             top *= 10.0
-    n = points if top == w_max else int(round(points + _PER_DECADE * math.log10(top / w_max)))
-    return np.logspace(math.log10(w_min), math.log10(top), n)
+    return top
 
 
 def _scalar(L: LoopFn) -> Callable[[float], complex]:
     return lambda w: complex(np.asarray(L(np.array([1j * w])))[0])
+
+
+def _memo(f: Callable[[float], complex]) -> Callable[[float], complex]:
+    """f remembered per frequency: the sign checks, the root finder's end points and the margin at
+    the root it returns evaluate the same few frequencies."""
+    seen: dict[float, complex] = {}
+
+    def g(x: float) -> complex:
+        x = float(x)
+        v = seen.get(x)
+        if v is None:
+            v = seen[x] = f(x)
+        return v
+
+    return g
 
 
 def margins(L: LoopFn, w: np.ndarray | None = None, *, Lw: np.ndarray | None = None,
@@ -199,7 +225,7 @@ def margins(L: LoopFn, w: np.ndarray | None = None, *, Lw: np.ndarray | None = N
         w = frequency_grid(L)
     w = np.asarray(w, dtype=float)
     Lw = L(1j * w) if Lw is None else np.asarray(Lw)
-    f = _scalar(L) if at is None else at
+    f = _memo(_scalar(L) if at is None else at)
     with np.errstate(divide="ignore", invalid="ignore"):
         lm = np.log(np.abs(Lw))
         im = Lw.imag / np.abs(Lw)
@@ -496,10 +522,21 @@ def mimo_loop_at_input(p: _Pair, K: np.ndarray, ctx: _Ctx, w: np.ndarray, delay:
     """L(jω) (N, 4, 4) of the loop broken at the plant input (the commanded wrench u, all four
     channels at once): L = K·D(s)·(sI − A)⁻¹·B·E(s), E the channels' actuator gain and motor lag,
     D the delays on the measured states (position and velocity: `outer_delay_s`, the outer hold
-    and the position source's latency and hold; attitude and rates: `inner_delay_s`), exact."""
+    and the position source's latency and hold; attitude and rates: `inner_delay_s`), exact; by the
+    hover model's closed form (`_hover_terms`), else by a batched solve."""
     s = 1j * np.asarray(w, dtype=float)
-    G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
     E = p.act / (p.tau * s[:, None] + 1.0)  # (N, 4)
+    terms = _hover_terms(p.A, p.B, K)
+    if terms is not None:  # the closed form: the delays scale the position and the attitude terms
+        coefficients, S, _ = terms
+        c = coefficients(s)  # (14, N)
+        if delay:
+            c[:12] *= _delay(s, ctx.outer_delay_s, True)
+            c[12:] *= _delay(s, ctx.inner_delay_s, True)
+        G = (c.T @ S).reshape(-1, 4, 4)
+        G *= E[:, None, :]
+        return G
+    G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
     Kd = np.broadcast_to(K, (len(s), 4, 12)).astype(complex)
     if delay:
         Kd = Kd.copy()
@@ -512,33 +549,203 @@ def _mu_upper(M: np.ndarray) -> np.ndarray:
     """An upper bound of the structured singular value μ(M) for diagonal complex scalar
     uncertainty, per frequency (M (N, n, n)): min over positive diagonal D of σ̄(D·M·D⁻¹), D from
     the Perron vector of |M| (Safonov's scaling), then refined by Nelder–Mead at the worst few
-    frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D)."""
-    from scipy.optimize import minimize
+    frequencies; every value is a valid bound (μ ≤ σ̄(D·M·D⁻¹) for any D). Where M is diagonal the
+    bound is μ itself, max |M_ii|, with no scaling to search.
 
-    A = np.abs(M)
-    n = M.shape[-1]
-    # Perron vectors of |M| and of |M|ᵀ: D = sqrt(y/x) balances |M|
-    x = np.ones(A.shape[:2])
-    y = np.ones(A.shape[:2])
-    At = np.swapaxes(A, 1, 2) + 1e-12
-    A1 = A + 1e-12
-    for _ in range(30):  # power iterations: the Perron vectors of |M| and |M|ᵀ (any D gives a bound)
-        x = np.einsum("kij,kj->ki", A1, x)
-        x /= x.max(axis=1, keepdims=True)
-        y = np.einsum("kij,kj->ki", At, y)
-        y /= y.max(axis=1, keepdims=True)
-    x, y = x + 1e-300, y + 1e-300
-    d = np.sqrt(y / x)
-    Ms = d[:, :, None] * M / d[:, None, :]
-    ub = np.linalg.norm(Ms, 2, axis=(1, 2))
+    The Perron vectors are those of 30 power iterations from ones, x ∝ A³⁰·1 and
+    y ∝ (Aᵀ)³⁰·1 = (A³⁰)ᵀ·1 for A = |M| + ε, the power formed by four squarings and three
+    products of A scaled by its largest entry (so no power overflows): 7 batched products
+    instead of 60 matrix-vector ones, in nonnegative arithmetic (no cancellation), so the same D
+    to a few ulps (D is free of a scalar per frequency). σ̄ is √λ_max(Mₛᴴ·Mₛ) (`_lambda_max`:
+    the batched SVD's value to a few ulps, 4-8× faster than np.linalg.eigvalsh on the nearly
+    diagonal S of the hover loops)."""
+    N, n = M.shape[0], M.shape[-1]
+    ub = np.empty(N)
+    diagonal = _diagonal(M)  # there (the PD's and SE(3)'s decoupled channels) μ = σ̄ = max |M_ii| for every D
+    ub[diagonal] = np.abs(np.diagonal(M[diagonal], axis1=1, axis2=2)).max(axis=1, initial=0.0)
+    rest = np.nonzero(~diagonal)[0]
+    Mr = M if len(rest) == N else M[rest]
+    # (few large temporaries, reused: a fresh page costs more than the arithmetic on it)
+    A1 = np.abs(Mr)
+    A1 += 1e-12
+    A1 /= _max_entry(A1)[:, None, None]  # entries in (0, 1]: A³⁰ ≤ n²⁹
+    A2 = A1 @ A1
+    A4 = A2 @ A2
+    A8 = A4 @ A4
+    A6 = np.matmul(A4, A2, out=A1)
+    A14 = np.matmul(A8, A6, out=A2)
+    A16 = np.matmul(A8, A8, out=A4)
+    P = np.matmul(A16, A14, out=A8)  # A³⁰ = A¹⁶·(A⁸·(A⁴·A²))
+    x, y = P[:, :, 0], P[:, 0, :]  # its row and column sums (explicit: a reduction over a short axis is slow)
+    for j in range(1, n):
+        x, y = x + P[:, :, j], y + P[:, j, :]
+    d = np.sqrt((y + 1e-300) / (x + 1e-300))
+    del A2, A4, A8, A6, A14, A16, P, x, y  # their memory for what follows
+    Ms = Mr * np.divide(d[:, :, None], d[:, None, :], out=A1)
+    del A1
+    ub[rest] = np.sqrt(np.maximum(_lambda_max(np.matmul(np.swapaxes(np.conj(Ms), 1, 2), Ms)), 0.0))
+    del Ms
     for k in np.argsort(-ub)[:2]:
-        def f(ld, k=k):
-            dd = np.exp(np.r_[0.0, ld])
-            return float(np.linalg.norm(dd[:, None] * M[k] / dd[None, :], 2))
-        r = minimize(f, np.log(d[k][1:] / d[k][0]), method="Nelder-Mead",
-                     options={"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n})
-        ub[k] = min(ub[k], float(r.fun))
+        if diagonal[k]:  # no scaling lowers it
+            continue
+        dk = d[np.searchsorted(rest, k)]
+
+        def f(ld, k=k):  # σ̄: the largest singular value, as np.linalg.norm(·, 2) gives it, without its wrapper
+            dd = np.exp(np.concatenate(([0.0], ld)))
+            return float(np.linalg.svd(dd[:, None] * M[k] / dd[None, :], compute_uv=False)[0])
+        ub[k] = min(ub[k], _nelder_mead(f, np.log(dk[1:] / dk[0]), xatol=1e-4, fatol=1e-8, maxiter=60 * n))
     return ub
+
+
+def _nelder_mead(f: Callable[[np.ndarray], float], x0: np.ndarray, *, xatol: float, fatol: float,
+                 maxiter: int) -> float:
+    """min f of `scipy.optimize.minimize(f, x0, method="Nelder-Mead", options={"xatol": xatol,
+    "fatol": fatol, "maxiter": maxiter}).fun`, step for step (scipy's `_minimize_neldermead`
+    without bounds, adaptive steps or a callback: the same simplex, the same comparisons, the same
+    value), without its per-call validation and wrappers (most of its time on a 3-dimensional f)."""
+    x0 = np.asarray(x0, dtype=float).ravel()
+    N = len(x0)
+    rho, chi, psi, sigma = 1, 2, 0.5, 0.5
+    sim = np.empty((N + 1, N))
+    sim[0] = x0
+    for k in range(N):
+        y = np.array(x0, copy=True)
+        y[k] = (1 + 0.05) * y[k] if y[k] != 0 else 0.00025
+        sim[k + 1] = y
+    fsim = np.full((N + 1,), np.inf)
+    for k in range(N + 1):
+        fsim[k] = f(sim[k].copy())
+    for _ in range(2):  # scipy sorts twice
+        ind = np.argsort(fsim)
+        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+    iterations = 1
+    while iterations < maxiter:
+        if np.max(np.abs(sim[1:] - sim[0])) <= xatol and np.max(np.abs(fsim[0] - fsim[1:])) <= fatol:
+            break
+        xbar = np.add.reduce(sim[:-1], 0) / N
+        xr = (1 + rho) * xbar - rho * sim[-1]
+        fxr = f(xr)
+        if fxr < fsim[0]:
+            xe = (1 + rho * chi) * xbar - rho * chi * sim[-1]
+            fxe = f(xe)
+            sim[-1], fsim[-1] = (xe, fxe) if fxe < fxr else (xr, fxr)
+        elif fxr < fsim[-2]:
+            sim[-1], fsim[-1] = xr, fxr
+        else:
+            shrink = False
+            if fxr < fsim[-1]:  # outside contraction
+                xc = (1 + psi * rho) * xbar - psi * rho * sim[-1]
+                fxc = f(xc)
+                if fxc <= fxr:
+                    sim[-1], fsim[-1] = xc, fxc
+                else:
+                    shrink = True
+            else:  # inside contraction
+                xcc = (1 - psi) * xbar + psi * sim[-1]
+                fxcc = f(xcc)
+                if fxcc < fsim[-1]:
+                    sim[-1], fsim[-1] = xcc, fxcc
+                else:
+                    shrink = True
+            if shrink:
+                for j in range(1, N + 1):
+                    sim[j] = sim[0] + sigma * (sim[j] - sim[0])
+                    fsim[j] = f(sim[j].copy())
+        iterations += 1
+        ind = np.argsort(fsim)
+        sim, fsim = np.take(sim, ind, 0), np.take(fsim, ind, 0)
+    return float(np.min(fsim))
+
+
+_JACOBI_TOL = 2.0 ** -54  # off-diagonal Frobenius norm / largest diagonal entry below which λ_max is that entry
+
+
+def _lambda_max(G: np.ndarray, max_sweeps: int = 10) -> np.ndarray:
+    """The largest eigenvalue of each Hermitian matrix of G (N, n, n), by cyclic Jacobi rotations
+    (complex: a phase, then a real rotation), vectorised over the matrices, the entries held as
+    separate vectors (the diagonal and the upper triangle). A matrix is done when the Frobenius
+    norm of its off-diagonal part is at most 2⁻⁵⁴ of its largest diagonal entry: λ_max is then that
+    entry to within half an ulp (Weyl's inequality), and the rotations, each orthogonal, keep the
+    eigenvalues to a few ulps: np.linalg.eigvalsh's λ_max to a few ulps. A (nearly) diagonal
+    matrix, as the hover loops' sensitivity is (decoupled channels; the LQR's cross terms at
+    round-off), takes no or one sweep; any matrix not done after max_sweeps goes to
+    np.linalg.eigvalsh."""
+    N, n = G.shape[0], G.shape[-1]
+    pairs = [(p, q) for p in range(n - 1) for q in range(p + 1, n)]
+    dg = [G[:, i, i].real.copy() for i in range(n)]
+    off = {pq: G[:, pq[0], pq[1]].copy() for pq in pairs}
+    out = np.empty(N)
+    idx = np.arange(N)
+    for sweep in range(max_sweeps + 1):
+        dmax = dg[0]
+        for v in dg[1:]:
+            dmax = np.maximum(dmax, v)
+        e2 = np.zeros(len(idx))
+        for v in off.values():
+            e2 = e2 + (v.real * v.real + v.imag * v.imag)
+        done = 2.0 * e2 <= (_JACOBI_TOL * dmax) ** 2
+        out[idx[done]] = dmax[done]
+        if done.all():
+            return out
+        keep = ~done
+        if sweep == max_sweeps:
+            out[idx[keep]] = np.linalg.eigvalsh(G[idx[keep]])[:, -1]
+            return out
+        idx = idx[keep]
+        dg = [v[keep] for v in dg]
+        off = {k: v[keep] for k, v in off.items()}
+        for p, q in pairs:  # zero G_pq: G ← Jᴴ·G·J, J = diag(1, e^{−iφ})·[[c, s], [−s, c]] on (p, q)
+            g = off[(p, q)]
+            r = np.abs(g)
+            nz = r > 0.0
+            rs = np.where(nz, r, 1.0)
+            e = g / rs  # e^{iφ}
+            a, b = dg[p], dg[q]
+            zeta = (b - a) / (2.0 * rs)
+            t = np.where(nz, np.copysign(1.0, zeta) / (np.abs(zeta) + np.sqrt(1.0 + zeta * zeta)), 0.0)
+            c = 1.0 / np.sqrt(1.0 + t * t)
+            s = t * c
+            dg[p], dg[q] = a - t * r, b + t * r
+            off[(p, q)] = np.zeros_like(g)
+            se, ce = s * e, c * e
+            for k in range(n):  # rows p and q: G_pk ← c·G_pk − s·e^{iφ}·G_qk, G_qk ← s·G_pk + c·e^{iφ}·G_qk
+                if k in (p, q):
+                    continue
+                x = off[(p, k)] if p < k else np.conj(off[(k, p)])
+                y = off[(q, k)] if q < k else np.conj(off[(k, q)])
+                xn, yn = c * x - se * y, s * x + ce * y
+                if p < k:
+                    off[(p, k)] = xn
+                else:
+                    off[(k, p)] = np.conj(xn)
+                if q < k:
+                    off[(q, k)] = yn
+                else:
+                    off[(k, q)] = np.conj(yn)
+    return out
+
+
+def _diagonal(M: np.ndarray) -> np.ndarray:
+    """(N,) bool: which matrices of M (N, n, n) are diagonal (every off-diagonal entry zero)."""
+    n = M.shape[-1]
+    out = np.ones(M.shape[0], dtype=bool)
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                out &= M[:, i, j] == 0.0
+    return out
+
+
+def _max_entry(X: np.ndarray) -> np.ndarray:
+    """The largest entry of each matrix of X (N, n, n) (explicit maxima: faster than a reduction
+    over the two short axes)."""
+    rows = X[:, 0, :]
+    for i in range(1, X.shape[1]):
+        rows = np.maximum(rows, X[:, i, :])
+    m = rows[:, 0]
+    for j in range(1, X.shape[2]):
+        m = np.maximum(m, rows[:, j])
+    return m
 
 
 def simultaneous_disk_margin(Lw: np.ndarray, w: np.ndarray) -> dict:
@@ -553,8 +760,14 @@ def simultaneous_disk_margin(Lw: np.ndarray, w: np.ndarray) -> dict:
 
     Returns {"disk_margin", "disk_gm_db", "disk_pm_deg", "disk_w_rps", "per_input": [α_i...]}."""
     n = Lw.shape[-1]
-    S = np.linalg.inv(np.eye(n) + Lw)
-    T = S - 0.5 * np.eye(n)
+    diagonal = _diagonal(Lw)  # decoupled channels: S = diag(1/(1 + L_ii))
+    T = np.zeros_like(Lw, dtype=complex)
+    if not diagonal.all():
+        rest = ~diagonal
+        T[rest] = np.linalg.inv(np.eye(n) + Lw[rest])  # S
+    for i in range(n):
+        T[diagonal, i, i] = 1.0 / (1.0 + Lw[diagonal, i, i])
+        T[:, i, i] -= 0.5  # S − I/2, in place
     diag = np.abs(np.diagonal(T, axis1=1, axis2=2))  # (N, n)
     with np.errstate(divide="ignore"):
         per = [float(np.min(1.0 / diag[:, i])) for i in range(n)]
@@ -601,7 +814,8 @@ class _Parts:
     B_ref: np.ndarray
     K: np.ndarray | None
     delays: dict  # name -> the hold and latency delay on the loop's path [s]
-    grid_values: Callable | None = None  # w -> {name: L(jw)} (shared work), or None
+    grid_values: Callable | None = None  # (w, delay) -> {name: L(jw)} (shared work), or None
+    own_grids: bool = False  # each loop's margins on its own grid (else all on the longest)
     scalars: dict | None = None  # name -> f(ω [rad/s], delay) = L(jω), fast, for the root finder
     pair: _Pair | None = None  # the plant's small-signal numbers (the sampled closed loop, the MIMO loop)
     ctx: _Ctx | None = None  # the rates, delays and timing (with the law's outer rate)
@@ -656,6 +870,55 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
         "pitch": lambda s, delay=True: attitude(1, s, delay),
         "yaw": lambda s, delay=True: attitude(2, s, delay),
     }
+    def grid_values(w, delay=True):  # the loops above on one grid, their common factors formed once
+        s = 1j * np.asarray(w, dtype=float)
+        d_in, d_out = _delay(s, di, delay), _delay(s, do, delay)
+        e = [act(c, s) for c in range(4)]
+        ia = [p.i_ratio[ax] * e[ax + 1] for ax in range(3)]  # a·E of each attitude axis
+        pd_ = [kr[ax] * s + ka[ax] for ax in range(3)]
+        s2 = s**2
+        att = {name: ia[ax] * pd_[ax] * d_in / s2 for ax, name in enumerate(("roll", "pitch", "yaw"))}
+
+        def pos(axis, a_):
+            t_att = ia[a_] * ka[a_] * d_out / (s2 + ia[a_] * d_in * pd_[a_])
+            return p.g_ratio * (kd[axis] * s + kp[axis]) * t_att / (s * (s + p.drag[axis]))
+
+        z = p.m_ratio * e[0] * (kd[2] * s + kp[2]) * d_out / (s * (s + p.drag[2]))
+        return {"x": pos(0, 1), "y": pos(1, 0), "z": z, **att}
+
+    # the same loops at one frequency ω, in Python complex arithmetic (the root finder's: ~10×
+    # faster than a one-element array)
+    f_act, f_tau, f_ir, f_drag = ([float(v) for v in a] for a in (p.act, p.tau, p.i_ratio, p.drag))
+    f_kp, f_kd, f_ka, f_kr = ([float(v) for v in a] for a in (kp, kd, ka, kr))
+    f_m, f_g = float(p.m_ratio), float(p.g_ratio)
+
+    def dl(x: complex, tau: float, on: bool) -> complex:
+        return cmath.exp(-x * tau) if on and tau > 0.0 else 1.0
+
+    def attitude_at(axis: int, w: float, delay: bool) -> complex:
+        x = 1j * w
+        return (f_ir[axis] * (f_act[axis + 1] / (f_tau[axis + 1] * x + 1.0)) * (f_kr[axis] * x + f_ka[axis])
+                * dl(x, di, delay) / x**2)
+
+    def position_at(axis: int, att: int, w: float, delay: bool) -> complex:
+        x = 1j * w
+        a = f_ir[att] * (f_act[att + 1] / (f_tau[att + 1] * x + 1.0))
+        t_att = a * f_ka[att] * dl(x, do, delay) / (x**2 + a * dl(x, di, delay) * (f_kr[att] * x + f_ka[att]))
+        return f_g * (f_kd[axis] * x + f_kp[axis]) * t_att / (x * (x + f_drag[axis]))
+
+    def z_at(w: float, delay: bool = True) -> complex:
+        x = 1j * w
+        return (f_m * (f_act[0] / (f_tau[0] * x + 1.0)) * (f_kd[2] * x + f_kp[2]) * dl(x, do, delay)
+                / (x * (x + f_drag[2])))
+
+    scalars = {
+        "x": lambda w, delay=True: position_at(0, 1, w, delay),
+        "y": lambda w, delay=True: position_at(1, 0, w, delay),
+        "z": z_at,
+        "roll": lambda w, delay=True: attitude_at(0, w, delay),
+        "pitch": lambda w, delay=True: attitude_at(1, w, delay),
+        "yaw": lambda w, delay=True: attitude_at(2, w, delay),
+    }
     desc = {
         "x": "x position through pitch, broken at θ_des (attitude loop closed)",
         "y": "y position through roll, broken at φ_des (attitude loop closed)",
@@ -668,19 +931,21 @@ def _pd_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
     A_cl, B_ref = _closed_loop(p, K)
     delays = {k: do if k in ("x", "y", "z") else di for k in loops}
     return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=None, delays=delays,
-                  pair=p, ctx=ctx)
+                  scalars=scalars, grid_values=grid_values, own_grids=True, pair=p, ctx=ctx)
 
 
 # ---------------------------------------------------------------------------------------------
 # LQR
 # ---------------------------------------------------------------------------------------------
 
-def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
-    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4), the same for one complex s -> (4, 4)). For the hover
-    model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
-    ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
-    (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
-    sum of 14 fixed 4×4 matrices (~20× a batched solve); any other A by a batched solve."""
+def _hover_terms(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[Callable[[np.ndarray], np.ndarray],
+                                                                         np.ndarray, np.ndarray] | None:
+    """K·(sI − A)⁻¹·B of the hover model in closed form (`_loop_gain_fn`), as (coefficients, S, λ):
+    s (N,) -> coefficients(s) (14, N) and S (14, 16), K·(sI − A)⁻¹·B = (coefficients(s).T @ S)
+    reshaped (N, 4, 4), λ (3,) the eigenvalues of A_vv (the drag's poles); None when A, B are not
+    of the hover model's form. The first 12 terms are the position and velocity feedback's (K_p,
+    K_v), the last 2 the attitude and rate feedback's (K_a, K_ω): a delay on either group of
+    measured states scales its coefficients."""
     Z = np.zeros((12, 12), dtype=bool)
     Z[0:3, 3:6] = Z[3:6, 3:9] = Z[6:9, 9:12] = True
     Avv = A[3:6, 3:6]
@@ -688,12 +953,7 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
              and np.allclose(Avv, Avv.T, rtol=0.0, atol=1e-12 * (1.0 + np.abs(Avv).max()))
              and not np.any(B[0:3]) and not np.any(B[6:9]))
     if not hover:
-        eye = np.eye(12)
-
-        def solve(s):
-            return K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
-
-        return solve, lambda x: solve(np.array([complex(x)]))[0]
+        return None
     lam, U = np.linalg.eigh(0.5 * (Avv + Avv.T))
     Bw = B[9:12]
     P1, P2 = K[:, 0:3] @ U, K[:, 3:6] @ U
@@ -701,38 +961,98 @@ def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
     # G0(s) = Σ_k [P1_k Q1_k/s³ + P2_k Q1_k/s² + P1_k Q2_k/s + P2_k Q2_k]/(s − λ_k) + R1/s² + R2/s
     terms = [np.outer(P[:, k], Q[k]) for k in range(3) for P, Q in ((P1, Q1), (P2, Q1), (P1, Q2), (P2, Q2))]
     S = np.array([*terms, K[:, 6:9] @ Bw, K[:, 9:12] @ Bw]).reshape(14, 16)
+
+    def coefficients(s: np.ndarray) -> np.ndarray:  # (14, N): each term's weights contiguous
+        pw = (s**-3, s**-2, s**-1)
+        out = np.empty((14, len(s)), dtype=complex)
+        for k in range(3):  # [s⁻³, s⁻², s⁻¹, 1]·d_k, d_k = 1/(s − λ_k)
+            dk = 1.0 / (s - lam[k])
+            for j in range(3):
+                np.multiply(pw[j], dk, out=out[4 * k + j])
+            out[4 * k + 3] = dk
+        out[12], out[13] = pw[1], pw[2]
+        return out
+
+    return coefficients, S, lam
+
+
+def _loop_gain_fn(A: np.ndarray, B: np.ndarray, K: np.ndarray):
+    """(s (N,) -> K·(sI − A)⁻¹·B (N, 4, 4) (with out: written into out (16, N), its entries row by
+    row), the same for one complex s -> its 16 entries, row by row (a list of complex)). For the hover
+    model's chains of integrators (ṗ = v, v̇ = A_vv·v + A_va·(φ, θ, ψ) + B_v·u, (φ̇, θ̇, ψ̇) = ω,
+    ω̇ = B_ω·u; A_vv symmetric: the drag) in closed form, with A_vv = U·diag(λ)·Uᵀ:
+    (K_p/s + K_v)·U·diag(1/(s − λ))·Uᵀ·(A_va·B_ω/s² + B_v) + K_a·B_ω/s² + K_ω·B_ω/s, i.e. a weighted
+    sum of 14 fixed 4×4 matrices (~20× a batched solve; `_hover_terms`); any other A by a batched
+    solve."""
+    terms = _hover_terms(A, B, K)
+    if terms is None:
+        eye = np.eye(12)
+
+        def solve(s, out=None):
+            G = K @ np.linalg.solve(s[:, None, None] * eye - A, np.broadcast_to(B, (len(s), 12, 4)))
+            if out is None:
+                return G
+            out[...] = G.reshape(-1, 16).T
+            return out
+
+        return solve, lambda x: solve(np.array([complex(x)]))[0].reshape(16).tolist()
+    coefficients, S, lam = terms
     lam_l = [float(v) for v in lam]
+    Sc = S.astype(complex)  # what a complex product would convert S to at every call
 
-    def coefficients(s):  # (N, 14)
-        s = s[:, None]
-        d = 1.0 / (s - lam[None, :])  # (N, 3)
-        pw = np.concatenate([s**-3, s**-2, s**-1, np.ones_like(s)], axis=1)  # (N, 4)
-        return np.concatenate([(d[:, :, None] * pw[:, None, :]).reshape(-1, 12), s**-2, s**-1], axis=1)
-
-    def G0(s):
-        return (coefficients(s) @ S).reshape(-1, 4, 4)
+    def G0(s, out=None):  # out: a (16, N) array to hold the entries, row-major, each contiguous
+        if out is None:
+            return (coefficients(s).T @ S).reshape(-1, 4, 4)
+        np.matmul(coefficients(s).T, S, out=out.T)
+        return out
 
     def G0_scalar(x):
         i1 = 1.0 / x
         i2 = i1 * i1
         pw = (i2 * i1, i2, i1, 1.0)
         c = [pw[j] / (x - lk) for lk in lam_l for j in range(4)]
-        return (np.array([*c, i2, i1]) @ S).reshape(4, 4)
+        return (np.array([*c, i2, i1]) @ Sc).tolist()
 
     return G0, G0_scalar
 
 
+def _schur_at(i: int) -> Callable[[list, list], complex]:
+    """`_schur(G, i)` for one frequency, G_rc = g[4r + c]·e[c] (g: 16 complex numbers row by row, e:
+    the 4 channels' factors): the same operations in the same order, without the nested lists (the
+    root finder's)."""
+    o0, o1, o2 = (j for j in range(4) if j != i)
+
+    def schur(g: list, e: list) -> complex:
+        ei, e0, e1, e2 = e[i], e[o0], e[o1], e[o2]
+        r0, r1, r2, ri = 4 * o0, 4 * o1, 4 * o2, 4 * i
+        a, b, c = g[r0 + o0] * e0 + 1.0, g[r0 + o1] * e1, g[r0 + o2] * e2
+        d, e_, f = g[r1 + o0] * e0, g[r1 + o1] * e1 + 1.0, g[r1 + o2] * e2
+        g_, h, k = g[r2 + o0] * e0, g[r2 + o1] * e1, g[r2 + o2] * e2 + 1.0
+        y0, y1, y2 = g[r0 + i] * ei, g[r1 + i] * ei, g[r2 + i] * ei
+        c0, c1, c2 = e_ * k - f * h, f * g_ - d * k, d * h - e_ * g_
+        det = a * c0 + b * c1 + c * c2
+        u, v, t = f * y2 - y1 * k, y1 * h - e_ * y2, d * y2 - y1 * g_
+        x0 = (y0 * c0 + b * u + c * v) / det
+        x1 = (y0 * c1 - a * u + c * t) / det
+        x2 = (y0 * c2 - (a * v + b * t)) / det
+        return g[ri + i] * ei - (g[ri + o0] * e0 * x0 + g[ri + o1] * e1 * x1 + g[ri + o2] * e2 * x2)
+
+    return schur
+
+
 def _schur(G, i: int):
     """G_ii − G_io·(I + G_oo)⁻¹·G_oi of a 4×4 nested list G[r][c] of complex numbers or of equal
-    arrays (elementwise; Cramer's rule on the 3×3 block)."""
+    arrays (elementwise; Cramer's rule on the 3×3 block, each cofactor difference formed once: the
+    written-out rule's values, as a − b = −(b − a) and a·(−b) = −(a·b) exactly)."""
     o = [j for j in range(4) if j != i]
-    (a, b, c), (d, e, f), (g, h, k) = ([G[r][q] + (1.0 if r == q else 0.0) for q in o] for r in o)
+    (a, b, c), (d, e, f), (g, h, k) = ([G[r][q] + 1.0 if r == q else G[r][q] for q in o] for r in o)
     y0, y1, y2 = (G[r][i] for r in o)
     c0, c1, c2 = e * k - f * h, f * g - d * k, d * h - e * g
     det = a * c0 + b * c1 + c * c2
-    x0 = (y0 * c0 + b * (f * y2 - y1 * k) + c * (y1 * h - e * y2)) / det
-    x1 = (a * (y1 * k - f * y2) + y0 * (f * g - d * k) + c * (d * y2 - y1 * g)) / det
-    x2 = (a * (e * y2 - y1 * h) + b * (y1 * g - d * y2) + y0 * (d * h - e * g)) / det
+    u, v, t = f * y2 - y1 * k, y1 * h - e * y2, d * y2 - y1 * g  # each cofactor difference once (±)
+    x0 = (y0 * c0 + b * u + c * v) / det
+    x1 = (y0 * c1 - a * u + c * t) / det
+    x2 = (y0 * c2 - (a * v + b * t)) / det
     return G[i][i] - (G[i][o[0]] * x0 + G[i][o[1]] * x1 + G[i][o[2]] * x2)
 
 
@@ -743,32 +1063,35 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
     act, tau, td = [float(v) for v in p.act], [float(v) for v in p.tau], ctx.inner_delay_s
     last: dict[str, np.ndarray] = {}  # the grid's K(sI − A)⁻¹B, shared by the margins with and without delays
 
-    def G_of(s, delay):
-        """G(s) (N, 4, 4) = K (sI − A)⁻¹ B E(s), s (N,)."""
+    def entries(s, delay):
+        """The 16 entries G_rc(s) (N,) of G(s) = K (sI − A)⁻¹ B E(s), s (N,), as rows[r][c]
+        (contiguous vectors: faster arithmetic than strided ones)."""
         s = np.asarray(s, dtype=complex).reshape(-1)
         E = p.act / (p.tau * s[:, None] + 1.0) * np.asarray(_delay(s, td, delay)).reshape(-1, 1)
         if s.size < 16:
-            return G0(s) * E[:, None, :]
+            G = G0(s) * E[:, None, :]
+            return [[G[:, r, c] for c in range(4)] for r in range(4)]
         if last.get("s") is None or last["s"].shape != s.shape or not np.array_equal(last["s"], s):
-            last["s"], last["G0"] = s, G0(s)
-        return last["G0"] * E[:, None, :]
-
-    def channel(G, i):
-        return _schur([[G[:, r, c] for c in range(4)] for r in range(4)], i)
+            last["s"] = s
+            last["G0t"] = G0(s, np.empty((16, s.size), dtype=complex))  # (16, N)
+        G0t = last["G0t"]
+        Et = [np.ascontiguousarray(E[:, c]) for c in range(4)]
+        return [[G0t[4 * r + c] * Et[c] for c in range(4)] for r in range(4)]
 
     def make(i):
         def L(s, delay=True):
             s = np.asarray(s)
-            return channel(G_of(s, delay), i).reshape(s.shape)
+            return _schur(entries(s, delay), i).reshape(s.shape)
         return L
 
     def make_scalar(i):
+        schur = _schur_at(i)
+
         def f(w: float, delay: bool = True) -> complex:
             x = 1j * w
             dl = cmath.exp(-x * td) if delay and td > 0.0 else 1.0
             e = [act[c] * dl / (tau[c] * x + 1.0) for c in range(4)]
-            G = (G0_scalar(x) * np.array(e)).tolist()
-            return _schur(G, i)
+            return schur(G0_scalar(x), e)
         return f
 
     loops = {name: make(i) for i, name in enumerate(LQR_LOOPS)}
@@ -776,8 +1099,8 @@ def _state_feedback_parts(law: StateFeedback, model: Vehicle, plant: Vehicle, ct
     desc = {name: f"{name} input, loop at a time (the other channels closed)" for name in LQR_LOOPS}
 
     def grid_values(w, delay=True):
-        G = G_of(1j * np.asarray(w, dtype=float), delay)
-        return {name: channel(G, i) for i, name in enumerate(LQR_LOOPS)}
+        rows = entries(1j * np.asarray(w, dtype=float), delay)
+        return {name: _schur(rows, i) for i, name in enumerate(LQR_LOOPS)}
 
     A_cl, B_ref = _closed_loop(p, K)
     return _Parts(loops=loops, descriptions=desc, K_law=K, A_cl=A_cl, B_ref=B_ref, K=K.copy(),
@@ -1061,19 +1384,26 @@ def _parts_of(scenario, plant: Vehicle | None, drag: bool) -> tuple[_Parts, _Ctx
 
 
 def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
-    """name -> (margins with delay, margins without) on a shared grid."""
+    """{True: name -> margins with the delays, False: without}: each loop on its own grid
+    (`_Parts.own_grids`) or all on the longest, a grid's values by `_Parts.grid_values` when given."""
     out = {}
     for delay, on in ((True, with_delay), (False, no_delay)):
         if not on:
             continue
         fns = {k: functools.partial(f, delay=delay) for k, f in parts.loops.items()}
         at = {k: functools.partial(g, delay=delay) for k, g in (parts.scalars or {}).items()}
-        if parts.grid_values is not None:
-            w = max((frequency_grid(f, at=at.get(k)) for k, f in fns.items()), key=len)
-            vals = parts.grid_values(w, delay)
-            out[delay] = {k: margins(f, w, Lw=vals[k], at=at.get(k)) for k, f in fns.items()}
-        else:
-            out[delay] = {k: margins(f) for k, f in fns.items()}
+        tops = {k: _grid_top(f, at.get(k)) for k, f in fns.items()}  # the loops' grids differ by their tops only
+        if parts.grid_values is None:
+            out[delay] = {k: margins(f, frequency_grid(top=tops[k]), at=at.get(k)) for k, f in fns.items()}
+            continue
+        if not parts.own_grids:  # all on the longest
+            tops = dict.fromkeys(tops, max(tops.values()))
+        vals: dict = {}
+        for top in set(tops.values()):
+            w = frequency_grid(top=top)
+            got = parts.grid_values(w, delay)
+            vals.update({k: (w, got[k]) for k in fns if tops[k] == top})
+        out[delay] = {k: margins(f, vals[k][0], Lw=vals[k][1], at=at.get(k)) for k, f in fns.items()}
     return out
 
 
@@ -1147,6 +1477,83 @@ def analyze(scenario, *, drag: bool = True) -> Analysis:
                     stable=stable, max_abs_pole_z=disc["max_abs_pole_z"], pole_re_per_s=disc["re_per_s"],
                     worst_loop=worst, simultaneous=sim, sampled={k: v for k, v in disc.items() if k != "poles_z"},
                     poles_z=disc["poles_z"], _fns=dict(parts.loops))
+
+
+@dataclass(frozen=True)
+class MarginSummary:
+    """The stability numbers of a scenario's loops that a tuner's constraints read, as
+    `loop_margins` returns them: each the same number as `analyze` gives.
+
+    Attributes
+    ----------
+    controller : str
+        The controller's registry name.
+    loops : dict
+        Loop name → {"disk_margin", "dm_s", "delay_s", "pm_deg", "gm_db"}: the loop's disk margin α,
+        delay margin [s], hold and latency delay [s], phase margin [deg] and gain margin [dB], with
+        all delays (`LoopMargins`).
+    stable : bool
+        The sampled closed loop's poles inside the unit circle (`Analysis.stable`).
+    max_abs_pole_z : float
+        Its largest |z| per inner period.
+    pole_re_per_s : float
+        ln|z|/T [1/s] of that pole.
+    """
+
+    controller: str
+    loops: dict[str, dict[str, float]]
+    stable: bool
+    max_abs_pole_z: float
+    pole_re_per_s: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready (non-finite numbers as None)."""
+        return _json({"controller": self.controller, "loops": self.loops, "stable": bool(self.stable),
+                      "max_abs_pole_z": self.max_abs_pole_z, "pole_re_per_s": self.pole_re_per_s})
+
+
+def loop_margins(scenario: Scenario, *, drag: bool = True) -> MarginSummary:
+    """Each loop's disk, delay, phase and gain margin (with all delays) and the sampled closed
+    loop's stability of `scenario`: the numbers of `analyze` that a tuner's margin constraints read
+    (`quadsim.studies.tune.check_constraints`), without the rest (the delay-free margins, the
+    closed-loop poles, the simultaneous disk margin): a few times faster.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The flight to analyse (`analyze` reads the same of it: `depends_on`).
+    drag : bool, default True
+        Include the plant's linear drag.
+
+    Returns
+    -------
+    MarginSummary
+        Per loop disk_margin, dm_s [s], delay_s [s], pm_deg, gm_db; stable, max_abs_pole_z,
+        pole_re_per_s.
+
+    Raises
+    ------
+    ValueError
+        For a controller without a linear analysis.
+
+    Examples
+    --------
+    >>> from quadsim.analysis import analyze, loop_margins
+    >>> from quadsim.simulation.simulate import Scenario
+    >>> m = loop_margins(Scenario())
+    >>> m.stable, list(m.loops), round(m.loops["roll"]["disk_margin"], 3), round(1e3 * m.loops["roll"]["dm_s"], 2)
+    (True, ['x', 'y', 'z', 'roll', 'pitch', 'yaw'], 1.552, 17.01)
+    >>> m.loops["z"]["pm_deg"] == analyze(Scenario()).loops["z"].pm_deg
+    True
+    """
+    parts, _, name = _parts_of(scenario, None, drag)
+    m = _loop_margins(parts, with_delay=True, no_delay=False)[True]
+    assert parts.pair is not None and parts.ctx is not None  # every law's parts carry them
+    disc = sampled_closed_loop(parts.pair, parts.K_law, parts.ctx)
+    loops = {k: {"disk_margin": m[k]["disk_margin"], "dm_s": m[k]["dm_s"], "delay_s": parts.delays[k],
+                 "pm_deg": m[k]["pm_deg"], "gm_db": m[k]["gm_db"]} for k in parts.loops}
+    return MarginSummary(controller=name, loops=loops, stable=bool(disc["stable"]),
+                         max_abs_pole_z=float(disc["max_abs_pole_z"]), pole_re_per_s=float(disc["re_per_s"]))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -210,3 +210,149 @@ def test_stable_agrees_with_the_nonlinear_flights():
     assert len(cases) - len(verdicts) == 2
     assert all(s == f for s, f, _ in verdicts), verdicts
     assert {s for s, _, _ in verdicts} == {True, False}
+
+
+def test_mimo_loop_closed_form_is_the_batched_solve():
+    """The loop broken at the four plant inputs by the hover model's closed form equals
+    K·D(s)·(sI − A)⁻¹·B·E(s) by a batched solve (PD, LQR with drag at a yaw, SE(3) with a motor
+    lag and latencies), with and without the delays."""
+    cases = [q.Scenario(), q.Scenario(gains=q.LQRGains.preset("tuned"), trajectory=q.Hover(yaw_rad=0.7)),
+             q.Scenario(gains=q.SE3Gains(), vehicle=q.Vehicle(motor_lag_per_s=30.0),
+                        disturbance=q.Disturbance(latency_s=0.003, position_latency_s=0.02, position_rate_hz=50.0))]
+    w = an.frequency_grid()
+    s = 1j * w
+    for sc in cases:
+        parts, _, _ = an._parts_of(sc, None, True)
+        p, K, ctx = parts.pair, parts.K_law, parts.ctx
+        G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
+        E = p.act / (p.tau * s[:, None] + 1.0)
+        for delay in (True, False):
+            D = np.ones((len(s), 12), complex)
+            if delay:
+                D[:, :6] = np.exp(-s * ctx.outer_delay_s)[:, None]
+                D[:, 6:] = np.exp(-s * ctx.inner_delay_s)[:, None]
+            want = ((K[None] * D[:, None, :]) @ G) * E[:, None, :]
+            got = an.mimo_loop_at_input(p, K, ctx, w, delay=delay)
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+
+
+def test_scalar_loop_functions_are_the_vectorised_ones():
+    """The root finder's one-frequency loop functions (`_Parts.scalars`: Python complex arithmetic)
+    equal the vectorised loops, with and without the delays, for the PD and the LQR."""
+    w = np.logspace(-2, 4, 37)
+    for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
+               q.Scenario(gains=q.LQRGains.preset("tuned"), vehicle=q.Vehicle(motor_lag_per_s=30.0))):
+        parts, _, _ = an._parts_of(sc, None, True)
+        assert parts.scalars is not None and set(parts.scalars) == set(parts.loops)
+        for k, L in parts.loops.items():
+            for delay in (True, False):
+                want = L(1j * w, delay)
+                got = np.array([parts.scalars[k](x, delay) for x in w])
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=0.0)
+
+
+def test_nelder_mead_is_scipys_step_for_step():
+    """The μ bound's Nelder–Mead (`_nelder_mead`) returns exactly scipy.optimize.minimize's value,
+    on the D-scaling objective and on a bumpy one, from nonzero and zero starts, to convergence and
+    stopped by maxiter."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(3)
+    for trial in range(40):
+        n = 2 + trial % 3
+        M = rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n))
+
+        def sigma(ld, M=M):
+            dd = np.exp(np.concatenate(([0.0], ld)))
+            return float(np.linalg.svd(dd[:, None] * M / dd[None, :], compute_uv=False)[0])
+
+        def bumpy(z):
+            return float(np.sum((z - 1.0) ** 2) + np.sin(5.0 * z).sum())
+
+        x0 = rng.standard_normal(n - 1) * (trial % 4 != 0)
+        for f, opts in ((sigma, {"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n}),
+                        (bumpy, {"xatol": 1e-6, "fatol": 1e-10, "maxiter": 12})):
+            want = minimize(f, x0, method="Nelder-Mead", options=opts).fun
+            assert an._nelder_mead(f, x0, **opts) == want
+
+
+def test_grid_values_are_the_loop_functions():
+    """The loops on a grid with their common factors formed once (`_Parts.grid_values`) are the loop
+    functions' values, bit for bit (the same operations), with and without the delays."""
+    w = an.frequency_grid()
+    for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
+               q.Scenario(gains=q.SE3Gains()), q.Scenario(gains=q.LQRGains.preset("tuned"))):
+        parts, _, _ = an._parts_of(sc, None, True)
+        assert parts.grid_values is not None
+        for delay in (True, False):
+            got = parts.grid_values(w, delay)
+            for k, L in parts.loops.items():
+                assert np.array_equal(got[k], L(1j * w, delay)), k
+
+
+def test_lambda_max_is_eigvalsh_to_a_few_ulps():
+    """The μ bound's largest eigenvalue of Hermitian matrices (`_lambda_max`: Jacobi rotations until
+    the off-diagonal part is below half an ulp of the diagonal) agrees with np.linalg.eigvalsh to a
+    few ulps: dense, nearly diagonal with a degenerate pair (the LQR's roll and pitch), exactly
+    diagonal, zero; and the matrices still undone after max_sweeps are eigvalsh's."""
+    rng = np.random.default_rng(5)
+    X = rng.standard_normal((500, 4, 4)) + 1j * rng.standard_normal((500, 4, 4))
+    X *= np.exp(rng.uniform(-3.0, 3.0, (500, 1, 4)))
+    dense = np.conj(np.swapaxes(X, 1, 2)) @ X
+    diag = np.zeros((500, 4, 4), complex)
+    diag[:, range(4), range(4)] = rng.uniform(0.0, 1.0, (500, 4))
+    diag[:, 1, 1] = diag[:, 2, 2]
+    E = 1e-11 * (rng.standard_normal((500, 4, 4)) + 1j * rng.standard_normal((500, 4, 4)))
+    near = diag + E + np.conj(np.swapaxes(E, 1, 2))
+    for G in (dense, near, diag, np.zeros((3, 4, 4), complex), dense[:, :3, :3]):
+        want = np.linalg.eigvalsh(G)[:, -1]
+        np.testing.assert_allclose(an._lambda_max(G), want, rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(an._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1], rtol=1e-14)
+    assert np.array_equal(an._lambda_max(diag), diag[:, range(4), range(4)].real.max(axis=1))
+
+
+def test_mu_bound_of_a_diagonal_matrix_is_its_largest_entry():
+    """Where S − I/2 is diagonal (the PD's decoupled channels) μ is max |M_ii|, with no scaling to
+    search; a matrix off the diagonal by round-off gives the same bound to round-off."""
+    rng = np.random.default_rng(2)
+    M = np.zeros((50, 4, 4), complex)
+    M[:, range(4), range(4)] = rng.standard_normal((50, 4)) + 1j * rng.standard_normal((50, 4))
+    want = np.abs(np.diagonal(M, axis1=1, axis2=2)).max(axis=1)
+    assert np.array_equal(an._mu_upper(M), want)
+    near = M + 1e-18 * (rng.standard_normal((50, 4, 4)) + 1j * rng.standard_normal((50, 4, 4)))
+    np.testing.assert_allclose(an._mu_upper(near), want, rtol=1e-12)
+    mixed = np.concatenate([M[:25], near[25:]])
+    np.testing.assert_allclose(an._mu_upper(mixed), want, rtol=1e-12)
+
+
+def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
+    """K·(sI − A)⁻¹·B by the hover closed form, by the batched-solve fallback (an A outside the hover
+    form), on a grid, into a (16, N) array and at one frequency."""
+    parts, _, _ = an._parts_of(q.Scenario(gains=q.LQRGains.preset("tuned")), None, True)
+    A, B, K = parts.pair.A, parts.pair.B, parts.K_law
+    s = 1j * np.logspace(-1, 3, 50)
+    for A_ in (A, A + np.diag(np.full(12, -1e-3))):  # the second is not of the hover form
+        assert (an._hover_terms(A_, B, K) is None) == (A_ is not A)
+        want = K @ np.linalg.solve(s[:, None, None] * np.eye(12) - A_, np.broadcast_to(B, (len(s), 12, 4)))
+        G0, G0_scalar = an._loop_gain_fn(A_, B, K)
+        np.testing.assert_allclose(G0(s), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+        out = G0(s, np.empty((16, len(s)), complex))
+        np.testing.assert_allclose(out.T.reshape(-1, 4, 4), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_allclose(np.array(G0_scalar(s[7])).reshape(4, 4), want[7], rtol=1e-9,
+                                   atol=1e-12 * np.abs(want).max())
+
+
+def test_simultaneous_disk_margin_of_decoupled_channels():
+    """Where the loop at the plant input is diagonal (the PD's channels at hover) S = diag(1/(1 + L_ii))
+    without an inverse: the same margins as through the inverse (an off-diagonal at round-off)."""
+    parts, _, _ = an._parts_of(q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0)), None, True)
+    w = an.frequency_grid()
+    Lw = an.mimo_loop_at_input(parts.pair, parts.K_law, parts.ctx, w)
+    assert an._diagonal(Lw).all()
+    got = an.simultaneous_disk_margin(Lw, w)
+    coupled = Lw.copy()
+    coupled[::2, 0, 1] = 1e-200  # not diagonal at every other frequency: the inverse there
+    want = an.simultaneous_disk_margin(coupled, w)
+    assert got["disk_w_rps"] == want["disk_w_rps"]
+    assert got["disk_margin"] == pytest.approx(want["disk_margin"], rel=1e-12)
+    assert got["per_input"] == pytest.approx(want["per_input"], rel=1e-12)
