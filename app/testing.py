@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -37,22 +38,32 @@ def app_env() -> dict:
     return env
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT's default action (an ignored signal stays ignored across exec)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_app_process(exports: str | Path, *, timeout_s: float = 60.0, command: list[str] | None = None,
                       cwd: str | Path = REPO, env: dict | None = None,
                       log_path: str | Path | None = None) -> tuple[subprocess.Popen, str, float]:
     """Start the app (default: this interpreter's `python -m app` on this checkout) with `--port 0
     --exports DIR` and wait for the first HTTP 200 of its page. Its output goes to a pipe
     (`proc.stdout`, read up to the URL line) or, with `log_path`, into that file, whole.
-    Returns (process, the URL it printed, seconds from process start to that 200)."""
+    Returns (process, the URL it printed, seconds from process start to that 200). The process
+    gets the default SIGINT action, as from a terminal, even when this one ignores SIGINT (a
+    background job of a non-interactive shell does, and the child would inherit it: Ctrl-C, i.e.
+    `proc.send_signal(SIGINT)`, would then do nothing)."""
     t0 = time.monotonic()
     argv = [*(command or [sys.executable, "-m", "app"]), "--port", "0", "--exports", str(exports)]
     env = app_env() if env is None else env
     if log_path is None:
-        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd, env=env)
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd, env=env,
+                                preexec_fn=_default_sigint)
         lines = iter(proc.stdout)
     else:
         with open(log_path, "wb") as out:
-            proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, cwd=cwd, env=env)
+            proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, cwd=cwd, env=env,
+                                    preexec_fn=_default_sigint)
         lines = _follow(Path(log_path), proc, t0 + timeout_s)
     url = None
     for line in lines:

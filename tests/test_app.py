@@ -471,12 +471,12 @@ def test_cli_bad_args_exit_2_with_one_line(args):
 
 
 def test_cli_serves_page_and_stops_on_ctrl_c(tmp_path):
-    proc, url, t_served = start_app_process(tmp_path, timeout_s=120)
+    proc, url, t_served = start_app_process(tmp_path, timeout_s=60)
     try:
         assert re.fullmatch(r"http://127\.0\.0\.1:\d+", url), url  # loopback by default
         print(f"\nprocess start -> first HTTP 200: {t_served:.2f} s")
         proc.send_signal(signal.SIGINT)
-        rest, _ = proc.communicate(timeout=60)
+        rest, _ = proc.communicate(timeout=30)
         assert proc.returncode == 0, rest
         assert "stopped" in rest and "Traceback" not in rest
     finally:
