@@ -88,14 +88,16 @@ def _spreads() -> str:
 @dataclass(frozen=True)
 class Checked:
     """One gain set of the preview: its margins on the frozen scenario's vehicle (`check_constraints`
-    with the default Constraints and the fresh runs' rotor-limit share) and its fresh runs' metrics
-    (run order; empty when they were not flown)."""
+    with the default Constraints and the fresh runs' rotor-limit share), its fresh runs' metrics
+    (run order; empty when they were not flown) and their statistics (`FreshCheck`: a crash is an
+    infinite error; None when the runs were not flown)."""
 
     gains: Gains
     runs: tuple[Metrics, ...]
     feasible: bool
     violations: tuple[str, ...]
     margins: dict[str, Any]
+    fresh: FreshCheck | None = None
 
     @property
     def loops(self) -> dict[str, dict[str, Any]]:
@@ -127,12 +129,6 @@ class Checked:
     def stable(self) -> bool | None:
         cl = self.margins.get("closed_loop")
         return None if cl is None else bool(cl["stable"])
-
-    @property
-    def fresh(self) -> FreshCheck | None:
-        """The fresh runs' statistics (`FreshCheck`: a crash is an infinite error); None when the
-        runs were not flown."""
-        return FreshCheck.of(self.runs, FRESH_SEED) if self.runs else None
 
 
 def _worst_first(x: float) -> float:
@@ -238,9 +234,10 @@ def _pct(x: float) -> str:
 
 def check_gains(scenario: quadsim.Scenario, gains: Gains, runs: list[Metrics]) -> Checked:
     """`Checked` of gains on the frozen scenario, with its fresh runs (maybe none)."""
+    fresh = FreshCheck.of(runs, FRESH_SEED) if runs else None  # once: the table and the warnings read it
     ok, _, msgs, margins = check_constraints(scenario.with_(gains=gains), Constraints(),
-                                             rotor_limit_share=FreshCheck.of(runs).rotor_limit_share if runs else 0.0)
-    return Checked(gains=gains, runs=tuple(runs), feasible=ok, violations=tuple(msgs), margins=margins)
+                                             rotor_limit_share=0.0 if fresh is None else fresh.rotor_limit_share)
+    return Checked(gains=gains, runs=tuple(runs), feasible=ok, violations=tuple(msgs), margins=margins, fresh=fresh)
 
 
 class TuneFolder:
