@@ -774,7 +774,7 @@ def _cmd_vehicles(ns) -> int:
 def _cmd_warmup(ns) -> int:
     import time
 
-    from quadsim.simulation.warmup import warm_up
+    from quadsim.simulation.warmup import _todo, warm_up
 
     t0 = time.perf_counter()
     if ns.jobs < 1:
@@ -785,13 +785,14 @@ def _cmd_warmup(ns) -> int:
         args = [sys.executable, "-m", "quadsim", "warmup", *(["--all"] if ns.all else [])]
         procs = [subprocess.Popen([*args, "--part", f"{i}/{ns.jobs}"], stdout=subprocess.PIPE, text=True)
                  for i in range(ns.jobs)]
-        outs = [p.communicate()[0] for p in procs]
+        for p in procs:
+            p.communicate()  # drain its line (its own count); the total is the whole list below
         failed = [i for i, p in enumerate(procs) if p.returncode != 0]
         if failed:
             print(f"quadsim warmup: part {failed[0]}/{ns.jobs} failed (exit {procs[failed[0]].returncode})",
                   file=sys.stderr)
             return 1
-        n = sum(int(o.split("(")[1].split()[0]) for o in outs if "(" in o)
+        n = len(_todo(True, ns.all, (0, 1)))  # the parts share these out, each once
         print(f"kernel ready in {time.perf_counter() - t0:.2f} s ({n} variants compiled or loaded in {ns.jobs} "
               "processes)")
         return 0
