@@ -91,22 +91,21 @@ def floor_figures(out: dict) -> None:
     n_max = CIRCLE.config.max_iterations * CIRCLE.config.samples_per_iteration
     rec = Recorder(True, np.empty((n_max, 17)), np.empty((n_max, 12)), np.empty((n_max, 4)), np.empty((n_max, 4)),
                    np.zeros(n_max, dtype=np.bool_), np.zeros((n_max, 3)), np.zeros((n_max, 12)))
-    metrics_only = loop.features(kargs["ctrl_id"], kargs["veh"], kargs["world"], no_recorder())
-    disturbed = metrics_only._replace(disturbed=True)
+    v = loop.features(kargs["ctrl_id"], kargs["veh"], kargs["veh_model"])
 
     def variant(fn, recorder=None):
         return lambda: fn(x0.copy(), **kargs, rec=recorder or no_recorder(), acc=acc)
 
     cases = {
         "floor": lambda: fly(args, cap),
-        "bare": variant(loop.one_run(metrics_only, checks=False, extras=False)),
-        "checks": variant(loop.one_run(metrics_only, extras=False)),
-        "kernel": variant(loop.one_run(metrics_only)),
-        "recorder": variant(loop.one_run(metrics_only._replace(store=True)), rec),
+        "bare": variant(loop.one_run(v, world=False, checks=False, extras=False)),
+        "checks": variant(loop.one_run(v, world=False, extras=False)),
+        "no_world": variant(loop.one_run(v, world=False)),
+        "kernel": variant(loop.one_run(v)),
+        "recorder": variant(loop.one_run(v), rec),
         "simulate": lambda: q.simulate(CIRCLE),
-        "disturbed_calm": variant(loop.one_run(disturbed)),
     }
-    # the disturbed variant on the same circle with one disturbance at a time: what each costs
+    # the same variant on the same circle with one disturbance at a time: what each costs
     worlds = {
         "noise": q.Disturbance.preset("indoor").with_(latency_s=0.0),
         "latency": q.Disturbance(latency_s=0.005),
@@ -114,7 +113,7 @@ def floor_figures(out: dict) -> None:
     }
     for name, d in worlds.items():
         w_args = dict(kargs, world=world_of(CIRCLE.with_(disturbance=d)))
-        fn = loop.one_run(disturbed)
+        fn = loop.one_run(v)
         cases[f"world_{name}"] = (lambda fn=fn, w_args=w_args:
                                   fn(x0.copy(), **w_args, rec=no_recorder(), acc=acc))
     ns = interleaved_ns(cases, steps)
@@ -130,12 +129,12 @@ def floor_figures(out: dict) -> None:
         out[f"{key}_vs_floor"] = out[f"{key}_ns_per_step"] / floor
     out["price_bookkeeping"] = ns["bare"] - floor  # rate counters, controller-update and sample bookkeeping
     out["price_divergence_checks"] = ns["checks"] - ns["bare"]
-    out["price_extra_accumulators"] = ns["kernel"] - ns["checks"]
+    out["price_extra_accumulators"] = ns["no_world"] - ns["checks"]
+    out["price_disturbance_paths_in_a_calm_world"] = ns["kernel"] - ns["no_world"]  # tested at run time
     out["price_recorder"] = ns["recorder"] - ns["kernel"]
     out["price_python_around_the_kernel"] = ns["simulate"] - ns["recorder"]
-    out["price_disturbance_paths_in_a_calm_world"] = ns["disturbed_calm"] - ns["kernel"]
     for name in worlds:
-        out[f"price_{name}"] = ns[f"world_{name}"] - ns["disturbed_calm"]
+        out[f"price_{name}"] = ns[f"world_{name}"] - ns["kernel"]
 
 
 def batch_rate(threads: int, n: int = 400) -> float:

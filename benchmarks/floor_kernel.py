@@ -16,8 +16,22 @@ import math
 import numba
 import numpy as np
 
-from quadsim.kernel.dynamics import mix, rk4_rigid
-from quadsim.kernel.laws import _pd_inner, _pd_outer
+from quadsim.kernel.dynamics import _axpy13, _combine13, mix, rigid_body_dot
+from quadsim.kernel.laws import pd_inner, pd_outer
+from quadsim.kernel.layout import N_MEM
+
+
+@numba.njit(inline="always", error_model="numpy")
+def rk4_unrolled(x, wrench, veh, dt, wind):
+    """The classical RK4 step of the rigid body written out stage by stage (four call sites of the
+    derivative): the kernel's rk4_rigid loops over stages 2-4 to compile faster, with the same
+    arithmetic in the same order."""
+    F, M1, M2, M3 = wrench[0], wrench[1], wrench[2], wrench[3]
+    k1 = rigid_body_dot(x, F, M1, M2, M3, veh, wind)
+    k2 = rigid_body_dot(_axpy13(x, 0.5 * dt, k1), F, M1, M2, M3, veh, wind)
+    k3 = rigid_body_dot(_axpy13(x, 0.5 * dt, k2), F, M1, M2, M3, veh, wind)
+    k4 = rigid_body_dot(_axpy13(x, dt, k3), F, M1, M2, M3, veh, wind)
+    return _combine13(x, dt / 6.0, k1, k2, k3, k4)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -29,6 +43,8 @@ def floor_run(x0, veh, gains, ref, steps_per_sample, samples_per_iter, max_iter,
     y = (x0[0], x0[1], x0[2], x0[3], x0[4], x0[5], x0[6], x0[7], x0[8], x0[9], x0[10], x0[11], x0[12])
     calm = (0.0, 0.0, 0.0)
     wrench = (0.0, 0.0, 0.0, 0.0)
+    cmd = (0.0, 0.0, 0.0, 0.0, 0.0)
+    mem = np.zeros(N_MEM)  # unread by PD
     sx = sy = sz = 0.0
     n = 0
     k = 0
@@ -36,8 +52,8 @@ def floor_run(x0, veh, gains, ref, steps_per_sample, samples_per_iter, max_iter,
     while True:
         for _ in range(samples_per_iter):
             for sub in range(steps_per_sample):
-                cmd = _pd_outer(ref, k, y, gains, veh)
-                wrench = mix(_pd_inner(cmd, y, gains, veh), veh)[1]
+                cmd = pd_outer(ref, k, y, gains, veh, cmd, mem, dt)
+                wrench = mix(pd_inner(ref, k, cmd, y, gains, veh, mem, dt), veh)[1]
                 if sub == 0:
                     ex, ey, ez = y[0] - ref[k, 0], y[1] - ref[k, 1], y[2] - ref[k, 2]
                     sx += ex * ex
@@ -45,7 +61,7 @@ def floor_run(x0, veh, gains, ref, steps_per_sample, samples_per_iter, max_iter,
                     sz += ez * ez
                     pos_out[n, 0], pos_out[n, 1], pos_out[n, 2] = y[0], y[1], y[2]
                     n += 1
-                y = rk4_rigid(y, wrench, veh, dt, calm)
+                y = rk4_unrolled(y, wrench, veh, dt, calm)
                 k += 1
         it += 1
         if it >= goal_from_iter:

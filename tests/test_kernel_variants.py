@@ -16,7 +16,7 @@ import pytest
 import quadsim as q
 from quadsim.kernel import loop
 from quadsim.kernel.jit import specialise
-from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, N_ACC, N_STATE, calm_world, no_recorder
+from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, N_ACC, N_STATE, no_recorder
 from quadsim.simulation.batch import simulate_batch
 from quadsim.simulation.simulate import kernel_args, sample_reference, world_of
 
@@ -77,47 +77,47 @@ def _args(sc: q.Scenario):
     return kernel_args(sc), sc.initial_state()
 
 
-def _fly_variant(v: loop.Variant, kargs: dict, x0: np.ndarray):
+def _fly_variant(v: loop.Variant, kargs: dict, x0: np.ndarray, **parts):
     x, acc = x0.copy(), np.zeros(N_ACC)
-    loop.one_run(v)(x, **kargs, rec=no_recorder(), acc=acc)
+    loop.one_run(v, **parts)(x, **kargs, rec=no_recorder(), acc=acc)
     return x, acc
 
 
 def test_a_variant_holds_only_its_own_paths():
-    """What a variant leaves out is not in its compiled loop: the calm variant given a stormy
-    world flies as in calm air, the ideal-motor variant given a vehicle with motor dynamics flies
-    as with ideal motors, the PD variant given LQR's id still runs PD's law."""
+    """What a variant leaves out is not in its compiled loop: the ideal-motor variant given a
+    vehicle with motor dynamics flies as with ideal motors, the PD variant given LQR's id still runs
+    PD's law, the pricing variant without the world's paths given a stormy world flies as in calm
+    air."""
     sc = q.Scenario(trajectory=q.DiamondHelix(), config=q.SimConfig(max_time_s=1.0))
     kargs, x0 = _args(sc)
-    calm = loop.features(kargs["ctrl_id"], kargs["veh"], kargs["world"], no_recorder())
-    assert calm == loop.Variant(CTRL_PD, disturbed=False, lag=False, store=False)
-    x_calm, acc_calm = _fly_variant(calm, kargs, x0)
+    v = loop.features(kargs["ctrl_id"], kargs["veh"])
+    assert v == loop.Variant(CTRL_PD, lag=False) and v.name == "pd_ideal"
+    x_calm, acc_calm = _fly_variant(v, kargs, x0)
 
     stormy = world_of(sc.with_(disturbance=eval(STORMY)))
-    x, acc = _fly_variant(calm, dict(kargs, world=stormy), x0)
+    x, acc = _fly_variant(v, dict(kargs, world=stormy), x0, world=False)
     assert np.array_equal(x, x_calm) and np.array_equal(acc, acc_calm)
-    x, acc = _fly_variant(calm._replace(disturbed=True), dict(kargs, world=stormy), x0)
-    assert not np.array_equal(x, x_calm)  # the disturbed variant does feel the storm
+    x, acc = _fly_variant(v, dict(kargs, world=stormy), x0)
+    assert not np.array_equal(x, x_calm)  # every real variant feels the storm
 
     lag_veh = q.Vehicle(motor_lag_per_s=10.0).packed()
-    x, acc = _fly_variant(calm, dict(kargs, veh=lag_veh, veh_model=lag_veh), x0)
+    x, acc = _fly_variant(v, dict(kargs, veh=lag_veh, veh_model=lag_veh), x0)
     assert np.array_equal(x, x_calm) and np.array_equal(acc, acc_calm)
-    x, acc = _fly_variant(calm._replace(lag=True), dict(kargs, veh=lag_veh, veh_model=lag_veh), x0)
+    x, acc = _fly_variant(v._replace(lag=True), dict(kargs, veh=lag_veh, veh_model=lag_veh), x0)
     assert not np.array_equal(x, x_calm)
 
-    x, acc = _fly_variant(calm, dict(kargs, ctrl_id=CTRL_LQR), x0)
+    x, acc = _fly_variant(v, dict(kargs, ctrl_id=CTRL_LQR), x0)
     assert np.array_equal(x, x_calm)
 
 
-def test_the_disturbed_variant_flies_a_calm_world_bit_for_bit_as_the_calm_variant():
-    """The variant chosen is a matter of speed only: both variants give a calm run the same bits,
-    recorded and in a batch."""
+def test_a_calm_world_flies_the_same_bits_with_or_without_the_world_s_paths():
+    """The world's paths are tested at run time in every variant: in calm air they change no bit
+    (against the pricing variant that leaves them out), recorded and in a batch."""
     sc = q.Scenario(trajectory=q.CircleHelix(), gains=q.SE3Gains(), config=q.SimConfig(max_time_s=2.0))
     kargs, x0 = _args(sc)
-    v = loop.features(kargs["ctrl_id"], kargs["veh"], kargs["world"], no_recorder())
-    assert not v.disturbed
+    v = loop.features(kargs["ctrl_id"], kargs["veh"])
     a = _fly_variant(v, kargs, x0)
-    b = _fly_variant(v._replace(disturbed=True), kargs, x0)
+    b = _fly_variant(v, kargs, x0, world=False)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     r = q.simulate(sc)
     batch = simulate_batch(sc, starts=[sc.start, sc.start])
@@ -128,22 +128,24 @@ def test_the_disturbed_variant_flies_a_calm_world_bit_for_bit_as_the_calm_varian
 def test_features_choose_the_variant_and_bad_ids_are_refused():
     sc = q.Scenario()
     kargs = kernel_args(sc)
-    assert loop.features(2, kargs["veh"], kargs["world"], no_recorder()).name == "se3_calm_ideal_metrics"
-    w = world_of(sc.with_(disturbance=q.Disturbance(latency_s=0.002)))
+    assert loop.features(2, kargs["veh"]).name == "se3_ideal"
     veh = q.Vehicle(motor_lag_per_s=20.0).packed()
-    rec = no_recorder()._replace(store=True)
-    assert loop.features(1, veh, w, rec).name == "lqr_disturbed_lag_record"
-    for field, value in (("wind", np.array([0.0, 0.0, -0.1])), ("noise", np.array([0.0, 0.0, 0.0, 1e-3]))):
-        assert not loop.world_is_calm(calm_world()._replace(**{field: value})), field
-    assert not loop.world_is_calm(calm_world()._replace(turb_on=True))
-    assert loop.world_is_calm(calm_world())
+    assert loop.features(1, veh).name == "lqr_lag"
+    assert loop.features(3, q.Vehicle.preset("cf2x_L250").packed()).name == "mellinger_rotors"
     with pytest.raises(ValueError, match="ctrl_id: unknown controller id 7"):
-        loop.features(7, kargs["veh"], kargs["world"], no_recorder())
+        loop.features(7, kargs["veh"])
+    with pytest.raises(ValueError, match="veh_model: the controller's model and the plant"):
+        loop.features(0, kargs["veh"], q.Vehicle.preset("cf2x_L250").packed())
     x = np.zeros((1, N_STATE))
+    batch_args = {k: kargs[k] for k in ("veh", "veh_model", "ctrl_id", "ref", "loop", "world")}
     with pytest.raises(ValueError, match="rec: a batch records nothing"):
-        loop.run_batch(x, **{k: kargs[k] for k in ("veh", "veh_model", "ctrl_id", "ref", "loop", "world")},
-                       gains_rows=kargs["gains"][None], stops=kargs["stop"][None], streams=kargs["stream"][None],
-                       rec=rec, x_final=x.copy(), accs=np.zeros((1, N_ACC)))
+        loop.run_batch(x, **batch_args, gains_rows=kargs["gains"][None], stops=kargs["stop"][None],
+                       streams=kargs["stream"][None], rec=no_recorder()._replace(store=True), x_final=x.copy(),
+                       accs=np.zeros((1, N_ACC)))
+    with pytest.raises(IndexError):  # run 1 or 2, on a worker thread, cannot store its result: raised here
+        loop.run_batch(np.tile(sc.initial_state(), (3, 1)), **batch_args, gains_rows=np.tile(kargs["gains"], (3, 1)),
+                       stops=np.tile(kargs["stop"], (3, 1)), streams=np.tile(kargs["stream"], (3, 1)),
+                       rec=no_recorder(), x_final=np.zeros((3, N_STATE)), accs=np.zeros((1, N_ACC)), threads=2)
     with pytest.raises(ValueError, match=r"constants: \['NOT_A_GLOBAL'\] are not globals"):
         specialise(loop._run_one, "x", NOT_A_GLOBAL=1)
 
@@ -152,7 +154,10 @@ LAZY = """
 import json, os, quadsim
 from quadsim.kernel import jit, loop
 quadsim.simulate(quadsim.Scenario(config=quadsim.SimConfig(max_time_s=0.1)))
-n1, b1 = loop.one_run.cache_info().currsize, loop.batch_run.cache_info().currsize
+n1 = loop.one_run.cache_info().currsize
+from quadsim.simulation.batch import simulate_batch
+simulate_batch(quadsim.Scenario(config=quadsim.SimConfig(max_time_s=0.1)), starts=[(0, 0, 0), (0.1, 0, 0)])
+b1 = loop.one_run.cache_info().currsize
 quadsim.simulate(quadsim.Scenario(gains=quadsim.LQRGains(), config=quadsim.SimConfig(max_time_s=0.1)))
 n2 = loop.one_run.cache_info().currsize
 files = sorted(f for _, _, fs in os.walk(jit.cache_dir()) for f in fs if f.endswith('.nbi'))
@@ -161,13 +166,14 @@ print(json.dumps({'n1': n1, 'b1': b1, 'n2': n2, 'files': files}))
 
 
 def test_variants_compile_on_first_use_and_are_cached_under_their_names():
-    """A process that flies the default scenario builds one variant (no batch), a second
-    controller adds one; each variant has its own entry in the disk cache, named after it."""
+    """A process that flies the default scenario builds one variant, a batch of the same scenario
+    flies it too (nothing more is built), a second controller adds one; each variant has its own
+    entry in the disk cache, named after it."""
     out = subprocess.run([sys.executable, "-c", LAZY], capture_output=True, text=True, timeout=900, check=True)
     r = json.loads(out.stdout)
-    assert (r["n1"], r["b1"], r["n2"]) == (1, 0, 2)
+    assert (r["n1"], r["b1"], r["n2"]) == (1, 1, 2)
     names = " ".join(r["files"])
-    assert "_run_one__pd_calm_ideal_record" in names and "_run_one__lqr_calm_ideal_record" in names
+    assert "_run_one__pd_ideal-" in names and "_run_one__lqr_ideal-" in names
 
 
 @pytest.mark.parametrize("trajectory", [q.CircleHelix(), q.DiamondHelix(), q.FigureEight(), q.Hover(duration_s=2.0),
@@ -191,25 +197,26 @@ sc = quadsim.Scenario(gains=quadsim.SE3Gains(), config=quadsim.SimConfig(max_tim
 before = kernel_ready(sc)
 quadsim.simulate(sc)
 print(json.dumps({'before': before, 'after': kernel_ready(sc),
-                  'other': kernel_ready(sc.with_(disturbance=quadsim.Disturbance(latency_s=0.002)))}))
+                  'disturbed': kernel_ready(sc.with_(disturbance=quadsim.Disturbance(latency_s=0.002))),
+                  'other': kernel_ready(sc.with_(vehicle=quadsim.Vehicle(motor_lag_per_s=20.0)))}))
 """
 
 
 def test_kernel_ready_says_whether_the_next_run_starts_at_once():
     out = subprocess.run([sys.executable, "-c", READY], capture_output=True, text=True, timeout=900, check=True)
-    assert json.loads(out.stdout) == {"before": False, "after": True, "other": False}
+    assert json.loads(out.stdout) == {"before": False, "after": True, "disturbed": True, "other": False}
 
 
 def test_warm_up_parts_share_out_every_variant_once_and_the_cli_runs_them_side_by_side(capsys):
     from quadsim.cli import main
     from quadsim.simulation.warmup import _todo
 
-    whole = _todo(True, True, (0, 1))
-    assert len(whole) == 40 and [k for k, _ in whole[:20]] == ["record"] * 20  # recordings first
-    parts = [_todo(True, True, (i, 3)) for i in range(3)]
-    assert sorted(x for p in parts for x in p) == sorted(whole) and sum(map(len, parts)) == 40  # each once
+    whole = _todo(True, (0, 1))
+    assert len(whole) == 10 and whole[0] == ("pd", "ideal")  # the default scenario's first
+    parts = [_todo(True, (i, 3)) for i in range(3)]
+    assert sorted(x for p in parts for x in p) == sorted(whole) and sum(map(len, parts)) == 10  # each once
     with pytest.raises(ValueError, match="part"):
-        _todo(True, True, (2, 2))
+        _todo(True, (2, 2))
     assert main(["warmup", "--jobs", "2"]) == 0  # the common variants, already built here: loaded
     assert "in 2 processes" in capsys.readouterr().out
     assert main(["warmup", "--part", "2/2"]) == 2 and "--part" in capsys.readouterr().err

@@ -197,7 +197,7 @@ def test_the_three_stages_equal_drone_controllers(name):
         dc_cmd = np.concatenate([ref[1, REF_POS:REF_POS + 9], [ref[1, REF_YAW]], np.zeros(3)])
         i_pos0 = mem[M_MEL_POS_I:M_MEL_POS_I + 3].copy()
         # ---- outer
-        cmd = mellinger_outer(ref, 1, s, g, veh, mem, 1.0 / f_out)
+        cmd = mellinger_outer(ref, 1, s, g, veh, None, mem, 1.0 / f_out)
         rpyt, i_pos = dc.state2attitude(pos, quat, vel, w, dc_cmd, ctrl_errors=(i_pos0,), ctrl_freq=f_out,
                                         **_state_kwargs(gains, veh))
         assert len(cmd) == 5 and cmd[4] == 0.0
@@ -215,7 +215,7 @@ def test_the_three_stages_equal_drone_controllers(name):
             i_att0 = mem[M_MEL_ATT_I:M_MEL_ATT_I + 3].copy()
             prev = mem[M_MEL_PREV_OMEGA:M_MEL_PREV_OMEGA + 3].copy()
             first = not prev.any()
-            wrench = mellinger_inner(c, s, g, veh, mem, 1.0 / f_in)
+            wrench = mellinger_inner(None, 0, c, s, g, veh, mem, 1.0 / f_in)
             f_des, tau, i_att = dc.attitude2force_torque(
                 pos, quat, vel, w, np.array([c[1], c[2], c[3], c[0]]), prev_ang_vel=None if first else prev,
                 ctrl_errors=(i_att0,), ctrl_freq=f_in, **_att_kwargs(gains, veh))
@@ -245,12 +245,12 @@ def test_first_inner_update_takes_a_zero_previous_rate():
     s = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.01, -0.02, 5.0)
     mem = np.zeros(N_MEM)
     cmd = (0.3, 0.0, 0.0, 0.0, 0.0)
-    wrench = mellinger_inner(cmd, s, gains.packed(), veh, mem, 0.002)
+    wrench = mellinger_inner(None, 0, cmd, s, gains.packed(), veh, mem, 0.002)
     truth = dc.attitude2force_torque(np.zeros(3), _xyzw(s), np.zeros(3), np.array(s[10:13]),
                                      np.array([0.0, 0.0, 0.0, 0.3]), ctrl_freq=500, **_att_kwargs(gains, veh))
     _close(wrench[1:], truth[1], "first update")
     assert wrench[3] == 0.0  # no yaw torque: kw = ki_m = 0 and no D on yaw
-    again = mellinger_inner(cmd, s, gains.packed(), veh, mem, 0.002)  # ω unchanged: D term 0
+    again = mellinger_inner(None, 0, cmd, s, gains.packed(), veh, mem, 0.002)  # ω unchanged: D term 0
     np.testing.assert_allclose(again[1:], 0.0, atol=1e-15)
 
 
@@ -263,16 +263,16 @@ def test_integrals_accumulate_and_clip():
     ref[0, REF_COS_YAW] = 1.0
     s = (0.0,) * 6 + (1.0, 0.0, 0.0, 0.0) + (0.0,) * 3
     mem = np.zeros(N_MEM)
-    mellinger_outer(ref, 0, s, gains.packed(), veh, mem, 0.01)
+    mellinger_outer(ref, 0, s, gains.packed(), veh, None, mem, 0.01)
     np.testing.assert_allclose(mem[0:3], (0.01, -0.02, 0.005), rtol=1e-15)
     for _ in range(1000):
-        mellinger_outer(ref, 0, s, gains.packed(), veh, mem, 0.01)
+        mellinger_outer(ref, 0, s, gains.packed(), veh, None, mem, 0.01)
     assert tuple(mem[0:3]) == (2.0, -2.0, 0.4)
     cmd = (0.3, 0.0, 0.0, 0.3, 0.0)  # yaw 0.3 rad wanted, at yaw 0: e_R,z = −2 sin 0.3
-    mellinger_inner(cmd, s, gains.packed(), veh, mem, 0.002)
+    mellinger_inner(None, 0, cmd, s, gains.packed(), veh, mem, 0.002)
     np.testing.assert_allclose(mem[3:6], (0.0, 0.0, 2 * math.sin(0.3) * 0.002), atol=1e-15)
     small = MellingerGains(i_range_m=(1.0, 1.0, 0.001))
-    mellinger_inner(cmd, s, small.packed(), veh, mem, 0.002)
+    mellinger_inner(None, 0, cmd, s, small.packed(), veh, mem, 0.002)
     assert mem[5] == 0.001
 
 

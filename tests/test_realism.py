@@ -246,6 +246,7 @@ def test_montecarlo_runs_are_the_seeded_single_runs_whatever_the_threads_and_bat
     one = q.montecarlo(sc, runs=12, threads=1)
     two = q.montecarlo(sc, runs=12, threads=2)
     np.testing.assert_array_equal(one.mse_m2, two.mse_m2)
+    np.testing.assert_array_equal(one.mse_m2, q.montecarlo(sc, runs=12, threads=5).mse_m2)  # more threads than cores
     assert len(set(one.mse_m2)) == 12  # every run its own stream
     from quadsim.simulation.batch import simulate_batch
 

@@ -377,9 +377,10 @@ def _build_parser() -> _Parser:
 
     w = sub.add_parser("warmup", help="compile and cache the simulation kernel's common variants",
                        description="Compile (or load from the disk cache) the kernel variants of PD, LQR and "
-                                   "SE(3) in calm air with ideal motors, for one run and for a batch; --all: "
-                                   "every variant (also disturbed worlds and motor dynamics; ~15-25 s each "
-                                   "to compile, once per machine).")
+                                   "SE(3) with ideal motors (a variant flies calm and disturbed worlds, a "
+                                   "recorded run and a batch alike); --all: every variant (also motor dynamics "
+                                   "and identified rotors, and the Mellinger: 10, ~10 s each to compile, once "
+                                   "per machine).")
     w.add_argument("--all", action="store_true", help="every variant, not only the common ones")
     w.add_argument("--jobs", type=_nonneg_int, default=1, metavar="N",
                    help="build them in N processes side by side (default 1; one per core is the fastest)")
@@ -792,7 +793,7 @@ def _cmd_warmup(ns) -> int:
             print(f"quadsim warmup: part {failed[0]}/{ns.jobs} failed (exit {procs[failed[0]].returncode})",
                   file=sys.stderr)
             return 1
-        n = len(_todo(True, ns.all, (0, 1)))  # the parts share these out, each once
+        n = len(_todo(ns.all, (0, 1)))  # the parts share these out, each once
         print(f"kernel ready in {time.perf_counter() - t0:.2f} s ({n} variants compiled or loaded in {ns.jobs} "
               "processes)")
         return 0

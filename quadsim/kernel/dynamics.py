@@ -232,11 +232,14 @@ def identified_dot(x, omega_des, veh, wind):
 def rk4_identified(x, omega_des, veh, dt, wind):
     """One classical RK4 step of length dt [s] of an identified vehicle's 17-tuple x, the rotor
     commands held over the step; returns the new 17-tuple."""
-    k1 = identified_dot(x, omega_des, veh, wind)
-    k2 = identified_dot(_axpy17(x, 0.5 * dt, k1), omega_des, veh, wind)
-    k3 = identified_dot(_axpy17(x, 0.5 * dt, k2), omega_des, veh, wind)
-    k4 = identified_dot(_axpy17(x, dt, k3), omega_des, veh, wind)
-    return _combine17(x, dt / 6.0, k1, k2, k3, k4)
+    k1 = k2 = k3 = k = identified_dot(x, omega_des, veh, wind)
+    for stage in range(1, 4):  # stages 2-4 from one call site: numba inlines it twice, not four times
+        k = identified_dot(_axpy17(x, dt if stage == 3 else 0.5 * dt, k), omega_des, veh, wind)
+        if stage == 1:
+            k2 = k
+        elif stage == 2:
+            k3 = k
+    return _combine17(x, dt / 6.0, k1, k2, k3, k)
 
 
 # The hot loop carries the state as tuples of floats (held in registers by numba): 3-4x faster
@@ -407,22 +410,28 @@ def rk4_rigid(x, wrench, veh, dt, wind):
     """One classical RK4 step of length dt [s] of the rigid-body state x[:13] (tuple) under a
     wrench held over the step (zero-order hold, ideal motors); returns the new 13-tuple."""
     F, M1, M2, M3 = wrench[0], wrench[1], wrench[2], wrench[3]
-    k1 = rigid_body_dot(x, F, M1, M2, M3, veh, wind)
-    k2 = rigid_body_dot(_axpy13(x, 0.5 * dt, k1), F, M1, M2, M3, veh, wind)
-    k3 = rigid_body_dot(_axpy13(x, 0.5 * dt, k2), F, M1, M2, M3, veh, wind)
-    k4 = rigid_body_dot(_axpy13(x, dt, k3), F, M1, M2, M3, veh, wind)
-    return _combine13(x, dt / 6.0, k1, k2, k3, k4)
+    k1 = k2 = k3 = k = rigid_body_dot(x, F, M1, M2, M3, veh, wind)
+    for stage in range(1, 4):  # stages 2-4 from one call site: numba inlines it twice, not four times
+        k = rigid_body_dot(_axpy13(x, dt if stage == 3 else 0.5 * dt, k), F, M1, M2, M3, veh, wind)
+        if stage == 1:
+            k2 = k
+        elif stage == 2:
+            k3 = k
+    return _combine13(x, dt / 6.0, k1, k2, k3, k)
 
 
 @jit(inline=True)
 def rk4(x, wrench, omega_des, veh, dt, wind):
     """One classical RK4 step of length dt [s] of the full 17-tuple x (rotor states included),
     inputs held over the step; returns the new 17-tuple."""
-    k1 = state_dot(x, wrench, omega_des, veh, wind)
-    k2 = state_dot(_axpy17(x, 0.5 * dt, k1), wrench, omega_des, veh, wind)
-    k3 = state_dot(_axpy17(x, 0.5 * dt, k2), wrench, omega_des, veh, wind)
-    k4 = state_dot(_axpy17(x, dt, k3), wrench, omega_des, veh, wind)
-    return _combine17(x, dt / 6.0, k1, k2, k3, k4)
+    k1 = k2 = k3 = k = state_dot(x, wrench, omega_des, veh, wind)
+    for stage in range(1, 4):  # stages 2-4 from one call site: numba inlines it twice, not four times
+        k = state_dot(_axpy17(x, dt if stage == 3 else 0.5 * dt, k), wrench, omega_des, veh, wind)
+        if stage == 1:
+            k2 = k
+        elif stage == 2:
+            k3 = k
+    return _combine17(x, dt / 6.0, k1, k2, k3, k)
 
 
 @jit

@@ -1,5 +1,6 @@
-"""Compiled controller dispatch: the one place where the kernel's integer controller id meets the
-laws (every other layer reads the registry in `quadsim.model.controllers`).
+"""The control laws as the loop calls them, and the one place where the kernel's integer
+controller id meets them (`LAWS`; every other layer reads the registry in
+`quadsim.model.controllers`).
 
 The controller sees the measured rigid-body state m (13-tuple) = (p_w [m], v_w [m/s], q_wb
 (w, x, y, z), ω_b = (p, q, r) [rad/s]) and the reference table ref (N, REF_COLS) of
@@ -8,15 +9,25 @@ that use Euler angles extract them. It runs as two loops (docs/architecture.md �
 loop (position; SimConfig.outer_rate_hz) writes the command tuple cmd (N_CMD floats); the inner
 loop (attitude; SimConfig.inner_rate_hz) turns it into the commanded wrench (F [N], M1, M2, M3
 [N·m]). Single-loop controllers (LQR, SE(3)) do all their work in the inner loop.
+
+Every law has one signature per stage, so that the loop calls whichever its variant was
+specialised with (`loop.one_run` binds `LAWS[ctrl]`; only that law is compiled into the variant):
+
+    outer(ref, k, m, gains, veh, cmd, mem, dt) -> cmd
+    inner(ref, k, cmd, m, gains, veh, mem, dt) -> wrench
+
+mem (N_MEM,) is the run's controller memory (integrators, last values; zero at the start: the
+stateful laws' only), dt [s] the stage's period.
 """
 
 from __future__ import annotations
 
-import math
+import numpy as np
 
 from quadsim.kernel.jit import jit
 from quadsim.kernel.layout import (
     CTRL_LQR,
+    CTRL_MEL,
     CTRL_PD,
     CTRL_SE3,
     G_COS_YAW0,
@@ -27,6 +38,7 @@ from quadsim.kernel.layout import (
     G_KP_ATT,
     G_KP_POS,
     G_SIN_YAW0,
+    N_MEM,
     P_G,
     P_INV_G,
     P_IXX,
@@ -41,12 +53,13 @@ from quadsim.kernel.layout import (
     REF_YAW,
     REF_YAW_RATE,
 )
+from quadsim.kernel.mellinger_law import mellinger_inner, mellinger_outer
 from quadsim.kernel.rotation import euler_zxy_from_quat, wrap_angle
 from quadsim.kernel.se3_law import se3_law
 
 
 @jit(inline=True)
-def _pd_outer(ref, k, s, gains, veh):  # s: the measurement (only p, v are read)
+def pd_outer(ref, k, s, gains, veh, cmd, mem, dt):  # s: the measurement (only p, v are read)
     """Position loop, report eqs. (6)-(10), at reference row ref[k]:
     r̈_des = r̈_T + Kd∘(ṙ_T - ṙ) + Kp∘(r_T - r);  u1 = m(g + r̈_des,3);
     φ_des = (r̈1 sinψ_T - r̈2 cosψ_T)/g,  θ_des = (r̈1 cosψ_T + r̈2 sinψ_T)/g.
@@ -64,7 +77,7 @@ def _pd_outer(ref, k, s, gains, veh):  # s: the measurement (only p, v are read)
 
 
 @jit(inline=True)
-def _pd_inner(cmd, m, gains, veh):
+def pd_inner(ref, k, cmd, m, gains, veh, mem, dt):
     """Attitude loop, report eq. (11) and Table 1: M = I·(Kp∘(γ_des - γ) + Kd∘(ω_des - ω_b)),
     γ the Z-X-Y angles of the measured quaternion, ω_des = (0, 0, ψ̇_T); the yaw error is wrapped
     to [-π, π). Returns the wrench (F, M1, M2, M3)."""
@@ -86,7 +99,7 @@ def _dot12(g, o, e):
 
 
 @jit(inline=True)
-def _lqr(ref, k, m, gains, veh):
+def lqr_inner(ref, k, cmd, m, gains, veh, mem, dt):
     """u = u_ff + K·(q_des - q) (report eqs. 12-13), K designed on A(ψ0), ψ0 = design yaw.
 
     q_des = (r_T, ṙ_T, φ_ff, θ_ff, ψ_T, 0, 0, ψ̇_T); u_ff = (m·g, 0, 0, 0), or with feedforward
@@ -123,21 +136,32 @@ def _lqr(ref, k, m, gains, veh):
 
 
 @jit(inline=True)
-def controller_outer(ctrl_id, ref, k, m, gains, veh, cmd):
-    """Outer-loop update of controller ctrl_id at reference row k, from the measurement m
-    (13-tuple): the new command (N_CMD-tuple); single-loop controllers return cmd unchanged."""
-    if ctrl_id == CTRL_PD:
-        return _pd_outer(ref, k, m, gains, veh)
-    return cmd
+def se3_inner(ref, k, cmd, m, gains, veh, mem, dt):
+    """The SE(3) law (se3_law), a single-loop controller: the wrench (F [N], M1, M2, M3 [N·m])."""
+    return se3_law(ref, k, m, gains, veh)
 
 
 @jit(inline=True)
-def controller_inner(ctrl_id, ref, k, cmd, m, gains, veh):
-    """Inner-loop update of controller ctrl_id: the commanded wrench (F [N], M1, M2, M3 [N·m])."""
-    if ctrl_id == CTRL_PD:
-        return _pd_inner(cmd, m, gains, veh)
-    if ctrl_id == CTRL_LQR:
-        return _lqr(ref, k, m, gains, veh)
-    if ctrl_id == CTRL_SE3:
-        return se3_law(ref, k, m, gains, veh)
-    return (math.nan, math.nan, math.nan, math.nan)
+def hold(ref, k, m, gains, veh, cmd, mem, dt):
+    """The outer stage of a single-loop controller: the command unchanged."""
+    return cmd
+
+
+LAWS = {  # controller id -> (outer, inner)
+    CTRL_PD: (pd_outer, pd_inner),
+    CTRL_LQR: (hold, lqr_inner),
+    CTRL_SE3: (hold, se3_inner),
+    CTRL_MEL: (mellinger_outer, mellinger_inner),
+}
+
+
+def controller_outer(ctrl_id, ref, k, m, gains, veh, cmd, mem=None, dt=0.0):
+    """Outer-loop update of controller ctrl_id (called from Python: the reference integrator,
+    tests): the new command (N_CMD-tuple). mem: the controller memory (default: zeros)."""
+    return LAWS[int(ctrl_id)][0](ref, k, m, gains, veh, cmd, np.zeros(N_MEM) if mem is None else mem, dt)
+
+
+def controller_inner(ctrl_id, ref, k, cmd, m, gains, veh, mem=None, dt=0.0):
+    """Inner-loop update of controller ctrl_id (called from Python): the commanded wrench
+    (F [N], M1, M2, M3 [N·m])."""
+    return LAWS[int(ctrl_id)][1](ref, k, cmd, m, gains, veh, np.zeros(N_MEM) if mem is None else mem, dt)

@@ -8,17 +8,23 @@ each sample interval, so samples are t = 0, Δ, …, t_end - Δ. After every ite
 runs; the run times out after max_iter iterations. Divergence (non-finite state, or tracking error
 beyond diverge_m) is checked at every sample and stops the run at once.
 
-Variants (docs/architecture.md §3.3): `_run_one` and `_run_batch` are templates, compiled per
-feature set (`Variant`: the controller, a calm or disturbed world, ideal motors or motor dynamics,
-recording or metrics only) with those features as compile-time constants, so that a variant's
-loop holds only the paths its runs take: one source, each variant compiled on its first use and
-cached on disk under its own name. `run_one` and `run_batch` choose the variant of their arguments.
+Variants (docs/architecture.md §3.3): `_run_one` is a template, compiled per feature set
+(`Variant`: the controller; ideal motors, motor dynamics or identified rotors) with those features
+as compile-time constants, so that a variant's loop holds only the law and the rotor model its runs
+use: one source, each variant compiled on its first use and cached on disk under its own name.
+What buys less than a few percent when specialised is decided at run time: the world's paths (each
+tested: a calm world costs ~1 % of a step in them) and recording (`rec.store`, one branch per
+sample). `run_one` chooses the variant of its arguments; `run_batch` flies many
+runs of one variant on a pool of threads (the compiled loop releases the GIL).
 """
 
 from __future__ import annotations
 
 import functools
+import itertools
 import math
+import os
+import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -35,8 +41,8 @@ from quadsim.kernel.dynamics import (
     rotor_wrench,
     same_vehicle,
 )
-from quadsim.kernel.jit import jit, prange, specialise
-from quadsim.kernel.laws import controller_inner, controller_outer
+from quadsim.kernel.jit import jit, specialise
+from quadsim.kernel.laws import LAWS
 from quadsim.kernel.layout import (
     A_EFFORT,
     A_FINAL_ERR,
@@ -65,7 +71,6 @@ from quadsim.kernel.layout import (
     RUNNING,
     TIMEOUT,
 )
-from quadsim.kernel.mellinger_law import mellinger_inner, mellinger_outer
 from quadsim.kernel.rng import normal
 from quadsim.kernel.rotation import euler_zxy_from_quat
 
@@ -181,7 +186,7 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
     sample_dt = dt * steps_per_sample
     y = as_tuple(x)  # the state, as a tuple in the hot loop
     wind = (0.0, 0.0, 0.0)
-    if DISTURBED:  # the world: wind (constant + gust + turbulence, held over each physics step), noise, latency
+    if WORLD:  # the world: wind (constant + gust + turbulence, held over each physics step), noise, latency
         w0, w1, w2 = world.wind[0], world.wind[1], world.wind[2]
         gusty = world.gust[4] > 0.0
         turb = world.turb_on
@@ -219,9 +224,8 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
     sat = False
     to_inner = 0  # physics steps until the next inner / outer controller update (no modulo in the loop)
     inner_per_outer = steps_per_outer // steps_per_inner
-    if MEL:  # the controller's memory (integrators, the last rates), zero at the start; its stages' periods
-        mem = np.zeros(N_MEM)
-        dt_outer, dt_inner = steps_per_outer * dt, steps_per_inner * dt
+    mem = np.zeros(N_MEM)  # the controller's memory (integrators, the last rates), zero at the start
+    dt_outer, dt_inner = steps_per_outer * dt, steps_per_inner * dt  # its stages' periods
     to_outer = 0
     status = RUNNING
     n_samples = 0
@@ -230,7 +234,7 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
     while status == RUNNING:
         for _ in range(samples_per_iter):
             for sub in range(steps_per_sample):
-                if DISTURBED:
+                if WORLD:
                     if turb:
                         if to_turb == 0:
                             to_turb = world.turb_every
@@ -250,7 +254,7 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
                             hist[slot, i] = y[i]
                 if to_inner == 0:
                     to_inner = steps_per_inner
-                    if DISTURBED:
+                    if WORLD:
                         if depth > 0:  # the state of step k − d: slot (k − d) mod (depth + 1)
                             ia = slot - delay
                             if ia < 0:
@@ -278,15 +282,9 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
                     meas = s
                     if to_outer == 0:
                         to_outer = inner_per_outer
-                        if MEL:
-                            cmd = mellinger_outer(ref, k, s, gains, veh_model, mem, dt_outer)
-                        else:
-                            cmd = controller_outer(CTRL, ref, k, s, gains, veh_model, cmd)
+                        cmd = OUTER(ref, k, s, gains, veh_model, cmd, mem, dt_outer)
                     to_outer -= 1
-                    if MEL:
-                        wrench_cmd = mellinger_inner(cmd, s, gains, veh_model, mem, dt_inner)
-                    else:
-                        wrench_cmd = controller_inner(CTRL, ref, k, cmd, s, gains, veh_model)
+                    wrench_cmd = INNER(ref, k, cmd, s, gains, veh_model, mem, dt_inner)
                     if ROTORS:  # identified rotors: the model's mixer commands rotor speeds
                         thrust, omega_des, sat = mix_identified(wrench_cmd, veh_model)
                     else:
@@ -331,7 +329,7 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
                                           + (f[3] - f_hover) ** 2) * sample_dt
                         if sat:
                             acc[A_N_SAT] += 1.0
-                    if STORE:
+                    if rec.store:
                         for i in range(N_STATE):
                             rec.x[n_samples, i] = y[i]
                         sv = controller_view(y)
@@ -376,70 +374,42 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
     acc[A_FINAL_ERR] = math.sqrt(fx * fx + fy * fy + fz * fz)
 
 
-def _run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
-               accs) -> None:
-    """RUN_ONE for each row i of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
-    (B, 2) in parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
-    (B, N_ACC), end states x_final. A run's result depends on its own rows only."""
-    for b in prange(x0s.shape[0]):
-        x = x0s[b].copy()
-        acc = np.zeros(N_ACC)
-        RUN_ONE(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
-        accs[b] = acc
-        x_final[b] = x
-
-
 # ---- the variants ---------------------------------------------------------------------------------
-# The templates above read these module globals as compile-time constants; `variant` binds them per
+# The template above reads these module globals as compile-time constants; `one_run` binds them per
 # feature set (jit.specialise), so a variant's compiled loop holds only the paths its runs take.
-CTRL = CTRL_PD  # the controller (a CTRL_* id): its laws alone are compiled in
-DISTURBED = True  # the world's paths (wind, gust, turbulence, noise, latency), checked at run time within
+OUTER, INNER = LAWS[CTRL_PD]  # the controller's two stages (laws.LAWS): its law alone is compiled in
 LAG = True  # motor dynamics: the 17-state RK4 and the rotor-speed states (else ideal motors, 13 states)
 ROTORS = False  # identified rotors (with LAG): their mixer, thrust and torque curves, rotor dynamics
-MEL = False  # the Mellinger controller (CTRL == CTRL_MEL): its stateful stages in place of the laws' dispatch
-STORE = True  # the recorder's writes (else metrics only)
 # Pricing only (benchmarks/bench_sim.py turns them off to measure what they cost; every run keeps them):
+WORLD = True  # the world's paths (wind, gust, turbulence, noise, latency, held position), each tested at run
+#               time: a calm world flies them at ~1 % of a step's cost (measured: bench_sim's price table)
 CHECKS = True  # the divergence checks: a non-finite state, the tracking-error bound
 EXTRAS = True  # the accumulators beyond the squared error (max error, effort, saturated samples) and,
 #                with ideal motors, the rotor speeds of each sample
-RUN_ONE = None  # in a batch variant: the one-run variant it calls
 
 
 class Variant(NamedTuple):
-    """A compiled variant's features: the controller id, a disturbed world (else calm: no wind,
-    gust, turbulence, noise or latency), motor dynamics (else ideal motors), recording (else
-    metrics only), identified rotors (with motor dynamics; else the report's kF·ω² rotors)."""
+    """A compiled variant's features: the controller id, motor dynamics (else ideal motors),
+    identified rotors (with motor dynamics; else the report's kF·ω² rotors). The world is not one:
+    every variant flies calm and disturbed worlds alike (a calm world's bits are the same either
+    way, and specialising on it bought ~1 % of a step: benchmarks/bench_sim.py's price table)."""
 
     ctrl: int
-    disturbed: bool
     lag: bool
-    store: bool
     rotors: bool = False
 
     @property
     def name(self) -> str:
-        """The variant's name, as in its compiled functions' names: e.g. 'pd_calm_ideal_metrics'
-        ('rotors' in place of 'lag' / 'ideal' for identified rotors)."""
+        """The variant's name, as in its compiled function's name: e.g. 'pd_ideal' ('rotors' in
+        place of 'lag' / 'ideal' for identified rotors)."""
         motors = "rotors" if self.rotors else "lag" if self.lag else "ideal"
-        return "_".join((CONTROLLER_NAMES[self.ctrl], "disturbed" if self.disturbed else "calm", motors,
-                         "record" if self.store else "metrics"))
+        return f"{CONTROLLER_NAMES[self.ctrl]}_{motors}"
 
 
 CONTROLLER_NAMES = {CTRL_PD: "pd", CTRL_LQR: "lqr", CTRL_SE3: "se3", CTRL_MEL: "mellinger"}
 
 
-def world_is_calm(world) -> bool:
-    """True when a World has no wind, gust, turbulence, sensor noise, latency (of either source) or
-    held position measurement: the conditions the disturbed variant tests at run time, so the calm
-    variant flies such a world bit for bit alike."""
-    return (not world.turb_on and not world.gust[4] > 0.0 and world.latency_steps == 0
-            and world.latency_pos_steps == 0 and world.pos_every == 1
-            and not (world.wind[0] != 0.0 or world.wind[1] != 0.0 or world.wind[2] != 0.0)
-            and not (world.noise[0] > 0.0 or world.noise[1] > 0.0 or world.noise[2] > 0.0
-                     or world.noise[3] > 0.0))
-
-
-def features(ctrl_id, veh, world, rec, veh_model=None) -> Variant:
+def features(ctrl_id, veh, veh_model=None) -> Variant:
     """The variant that flies these arguments of `run_one`."""
     ctrl = int(ctrl_id)
     if ctrl not in CONTROLLER_NAMES:
@@ -448,41 +418,83 @@ def features(ctrl_id, veh, world, rec, veh_model=None) -> Variant:
     if veh_model is not None and rotors != bool(veh_model[P_IDENTIFIED] > 0.5):
         raise ValueError("veh_model: the controller's model and the plant must have the same rotor model "
                          "(both identified or both the report's)")
-    return Variant(ctrl, not world_is_calm(world), rotors or bool(veh[P_MOTOR_K] > 0.0), bool(rec.store), rotors)
+    return Variant(ctrl, rotors or bool(veh[P_MOTOR_K] > 0.0), rotors)
 
 
 @functools.cache
-def one_run(v: Variant, *, checks: bool = True, extras: bool = True):
+def one_run(v: Variant, *, world: bool = True, checks: bool = True, extras: bool = True):
     """The compiled one-run loop of variant v (compiled, or loaded from the disk cache, on its first
-    call). checks=False or extras=False leave out those parts: for pricing them only."""
-    name = v.name + ("" if checks else "_nochecks") + ("" if extras else "_noextras")
-    return specialise(_run_one, name, CTRL=v.ctrl, DISTURBED=v.disturbed, LAG=v.lag or v.rotors, STORE=v.store,
-                      CHECKS=checks, EXTRAS=extras, ROTORS=v.rotors, MEL=v.ctrl == CTRL_MEL)
-
-
-@functools.cache
-def batch_run(v: Variant):
-    """The compiled parallel batch loop of variant v (metrics only)."""
-    return specialise(_run_batch, v.name, parallel=True, RUN_ONE=one_run(v))
+    call). world=False, checks=False or extras=False leave out those parts (world=False: calm air
+    whatever the World says): for pricing them only."""
+    name = v.name + ("" if world else "_noworld") + ("" if checks else "_nochecks") + ("" if extras else "_noextras")
+    outer, inner = LAWS[v.ctrl]
+    return specialise(_run_one, name, OUTER=outer, INNER=inner, LAG=v.lag or v.rotors, ROTORS=v.rotors, WORLD=world,
+                      CHECKS=checks, EXTRAS=extras)
 
 
 def is_built(fn) -> bool:
-    """True when a variant's function (of `one_run` / `batch_run`) holds compiled code in this
-    process: its next call starts at once (plain Python: always)."""
+    """True when a variant's function (of `one_run`) holds compiled code in this process: its next
+    call starts at once (plain Python: always)."""
     return bool(getattr(fn, "signatures", True))
 
 
 def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, rec, acc) -> None:
     """Simulate one flight in place on x (N_STATE,); accumulators into acc (N_ACC,): the variant of
     these arguments' features (`features`) runs `_run_one`, whose docstring describes the arguments."""
-    one_run(features(ctrl_id, veh, world, rec, veh_model))(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world,
-                                                  stream, rec, acc)
+    one_run(features(ctrl_id, veh, veh_model))(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world,
+                                                      stream, rec, acc)
 
 
-def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
-              accs) -> None:
-    """`run_one` for each row of x0s in parallel, metrics only (see `_run_batch`)."""
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final, accs, *,
+              threads: int | None = None) -> None:
+    """`run_one` for each row b of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
+    (B, 2), metrics only (rec: a `no_recorder()`): accumulators into accs (B, N_ACC), end states
+    into x_final (B, N_STATE). The runs are shared out one at a time to `threads` threads (default:
+    one per core), each calling the compiled variant, which releases the GIL; a run's result
+    depends on its own rows only, never on the thread count or the order."""
     if rec.store:
         raise ValueError("rec: a batch records nothing; pass layout.no_recorder()")
-    batch_run(features(ctrl_id, veh, world, rec, veh_model))(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop,
-                                                    world, streams, rec, x_final, accs)
+    fn = one_run(features(ctrl_id, veh, veh_model))
+    n = x0s.shape[0]
+
+    def fly(b: int) -> None:
+        x, acc = x0s[b].copy(), np.zeros(N_ACC)
+        fn(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
+        accs[b] = acc
+        x_final[b] = x
+
+    if n == 0:
+        return
+    fly(0)  # compiles (or loads) the variant once, before any thread would wait on it
+    workers = min(n - 1, threads if threads is not None else cores())
+    if workers <= 1:
+        for b in range(1, n):
+            fly(b)
+        return
+    queue = itertools.count(1)  # the next run to fly (next() is atomic under the GIL)
+    errors: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            for b in queue:
+                if b >= n or errors:
+                    return
+                fly(b)
+        except BaseException as exc:  # re-raised in the caller's thread
+            errors.append(exc)
+
+    pool = [threading.Thread(target=work, name=f"quadsim-batch-{i}", daemon=True) for i in range(workers)]
+    for t in pool:
+        t.start()
+    for t in pool:
+        t.join()
+    if errors:
+        raise errors[0]

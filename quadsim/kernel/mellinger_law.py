@@ -112,7 +112,7 @@ def rot_from_rpy_xyz(roll, pitch, yaw):
 
 
 @jit(inline=True)
-def mellinger_outer(ref, k, s, gains, veh, mem, dt):
+def mellinger_outer(ref, k, s, gains, veh, cmd, mem, dt):
     """The position stage (drone-controllers' state2attitude, control.py l. 71-132; firmware
     controller_mellinger.c l. 145-235, 305) at reference row k for the measurement s (13-tuple),
     outer period dt [s]. Updates the position integral mem[0:3]. Returns cmd = (F [N], roll_des,
@@ -156,7 +156,7 @@ def _pwm_motor(force_pwm, tx, ty, tz, veh, i):
 
 
 @jit(inline=True)
-def mellinger_inner(cmd, s, gains, veh, mem, dt):
+def mellinger_inner(ref, k, cmd, s, gains, veh, mem, dt):
     """The attitude stage (drone-controllers' attitude2force_torque, control.py l. 195-251;
     firmware controller_mellinger.c l. 238-333 and powerDistributionLegacy) for the command cmd
     (F [N], roll, pitch, yaw [rad], ·) and the measurement s (13-tuple), inner period dt [s].

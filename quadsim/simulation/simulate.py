@@ -428,14 +428,11 @@ def kernel_args(scenario: Scenario, run_index: int = 0) -> dict[str, Any]:
 def kernel_ready(scenario: Scenario) -> bool:
     """True when the compiled kernel variant that `simulate(scenario)` runs is loaded in this
     process, so the run starts at once; False when that simulate will first compile the variant
-    (~15-25 s on a 2-core machine, once per machine) or load it from the disk cache (about a
-    second). Loads numba (not the variant)."""
-    from quadsim.kernel.layout import no_recorder
-
+    (~10 s on a 2-core machine, once per machine) or load it from the disk cache (a fraction of a
+    second). The same variant flies `simulate_batch(scenario, …)`. Loads numba (not the variant)."""
     args = kernel_args(scenario)
     loop = kernel.load()
-    v = loop.features(args["ctrl_id"], args["veh"], args["world"], no_recorder()._replace(store=True))
-    return loop.is_built(loop.one_run(v))
+    return loop.is_built(loop.one_run(loop.features(args["ctrl_id"], args["veh"], args["veh_model"])))
 
 
 def _reason(metrics: Metrics, failure: Failure | None, scenario: Scenario) -> str:

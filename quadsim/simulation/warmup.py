@@ -1,10 +1,10 @@
 """Build kernel variants ahead of their first real run (compile them, or load them from numba's
 disk cache), so that run starts at once. Cheap to call twice; safe from a background thread.
 
-The kernel compiles one variant per feature set (docs/architecture.md §3.3): controller, calm or
-disturbed world, ideal motors, motor dynamics or identified rotors, recording or metrics only. A process builds a
-variant on its first use anyway; warming up moves that wait to a moment of the caller's choosing,
-the default scenario's variant first.
+The kernel compiles one variant per feature set (docs/architecture.md §3.3): the controller, and
+ideal motors, motor dynamics or identified rotors; the same variant flies calm and disturbed
+worlds, records a flight or flies a batch. A process builds a variant on its first use anyway; warming up moves that
+wait to a moment of the caller's choosing, the default scenario's variant first.
 """
 
 from __future__ import annotations
@@ -19,23 +19,20 @@ if TYPE_CHECKING:
     from quadsim.simulation.simulate import Scenario
 
 _lock = threading.Lock()
-_done: set[tuple[str, str, str, str]] = set()
+_done: set[tuple[str, str]] = set()
 
 CONTROLLERS = ("pd", "lqr", "se3", "mellinger")
-WORLDS = ("calm", "disturbed")
 MOTORS = ("ideal", "lag", "rotors")  # rotors: an identified vehicle's (the Mellinger flies those only)
 
 
-def _cases(every_variant: bool) -> list[tuple[str, str, str]]:
+def _cases(every_variant: bool) -> list[tuple[str, str]]:
     if not every_variant:
-        return [(c, "calm", "ideal") for c in CONTROLLERS if c != "mellinger"]
-    return [(c, w, m) for c, w, m in itertools.product(CONTROLLERS, WORLDS, MOTORS)
-            if c != "mellinger" or m == "rotors"]
+        return [(c, "ideal") for c in CONTROLLERS if c != "mellinger"]
+    return [(c, m) for c, m in itertools.product(CONTROLLERS, MOTORS) if c != "mellinger" or m == "rotors"]
 
 
-def _scenario(controller: str, world: str, motors: str) -> Scenario:
+def _scenario(controller: str, motors: str) -> Scenario:
     from quadsim.model.controllers import GainsRecord, LQRGains, MellingerGains, PDGains, SE3Gains
-    from quadsim.model.disturbance import Disturbance
     from quadsim.model.vehicle import Vehicle
     from quadsim.simulation.simulate import Scenario
 
@@ -43,52 +40,41 @@ def _scenario(controller: str, world: str, motors: str) -> Scenario:
                                        "mellinger": MellingerGains()}
     gains = choices[controller]
     vehicle = {"ideal": Vehicle(), "lag": Vehicle(motor_lag_per_s=20.0), "rotors": Vehicle.preset("cf2x_L250")}
-    return Scenario(gains=gains, config=SimConfig(max_time_s=0.05),
-                    disturbance=Disturbance(wind_mps=(0.1, 0.0, 0.0)) if world == "disturbed" else Disturbance(),
-                    vehicle=vehicle[motors])
+    return Scenario(gains=gains, config=SimConfig(max_time_s=0.05), vehicle=vehicle[motors])
 
 
-def _todo(batch: bool, every_variant: bool, part: tuple[int, int]) -> list[tuple[str, tuple[str, str, str]]]:
-    """(kind, case) of the variants warm_up(batch, every_variant, part) builds, in order: every
-    recording variant first (the app and one-off runs need those), then the batch ones."""
+def _todo(every_variant: bool, part: tuple[int, int]) -> list[tuple[str, str]]:
+    """The variants warm_up(every_variant, part) builds, in order: the default scenario's first."""
     i, n = part
     if isinstance(i, bool) or isinstance(n, bool) or not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
         raise ValueError(f"part: expected (i, n) with 0 ≤ i < n, got {part!r}")
-    kinds = ("record", "batch") if batch else ("record",)
-    return [(kind, case) for kind in kinds for case in _cases(every_variant)][i::n]
+    return _cases(every_variant)[i::n]
 
 
-def warm_up(*, batch: bool = True, every_variant: bool = False, part: tuple[int, int] = (0, 1)) -> list[str]:
-    """Build kernel variants by flying 0.05 s runs: first the default scenario's (PD, calm,
-    ideal motors, recording), then LQR's and SE(3)'s in calm air with ideal motors; with batch,
-    the metrics-only batch variants of the same three too. every_variant=True builds every
-    variant (PD, LQR, SE(3) × calm/disturbed × ideal/lag/identified rotors, and the Mellinger ×
-    calm/disturbed on identified rotors; recording and batch: ~15-25 s each to compile on the
-    2-core machine, once per machine). part=(i, n): only every n-th of them from the i-th, so that
-    n processes can build them side by side (`quadsim warmup --jobs n`; numba's cache keeps each
-    variant in its own entry). Returns the variants built by this call ('pd_calm_ideal_record',
-    'pd_calm_ideal_batch', …), in the order built."""
-    todo = _todo(batch, every_variant, part)
+def warm_up(*, every_variant: bool = False, part: tuple[int, int] = (0, 1)) -> list[str]:
+    """Build kernel variants by flying 0.05 s runs: first the default scenario's (PD, ideal motors),
+    then LQR's and SE(3)'s with ideal motors. every_variant=True builds every variant (PD, LQR,
+    SE(3) × ideal motors, motor dynamics, identified rotors, and the Mellinger on identified rotors:
+    10, ~10 s each to compile on the 2-core machine, once per machine). part=(i, n): only every
+    n-th of them from the i-th, so that n processes can build them side by side (`quadsim warmup
+    --jobs n`; numba's cache keeps each variant in its own entry). Returns the variants built by
+    this call ('pd_ideal', …), in the order built."""
+    todo = _todo(every_variant, part)
     built = []
     with _lock:
-        from quadsim.simulation.batch import simulate_batch
         from quadsim.simulation.simulate import simulate
 
-        for kind, case in todo:
-            if (*case, kind) in _done:
+        for case in todo:
+            if case in _done:
                 continue
-            sc = _scenario(*case)
-            if kind == "record":
-                simulate(sc)
-            else:
-                simulate_batch(sc, gains=[sc.gains])
-            _done.add((*case, kind))
-            built.append("_".join((*case, kind)))
+            simulate(_scenario(*case))
+            _done.add(case)
+            built.append("_".join(case))
     return built
 
 
-def warm_up_in_background(*, batch: bool = True) -> threading.Thread:
-    """Start warm_up(batch=batch) on a daemon thread and return it."""
-    t = threading.Thread(target=warm_up, kwargs={"batch": batch}, name="quadsim-warmup", daemon=True)
+def warm_up_in_background() -> threading.Thread:
+    """Start warm_up() on a daemon thread and return it."""
+    t = threading.Thread(target=warm_up, name="quadsim-warmup", daemon=True)
     t.start()
     return t
