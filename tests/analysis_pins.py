@@ -25,7 +25,7 @@ from quadsim import analysis as an
 from quadsim.cli import main
 
 PATH = Path(__file__).resolve().parent / "data" / "analysis_pinned.json"
-REL, ABS = 1e-9, 1e-12
+SETS = ("poles", "poles_z", "crossovers", "phase_crossovers")  # compared order-free
 
 CLI_CASES = {f"cli {c} motor-lag {lag}": ["--controller", c, "--motor-lag", lag]
              for c in ("pd", "se3") for lag in ("13.9", "7.36")}
@@ -93,45 +93,56 @@ def cli_json(args: list[str]) -> dict:
     return json.loads(out.getvalue())
 
 
-def compute() -> dict:
+def cli_scenario(args: list[str]) -> q.Scenario:
+    """The scenario `quadsim analyze ARGS` analyses (its JSON is analyze(that).to_dict())."""
+    from quadsim.cli.main import _build_parser, _scenario
+
+    return _scenario(_build_parser().parse_args(["analyze", *args]))
+
+
+def _under_errors(sc: q.Scenario) -> dict:
+    em = an.margins_under_errors(sc, n=3, seed=1)
+    return _exact({**em.to_dict(), "pm_deg": em.pm_deg})
+
+
+def _check_constraints(sc: q.Scenario) -> object:
     from quadsim.studies.tune import Constraints, check_constraints
 
-    doc: dict = {"analyze": {}, "cli": {}, "under_errors": {}, "check_constraints": {}}
+    return _exact(check_constraints(sc, Constraints()))
+
+
+def cases() -> dict[str, tuple[q.Scenario, object]]:
+    """"section/name" -> (scenario, compute): compute(scenario) gives the pinned record (JSON-ready)."""
+    from quadsim import files
+
+    out: dict[str, tuple[q.Scenario, object]] = {}
     for name, (sc, drag) in scenario_cases().items():
-        doc["analyze"][name] = record_of(an.analyze(sc, drag=drag))
+        out[f"analyze/{name}"] = (sc, lambda s, drag=drag: record_of(an.analyze(s, drag=drag)))
     for name, args in CLI_CASES.items():
-        doc["cli"][name] = cli_json(args)
+        out[f"cli/{name}"] = (cli_scenario(args), lambda s: json.loads(files.dumps_json(an.analyze(s).to_dict())))
     for name in ("pd_report", "lqr_tuned"):
         sc = scenario_cases()[name][0]
-        doc["under_errors"][name] = _exact({**an.margins_under_errors(sc, n=3, seed=1).to_dict(),
-                                            "pm_deg": an.margins_under_errors(sc, n=3, seed=1).pm_deg})
-        doc["check_constraints"][name] = _exact(check_constraints(sc, Constraints()))
-    return doc
-
-
-def mismatches(got, want, path: str = "", rel: float = REL, abs_: float = ABS) -> list[str]:
-    """Where got differs from want: numbers beyond rel / abs_ (math.isclose), anything else exactly."""
-    out: list[str] = []
-    if isinstance(want, dict):
-        if not isinstance(got, dict) or set(got) != set(want):
-            return [f"{path}: keys {sorted(got) if isinstance(got, dict) else got!r} != {sorted(want)}"]
-        for k in want:
-            out += mismatches(got[k], want[k], f"{path}/{k}", rel, abs_)
-    elif isinstance(want, list):
-        if not isinstance(got, list) or len(got) != len(want):
-            return [f"{path}: {got!r} != {want!r}"]
-        for i, (g, w) in enumerate(zip(got, want, strict=True)):
-            out += mismatches(g, w, f"{path}[{i}]", rel, abs_)
-    elif isinstance(want, float) and not isinstance(got, bool) and isinstance(got, (int, float)):
-        if not math.isclose(got, want, rel_tol=rel, abs_tol=abs_):
-            out.append(f"{path}: {got!r} != {want!r}")
-    elif type(got) is not type(want) or got != want:
-        out.append(f"{path}: {got!r} != {want!r}")
+        out[f"under_errors/{name}"] = (sc, _under_errors)
+        out[f"check_constraints/{name}"] = (sc, _check_constraints)
     return out
+
+
+def compute() -> dict:
+    doc: dict = {"analyze": {}, "cli": {}, "under_errors": {}, "check_constraints": {}}
+    for key, (sc, fn) in cases().items():
+        section, name = key.split("/", 1)
+        doc[section][name] = fn(sc)
+    doc["cli"] = {name: cli_json(args) for name, args in CLI_CASES.items()}  # through the CLI itself
+    return json.loads(json.dumps(doc))  # as the file holds it (tuples as lists)
 
 
 if __name__ == "__main__":
     if "--write" not in sys.argv:
         sys.exit("usage: python tests/analysis_pins.py --write")
-    PATH.write_text(json.dumps(compute(), indent=1, ensure_ascii=False) + "\n")
+    from numerics import fingerprint
+
+    from quadsim.runtime import limit_blas_threads
+
+    limit_blas_threads()
+    PATH.write_text(json.dumps({"environment": fingerprint(), **compute()}, indent=1, ensure_ascii=False) + "\n")
     print(f"wrote {PATH}")

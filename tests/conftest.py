@@ -27,3 +27,21 @@ def tab(app):
     client = HeadlessClient(app.port, record=True)
     yield client, new_session(app, before)
     client.close()
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Which pinned comparisons ran bit-exact and which by measured tolerance (tests/numerics.py)."""
+    try:
+        from numerics import REPORT, fingerprint
+    except ImportError:
+        return
+    if not REPORT:
+        return
+    tr = terminalreporter
+    tr.write_sep("-", "numerics: pinned results")
+    fp = fingerprint()
+    tr.write_line(f"fingerprint: {fp['cpu_model']} ({fp['machine']}), kernel target {fp['kernel_target']}, "
+                  f"BLAS {fp['blas']}; numpy {fp['numpy']}, scipy {fp['scipy']}, numba {fp['numba']}, "
+                  f"control {fp['control']}")
+    for what, mode, detail in REPORT:
+        tr.write_line(f"{what}: {mode}: {detail}")

@@ -2,8 +2,11 @@
 sources (one latency_s and four noise σ for the whole measured state): the old `indoor` and
 `outdoor-light` presets spelled out, a latency-only world and a small Monte-Carlo. Their
 fingerprints (tests/pinned.py's) were recorded in tests/data/old_meanings.json on the code before
-the position source was added and are never rewritten: such a world must keep flying bit for bit
-as it did (tests/test_sensors.py)."""
+the position source was added: such a world must keep flying bit for bit as it did
+(tests/test_sensors.py). Rewritten once since (2026-12-25, `python tests/old_meanings.py --write`),
+to record the full numerics fingerprint: on a machine of another fingerprint the old recording's
+metrics held to their measured tolerance, and the code flew them bit for bit on the machine that
+made them, so the new recording is the old meaning on this machine."""
 
 from __future__ import annotations
 
@@ -37,11 +40,33 @@ def flight_cases() -> dict[str, quadsim.Scenario]:
     }
 
 
+MONTECARLO = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
+                              disturbance=quadsim.Disturbance(**OLD_OUTDOOR_LIGHT))
+
+
+def montecarlo_metrics(sc: quadsim.Scenario = MONTECARLO) -> list[dict]:
+    from pinned import _metrics_dict
+
+    return [_metrics_dict(m) for m in quadsim.montecarlo(sc, runs=4, seed=3, keep=1).metrics]
+
+
 def compute() -> dict:
-    from pinned import _metrics_dict, result_fingerprint
+    from pinned import result_fingerprint
 
     flights = {name: result_fingerprint(quadsim.simulate(sc)) for name, sc in flight_cases().items()}
-    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
-                          disturbance=quadsim.Disturbance(**OLD_OUTDOOR_LIGHT))
-    mc = quadsim.montecarlo(sc, runs=4, seed=3, keep=1)
-    return json.loads(json.dumps({"flights": flights, "montecarlo": [_metrics_dict(m) for m in mc.metrics]}))
+    return json.loads(json.dumps({"flights": flights, "montecarlo": montecarlo_metrics()}))
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] != ["--write"]:
+        sys.exit("usage: python tests/old_meanings.py --write")
+    from numerics import fingerprint
+
+    from quadsim.runtime import limit_blas_threads
+
+    limit_blas_threads()
+    PATH.write_text(json.dumps({"environment": fingerprint(), **compute()}, indent=1, sort_keys=True) + "\n",
+                    encoding="utf-8")
+    print(f"wrote {PATH}")

@@ -6,16 +6,17 @@ outdoor-light; a 16-run Monte-Carlo; a small sweep. A case's fingerprint is a SH
 time series of the result (or the batch's per-run arrays) and every metric, floats as their exact
 bytes. `python tests/pinned.py --write` records them in tests/data/pinned_results.json with the
 machine and library versions they were made with; tests/test_pinned.py recomputes them. Bit-for-bit
-equality holds for the same CPU features and numpy/scipy/numba/control versions (compiled code may
-use FMA where the CPU has it; LAPACK's last bits differ between builds), so elsewhere the test
-compares the metrics to a relative 1e-6 instead and says so."""
+equality holds where the numerics fingerprint is the recorded one (the CPU, the kernel's compile
+target, the BLAS libraries and their kernel family, the library versions: compiled code uses FMA
+where the target has it, and LAPACK's last bits follow OpenBLAS's kernel family); elsewhere the test
+compares every metric within a tolerance measured from nudged re-runs (tests/numerics.py) and says
+which mode ran."""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -31,22 +32,10 @@ WORLDS = ("calm", "indoor", "outdoor-light")
 
 
 def environment() -> dict:
-    import control
-    import numba
-    import scipy
+    """The numerics fingerprint the pins are recorded with (quadsim.runtime.numerics_fingerprint)."""
+    from numerics import fingerprint
 
-    flags = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                wanted = ("avx", "avx2", "fma", "avx512f", "sse4_2")
-                flags = " ".join(f for f in line.split(":", 1)[1].split() if f in wanted)
-                break
-    except OSError:
-        pass
-    return {"machine": platform.machine(), "cpu_flags": flags, "python": sys.version.split()[0],
-            "numpy": np.__version__, "scipy": scipy.__version__, "numba": numba.__version__,
-            "control": control.__version__}
+    return fingerprint()
 
 
 def _hash_arrays(h, arrays) -> None:
@@ -73,6 +62,12 @@ def result_fingerprint(r) -> dict:
     return {"sha256": h.hexdigest(), "metrics": _metrics_dict(r.metrics), "reason": r.reason, "failure": r.failure}
 
 
+def flight_record(sc: quadsim.Scenario) -> dict:
+    """What the tolerance mode compares of one flight: its metrics, reason and failure, as pinned."""
+    r = quadsim.simulate(sc)
+    return json.loads(json.dumps({"metrics": _metrics_dict(r.metrics), "reason": r.reason, "failure": r.failure}))
+
+
 def flight_cases() -> dict[str, quadsim.Scenario]:
     cases = {}
     for ctrl, preset in CONTROLLERS.items():
@@ -85,19 +80,21 @@ def flight_cases() -> dict[str, quadsim.Scenario]:
     return cases
 
 
-def montecarlo_case() -> dict:
-    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
-                          disturbance=quadsim.Disturbance.preset("outdoor-light"))
+MONTECARLO = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
+                              disturbance=quadsim.Disturbance.preset("outdoor-light"))
+SWEEP = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
+                         disturbance=quadsim.Disturbance.preset("indoor"))
+
+
+def montecarlo_case(sc: quadsim.Scenario = MONTECARLO) -> dict:
     mc = quadsim.montecarlo(sc, runs=16, seed=5, keep=2)
     return {"metrics": [_metrics_dict(m) for m in mc.metrics],
             "kept": {str(i): result_fingerprint(p)["sha256"] for i, p in sorted(mc.paths.items())}}
 
 
-def sweep_case() -> dict:
+def sweep_case(sc: quadsim.Scenario = SWEEP) -> dict:
     from quadsim.studies.sweep import Vary, sweep
 
-    sc = quadsim.Scenario(trajectory=quadsim.DiamondHelix(), gains=quadsim.PDGains(),
-                          disturbance=quadsim.Disturbance.preset("indoor"))
     table = sweep(sc, [Vary("pd.kp_pos[0]", 4.0, 8.0, 3)], seeds=2)
     cols = {k: np.asarray(v) for k, v in sorted(table.columns.items())}
     h = hashlib.sha256()

@@ -406,13 +406,35 @@ def test_pinned_analyses_are_unchanged():
     """Every output recorded in tests/data/analysis_pinned.json (tests/analysis_pins.py: the
     benchmark's four scenarios, the CLI's PD and SE(3) at motor lags 13.9 and 7.36 1/s, the lifted
     multirate, latency, identified-vehicle, no-drag and parameter-error paths; the margins under
-    errors and the tuner's constraint check) is computed again: numbers to a relative 1e-9
-    (absolute 1e-12), booleans, strings and the inf / nan distinction exactly."""
+    errors and the tuner's constraint check) is computed again: every bit where the numerics
+    fingerprint is the recorded one; elsewhere each number within the tolerance measured from nudged
+    re-analyses (tests/numerics.py), poles and crossovers order-free, booleans, strings and the
+    inf / nan distinction exactly. The CLI's JSON is analyze's, bit for bit, in either mode."""
     import analysis_pins as pins
+    import numerics
 
     recorded = json.loads(pins.PATH.read_text(encoding="utf-8"))
-    today = json.loads(json.dumps(pins.compute()))  # as the file holds it (tuples as lists)
-    bad = pins.mismatches(today, recorded)
+    mode, differ = numerics.pin_mode(recorded["environment"])
+    for name, args in pins.CLI_CASES.items():
+        assert pins.cli_json(args) == json.loads(json.dumps(pins.cases()[f"cli/{name}"][1](pins.cli_scenario(args))))
+    if mode == "bit-exact":
+        today = pins.compute()
+        numerics.report("pinned analyses", mode, f"{sum(len(v) for v in today.values())} records, every bit")
+        assert today == {k: v for k, v in recorded.items() if k != "environment"}
+        return
+    bad, worst, where, n = [], 0.0, "", 0
+    for key, (sc, fn) in pins.cases().items():
+        section, name = key.split("/", 1)
+        got, spread = numerics.spread_of(lambda s, sc=sc, fn=fn: json.loads(json.dumps(fn(s or sc))),
+                                         lambda rng, sc=sc: numerics.nudge_scenario(sc, rng), sets=pins.SETS,
+                                         probes=5)
+        c = numerics.compare(got, recorded[section][name], spread, sets=pins.SETS)
+        bad += [f"{key}{m}" for m in c.mismatches]
+        n += c.compared
+        if c.worst > worst:
+            worst, where = c.worst, f"{key}{c.worst_at}"
+    numerics.report("pinned analyses", mode, f"{n} numbers, worst |Δ|/tolerance {worst:.2g} at {where} "
+                    f"(fingerprint differs in {', '.join(differ)})")
     assert not bad, "\n".join(bad[:40])
 
 

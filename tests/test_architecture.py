@@ -38,8 +38,9 @@ def test_numba_only_in_the_kernel_package():
 # (docs/architecture.md §0). The kernel reads nothing of quadsim but itself (test_simulate checks
 # that at the level of names too).
 LAYERS = (
-    ("quadsim._version", "quadsim.extras", "quadsim.runtime"),
+    ("quadsim._version", "quadsim.extras"),
     ("quadsim.kernel",),
+    ("quadsim.runtime",),  # process settings and the numerics fingerprint (which asks the kernel its target)
     ("quadsim.model",),
     ("quadsim.simulation",),
     ("quadsim.analysis", "quadsim.files"),

@@ -9,18 +9,20 @@ import os
 import subprocess
 import sys
 
+import numerics
 import numpy as np
 import pytest
+from old_meanings import MONTECARLO as OLD_MONTECARLO
 from old_meanings import PATH as OLD_PATH
 from old_meanings import compute as old_compute
-from pinned import environment
+from old_meanings import flight_cases as old_flight_cases
+from old_meanings import montecarlo_metrics as old_montecarlo
+from pinned import flight_record
 
 import quadsim as q
-from quadsim.kernel.layout import no_recorder
-from quadsim.kernel.loop import features, world_is_calm
 from quadsim.kernel.rotation import euler_zxy_from_quat
 from quadsim.model.disturbance import Disturbance
-from quadsim.simulation.simulate import kernel_args, scenario_rule_errors, world_of
+from quadsim.simulation.simulate import scenario_rule_errors, world_of
 
 SHORT = q.SimConfig(max_time_s=1.0)
 
@@ -37,16 +39,32 @@ def _view(r) -> np.ndarray:
 # ---- the old meaning, kept ------------------------------------------------------------------------
 
 def test_worlds_written_with_the_old_fields_fly_bit_for_bit_as_before():
+    """Bit for bit where the numerics fingerprint is the recorded one; elsewhere every metric within
+    the tolerance measured from nudged re-runs (tests/numerics.py)."""
     recorded = json.loads(OLD_PATH.read_text(encoding="utf-8"))
-    today = old_compute()
-    if recorded["environment"] != environment():  # another machine: the metrics to 1e-6 (tests/test_pinned.py)
-        for name, f in today["flights"].items():
-            mse, was = (float.fromhex(x) if isinstance(x, str) else x  # exact floats recorded as hex strings
-                        for x in (f["metrics"]["mse_m2"], recorded["flights"][name]["metrics"]["mse_m2"]))
-            assert mse == pytest.approx(was, rel=1e-6), name
-        pytest.skip("recorded on another CPU or library versions: compared the metrics only")
-    assert today["flights"] == recorded["flights"]
-    assert today["montecarlo"] == recorded["montecarlo"]
+    mode, differ = numerics.pin_mode(recorded["environment"])
+    if mode == "bit-exact":
+        today = old_compute()
+        numerics.report("old-field worlds", mode, "3 flights and a Monte-Carlo, every bit")
+        assert today["flights"] == recorded["flights"]
+        assert today["montecarlo"] == recorded["montecarlo"]
+        return
+    bad, worst = [], 0.0
+    cases = {**{name: (sc, flight_record) for name, sc in old_flight_cases().items()},
+             "montecarlo": (OLD_MONTECARLO, lambda s: {"metrics": old_montecarlo(s)})}
+    for name, (sc, fly) in cases.items():
+        if name == "montecarlo":
+            want = {"metrics": recorded["montecarlo"]}
+        else:
+            want = {k: recorded["flights"][name][k] for k in ("metrics", "reason", "failure")}
+        got, spread = numerics.spread_of(lambda s, sc=sc, fly=fly: json.loads(json.dumps(fly(s or sc))),
+                                         lambda rng, sc=sc: numerics.nudge_scenario(sc, rng))
+        c = numerics.compare(got, want, spread, floor_rel=30000 * numerics.EPS)
+        bad += [f"{name}{m}" for m in c.mismatches]
+        worst = max(worst, c.worst)
+    numerics.report("old-field worlds", mode, f"3 flights and a Monte-Carlo, metrics, worst |Δ|/tolerance {worst:.2g} "
+                    f"(fingerprint differs in {', '.join(differ)})")
+    assert not bad, "\n".join(bad[:40])
 
 
 def test_unset_sources_mean_what_one_latency_meant():
@@ -101,16 +119,17 @@ def test_a_latency_and_a_held_position_together():
 # ---- calm or not, fields, files, command line --------------------------------------------------------
 
 def test_a_world_with_only_a_position_source_setting_is_not_calm():
+    calm = _fly(Disturbance())
     for d in (Disturbance(position_latency_s=0.01), Disturbance(position_rate_hz=100.0)):
         assert not d.calm
-        sc = q.Scenario(config=SHORT, disturbance=d)
-        world = world_of(sc)
-        assert not world_is_calm(world)
-        a = kernel_args(sc)
-        assert features(a["ctrl_id"], a["veh"], world, no_recorder()).disturbed
+        w = world_of(q.Scenario(config=SHORT, disturbance=d))
+        assert w.latency_pos_steps > 0 or w.pos_every > 1
+        assert not np.array_equal(_fly(d).measured, calm.measured)  # the kernel flies the source's setting
     assert Disturbance(position_latency_s=0.0).calm
-    # the inner rate itself: every update, as unset; the disturbed variant flies it like the calm one
-    assert world_is_calm(world_of(q.Scenario(config=SHORT, disturbance=Disturbance(position_rate_hz=1000.0))))
+    # the inner rate itself: every update, as unset, and the same bits
+    at_inner = Disturbance(position_rate_hz=1000.0)
+    assert world_of(q.Scenario(config=SHORT, disturbance=at_inner)).pos_every == 1
+    assert np.array_equal(_fly(at_inner).pos_m, calm.pos_m)
     w = world_of(q.Scenario(config=SHORT, disturbance=Disturbance(latency_s=0.003, position_rate_hz=250.0)))
     assert (w.latency_steps, w.latency_pos_steps, w.pos_every) == (3, 3, 4)
 

@@ -3,7 +3,9 @@ penalty, robust plant draws on common random numbers, linked roll = pitch, an ho
 
 import json
 import math
+from pathlib import Path
 
+import numerics
 import numpy as np
 import pytest
 
@@ -63,14 +65,45 @@ def test_graded_penalty_orders_infeasible_candidates_by_violation():
     assert v3 == pytest.approx(1.0) and msgs == ["rotors: 10 % of samples at a limit > 5 %"]
 
 
+TUNE_PINS = Path(__file__).resolve().parent / "data" / "tune_pinned.json"
+
+
+def _unconstrained_searches() -> dict:
+    """CMA-ES and the random search, unconstrained and unlinked: what the tuner gave before
+    constraints, plant draws and links existed (recorded in tests/data/tune_pinned.json)."""
+    cma = tune(HOVER, budget=30, popsize=4, seed=5, constraints=None, link=False)
+    rnd = tune(HOVER, budget=30, seed=5, method="random", constraints=None, link=False)
+    return {"cma": cma, "random": rnd}
+
+
+def _record(r) -> dict:
+    return {"best_cost": r.best_cost, "best_mse_m2": r.best_mse_m2, "history0": list(r.history[0]),
+            "evaluations": r.evaluations, "kp_att": list(r.best_gains.kp_att)}
+
+
 def test_constraints_none_is_the_unconstrained_search_bit_for_bit():
-    # the values the tuner gave before constraints, plant draws and links existed
-    r = tune(HOVER, budget=30, popsize=4, seed=5, constraints=None, link=False)
-    assert r.best_cost == 0.002783254856125413 and r.best_mse_m2 == 0.002580836321134474
-    assert r.history[0] == (1, 0.005917609373504054) and r.evaluations == 29
-    assert r.best_gains.kp_att == (704.4578522548071, 3689.864844848426, 666.3978311118873)
-    r = tune(HOVER, budget=30, seed=5, method="random", constraints=None, link=False)
-    assert r.best_cost == 0.0027205838987726183 and r.margins == {} and r.feasible and not r.constrained
+    """Where the numerics fingerprint is the recording's, the recorded values bit for bit. Elsewhere
+    an optimiser follows another path from the first differing bit, so what holds by construction:
+    the same result for the same seed, the start's cost first, a history that never rises, a best
+    cost no worse than the start and equal to the best gains' own cost flown again."""
+    rec = json.loads(TUNE_PINS.read_text(encoding="utf-8"))
+    mode, differ = numerics.pin_mode(rec["environment"])
+    got = _unconstrained_searches()
+    for r in got.values():
+        assert r.margins == {} and r.feasible and not r.constrained
+    if mode == "bit-exact":
+        numerics.report("pinned unconstrained tunes", mode, "CMA-ES and random search, every bit")
+        assert {k: _record(r) for k, r in got.items()} == rec["searches"]
+        return
+    again = _unconstrained_searches()
+    for name, r in got.items():
+        assert _record(again[name]) == _record(r), name  # deterministic for its seed on this machine
+        assert r.history[0] == (1, r.start_cost) and r.best_cost <= r.start_cost
+        assert all(b[1] <= a[1] for a, b in zip(r.history, r.history[1:], strict=False))
+        assert costs(HOVER, [r.best_gains])[0] == r.best_cost
+        assert r.evaluations == rec["searches"][name]["evaluations"]  # the budget's use is not numerics
+    numerics.report("pinned unconstrained tunes", mode, "outcomes that hold by construction (the path is the "
+                    f"machine's; fingerprint differs in {', '.join(differ)})")
 
 
 def test_robust_draws_are_common_random_numbers_fixed_by_the_tune_seed():
@@ -151,11 +184,15 @@ def test_a_robust_tune_warm_starts_from_a_nominal_one():
 
 
 def test_a_tune_that_cannot_improve_says_so():
-    good = tune(HOVER, budget=30, popsize=6, seed=2, constraints=None).best_gains
-    sc = HOVER.with_(gains=good)
-    res = tune(sc, budget=3, method="random", seed=0, constraints=None)  # two random points lose to a tuned start
-    assert res.best_cost == res.start_cost and not res.improved
-    assert res.message.startswith("no improvement") and res.best_gains == good
+    """By construction, on any machine: the random search's points depend on its seed and the search
+    bounds, not on the start, so a start that is already the best of one search's points cannot be
+    beaten by the same search again."""
+    first = tune(HOVER, budget=3, method="random", seed=0, constraints=None)
+    sc = HOVER.with_(gains=first.best_gains)
+    res = tune(sc, budget=3, method="random", seed=0, constraints=None)
+    assert res.start_cost == res.best_cost == first.best_cost and not res.improved
+    assert res.message.startswith("no improvement") and res.best_gains == first.best_gains
+    assert res.evaluations == 3  # the start and the two points that lost to it
 
 
 def test_cli_tune_json_fields_and_bad_constraints(capsys):
@@ -171,3 +208,17 @@ def test_cli_tune_json_fields_and_bad_constraints(capsys):
     assert not d["constrained"] and d["margins"] == {}
     assert main([*args, "--constraints", "loose"]) == 2
     assert "--constraints" in capsys.readouterr().err
+
+
+if __name__ == "__main__":  # python tests/test_tune_constraints.py --write: record tests/data/tune_pinned.json
+    import sys
+
+    if sys.argv[1:] != ["--write"]:
+        sys.exit("usage: python tests/test_tune_constraints.py --write")
+    from quadsim.runtime import limit_blas_threads
+
+    limit_blas_threads()
+    searches = {k: _record(r) for k, r in _unconstrained_searches().items()}
+    doc = {"environment": numerics.fingerprint(), "searches": searches}
+    TUNE_PINS.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    print(f"wrote {TUNE_PINS}")

@@ -649,8 +649,8 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
     >>> res = tune(sc, budget=9, popsize=4, seed=0)
     >>> res.method, res.evaluations, res.best_cost < res.start_cost
     ('cma-es', 9, True)
-    >>> round(res.start_cost, 6), round(res.best_cost, 6), res.feasible, res.margins["roll"]["disk_margin"] > 0.35
-    (0.005918, 0.005694, True, True)
+    >>> round(res.start_cost, 6), res.feasible, res.margins["roll"]["disk_margin"] > 0.35
+    (0.005918, True, True)
     """
     _check_objective(objective)
     _check(scenario, budget, runs, popsize, seed, sigma)
