@@ -107,7 +107,7 @@ def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | 
     """Start the server (port 0: any free port) and return the App. Sessions appear as tabs connect.
     workers: the job pool's threads (default: one per core)."""
     # the batch kernel (jobs: Run 1000, auto-tune) loads on the first job that needs it, not at start-up
-    warm = warm_up_in_background() if warm_up else None
+    warm = warm_up_in_background(batch=False) if warm_up else None
     server = viser.ViserServer(host=host, port=port, label="quadsim", verbose=verbose)
     quiet_bad_frames()  # a malformed websocket frame: one log line, not viser's traceback
     # Server-wide (replayed to each new tab before its session exists): cheap lighting (no HDRI

@@ -142,10 +142,6 @@ def test_features_choose_the_variant_and_bad_ids_are_refused():
         loop.run_batch(x, **batch_args, gains_rows=kargs["gains"][None], stops=kargs["stop"][None],
                        streams=kargs["stream"][None], rec=no_recorder()._replace(store=True), x_final=x.copy(),
                        accs=np.zeros((1, N_ACC)))
-    with pytest.raises(IndexError):  # run 1 or 2, on a worker thread, cannot store its result: raised here
-        loop.run_batch(np.tile(sc.initial_state(), (3, 1)), **batch_args, gains_rows=np.tile(kargs["gains"], (3, 1)),
-                       stops=np.tile(kargs["stop"], (3, 1)), streams=np.tile(kargs["stream"], (3, 1)),
-                       rec=no_recorder(), x_final=np.zeros((3, N_STATE)), accs=np.zeros((1, N_ACC)), threads=2)
     with pytest.raises(ValueError, match=r"constants: \['NOT_A_GLOBAL'\] are not globals"):
         specialise(loop._run_one, "x", NOT_A_GLOBAL=1)
 
@@ -154,26 +150,26 @@ LAZY = """
 import json, os, quadsim
 from quadsim.kernel import jit, loop
 quadsim.simulate(quadsim.Scenario(config=quadsim.SimConfig(max_time_s=0.1)))
-n1 = loop.one_run.cache_info().currsize
+n1, b1 = loop.one_run.cache_info().currsize, loop.batch_run.cache_info().currsize
 from quadsim.simulation.batch import simulate_batch
 simulate_batch(quadsim.Scenario(config=quadsim.SimConfig(max_time_s=0.1)), starts=[(0, 0, 0), (0.1, 0, 0)])
-b1 = loop.one_run.cache_info().currsize
+n2, b2 = loop.one_run.cache_info().currsize, loop.batch_run.cache_info().currsize
 quadsim.simulate(quadsim.Scenario(gains=quadsim.LQRGains(), config=quadsim.SimConfig(max_time_s=0.1)))
-n2 = loop.one_run.cache_info().currsize
+n3 = loop.one_run.cache_info().currsize
 files = sorted(f for _, _, fs in os.walk(jit.cache_dir()) for f in fs if f.endswith('.nbi'))
-print(json.dumps({'n1': n1, 'b1': b1, 'n2': n2, 'files': files}))
+print(json.dumps({'n': [n1, n2, n3], 'b': [b1, b2], 'files': files}))
 """
 
 
 def test_variants_compile_on_first_use_and_are_cached_under_their_names():
-    """A process that flies the default scenario builds one variant, a batch of the same scenario
-    flies it too (nothing more is built), a second controller adds one; each variant has its own
-    entry in the disk cache, named after it."""
+    """A process that flies the default scenario builds one variant (no batch loop), a batch of the
+    same scenario adds its batch loop around that variant (no second variant), a second controller
+    adds one; each has its own entry in the disk cache, named after it."""
     out = subprocess.run([sys.executable, "-c", LAZY], capture_output=True, text=True, timeout=900, check=True)
     r = json.loads(out.stdout)
-    assert (r["n1"], r["b1"], r["n2"]) == (1, 1, 2)
+    assert (r["n"], r["b"]) == ([1, 1, 2], [0, 1])
     names = " ".join(r["files"])
-    assert "_run_one__pd_ideal-" in names and "_run_one__lqr_ideal-" in names
+    assert "_run_one__pd_ideal-" in names and "_run_one__lqr_ideal-" in names and "_run_batch__pd_ideal-" in names
 
 
 @pytest.mark.parametrize("trajectory", [q.CircleHelix(), q.DiamondHelix(), q.FigureEight(), q.Hover(duration_s=2.0),

@@ -377,10 +377,10 @@ def _build_parser() -> _Parser:
 
     w = sub.add_parser("warmup", help="compile and cache the simulation kernel's common variants",
                        description="Compile (or load from the disk cache) the kernel variants of PD, LQR and "
-                                   "SE(3) with ideal motors (a variant flies calm and disturbed worlds, a "
-                                   "recorded run and a batch alike); --all: every variant (also motor dynamics "
-                                   "and identified rotors, and the Mellinger: 10, ~10 s each to compile, once "
-                                   "per machine).")
+                                   "SE(3) with ideal motors, for one run and for a batch (a variant flies calm "
+                                   "and disturbed worlds alike); --all: every variant (also motor dynamics and "
+                                   "identified rotors, and the Mellinger: 10, ~15 s each to compile with its "
+                                   "batch loop, once per machine).")
     w.add_argument("--all", action="store_true", help="every variant, not only the common ones")
     w.add_argument("--jobs", type=_nonneg_int, default=1, metavar="N",
                    help="build them in N processes side by side (default 1; one per core is the fastest)")

@@ -13,6 +13,7 @@ every source file of this package makes any kernel edit a recompile, and nothing
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -42,7 +43,7 @@ def cache_dir() -> str:
     return os.path.join(root, f"numba-{source_digest()}")
 
 
-def jit(fn=None, *, inline: bool = False):
+def jit(fn=None, *, parallel: bool = False, inline: bool = False):
     """numba.njit(cache=True, nogil=True) when JIT_ENABLED, else the function itself.
     inline=True inlines the function into its compiled callers (numba IR inlining: small hot
     functions, whose array arguments would otherwise cost a wide call)."""
@@ -57,7 +58,7 @@ def jit(fn=None, *, inline: bool = False):
         previous = numba.config.CACHE_DIR
         numba.config.CACHE_DIR = cache_dir()
         try:
-            return numba.njit(cache=True, nogil=True, error_model="numpy",
+            return numba.njit(cache=True, nogil=True, parallel=parallel, error_model="numpy",
                               inline="always" if inline else "never")(f)
         finally:
             numba.config.CACHE_DIR = previous
@@ -65,7 +66,7 @@ def jit(fn=None, *, inline: bool = False):
     return wrap if fn is None else wrap(fn)
 
 
-def specialise(template, name: str, **constants):
+def specialise(template, name: str, *, parallel: bool = False, **constants):
     """A compiled variant of the function `template` in which the module globals named in
     `constants` take the given values: compile-time constants to numba, which prunes the branches
     they decide before typing, so a variant's compiled code holds only the paths it takes. One
@@ -81,7 +82,7 @@ def specialise(template, name: str, **constants):
                             template.__closure__)
     fn.__qualname__ = f"{template.__qualname__}__{name}"
     fn.__doc__, fn.__module__ = template.__doc__, template.__module__
-    return jit(fn)
+    return jit(fn, parallel=parallel)
 
 
 def compile_target() -> str:
@@ -98,3 +99,32 @@ def compile_target() -> str:
     if numba.config.CPU_FEATURES:
         target += f" [{numba.config.CPU_FEATURES}]"
     return target
+
+
+@contextlib.contextmanager
+def worker_threads(n: int | None):
+    """Run the parallel kernel on n worker threads inside the block (None or 0: all of numba's, one
+    per core; more than numba's NUMBA_NUM_THREADS runs that many)."""
+    if not JIT_ENABLED:
+        yield
+        return
+    import numba
+
+    prev = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(n or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(prev)
+
+
+def __getattr__(name: str):
+    """`prange`: numba's parallel range when compiling (numba recognises that object inside
+    compiled code), else `range`; looked up on first use, so importing this module loads no numba."""
+    if name == "prange":
+        if not JIT_ENABLED:
+            return range
+        from numba import prange
+
+        return prange
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

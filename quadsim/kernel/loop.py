@@ -14,17 +14,14 @@ as compile-time constants, so that a variant's loop holds only the law and the r
 use: one source, each variant compiled on its first use and cached on disk under its own name.
 What buys less than a few percent when specialised is decided at run time: the world's paths (each
 tested: a calm world costs ~1 % of a step in them) and recording (`rec.store`, one branch per
-sample). `run_one` chooses the variant of its arguments; `run_batch` flies many
-runs of one variant on a pool of threads (the compiled loop releases the GIL).
+sample). `run_one` and `run_batch` choose the variant of their arguments; `run_batch` flies many
+runs of it in a compiled parallel loop (`_run_batch`, numba prange).
 """
 
 from __future__ import annotations
 
 import functools
-import itertools
 import math
-import os
-import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -41,7 +38,7 @@ from quadsim.kernel.dynamics import (
     rotor_wrench,
     same_vehicle,
 )
-from quadsim.kernel.jit import jit, specialise
+from quadsim.kernel.jit import jit, prange, specialise
 from quadsim.kernel.laws import LAWS
 from quadsim.kernel.layout import (
     A_EFFORT,
@@ -433,8 +430,8 @@ def one_run(v: Variant, *, world: bool = True, checks: bool = True, extras: bool
 
 
 def is_built(fn) -> bool:
-    """True when a variant's function (of `one_run`) holds compiled code in this process: its next
-    call starts at once (plain Python: always)."""
+    """True when a variant's function (of `one_run` / `batch_run`) holds compiled code in this
+    process: its next call starts at once (plain Python: always)."""
     return bool(getattr(fn, "signatures", True))
 
 
@@ -445,56 +442,35 @@ def run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, r
                                                       stream, rec, acc)
 
 
-def cores() -> int:
-    """The cores this process may run on (its CPU affinity where the platform tells it)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
-
-
-def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final, accs, *,
-              threads: int | None = None) -> None:
-    """`run_one` for each row b of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
-    (B, 2), metrics only (rec: a `no_recorder()`): accumulators into accs (B, N_ACC), end states
-    into x_final (B, N_STATE). The runs are shared out one at a time to `threads` threads (default:
-    one per core), each calling the compiled variant, which releases the GIL; a run's result
-    depends on its own rows only, never on the thread count or the order."""
-    if rec.store:
-        raise ValueError("rec: a batch records nothing; pass layout.no_recorder()")
-    fn = one_run(features(ctrl_id, veh, veh_model))
-    n = x0s.shape[0]
-
-    def fly(b: int) -> None:
-        x, acc = x0s[b].copy(), np.zeros(N_ACC)
-        fn(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
+def _run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
+               accs) -> None:
+    """RUN_ONE for each row b of x0s (B, N_STATE), gains_rows (B, N_GAINS), stops (B, 3), streams
+    (B, 2) in parallel (numba prange), metrics only (rec: a `no_recorder()`): accumulators into accs
+    (B, N_ACC), end states x_final. A run's result depends on its own rows only. Compiled with
+    parallel=True, numba marks the loop body's arrays as not aliased, which makes the flights ~5 %
+    faster than the same variant called once per run (benchmarks/bench_sim.py: batch vs kernel)."""
+    for b in prange(x0s.shape[0]):
+        x = x0s[b].copy()
+        acc = np.zeros(N_ACC)
+        RUN_ONE(x, veh, veh_model, ctrl_id, gains_rows[b], ref, stops[b], loop, world, streams[b], rec, acc)
         accs[b] = acc
         x_final[b] = x
 
-    if n == 0:
-        return
-    fly(0)  # compiles (or loads) the variant once, before any thread would wait on it
-    workers = min(n - 1, threads if threads is not None else cores())
-    if workers <= 1:
-        for b in range(1, n):
-            fly(b)
-        return
-    queue = itertools.count(1)  # the next run to fly (next() is atomic under the GIL)
-    errors: list[BaseException] = []
 
-    def work() -> None:
-        try:
-            for b in queue:
-                if b >= n or errors:
-                    return
-                fly(b)
-        except BaseException as exc:  # re-raised in the caller's thread
-            errors.append(exc)
+RUN_ONE = None  # in a batch variant: the one-run variant it calls
 
-    pool = [threading.Thread(target=work, name=f"quadsim-batch-{i}", daemon=True) for i in range(workers)]
-    for t in pool:
-        t.start()
-    for t in pool:
-        t.join()
-    if errors:
-        raise errors[0]
+
+@functools.cache
+def batch_run(v: Variant):
+    """The compiled parallel batch loop of variant v (metrics only; it calls `one_run(v)`)."""
+    return specialise(_run_batch, v.name, parallel=True, RUN_ONE=one_run(v))
+
+
+def run_batch(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world, streams, rec, x_final,
+              accs) -> None:
+    """`run_one` for each row of x0s in parallel, metrics only (see `_run_batch`; the threads:
+    `jit.worker_threads`)."""
+    if rec.store:
+        raise ValueError("rec: a batch records nothing; pass layout.no_recorder()")
+    batch_run(features(ctrl_id, veh, veh_model))(x0s, veh, veh_model, ctrl_id, gains_rows, ref, stops, loop, world,
+                                                 streams, rec, x_final, accs)

@@ -1,6 +1,5 @@
-"""Many flights in one call, spread over the cores (a thread per core, each running the compiled
-loop, which releases the GIL), metrics only: what tuning and sweeps call. Each run varies the gains
-and/or start and stop points of a base scenario."""
+"""Many flights in one call, spread over the cores (numba prange), metrics only: what tuning and
+sweeps call. Each run varies the gains and/or start and stop points of a base scenario."""
 
 from __future__ import annotations
 
@@ -11,10 +10,11 @@ import numpy as np
 import numpy.typing as npt
 
 from quadsim import kernel
+from quadsim.kernel.jit import worker_threads
 from quadsim.kernel.layout import N_ACC, N_STATE, no_recorder
 from quadsim.model.disturbance import rng_stream
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Gains, Scenario, check_start, kernel_args, kernel_ready
+from quadsim.simulation.simulate import Gains, Scenario, check_start, kernel_args
 
 
 class RunArrays:
@@ -83,7 +83,7 @@ def simulate_batch(base: Scenario, *, gains: Sequence[Gains] | None = None,
     run_indices : sequence of int, optional
         The random stream of each run (of a disturbed scenario); default 0, 1, …, B−1.
     threads : int, optional
-        Threads flying the runs (None or 0: one per core this process may use).
+        numba worker threads (None or 0: all, one per core; at most numba's NUMBA_NUM_THREADS).
 
     Returns
     -------
@@ -136,19 +136,22 @@ def simulate_batch(base: Scenario, *, gains: Sequence[Gains] | None = None,
     del args["gains"], args["stop"], args["stream"]
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 0):
         raise ValueError(f"threads: expected a whole number ≥ 0 (0: one per core), got {threads!r}")
-    kernel.load().run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, streams=streams,
-                            rec=no_recorder(), x_final=x_final, accs=accs, threads=threads or None)
+    with worker_threads(threads):
+        kernel.load().run_batch(x0s, **args, gains_rows=gains_rows, stops=stop_rows, streams=streams,
+                                rec=no_recorder(), x_final=x_final, accs=accs)
     metrics = tuple(Metrics.from_accumulators(accs[b], final_pos_m=x_final[b, 0:3], stop_m=stop_rows[b])
                     for b in range(n))
     return BatchResult(metrics=metrics, final_state=x_final)
 
 
 def batch_ready(scenario: Scenario) -> bool:
-    """True when the compiled kernel variant that `simulate_batch(scenario, …)` runs is loaded in
-    this process, so its first run starts at once (the variant `simulate` runs: `kernel_ready`);
-    False when that call will first compile it (~10 s on a 2-core machine, once per machine) or load
-    it from the disk cache. Loads numba (not the variant)."""
-    return kernel_ready(scenario)
+    """True when the compiled batch variant that `simulate_batch(scenario, …)` runs is loaded in
+    this process, so its first run starts at once; False when that call will first compile it (its
+    one-run variant, if not loaded, and the parallel loop around it: ~15 s on a 2-core machine, once
+    per machine) or load it from the disk cache. Loads numba (not the variant)."""
+    args = kernel_args(scenario)
+    loop = kernel.load()
+    return loop.is_built(loop.batch_run(loop.features(args["ctrl_id"], args["veh"], args["veh_model"])))
 
 
 __all__ = ["BatchResult", "batch_ready", "simulate_batch"]

@@ -2,9 +2,10 @@
 disk cache), so that run starts at once. Cheap to call twice; safe from a background thread.
 
 The kernel compiles one variant per feature set (docs/architecture.md §3.3): the controller, and
-ideal motors, motor dynamics or identified rotors; the same variant flies calm and disturbed
-worlds, records a flight or flies a batch. A process builds a variant on its first use anyway; warming up moves that
-wait to a moment of the caller's choosing, the default scenario's variant first.
+ideal motors, motor dynamics or identified rotors (the same variant flies calm and disturbed
+worlds, and records a flight or not), and a parallel loop around each for batches. A process builds
+a variant on its first use anyway; warming up moves that wait to a moment of the caller's choosing,
+the default scenario's variant first.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ if TYPE_CHECKING:
     from quadsim.simulation.simulate import Scenario
 
 _lock = threading.Lock()
-_done: set[tuple[str, str]] = set()
+_done: set[tuple[str, str, str]] = set()
 
 CONTROLLERS = ("pd", "lqr", "se3", "mellinger")
 MOTORS = ("ideal", "lag", "rotors")  # rotors: an identified vehicle's (the Mellinger flies those only)
@@ -51,30 +52,37 @@ def _todo(every_variant: bool, part: tuple[int, int]) -> list[tuple[str, str]]:
     return _cases(every_variant)[i::n]
 
 
-def warm_up(*, every_variant: bool = False, part: tuple[int, int] = (0, 1)) -> list[str]:
+def warm_up(*, batch: bool = True, every_variant: bool = False, part: tuple[int, int] = (0, 1)) -> list[str]:
     """Build kernel variants by flying 0.05 s runs: first the default scenario's (PD, ideal motors),
-    then LQR's and SE(3)'s with ideal motors. every_variant=True builds every variant (PD, LQR,
-    SE(3) × ideal motors, motor dynamics, identified rotors, and the Mellinger on identified rotors:
-    10, ~10 s each to compile on the 2-core machine, once per machine). part=(i, n): only every
-    n-th of them from the i-th, so that n processes can build them side by side (`quadsim warmup
-    --jobs n`; numba's cache keeps each variant in its own entry). Returns the variants built by
-    this call ('pd_ideal', …), in the order built."""
+    then LQR's and SE(3)'s with ideal motors; with batch, each one's parallel batch loop too, right
+    after it in the same process. every_variant=True builds every variant (PD, LQR, SE(3) × ideal
+    motors, motor dynamics, identified rotors, and the Mellinger on identified rotors: 10, ~15 s
+    each with its batch loop on the 2-core machine, once per machine). part=(i, n): only every n-th
+    of them from the i-th, so that n processes can build them side by side (`quadsim warmup --jobs
+    n`; numba's cache keeps each variant in its own entry). Returns what this call built
+    ('pd_ideal', 'pd_ideal_batch', …), in the order built."""
     todo = _todo(every_variant, part)
     built = []
     with _lock:
+        from quadsim.simulation.batch import simulate_batch
         from quadsim.simulation.simulate import simulate
 
         for case in todo:
-            if case in _done:
-                continue
-            simulate(_scenario(*case))
-            _done.add(case)
-            built.append("_".join(case))
+            sc = _scenario(*case)
+            for kind in ("record", "batch") if batch else ("record",):
+                if (*case, kind) in _done:
+                    continue
+                if kind == "record":
+                    simulate(sc)
+                else:
+                    simulate_batch(sc, gains=[sc.gains])
+                _done.add((*case, kind))
+                built.append("_".join(case) + ("_batch" if kind == "batch" else ""))
     return built
 
 
-def warm_up_in_background() -> threading.Thread:
-    """Start warm_up() on a daemon thread and return it."""
-    t = threading.Thread(target=warm_up, name="quadsim-warmup", daemon=True)
+def warm_up_in_background(*, batch: bool = True) -> threading.Thread:
+    """Start warm_up(batch=batch) on a daemon thread and return it."""
+    t = threading.Thread(target=warm_up, kwargs={"batch": batch}, name="quadsim-warmup", daemon=True)
     t.start()
     return t

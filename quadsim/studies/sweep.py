@@ -7,7 +7,7 @@ index) over a product grid of ranges (`Vary`) or random samples inside them, eac
 values, the seed and the metrics (`SweepResult.write` → Parquet or CSV).
 
 Where the runs go (the backend):
-    LocalBackend     this process: compiled batches on all cores (a thread per core)
+    LocalBackend     this process: compiled batches on all cores (numba prange)
     DaskBackend      a dask.distributed Client: a LocalCluster of worker processes on this machine,
                     or an existing cluster by its scheduler address. Tasks are chunks of
                     `chunk` runs (hundreds: one task costs a few ms of scheduling); each worker
@@ -56,12 +56,12 @@ class Backend(Protocol):
 
 
 class LocalBackend:
-    """Runs batches in this process: compiled batches on all cores (a thread per core).
+    """Runs batches in this process: compiled batches on all cores (numba prange).
 
     Parameters
     ----------
     threads : int, optional
-        Threads flying each batch (default: one per core).
+        numba worker threads (default: all cores).
 
     Examples
     --------
