@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 import quadsim as q  # noqa: E402
 from quadsim.kernel import loop  # noqa: E402
 from quadsim.kernel.jit import specialise  # noqa: E402
-from quadsim.kernel.laws import hold, lqr_inner, pd_inner, pd_outer, se3_inner  # noqa: E402
+from quadsim.kernel.laws import lqr_inner, pd_inner, pd_outer, se3_inner  # noqa: E402
 from quadsim.kernel.layout import CTRL_LQR, CTRL_MEL, CTRL_PD, CTRL_SE3, N_ACC, N_GAINS, Recorder, no_recorder  # noqa: E402
 from quadsim.kernel.mellinger_law import mellinger_inner, mellinger_outer  # noqa: E402
 from quadsim.simulation.simulate import kernel_args  # noqa: E402
@@ -55,12 +55,9 @@ MOTORS = {"ideal": q.Vehicle(), "lag": q.Vehicle(motor_lag_per_s=30.0), "rotors"
 @numba.njit(inline="always", error_model="numpy")
 def generic_outer(ref, k, m, gains, veh, cmd, mem, dt):
     """Every law's outer stage, chosen at run time by gains[TAG]."""
-    c = gains[TAG]
-    if c == CTRL_PD:
+    if gains[TAG] == CTRL_PD:
         return pd_outer(ref, k, m, gains, veh, cmd, mem, dt)
-    if c == CTRL_MEL:
-        return mellinger_outer(ref, k, m, gains, veh, cmd, mem, dt)
-    return hold(ref, k, m, gains, veh, cmd, mem, dt)
+    return mellinger_outer(ref, k, m, gains, veh, cmd, mem, dt) if gains[TAG] == CTRL_MEL else cmd
 
 
 @numba.njit(inline="always", error_model="numpy")
