@@ -1,4 +1,4 @@
-"""`python -m app` = `quadsim-app`: names the extra to install when the app's packages are missing."""
+"""`python -m quadsim_app` = `quadsim-app`: names the extra to install when the app's packages are missing."""
 
 import sys
 
@@ -11,7 +11,7 @@ def main(argv=None) -> int:
     except MissingExtra as exc:
         print(f"quadsim-app: error: {exc}", file=sys.stderr)
         return 2
-    from app.server import main as serve
+    from quadsim_app.server import main as serve
 
     return serve(argv)
 

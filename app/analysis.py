@@ -33,9 +33,6 @@ from collections.abc import Callable
 import numpy as np
 
 import quadsim
-from app.jobs import FAILED, QUEUED, Job, TabJobs
-from app.plots import PADDING, _series, x_axis, y_axis
-from app.worker import Request, Worker
 from quadsim.analysis import (
     DISK_WARN,
     GM_WARN_DB,
@@ -48,6 +45,9 @@ from quadsim.analysis import (
     margins_under_errors,
 )
 from quadsim.model.controllers import label_of
+from quadsim_app.jobs import FAILED, QUEUED, Job, TabJobs
+from quadsim_app.plots import PADDING, _series, x_axis, y_axis
+from quadsim_app.worker import Request, Worker
 
 BODE_POINTS = 400
 TITLE = "Analysis"

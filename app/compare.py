@@ -25,12 +25,12 @@ import time
 from collections.abc import Callable
 
 import quadsim
-from app.jobs import CANCELLED, FAILED, QUEUED, Job, TabJobs
-from app.panel import config_for
-from app.plots import OverlayPlot, course_name, fmt_point, reason_text, same_course
 from quadsim.model.controllers import REGISTRY, label_of
 from quadsim.studies.compare import Comparison
 from quadsim.studies.compare import scenarios as compare_scenarios
+from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, Job, TabJobs
+from quadsim_app.panel import config_for
+from quadsim_app.plots import OverlayPlot, course_name, fmt_point, reason_text, same_course
 
 MAX_PINS = 4
 COMPARE_COLORS = ("#ff7f0e", "#9467bd", "#17becf", "#bcbd22", "#8c564b")  # per controller, registry order

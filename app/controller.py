@@ -41,12 +41,12 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from app.guard import TYPING_PAUSE_S, short
-from app.limits import GAIN_MAX, WEIGHT_MAX
-from app.viser_internals import widget_id
-from app.widgets import Mute, capitalised
 from quadsim import Vehicle
 from quadsim.model.controllers import REGISTRY, ControllerSpec, gain_fields, spec_of
+from quadsim_app.guard import TYPING_PAUSE_S, short
+from quadsim_app.limits import GAIN_MAX, WEIGHT_MAX
+from quadsim_app.viser_internals import widget_id
+from quadsim_app.widgets import Mute, capitalised
 
 log = logging.getLogger(__name__)
 

@@ -23,12 +23,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import quadsim
-from app.compare import STATUS_SHORT
-from app.jobs import CANCELLED, FAILED, QUEUED, Job, TabJobs
-from app.panel import plant_errors
 from quadsim.analysis import analyze
 from quadsim.model.controllers import REGISTRY, label_of
 from quadsim.model.vehicles import VEHICLES
+from quadsim_app.compare import STATUS_SHORT
+from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, Job, TabJobs
+from quadsim_app.panel import plant_errors
 
 IDENTIFIED = tuple(n for n, e in VEHICLES.items() if e.vehicle.identified)
 _CELL = "white-space:nowrap;padding:1px 4px"

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import quadsim
-from app.scene import ERROR_COLOR_MAX_M, bbox_camera, hex_rgb, look_at_wxyz, run_points
 from quadsim.files import json_safe, write_csv
 from quadsim.model.controllers import label_of
+from quadsim_app.scene import ERROR_COLOR_MAX_M, bbox_camera, hex_rgb, look_at_wxyz, run_points
 
 TRAJECTORIES_SAVED_WITH_GAINS = ("minsnap",)  # trajectories written into gains files ([trajectory] table)
 SCENE_SIZE_PX = (1920, 1080)  # scene.png (width, height), whatever the window size

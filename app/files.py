@@ -21,11 +21,11 @@ import logging
 from collections.abc import Callable
 from pathlib import Path
 
-from app.export import ExportResult, export_run, gains_text, new_export_dir, render_scene
-from app.plots import fmt_point
 from quadsim.files import gains_file_from_toml, scenario_from_json
 from quadsim.files.firmware import cflib_script, crazyswarm2_yaml, firmware_params
 from quadsim.model.controllers import label_of
+from quadsim_app.export import ExportResult, export_run, gains_text, new_export_dir, render_scene
+from quadsim_app.plots import fmt_point
 
 log = logging.getLogger(__name__)
 

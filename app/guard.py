@@ -35,7 +35,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import viser
 
-from app.viser_internals import intercept_gui_updates, widget_id, widget_removed
+from quadsim_app.viser_internals import intercept_gui_updates, widget_id, widget_removed
 
 log = logging.getLogger(__name__)
 

@@ -27,8 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import quadsim
-from app.plots import course_name, fmt_mse, reason_text
 from quadsim.model.controllers import label_of
+from quadsim_app.plots import course_name, fmt_mse, reason_text
 
 MAX_ENTRIES = 20
 PAIR_SLOTS = ("A", "B")

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 import quadsim
-from app.jobs import CANCELLED, FAILED, QUEUED, RUNNING, Job, TabJobs
-from app.plots import PADDING, x_axis, y_axis
-from app.viser_internals import widget_id
+from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, RUNNING, Job, TabJobs
+from quadsim_app.plots import PADDING, x_axis, y_axis
+from quadsim_app.viser_internals import widget_id
 
 DEFAULT_RUNS = 50
 MAX_RUNS = 200

@@ -29,14 +29,14 @@ import contextlib
 import threading
 from collections.abc import Callable
 
-from app.controller import ControllerFolder, check_gains
-from app.history import Controls
-from app.trajectory import TrajectoryFolder
-from app.widgets import Mute
-from app.world import VehicleFolder, WorldFolder
 from quadsim import Scenario, SimConfig, Vehicle
 from quadsim.model.controllers import REGISTRY
 from quadsim.model.vehicles import VEHICLES
+from quadsim_app.controller import ControllerFolder, check_gains
+from quadsim_app.history import Controls
+from quadsim_app.trajectory import TrajectoryFolder
+from quadsim_app.widgets import Mute
+from quadsim_app.world import VehicleFolder, WorldFolder
 
 
 def config_for(gains) -> SimConfig:

@@ -19,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 import quadsim
-from app.scene import SPIN_VISUAL_SCALE, bbox_camera, framing_points
+from quadsim_app.scene import SPIN_VISUAL_SCALE, bbox_camera, framing_points
 
 log = logging.getLogger(__name__)
 

@@ -56,11 +56,11 @@ class Assets:
 
 
 def assets_dir() -> Traversable:
-    """Where the meshes are: the package data of `app.assets` (the repository's top-level assets/
+    """Where the meshes are: the package data of `quadsim_app.assets` (the repository's top-level assets/
     folder, installed by pyproject.toml's package-dir mapping), or, in a checkout that was never
     installed, the assets/ folder beside app/."""
     try:
-        return importlib.resources.files("app.assets")
+        return importlib.resources.files("quadsim_app.assets")
     except ModuleNotFoundError:
         return Path(__file__).resolve().parents[1] / "assets"
 

@@ -22,12 +22,12 @@ import numpy as np
 import viser
 
 import quadsim
-from app.jobs import Scheduler
-from app.scene import bbox_camera
-from app.session import Session
-from app.viser_internals import quiet_bad_frames
 from quadsim.runtime import limit_blas_threads
 from quadsim.simulation.warmup import warm_up_in_background
+from quadsim_app.jobs import Scheduler
+from quadsim_app.scene import bbox_camera
+from quadsim_app.session import Session
+from quadsim_app.viser_internals import quiet_bad_frames
 
 log = logging.getLogger(__name__)
 

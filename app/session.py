@@ -63,18 +63,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import quadsim
-from app.analysis import AnalysisFolder, fragile_text
-from app.compare import CompareFolder
-from app.crazyflies import CrazyfliesFolder
-from app.files import FilesFolder
-from app.guard import install_guard
-from app.history import PAIR_SLOTS, Controls, Entry, History, HistoryFolder
-from app.jobs import Scheduler
-from app.keys import KEYBOARD_FIX_HTML, PIN_RESULT_HTML
-from app.montecarlo import MonteCarloFolder
-from app.panel import Panel
-from app.playback import PlaybackFolder
-from app.plots import (
+from quadsim.analysis import Analysis
+from quadsim.model.controllers import label_of
+from quadsim.model.vehicles import name_of
+from quadsim.simulation.metrics import step_response
+from quadsim.simulation.simulate import kernel_ready
+from quadsim_app.analysis import AnalysisFolder, fragile_text
+from quadsim_app.compare import CompareFolder
+from quadsim_app.crazyflies import CrazyfliesFolder
+from quadsim_app.files import FilesFolder
+from quadsim_app.guard import install_guard
+from quadsim_app.history import PAIR_SLOTS, Controls, Entry, History, HistoryFolder
+from quadsim_app.jobs import Scheduler
+from quadsim_app.keys import KEYBOARD_FIX_HTML, PIN_RESULT_HTML
+from quadsim_app.montecarlo import MonteCarloFolder
+from quadsim_app.panel import Panel
+from quadsim_app.playback import PlaybackFolder
+from quadsim_app.plots import (
     CURSOR_LEGEND_HTML,
     HEIGHT_PX,
     LARGE_HEIGHT_PX,
@@ -84,17 +89,12 @@ from app.plots import (
     readout_markdown,
     same_course,
 )
-from app.scene import SceneView, load_assets
-from app.trajectory import WAYPOINTS_TRAJECTORY
-from app.tune import TuneFolder
-from app.viser_internals import connection_closed
-from app.waypoints import WaypointHandles
-from app.worker import Request, Worker
-from quadsim.analysis import Analysis
-from quadsim.model.controllers import label_of
-from quadsim.model.vehicles import name_of
-from quadsim.simulation.metrics import step_response
-from quadsim.simulation.simulate import kernel_ready
+from quadsim_app.scene import SceneView, load_assets
+from quadsim_app.trajectory import WAYPOINTS_TRAJECTORY
+from quadsim_app.tune import TuneFolder
+from quadsim_app.viser_internals import connection_closed
+from quadsim_app.waypoints import WaypointHandles
+from quadsim_app.worker import Request, Worker
 
 log = logging.getLogger(__name__)
 

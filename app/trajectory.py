@@ -29,8 +29,9 @@ import math
 import threading
 from collections.abc import Callable
 
-from app.guard import short
-from app.limits import (
+from quadsim.model.trajectories import TRAJECTORIES, YAW_MODES, Step, parameters
+from quadsim_app.guard import short
+from quadsim_app.limits import (
     ANGLE_MAX_RAD,
     COUNT_MAX,
     DURATION_RANGE_S,
@@ -39,9 +40,8 @@ from app.limits import (
     UNIT_MAX,
     check_limit,
 )
-from app.plots import fmt_point
-from app.widgets import Mute, capitalised, number_input, show_number, vector_input
-from quadsim.model.trajectories import TRAJECTORIES, YAW_MODES, Step, parameters
+from quadsim_app.plots import fmt_point
+from quadsim_app.widgets import Mute, capitalised, number_input, show_number, vector_input
 
 log = logging.getLogger(__name__)
 

@@ -47,8 +47,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import quadsim
-from app.jobs import CANCELLED, FAILED, QUEUED, Job, JobBackend, TabJobs
-from app.plots import fmt_mse
 from quadsim.model.controllers import label_of
 from quadsim.simulation.metrics import Metrics
 from quadsim.simulation.simulate import Gains
@@ -63,6 +61,8 @@ from quadsim.studies.tune import (
     fresh_scenarios,
     tune,
 )
+from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, Job, JobBackend, TabJobs
+from quadsim_app.plots import fmt_mse
 
 log = logging.getLogger(__name__)
 

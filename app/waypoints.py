@@ -15,7 +15,7 @@ import logging
 import threading
 from collections.abc import Callable
 
-from app.trajectory import WAYPOINTS_TRAJECTORY
+from quadsim_app.trajectory import WAYPOINTS_TRAJECTORY
 
 log = logging.getLogger(__name__)
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import math
 import threading
 
-from app.guard import attach_note
-from app.viser_internals import widget_id
+from quadsim_app.guard import attach_note
+from quadsim_app.viser_internals import widget_id
 
 
 class Mute:

@@ -16,11 +16,11 @@ import math
 from collections.abc import Callable
 
 import quadsim
-from app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
-from app.widgets import Mute, capitalised, number_input, show_number, vector_input
 from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
 from quadsim.model.fields import specs
 from quadsim.model.vehicles import VEHICLES, name_of
+from quadsim_app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
+from quadsim_app.widgets import Mute, capitalised, number_input, show_number, vector_input
 
 TURBULENCE = ("none", *W20_KT)
 

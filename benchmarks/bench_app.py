@@ -3,7 +3,7 @@
     python benchmarks/bench_app.py [--startup N] [--tabs 5] [--no-browser] [--busy-tabs 12] [--changes 10]
     python benchmarks/bench_app.py --only-busy [--busy-tabs 12]
 
-- startup: process start of `python -m app --port 0` → first HTTP 200 of the page (median of N);
+- startup: process start of `python -m quadsim_app --port 0` → first HTTP 200 of the page (median of N);
 - latency: slider event → result pushed (server side; `Session.latencies_s`), median and p95, for a
   PD and an LQR drag at the browser's 20 Hz update rate and for a tight burst;
 - busy: --busy-tabs headless tabs each start "Run 1000", then another tab's slider changes: the
@@ -22,11 +22,13 @@ import re
 import shutil
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from app.testing import start_app_process
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the headless client lives with the tests
+from headless import start_app_process  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
@@ -61,9 +63,10 @@ def bench_startup(n: int) -> None:
 
 
 def bench_latency() -> None:
+    from headless import HeadlessClient
+
     import quadsim
-    from app.server import create_app
-    from app.testing import HeadlessClient
+    from quadsim_app.server import create_app
 
     with tempfile.TemporaryDirectory() as d:
         app = create_app("127.0.0.1", 0, exports_dir=d)
@@ -121,9 +124,10 @@ def bench_latency() -> None:
 
 def bench_busy(tabs: int, changes: int) -> None:
     """Round trips of one tab's slider changes, idle and while `tabs` other tabs fly Run 1000."""
-    from app.montecarlo import BIG_RUNS
-    from app.server import create_app
-    from app.testing import HeadlessClient
+    from headless import HeadlessClient
+
+    from quadsim_app.montecarlo import BIG_RUNS
+    from quadsim_app.server import create_app
 
     with tempfile.TemporaryDirectory() as d:
         app = create_app("127.0.0.1", 0, exports_dir=d)

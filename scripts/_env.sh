@@ -89,9 +89,9 @@ quadsim_env() {
   fi
   # Installed means: importable from a neutral folder, and from this checkout (an environment holds
   # one editable quadsim; another checkout's install does not count).
-  if (cd / && "$PY" -c 'import os, sys, quadsim, app.assets
+  if (cd / && "$PY" -c 'import os, sys, quadsim, quadsim_app.assets
 r = os.path.realpath(sys.argv[1]) + os.sep
-sys.exit(0 if all(os.path.realpath(m.__file__).startswith(r) for m in (quadsim, app.assets)) else 1)' "$root") \
+sys.exit(0 if all(os.path.realpath(m.__file__).startswith(r) for m in (quadsim, quadsim_app.assets)) else 1)' "$root") \
       >/dev/null 2>&1; then
     local candidates=("$stamps-${extras:-base}")
     [ -z "$extras" ] && candidates+=("$stamps"-*)

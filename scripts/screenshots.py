@@ -18,7 +18,7 @@ SIZES = ((1600, 1000), (1280, 800))
 def main() -> int:
     from playwright.sync_api import sync_playwright
 
-    from app.server import create_app
+    from quadsim_app.server import create_app
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "docs" / "img"))

@@ -1,4 +1,4 @@
-"""Helpers shared by the app tests (a real viser server, app.testing.HeadlessClient tabs)."""
+"""Helpers shared by the app tests (a real viser server, headless.HeadlessClient (tests/headless.py) tabs)."""
 
 import contextlib
 import re
@@ -28,7 +28,7 @@ def app_fixture(**options):
 
     @pytest.fixture(scope="module")
     def app(tmp_path_factory):
-        from app.server import create_app
+        from quadsim_app.server import create_app
 
         a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"), **options)
         yield a

@@ -8,7 +8,7 @@ import pytest  # noqa: E402
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
     """One app server per test module, on 127.0.0.1 and a free port, exporting into a temp folder."""
-    from app.server import create_app
+    from quadsim_app.server import create_app
 
     a = create_app("127.0.0.1", 0, exports_dir=tmp_path_factory.mktemp("exports"), render_timeout_s=0.5,
                    ghost_settle_s=0.0)
@@ -20,8 +20,7 @@ def app(tmp_path_factory):
 def tab(app):
     """A connected tab: (client, session) with its first result applied."""
     from apphelpers import new_session
-
-    from app.testing import HeadlessClient
+    from headless import HeadlessClient
 
     before = set(app.sessions)
     client = HeadlessClient(app.port, record=True)

@@ -1,4 +1,4 @@
-"""The import graph of quadsim and app as the code states it: every `import` and `from … import`,
+"""The import graph of quadsim and the app (quadsim_app) as the code states it: every `import` and `from … import`,
 at module level and inside functions alike (an import inside a function still ties the modules
 together; it only hides the tie from a quick look)."""
 
@@ -8,7 +8,7 @@ import ast
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ("quadsim", "app")
+PACKAGES = {"quadsim": "quadsim", "quadsim_app": "app"}  # package name -> its folder (pyproject's package-dir)
 
 
 def module_name(path: Path) -> str:
@@ -16,13 +16,14 @@ def module_name(path: Path) -> str:
     parts = list(rel.parts)
     if parts[-1] == "__init__":
         parts.pop()
-    return ".".join(parts)
+    folders = {folder: pkg for pkg, folder in PACKAGES.items()}
+    return ".".join([folders.get(parts[0], parts[0]), *parts[1:]])
 
 
 def modules() -> dict[str, Path]:
     out = {}
-    for pkg in PACKAGES:
-        for path in sorted((REPO / pkg).rglob("*.py")):
+    for folder in PACKAGES.values():
+        for path in sorted((REPO / folder).rglob("*.py")):
             out[module_name(path)] = path
     return out
 

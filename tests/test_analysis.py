@@ -345,7 +345,7 @@ def test_bode_is_the_loop_on_a_log_grid(pd):
 
 def test_analysis_panel_shows_switches_and_clears(pd):
     viser = pytest.importorskip("viser")
-    from app.analysis import AnalysisPanel
+    from quadsim_app.analysis import AnalysisPanel
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:

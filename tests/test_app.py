@@ -1,5 +1,5 @@
 """The tuning app in-process: a real viser server on 127.0.0.1 (free port) and a minimal Python
-websocket client standing in for a browser tab (app.testing.HeadlessClient: it reports a camera,
+websocket client standing in for a browser tab (headless.HeadlessClient (tests/headless.py): it reports a camera,
 which makes viser run on_client_connect, and drains what the server sends). Widgets are driven from Python: assigning
 `handle.value` runs the on_update callbacks synchronously, as a browser event would on the pool."""
 
@@ -18,14 +18,14 @@ import urllib.request
 import numpy as np
 import pytest
 from apphelpers import new_session, settle, wait_for, wait_for_run_of_the_controls
+from headless import REPO, HeadlessClient, app_env, start_app_process
 from numerics import lqr_gain_tolerance
 
 import quadsim
-from app.export import export_run
-from app.plots import MAX_POINTS, fmt_mse
-from app.testing import REPO, HeadlessClient, app_env, start_app_process
-from app.viser_internals import widget_id
 from quadsim.files import gains_from_toml, gains_to_toml
+from quadsim_app.export import export_run
+from quadsim_app.plots import MAX_POINTS, fmt_mse
+from quadsim_app.viser_internals import widget_id
 
 
 def shown_mse_text(session) -> str:
@@ -265,7 +265,7 @@ def test_a_read_during_a_load_never_adopts_a_rounded_slider_value(tab):
 
 
 def test_failed_session_build_closes_its_worker():
-    from app.session import Session
+    from quadsim_app.session import Session
 
     class Broken:
         client_id = "broken-build"
@@ -463,7 +463,7 @@ def test_playback_moves_the_vehicle(tab):
 
 @pytest.mark.parametrize("args", [["--port", "abc"], ["--port", "70000"], ["--bogus"], ["--host", ""]])
 def test_cli_bad_args_exit_2_with_one_line(args):
-    r = subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, timeout=60,
+    r = subprocess.run([sys.executable, "-m", "quadsim_app", *args], capture_output=True, text=True, timeout=60,
                        cwd=REPO, env=app_env())
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
@@ -596,7 +596,7 @@ def test_save_gains_is_a_one_click_download(tab):
 
 
 def test_camera_reset_frames_the_reference_and_a_run_that_flew_far_off(tab):
-    from app.scene import framing_points
+    from quadsim_app.scene import framing_points
 
     ref = quadsim.DiamondHelix().evaluate(np.linspace(0, 8, 100)).pos_m
     far = np.vstack([ref, [[9.0, -9.0, 9.0]], [[np.nan, 0.0, 0.0]]])
@@ -666,7 +666,7 @@ def test_loading_a_file_lists_every_error(tab):
 
 
 def test_plot_legend_values_never_show_negative_zero():
-    from app.plots import _clean
+    from quadsim_app.plots import _clean
 
     y = _clean(np.array([-1e-12, -0.004, 0.004, -0.006]), 2)
     assert not np.any(np.signbit(y[:3])) and y[3] == -0.01
@@ -816,8 +816,8 @@ def test_a_thousand_runs_with_progress_and_cancel(tab):
 
 
 def test_a_step_that_has_not_settled_by_the_end_of_its_run_says_so_and_why():
-    from app.plots import readout_markdown
     from quadsim.simulation.metrics import step_response
+    from quadsim_app.plots import readout_markdown
 
     r = quadsim.simulate(quadsim.Scenario(trajectory=quadsim.Step.along("x", 1.0)))
     step = step_response(r)

@@ -1,4 +1,4 @@
-"""The run history of a tab, driven headlessly (app.testing.HeadlessClient tabs on an in-process
+"""The run history of a tab, driven headlessly (headless.HeadlessClient (tests/headless.py) tabs on an in-process
 server): committed runs, undo / redo / restore (every control back, the MSE bit for bit), the pair
 pinned for the compare, and "previous" being the run before a gesture.
 
@@ -13,13 +13,13 @@ import time
 
 import pytest
 from apphelpers import new_session, wait_for
+from headless import HeadlessClient
 
 import quadsim
-from app.history import MAX_ENTRIES
-from app.plots import fmt_mse, readout_markdown, reason_text
-from app.server import create_app
-from app.testing import HeadlessClient
-from app.viser_internals import widget_id
+from quadsim_app.history import MAX_ENTRIES
+from quadsim_app.plots import fmt_mse, readout_markdown, reason_text
+from quadsim_app.server import create_app
+from quadsim_app.viser_internals import widget_id
 
 
 def settle(s) -> None:

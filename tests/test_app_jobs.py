@@ -11,11 +11,11 @@ import time
 
 import pytest
 from apphelpers import new_session, wait_for
+from headless import HeadlessClient
 
-import app.jobs as jobs
-from app.jobs import CANCELLED, DONE, FAILED, QUEUED, RUNNING, InteractiveGate, Job, Scheduler, ordinal
-from app.testing import HeadlessClient
-from app.worker import Worker
+import quadsim_app.jobs as jobs
+from quadsim_app.jobs import CANCELLED, DONE, FAILED, QUEUED, RUNNING, InteractiveGate, Job, Scheduler, ordinal
+from quadsim_app.worker import Worker
 
 
 @pytest.fixture
@@ -413,7 +413,7 @@ def test_a_chunk_that_builds_the_batch_kernel_says_so_and_the_first_chunk_stays_
 
 
 def test_run_1000_progress_moves_before_the_job_ends_and_a_cancel_labels_the_histogram(app):
-    from app.montecarlo import BIG_RUNS, histogram_display
+    from quadsim_app.montecarlo import BIG_RUNS, histogram_display
 
     clients: list = []
     try:

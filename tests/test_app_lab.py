@@ -1,6 +1,6 @@
 """The lab parts of the app in-process: minimum-snap waypoint
 handles in 3D, pinned runs and the controller comparison, the analysis section, step metrics, gains
-files with the trajectory. A real viser server on 127.0.0.1 and app.testing.HeadlessClient as the
+files with the trajectory. A real viser server on 127.0.0.1 and headless.HeadlessClient (tests/headless.py) as the
 tab; a handle drag is sent as the browser sends it (drag start, pose update, drag end over the
 websocket), so viser's own dispatch runs our callbacks."""
 
@@ -12,15 +12,15 @@ import urllib.request
 import numpy as np
 import pytest
 from apphelpers import new_session, settle, wait_for
+from headless import HeadlessClient
 
 import quadsim
-from app.testing import HeadlessClient
-from app.viser_internals import message
 from quadsim.files import gains_file_from_toml
 from quadsim.model.controllers import REGISTRY, label_of
 from quadsim.model.trajectories import MinimumSnap, Step
 from quadsim.simulation.metrics import step_response
 from quadsim.studies.compare import scenarios as compare_scenarios
+from quadsim_app.viser_internals import message
 
 MINSNAP = "Minimum-snap"
 
@@ -300,8 +300,8 @@ def test_analysis_is_reused_while_what_it_reads_is_unchanged(tab):
 def test_margins_over_random_plants_on_request(tab):
     """The Monte-Carlo companion: off by default; switched on, the drawn run's margins over
     MC_PLANTS plants appear, equal to the library's (the same seed)."""
-    from app.analysis import MC_PLANTS
     from quadsim.analysis import margins_under_errors
+    from quadsim_app.analysis import MC_PLANTS
 
     _, s = tab
     assert s.analysis.worker.wait_idle(30) and not s.analysis.mc_table.visible

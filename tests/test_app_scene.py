@@ -12,8 +12,8 @@ import pytest
 from apphelpers import settle, wait_for
 
 import quadsim
-from app.export import TITLE_PX, compose_scene, png_bytes, render_pose, scene_legend, scene_title
-from app.scene import grid_spacing, project, run_points
+from quadsim_app.export import TITLE_PX, compose_scene, png_bytes, render_pose, scene_legend, scene_title
+from quadsim_app.scene import grid_spacing, project, run_points
 
 
 def select(s, name: str) -> None:
@@ -207,7 +207,7 @@ def test_undo_after_auto_tune_restores_the_link_checkbox(tab):
 
 
 def test_a_malformed_websocket_frame_is_one_log_line(app, caplog):
-    from app.testing import HeadlessClient
+    from headless import HeadlessClient
 
     client = HeadlessClient(app.port)
     try:
@@ -227,7 +227,7 @@ def test_a_malformed_websocket_frame_is_one_log_line(app, caplog):
 
 @pytest.mark.parametrize("exc", [ValueError("not ours")])
 def test_other_connection_failures_keep_their_traceback(exc):
-    from app.viser_internals import _BadFrameFilter
+    from quadsim_app.viser_internals import _BadFrameFilter
 
     try:
         raise exc

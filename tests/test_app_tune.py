@@ -7,9 +7,9 @@ import numpy as np
 from apphelpers import settle, wait_for
 
 import quadsim as q
-from app import tune as app_tune
 from quadsim.simulation.batch import simulate_batch
 from quadsim.studies.tune import PLANT_SPREAD_PCT, Constraints, check_constraints, plant_draws
+from quadsim_app import tune as app_tune
 
 RECOMMENDED = "robust-mean, constrained (recommended)"
 MIRAGE = "nominal, unconstrained (the calm-world mirage)"

@@ -1,4 +1,4 @@
-"""The vehicles in the app, driven headlessly (app.testing.HeadlessClient tabs on an in-process
+"""The vehicles in the app, driven headlessly (headless.HeadlessClient (tests/headless.py) tabs on an in-process
 server): the World tab's vehicle choice (plant errors, the history's restore, loading a scenario),
 the Mellinger controller (refused on the report's vehicle with what to do, flown at the firmware's
 rates, its presets following the vehicle), the Result's line on gains fragile on the vehicle, the
@@ -10,12 +10,12 @@ import pytest
 from apphelpers import wait_for
 
 import quadsim
-from app.crazyflies import IDENTIFIED, crazyflie_plan
-from app.panel import config_for
-from app.world import CUSTOM_VEHICLE, vehicle_option
 from quadsim import Vehicle
 from quadsim.model.controllers import REGISTRY
 from quadsim.model.vehicles import VEHICLES
+from quadsim_app.crazyflies import IDENTIFIED, crazyflie_plan
+from quadsim_app.panel import config_for
+from quadsim_app.world import CUSTOM_VEHICLE, vehicle_option
 
 
 def settle(s) -> None:
@@ -277,8 +277,8 @@ def test_fly_all_controllers_flies_each_at_its_own_rates(tab):
 def test_a_stable_loop_with_a_thin_disk_margin_is_called_fragile():
     """SE(3) on the T350: the sampled loop is stable (it flies the diamond), its worst disk margin
     is below DISK_WARN: the line names the loop and what it tolerates; on the report vehicle none."""
-    from app.analysis import fragile_text
     from quadsim.analysis import DISK_WARN, analyze
+    from quadsim_app.analysis import fragile_text
 
     a = analyze(quadsim.Scenario(gains=quadsim.SE3Gains(), vehicle=quadsim.Vehicle.preset("cf2x_T350")))
     m = a.loops[a.worst_loop]

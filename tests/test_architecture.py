@@ -12,12 +12,16 @@ def test_no_import_cycles_in_quadsim_and_app():
     assert cycles(graph()) == []
 
 
+def _in_quadsim(mod: str) -> bool:
+    return mod == "quadsim" or mod.startswith("quadsim.")
+
+
 def test_quadsim_never_imports_the_app_or_viser():
     for mod, targets in graph().items():
-        if mod.startswith("quadsim"):
-            assert not [t for t in targets if t.startswith("app")], mod
+        if _in_quadsim(mod):
+            assert not [t for t in targets if t.startswith("quadsim_app")], mod
     for mod, path in modules().items():
-        if mod.startswith("quadsim"):
+        if _in_quadsim(mod):
             text = path.read_text(encoding="utf-8")
             assert "import viser" not in text and "from viser" not in text, mod
 
@@ -61,7 +65,7 @@ def _layer(mod: str) -> tuple[int, str]:
 def test_quadsim_imports_point_down_its_layers():
     upward = []
     for mod, targets in graph().items():
-        if not mod.startswith("quadsim"):
+        if not _in_quadsim(mod):
             continue
         (lm, pm) = _layer(mod)
         for t in targets:

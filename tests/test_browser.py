@@ -15,8 +15,8 @@ import pytest
 from apphelpers import BROWSER, MSE_RE, VIEWPORT, app_fixture, chromium, open_page, settled_box, wait_for
 
 import quadsim
-from app.plots import fmt_mse
-from app.viser_internals import widget_id
+from quadsim_app.plots import fmt_mse
+from quadsim_app.viser_internals import widget_id
 
 pytestmark = BROWSER
 

@@ -12,8 +12,8 @@ import numpy as np
 from apphelpers import BROWSER, VIEWPORT, app_fixture, chromium, open_page, wait_for
 
 import quadsim
-from app.viser_internals import widget_id
 from quadsim.model.controllers import label_of
+from quadsim_app.viser_internals import widget_id
 
 GIZMO_RED = np.array([255, 32, 96])  # drei PivotControls' x-axis colour (nothing else in the scene is near it)
 

@@ -13,9 +13,9 @@ import time
 import pytest
 from apphelpers import BROWSER, app_fixture, chromium, open_page, settle, wait_for
 
-from app.plots import fmt_mse
-from app.viser_internals import widget_id
 from quadsim.model.disturbance import PRESETS
+from quadsim_app.plots import fmt_mse
+from quadsim_app.viser_internals import widget_id
 
 pytestmark = BROWSER
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from apphelpers import BROWSER, app_fixture, chromium, open_page, wait_for
 
-from app.export import TITLE_PX
+from quadsim_app.export import TITLE_PX
 
 pytestmark = BROWSER
 

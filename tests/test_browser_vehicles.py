@@ -7,10 +7,10 @@ from __future__ import annotations
 
 from apphelpers import BROWSER, VIEWPORT, app_fixture, chromium, open_page, wait_for
 
-from app.plots import fmt_mse
-from app.viser_internals import widget_id
-from app.world import vehicle_option
 from quadsim import Vehicle
+from quadsim_app.plots import fmt_mse
+from quadsim_app.viser_internals import widget_id
+from quadsim_app.world import vehicle_option
 
 pytestmark = BROWSER
 

@@ -85,6 +85,7 @@ def core_env(tmp_path_factory):
             if top in ("..", "bin") or not src.exists() or (site / top).exists():
                 continue
             (site / top).symlink_to(src)
+    (site / "quadsim_app").symlink_to(REPO / "app")  # the app's package as an install names it (package-dir)
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
@@ -133,7 +134,7 @@ def test_core_install_flies_run_and_montecarlo(core_env):
     (["-m", "quadsim", "sweep", "--vary", "pd.kp_pos[0]=2:20:2", "--workers", "2", "--out", "r.csv"], "sweep"),
     (["-m", "quadsim", "montecarlo", "--runs", "4", "--disturbance", "indoor", "--workers", "2"], "sweep"),
     (["-m", "quadsim", "tune", "--controller", "pd", "--budget", "4"], "tune"),
-    (["-m", "app", "--port", "0"], "app"),
+    (["-m", "quadsim_app", "--port", "0"], "app"),
 ], ids=["sweep-parquet", "sweep-workers", "montecarlo-workers", "tune", "app"])
 def test_a_missing_extra_is_named_in_one_line(core_env, argv, extra):
     p = _run(core_env, *argv)

@@ -1,7 +1,7 @@
 """Tampered GUI values: what a client can send over viser's websocket but no browser widget sends.
 
 The app runs as its own process (its whole log is a file we read); a headless websocket client
-(app.testing.HeadlessClient, decoding what the server sends as a tab would) sends every value of
+(headless.HeadlessClient (tests/headless.py), decoding what the server sends as a tab would) sends every value of
 the corpus to every widget of its tab, then checks the server log (no traceback, one line per
 rejected message), the widgets (back to their last valid value), the error line (names the field),
 the same tab's next valid change and a fresh tab."""
@@ -14,9 +14,9 @@ import signal
 import time
 
 import pytest
+from headless import HeadlessClient, start_app_process
 
-from app.guard import check_value, field_name, typed_out_of_range
-from app.testing import HeadlessClient, start_app_process
+from quadsim_app.guard import check_value, field_name, typed_out_of_range
 
 NAN, INF = float("nan"), float("inf")
 CORPUS = (NAN, INF, -INF, 1e308, -1e308, "abc", "", None, [], [1.0, 2.0], [NAN, 0.0, 0.0], {}, {"a": 1})

@@ -4,7 +4,7 @@ environment outside the checkout, serves the real quadrotor meshes from any work
 The wheel is installed with --no-deps; its dependencies (numpy, viser, ...) come from the test
 environment through a .pth line, which adds that site-packages folder to sys.path without running
 its .pth files, so the editable install of this checkout stays invisible to the fresh environment
-(checked: `app` and `quadsim` import from the fresh environment)."""
+(checked: `quadsim_app` and `quadsim` import from the fresh environment)."""
 
 from __future__ import annotations
 
@@ -19,8 +19,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
-from app.testing import REPO, HeadlessClient, start_app_process
+from headless import REPO, HeadlessClient, start_app_process
 
 pytestmark = pytest.mark.slow
 
@@ -62,15 +61,15 @@ def test_wheel_carries_the_meshes(installed):
     names = set(zipfile.ZipFile(wheel).namelist())
     for f in ("quadrotor_body.glb", "propeller.glb", "propeller_mirrored.glb", "propeller_front.glb",
               "quadrotor_layout.json"):
-        assert f"app/assets/{f}" in names, sorted(n for n in names if "assets" in n)
+        assert f"quadsim_app/assets/{f}" in names, sorted(n for n in names if "assets" in n)
 
 
 def test_installed_app_serves_the_real_mesh_from_another_folder(installed, tmp_path):
     venv, env, _ = installed
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    where = run([str(venv / "bin" / "python"), "-c", "import app, quadsim, app.scene as s; "
-                 "print(app.__file__); print(quadsim.__file__); print(s.assets_dir())"], cwd=elsewhere, env=env)
+    where = run([str(venv / "bin" / "python"), "-c", "import quadsim_app, quadsim, quadsim_app.scene as s; "
+                 "print(quadsim_app.__file__); print(quadsim.__file__); print(s.assets_dir())"], cwd=elsewhere, env=env)
     for line in where.stdout.split():
         assert Path(line).resolve().is_relative_to(venv.resolve()), where.stdout  # not this checkout
 

@@ -1,6 +1,6 @@
 """The panel's generated widgets: every registered controller and every trajectory, from their
 metadata (app/panel.py and its folders app/controller.py, app/trajectory.py). A real viser server
-on 127.0.0.1 (free port) with headless tabs (app.testing.HeadlessClient), as in tests/test_app.py;
+on 127.0.0.1 (free port) with headless tabs (headless.HeadlessClient (tests/headless.py)), as in tests/test_app.py;
 a few checks use a bare Panel on a server's gui (no session), to see its callbacks."""
 
 from __future__ import annotations
@@ -12,18 +12,18 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 from apphelpers import new_session, settle
+from headless import HeadlessClient
 
 import quadsim
-from app.controller import controller_label
-from app.limits import POINT_MAX_M
-from app.panel import Panel
-from app.testing import HeadlessClient
-from app.trajectory import OPTIONAL
-from app.viser_internals import widget_id
 from quadsim.files import gains_file_from_toml, gains_to_toml
 from quadsim.model.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
 from quadsim.model.controllers.registry import gain
 from quadsim.model.trajectories import CircleHelix, DiamondHelix, FigureEight, Hover, MinimumSnap, Step
+from quadsim_app.controller import controller_label
+from quadsim_app.limits import POINT_MAX_M
+from quadsim_app.panel import Panel
+from quadsim_app.trajectory import OPTIONAL
+from quadsim_app.viser_internals import widget_id
 
 
 @pytest.fixture(scope="module")

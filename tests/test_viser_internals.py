@@ -9,9 +9,9 @@ import time
 import pytest
 import viser
 from apphelpers import wait_for
+from headless import HeadlessClient
 
-from app import viser_internals as vi
-from app.testing import HeadlessClient
+from quadsim_app import viser_internals as vi
 
 
 @pytest.fixture(scope="module")

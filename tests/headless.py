@@ -1,4 +1,4 @@
-"""Test and benchmark helper: a viser websocket client without a browser.
+"""Test and benchmark helper (tests/, not shipped): a viser websocket client without a browser.
 
 It connects with viser's subprotocol, reports a camera (viser counts a client as connected, and
 runs on_client_connect, once the first camera message arrives), drains everything the server sends
@@ -26,13 +26,13 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
-from app.viser_internals import decode_frame, encode_message, message, widget_id
+from quadsim_app.viser_internals import decode_frame, encode_message, message, widget_id
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def app_env() -> dict:
-    """The environment for a `python -m app` subprocess that imports this checkout."""
+    """The environment for a `python -m quadsim_app` subprocess that imports this checkout."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     return env
@@ -46,7 +46,7 @@ def _default_sigint() -> None:
 def start_app_process(exports: str | Path, *, timeout_s: float = 60.0, command: list[str] | None = None,
                       cwd: str | Path = REPO, env: dict | None = None,
                       log_path: str | Path | None = None) -> tuple[subprocess.Popen, str, float]:
-    """Start the app (default: this interpreter's `python -m app` on this checkout) with `--port 0
+    """Start the app (default: this interpreter's `python -m quadsim_app` on this checkout) with `--port 0
     --exports DIR` and wait for the first HTTP 200 of its page. Its output goes to a pipe
     (`proc.stdout`, read up to the URL line) or, with `log_path`, into that file, whole.
     Returns (process, the URL it printed, seconds from process start to that 200). The process
@@ -54,7 +54,7 @@ def start_app_process(exports: str | Path, *, timeout_s: float = 60.0, command: 
     background job of a non-interactive shell does, and the child would inherit it: Ctrl-C, i.e.
     `proc.send_signal(SIGINT)`, would then do nothing)."""
     t0 = time.monotonic()
-    argv = [*(command or [sys.executable, "-m", "app"]), "--port", "0", "--exports", str(exports)]
+    argv = [*(command or [sys.executable, "-m", "quadsim_app"]), "--port", "0", "--exports", str(exports)]
     env = app_env() if env is None else env
     if log_path is None:
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd, env=env,
