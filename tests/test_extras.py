@@ -157,8 +157,9 @@ def test_the_all_extra_is_every_other_extra():
     import tomllib
 
     extras = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]["optional-dependencies"]
-    union = set().union(*(set(v) for k, v in extras.items() if k not in ("all", "test")))
+    union = set().union(*(set(v) for k, v in extras.items() if k not in ("all", "test", "docs")))
     assert set(extras["all"]) == union
+    assert set(extras["docs"]) <= set(extras["test"])  # the suite builds the docs
 
 
 def test_the_lock_pins_every_package_but_quadsim():

@@ -111,8 +111,8 @@ def test_a_loop_with_several_gain_crossovers_reports_the_worst_and_lists_them():
 def test_sampled_poles_without_latency_are_those_of_the_zoh_closed_loop():
     sc = q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), gains=q.LQRGains.preset("report"),
                     config=q.SimConfig(physics_rate_hz=5000.0, outer_rate_hz=5000.0, inner_rate_hz=5000.0))
-    parts, ctx, _ = an._parts_of(sc, None, True)
-    Ap, Bp = an._plant_ss(parts.pair)
+    parts, ctx, _ = an.linear._parts_of(sc, None, True)
+    Ap, Bp = an.linear._plant_ss(parts.pair)
     Phi, Gam = an.zoh(Ap, Bp, 2e-4)
     C = np.zeros((12, Ap.shape[0]))
     C[:, :12] = np.eye(12)
@@ -222,7 +222,7 @@ def test_mimo_loop_closed_form_is_the_batched_solve():
     w = an.frequency_grid()
     s = 1j * w
     for sc in cases:
-        parts, _, _ = an._parts_of(sc, None, True)
+        parts, _, _ = an.linear._parts_of(sc, None, True)
         p, K, ctx = parts.pair, parts.K_law, parts.ctx
         G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
         E = p.act / (p.tau * s[:, None] + 1.0)
@@ -242,7 +242,7 @@ def test_scalar_loop_functions_are_the_vectorised_ones():
     w = np.logspace(-2, 4, 37)
     for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
                q.Scenario(gains=q.LQRGains.preset("tuned"), vehicle=q.Vehicle(motor_lag_per_s=30.0))):
-        parts, _, _ = an._parts_of(sc, None, True)
+        parts, _, _ = an.linear._parts_of(sc, None, True)
         assert parts.scalars is not None and set(parts.scalars) == set(parts.loops)
         for k, L in parts.loops.items():
             for delay in (True, False):
@@ -273,7 +273,7 @@ def test_nelder_mead_is_scipys_step_for_step():
         for f, opts in ((sigma, {"xatol": 1e-4, "fatol": 1e-8, "maxiter": 60 * n}),
                         (bumpy, {"xatol": 1e-6, "fatol": 1e-10, "maxiter": 12})):
             want = minimize(f, x0, method="Nelder-Mead", options=opts).fun
-            assert an._nelder_mead(f, x0, **opts) == want
+            assert an.frequency._nelder_mead(f, x0, **opts) == want
 
 
 def test_grid_values_are_the_loop_functions():
@@ -282,7 +282,7 @@ def test_grid_values_are_the_loop_functions():
     w = an.frequency_grid()
     for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
                q.Scenario(gains=q.SE3Gains()), q.Scenario(gains=q.LQRGains.preset("tuned"))):
-        parts, _, _ = an._parts_of(sc, None, True)
+        parts, _, _ = an.linear._parts_of(sc, None, True)
         assert parts.grid_values is not None
         for delay in (True, False):
             got = parts.grid_values(w, delay)
@@ -306,9 +306,9 @@ def test_lambda_max_is_eigvalsh_to_a_few_ulps():
     near = diag + E + np.conj(np.swapaxes(E, 1, 2))
     for G in (dense, near, diag, np.zeros((3, 4, 4), complex), dense[:, :3, :3]):
         want = np.linalg.eigvalsh(G)[:, -1]
-        np.testing.assert_allclose(an._lambda_max(G), want, rtol=1e-14, atol=1e-300)
-    np.testing.assert_allclose(an._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1], rtol=1e-14)
-    assert np.array_equal(an._lambda_max(diag), diag[:, range(4), range(4)].real.max(axis=1))
+        np.testing.assert_allclose(an.frequency._lambda_max(G), want, rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(an.frequency._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1], rtol=1e-14)
+    assert np.array_equal(an.frequency._lambda_max(diag), diag[:, range(4), range(4)].real.max(axis=1))
 
 
 def test_mu_bound_of_a_diagonal_matrix_is_its_largest_entry():
@@ -318,23 +318,23 @@ def test_mu_bound_of_a_diagonal_matrix_is_its_largest_entry():
     M = np.zeros((50, 4, 4), complex)
     M[:, range(4), range(4)] = rng.standard_normal((50, 4)) + 1j * rng.standard_normal((50, 4))
     want = np.abs(np.diagonal(M, axis1=1, axis2=2)).max(axis=1)
-    assert np.array_equal(an._mu_upper(M), want)
+    assert np.array_equal(an.frequency._mu_upper(M), want)
     near = M + 1e-18 * (rng.standard_normal((50, 4, 4)) + 1j * rng.standard_normal((50, 4, 4)))
-    np.testing.assert_allclose(an._mu_upper(near), want, rtol=1e-12)
+    np.testing.assert_allclose(an.frequency._mu_upper(near), want, rtol=1e-12)
     mixed = np.concatenate([M[:25], near[25:]])
-    np.testing.assert_allclose(an._mu_upper(mixed), want, rtol=1e-12)
+    np.testing.assert_allclose(an.frequency._mu_upper(mixed), want, rtol=1e-12)
 
 
 def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
     """K·(sI − A)⁻¹·B by the hover closed form, by the batched-solve fallback (an A outside the hover
     form), on a grid, into a (16, N) array and at one frequency."""
-    parts, _, _ = an._parts_of(q.Scenario(gains=q.LQRGains.preset("tuned")), None, True)
+    parts, _, _ = an.linear._parts_of(q.Scenario(gains=q.LQRGains.preset("tuned")), None, True)
     A, B, K = parts.pair.A, parts.pair.B, parts.K_law
     s = 1j * np.logspace(-1, 3, 50)
     for A_ in (A, A + np.diag(np.full(12, -1e-3))):  # the second is not of the hover form
-        assert (an._hover_terms(A_, B, K) is None) == (A_ is not A)
+        assert (an.linear._hover_terms(A_, B, K) is None) == (A_ is not A)
         want = K @ np.linalg.solve(s[:, None, None] * np.eye(12) - A_, np.broadcast_to(B, (len(s), 12, 4)))
-        G0, G0_scalar = an._loop_gain_fn(A_, B, K)
+        G0, G0_scalar = an.linear._loop_gain_fn(A_, B, K)
         np.testing.assert_allclose(G0(s), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
         out = G0(s, np.empty((16, len(s)), complex))
         np.testing.assert_allclose(out.T.reshape(-1, 4, 4), want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
@@ -345,10 +345,10 @@ def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
 def test_simultaneous_disk_margin_of_decoupled_channels():
     """Where the loop at the plant input is diagonal (the PD's channels at hover) S = diag(1/(1 + L_ii))
     without an inverse: the same margins as through the inverse (an off-diagonal at round-off)."""
-    parts, _, _ = an._parts_of(q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0)), None, True)
+    parts, _, _ = an.linear._parts_of(q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0)), None, True)
     w = an.frequency_grid()
     Lw = an.mimo_loop_at_input(parts.pair, parts.K_law, parts.ctx, w)
-    assert an._diagonal(Lw).all()
+    assert an.frequency._diagonal(Lw).all()
     got = an.simultaneous_disk_margin(Lw, w)
     coupled = Lw.copy()
     coupled[::2, 0, 1] = 1e-200  # not diagonal at every other frequency: the inverse there
