@@ -38,7 +38,29 @@ markdown_extensions:
   - pymdownx.highlight
   - pymdownx.superfences
   - pymdownx.details
+hooks:
+  - scripts/docs_hooks.py
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - The app: app.md
+  - Tuning: tuning.md
+  - Vehicles and worlds: vehicles-and-worlds.md
+  - Controllers and trajectories: controllers-and-trajectories.md
+  - Analysis: analysis.md
+  - Files and firmware parameters: files.md
+  - Command line: cli.md
+  - Examples: examples.md
+  - The report's table: report.md
+  - Performance: performance.md
+  - Architecture: architecture.md
+  - Design notes: internals.md
+  - Extending: extending.md
   - API reference:
       - quadsim: api/quadsim.md
+      - Simulation: api/simulation.md
+      - Model: api/model.md
+      - Analysis: api/analysis.md
+      - Studies: api/studies.md
+      - Files: api/files.md
+      - Runtime and extras: api/runtime.md

@@ -1,4 +1,4 @@
-"""Checks every GUI value a tab sends before viser applies it (docs/architecture.md §4.2).
+"""Checks every GUI value a tab sends before viser applies it (docs/internals.md §4.2).
 
 A browser widget sends values of its own kind: a slider or number box a finite number, a dropdown
 one of its options, a checkbox true or false. Anything can arrive over the websocket, though (NaN,

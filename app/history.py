@@ -1,4 +1,4 @@
-"""The run history of a tab (docs/architecture.md §4.5): every committed run, undo / redo, restore,
+"""The run history of a tab (docs/internals.md §4.5): every committed run, undo / redo, restore,
 and the pair of entries the Compare tab shows side by side.
 
 A run is committed when it ends a gesture (the session decides: the controls stayed still for

@@ -1,4 +1,4 @@
-"""Background jobs of every tab, on one server-wide scheduler (docs/architecture.md §4.3).
+"""Background jobs of every tab, on one server-wide scheduler (docs/internals.md §4.3).
 
 A `Job` is work a control change must never wait for: the 1000-run Monte-Carlo, auto-tune, the
 controller comparison, the Monte-Carlo bundle after each change, the margins over random plants.

@@ -19,7 +19,7 @@ _JS = ("if(!window.__quadsimSliderKeys){window.__quadsimSliderKeys=1;"
 KEYBOARD_FIX_HTML = f'<img alt="" src="data:image/gif;base64," style="display:none" onerror="{_JS}">'
 
 
-# The Result folder stays in view while the panel below it scrolls (docs/architecture.md §4.3): viser
+# The Result folder stays in view while the panel below it scrolls (docs/internals.md §4.3): viser
 # offers no pinned area, so a style rule makes the folder that holds this marker sticky at the top of
 # the control panel's scroll area. Its ancestors up to that area clip instead of hiding their
 # overflow (`overflow: hidden` would make each a scroll container of its own, and sticky would

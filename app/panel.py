@@ -1,5 +1,5 @@
 """The controls of a tab: the Controller, Trajectory and World folders, read into one immutable
-`quadsim.Scenario` (docs/architecture.md §4.3).
+`quadsim.Scenario` (docs/internals.md §4.3).
 
 The panel never simulates. Every input of its folders calls `on_change()` (the tab hands the
 scenario to its worker); `scenario()` reads the folders and raises `ValueError` naming the bad

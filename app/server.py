@@ -128,7 +128,7 @@ def create_app(host: str = "127.0.0.1", port: int = 8080, *, exports_dir: str | 
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit code 2 (docs/architecture.md §3.5)
+    def error(self, message: str):  # one line, exit code 2 (docs/internals.md §3.5)
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(2)
 

@@ -1,5 +1,5 @@
 """One browser tab: the composition of its folders, scene and plots, its latest-wins worker and
-the drawn run (docs/architecture.md §4).
+the drawn run (docs/internals.md §4).
 
 Created in `server.App` on client connect, closed on disconnect. Every GUI and scene element is
 added through `client.gui` / `client.scene`, so two tabs never share (or fight over) a widget. The

@@ -1,4 +1,4 @@
-"""A tab's latest-wins worker (docs/architecture.md §4.2): the run of each control change.
+"""A tab's latest-wins worker (docs/internals.md §4.2): the run of each control change.
 
 GUI callbacks call `submit()` with the scenario they read (or the error reading it raised) and
 return at once. The worker keeps only the newest pending request: one still waiting when a newer

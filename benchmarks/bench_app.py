@@ -1,4 +1,4 @@
-"""Measurements of the app (docs/architecture.md §4.4; printed, never asserted):
+"""Measurements of the app (docs/internals.md §4.4; printed, never asserted):
 
     python benchmarks/bench_app.py [--startup N] [--tabs 5] [--no-browser] [--busy-tabs 12] [--changes 10]
     python benchmarks/bench_app.py --only-busy [--busy-tabs 12]

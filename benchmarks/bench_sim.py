@@ -1,4 +1,4 @@
-"""Simulator benchmark: prints one JSON object (targets: docs/architecture.md §4.4; never asserted in tests).
+"""Simulator benchmark: prints one JSON object (targets: docs/internals.md §4.4; never asserted in tests).
 
     python benchmarks/bench_sim.py            # ~1-2 minutes on the 2-core machine
 

@@ -39,7 +39,7 @@ def test_numba_only_in_the_kernel_package():
 
 
 # quadsim's packages from the bottom up; a module may import its own package and those below it
-# (docs/architecture.md §0). The kernel reads nothing of quadsim but itself (test_simulate checks
+# (docs/internals.md §0). The kernel reads nothing of quadsim but itself (test_simulate checks
 # that at the level of names too).
 LAYERS = (
     ("quadsim._version", "quadsim.extras"),

@@ -110,13 +110,13 @@ def test_typing_a_duration_character_by_character_flies_only_the_final_value(tab
     field.scroll_into_view_if_needed()
     field.click()
     field.press("Control+a")
-    field.press_sequentially("12", delay=60)  # "1" is a valid 1 s diamond of its own
+    field.press_sequentially("12", delay=25)  # "1" is a valid 1 s diamond of its own
     wait_for(lambda: 12.0 in flown.durations() and s.worker.wait_idle(1), 30, "the 12 s run")
     time.sleep(1.0)
     assert flown.durations() == [12.0]
 
     field.press("Control+a")
-    field.press_sequentially("500", delay=60)  # 5 and 50 are valid; 500 is beyond the app's 120 s
+    field.press_sequentially("500", delay=25)  # 5 and 50 are valid; 500 is beyond the app's 120 s
     note = page.get_by_text(re.compile(r"rejected 500\.?0?: must be within \[0\.5, 120\]"))
     note.first.wait_for(timeout=20000)
     time.sleep(1.0)

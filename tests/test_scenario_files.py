@@ -27,7 +27,7 @@ VEHICLE = q.Vehicle(mass_kg=0.031, inertia_kgm2=(1.5e-5, 1.43e-5, 2.9e-5), thrus
 CONFIG = q.SimConfig(physics_rate_hz=2000.0, outer_rate_hz=500.0, inner_rate_hz=1000.0, max_time_s=12.5,
                      goal_pos_tol_m=0.04, diverge_error_m=7.5)
 
-# The documented fields (docs/architecture.md §1.1, §2.1), written out here rather than read from the code.
+# The documented fields (docs/internals.md §1.1, §2.1), written out here rather than read from the code.
 VEHICLE_KEYS = {"mass_kg", "gravity_mps2", "inertia_kgm2", "arm_length_m", "k_f", "k_m", "thrust_min_frac",
                 "thrust_max_frac", "drag_Nspm", "motor_lag_per_s", "yaw_through_rotors", "rotor_model", "mixing",
                 "thrust_poly", "torque_poly", "rotor_dynamics", "prop_inertia_kgm2", "thrust_to_torque_m", "pwm_range"}

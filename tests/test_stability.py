@@ -307,7 +307,8 @@ def test_lambda_max_is_eigvalsh_to_a_few_ulps():
     for G in (dense, near, diag, np.zeros((3, 4, 4), complex), dense[:, :3, :3]):
         want = np.linalg.eigvalsh(G)[:, -1]
         np.testing.assert_allclose(an.frequency._lambda_max(G), want, rtol=1e-14, atol=1e-300)
-    np.testing.assert_allclose(an.frequency._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1], rtol=1e-14)
+    np.testing.assert_allclose(an.frequency._lambda_max(dense, max_sweeps=1), np.linalg.eigvalsh(dense)[:, -1],
+                               rtol=1e-14)
     assert np.array_equal(an.frequency._lambda_max(diag), diag[:, range(4), range(4)].real.max(axis=1))
 
 

@@ -11,10 +11,16 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import brentq
 
-W_MIN_RPS, W_MAX_RPS, W_POINTS = 1e-2, 1e4, 2000
+W_MIN_RPS = 1e-2
+"""The bottom of the frequency grid [rad/s]."""
+W_MAX_RPS = 1e4
+"""The top of the default frequency grid [rad/s] (extended by decades while |L| > 1 there)."""
+W_POINTS = 2000
+"""Points of the default grid, log-spaced from W_MIN_RPS to W_MAX_RPS."""
 
 
-W_TOP_LIMIT_RPS = 1e9  # the grid is extended upwards at most to here
+W_TOP_LIMIT_RPS = 1e9
+"""The grid is extended upwards at most to here [rad/s]."""
 
 
 _PER_DECADE = W_POINTS / math.log10(W_MAX_RPS / W_MIN_RPS)
@@ -23,7 +29,8 @@ _PER_DECADE = W_POINTS / math.log10(W_MAX_RPS / W_MIN_RPS)
 _REFINE = 2  # phase crossovers refined per sign of their margin (the best by the grid estimate)
 
 
-LoopFn = Callable[[np.ndarray], np.ndarray]  # L(s) on a complex array s (any shape)
+LoopFn = Callable[[np.ndarray], np.ndarray]
+"""A loop gain: L(s) evaluated elementwise on a complex array s of any shape."""
 
 
 def frequency_grid(L: LoopFn | None = None, w_min: float = W_MIN_RPS, w_max: float = W_MAX_RPS,

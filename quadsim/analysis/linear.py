@@ -21,12 +21,15 @@ from quadsim.model.vehicles import rotor_rates_at_hover
 from quadsim.simulation.simulate import Scenario
 
 PD_LOOPS = ("x", "y", "z", "roll", "pitch", "yaw")
+"""The loops of a cascade (PD, SE(3)), as `Analysis.loops` names them."""
 
 
 LQR_LOOPS = ("thrust", "M1", "M2", "M3")
+"""The loops of a state-feedback law (LQR): one per plant input, the others closed."""
 
 
-INPUTS = ("F", "M1", "M2", "M3")  # the plant inputs where the MIMO loop is broken
+INPUTS = ("F", "M1", "M2", "M3")
+"""The plant inputs where the MIMO loop is broken (thrust [N], moments [N·m])."""
 
 
 @dataclass(frozen=True)

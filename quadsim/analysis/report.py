@@ -25,12 +25,16 @@ from quadsim.model.controllers.registry import label_of
 from quadsim.simulation.simulate import Scenario
 
 PM_WARN_DEG = 30.0
+"""A loop's phase margin below this [deg] is warned about."""
 
 
 GM_WARN_DB = 6.0
+"""A loop's gain margin below this [dB] is warned about."""
 
 
-DISK_WARN = 0.35  # a loop's disk margin α below this is fragile: it tolerates less than ±3 dB, ±20° at once
+DISK_WARN = 0.35
+"""A loop's disk margin α below this is fragile (warned about): it tolerates less than ±3.1 dB and
+±20° at once."""
 
 
 @dataclass(frozen=True)

@@ -718,6 +718,7 @@ def dumps_json(obj, **kw) -> str:
 
 CSV_COLUMNS = ("t,x,y,z,x_des,y_des,z_des,vx,vy,vz,vx_des,vy_des,vz_des,phi,theta,psi,p,q,r,"
                "F,M1,M2,M3,f1,f2,f3,f4,wind_x,wind_y,wind_z,rotor_saturated").split(",")
+"""The columns of a run's sample CSV, in order (SI units, radians; `result_table`)."""
 
 
 def result_table(result) -> np.ndarray:

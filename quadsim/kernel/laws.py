@@ -5,7 +5,7 @@ controller id meets them (`LAWS`; every other layer reads the registry in
 The controller sees the measured rigid-body state m (13-tuple) = (p_w [m], v_w [m/s], q_wb
 (w, x, y, z), ω_b = (p, q, r) [rad/s]) and the reference table ref (N, REF_COLS) of
 `trajectories` (flat outputs up to snap, yaw, its rate and acceleration), read at row k; the laws
-that use Euler angles extract them. It runs as two loops (docs/architecture.md §2.2): the outer
+that use Euler angles extract them. It runs as two loops (docs/internals.md §2.2): the outer
 loop (position; SimConfig.outer_rate_hz) writes the command tuple cmd (N_CMD floats); the inner
 loop (attitude; SimConfig.inner_rate_hz) turns it into the commanded wrench (F [N], M1, M2, M3
 [N·m]). Single-loop controllers (LQR, SE(3)) do all their work in the inner loop.

@@ -42,8 +42,16 @@ REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP = 0, 3, 6, 9, 12
 REF_YAW, REF_YAW_RATE, REF_YAW_ACC, REF_SIN_YAW, REF_COS_YAW, REF_COLS = 15, 16, 17, 18, 19, 20
 
 # ---- controllers: ids, the packed gain vector, the outer loop's command --------------------------
-CTRL_PD, CTRL_LQR, CTRL_SE3, CTRL_MEL = 0, 1, 2, 3
-N_GAINS = 64  # length of every packed gain vector
+CTRL_PD = 0
+"""The kernel's id of the PD cascade (a gains record's `ctrl_id`)."""
+CTRL_LQR = 1
+"""The kernel's id of the LQR."""
+CTRL_SE3 = 2
+"""The kernel's id of the SE(3) controller."""
+CTRL_MEL = 3
+"""The kernel's id of the firmware Mellinger."""
+N_GAINS = 64
+"""The length of every packed gain vector."""
 N_CMD = 5  # outer-loop command: (F [N], φ_des, θ_des, ψ_des [rad], r_des [rad/s])
 # PD
 G_KP_POS, G_KD_POS, G_KP_ATT, G_KD_ATT = 0, 3, 6, 9

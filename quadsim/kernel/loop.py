@@ -2,13 +2,13 @@
 termination and divergence checks, metric accumulation. numba-compiled (cached) unless
 QUADSIM_NO_JIT=1; the same source runs in both modes.
 
-Timeline (docs/architecture.md §2.2): the run advances in iterations of `samples_per_iter` samples of
+Timeline (docs/internals.md §2.2): the run advances in iterations of `samples_per_iter` samples of
 `steps_per_sample` RK4 steps. A sample (state, commands, rotor thrusts) is taken at the start of
 each sample interval, so samples are t = 0, Δ, …, t_end - Δ. After every iteration the goal test
 runs; the run times out after max_iter iterations. Divergence (non-finite state, or tracking error
 beyond diverge_m) is checked at every sample and stops the run at once.
 
-Variants (docs/architecture.md §3.3): `_run_one` is a template, compiled per feature set
+Variants (docs/internals.md §3.3): `_run_one` is a template, compiled per feature set
 (`Variant`: the controller; ideal motors, motor dynamics or identified rotors) with those features
 as compile-time constants, so that a variant's loop holds only the law and the rotor model its runs
 use: one source, each variant compiled on its first use and cached on disk under its own name.

@@ -16,7 +16,7 @@ MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Fixed-step simulation settings (defaults: docs/architecture.md §2.1).
+    """Fixed-step simulation settings (defaults: docs/internals.md §2.1).
 
     Immutable; every field is checked on construction, and the whole step counts it implies
     (`steps_per_sample`, `samples_per_iteration`, `steps_per_outer`, `steps_per_inner`,

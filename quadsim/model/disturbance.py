@@ -1,5 +1,5 @@
 """The world the vehicle flies in: wind (constant, a discrete 1−cos gust, Dryden turbulence), sensor
-noise on what the controller measures, and measurement latency (docs/architecture.md §1.7).
+noise on what the controller measures, and measurement latency (docs/internals.md §1.7).
 
 What the controller measures comes from two sources: the onboard IMU / attitude estimate (attitude
 and body rates: `latency_s`, `noise_att_rad`, `noise_rate_rps`, fresh at every controller update)

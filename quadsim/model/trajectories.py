@@ -1,4 +1,4 @@
-"""Reference trajectories: one contract for every path (docs/architecture.md §1.5).
+"""Reference trajectories: one contract for every path (docs/internals.md §1.5).
 
 A trajectory is a frozen dataclass of its parameters (each with a unit, a range and a label in its
 field metadata: the CLI, the scenario files and the app's widgets are built from them) that gives,
@@ -222,7 +222,7 @@ TRAJECTORIES: Registry[type[Trajectory]] = Registry("trajectory")
 class CircleHelix(Trajectory):
     """A circular helix, rest to rest (registered as 'circle').
 
-    x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/architecture.md §1.5).
+    x = r·cos θ(t), y = r·sin θ(t), z = h·s7(t/T), θ = turns·2π·s7(t/T) (docs/internals.md §1.5).
 
     Attributes
     ----------
@@ -291,7 +291,7 @@ class DiamondHelix(Trajectory):
     """The report's diamond helix (registered as 'diamond').
 
     x = length·s5(t/T); (y, z) round the diamond (0,0) → (a,a) → (0,2a) → (-a,a) → (0,0) in
-    four equal legs, each a rest-to-rest quintic s from 0 to a (docs/architecture.md §1.5; a = √2
+    four equal legs, each a rest-to-rest quintic s from 0 to a (docs/internals.md §1.5; a = √2
     by default). The quintic's jerk does not vanish at the corners: the jerk jumps there.
 
     Attributes

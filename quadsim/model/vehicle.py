@@ -6,7 +6,7 @@ Frames: world W is z-up; body b has b1 forward, b2 left, b3 up.
 Two rotor models (`Vehicle.rotor_model`):
 - "report" (the default): the course's rotors in "+" layout: 1 on +b1, 2 on +b2, 3 on -b1, 4 on -b2;
   thrust kF·ω², 1 and 3 give +kM·ω² yaw moment, 2 and 4 give -kM·ω² (report eqs. 1-2;
-  docs/architecture.md §1.4); instant motors, or a first-order lag.
+  docs/internals.md §1.4); instant motors, or a first-order lag.
 - "identified": rotors as drone-models' first-principles model writes them: the sign matrix
   `mixing` (rows roll, pitch, yaw; "+" or "x" layout) with moments L·S₀·f, L·S₁·f and S₂·τ,
   thrust and drag torque polynomials in the rotor speed [rpm], rotor-speed dynamics with separate
@@ -407,7 +407,7 @@ class Vehicle:
 
 
 def crazyflie(**overrides) -> Vehicle:
-    """The course simulator's Crazyflie 2.0 model (docs/architecture.md §1.1); keyword overrides allowed.
+    """The course simulator's Crazyflie 2.0 model (docs/internals.md §1.1); keyword overrides allowed.
 
     Parameters
     ----------

@@ -59,7 +59,7 @@ def _identified(*, mass, J, L, rpm2thrust, rpm2torque, thrust2torque, rotor_dyn_
 
 VEHICLES.register("report", VehicleEntry(
     Vehicle(), "the course simulator's Crazyflie 2.0 (the report's vehicle; instant motors)",
-    "the course simulator's parameters, as the report flies them (docs/architecture.md §1.1)"))
+    "the course simulator's parameters, as the report flies them (docs/internals.md §1.1)"))
 
 VEHICLES.register("cf2x_L250", VehicleEntry(_identified(
     mass=0.0319, J=(16.8e-6, 16.8e-6, 29.8e-6), L=0.03253,

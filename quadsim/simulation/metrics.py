@@ -1,4 +1,4 @@
-"""Tracking metrics of a flight (docs/architecture.md §2.5): MSE is the mean over the 0.01 s samples
+"""Tracking metrics of a flight (docs/internals.md §2.5): MSE is the mean over the 0.01 s samples
 t = 0, …, t_end - 0.01 of the squared Euclidean position error ‖p - p_des‖² [m²] (summed over
 x, y, z, not averaged per axis)."""
 
@@ -112,7 +112,7 @@ def mse_from_series(pos_m: np.ndarray, pos_des_m: np.ndarray) -> float:
     return float(np.mean(np.sum((np.asarray(pos_m) - np.asarray(pos_des_m)) ** 2, axis=1)))
 
 
-# --- How a diverged run failed (docs/architecture.md §2.4) -------------------------------------------
+# --- How a diverged run failed (docs/internals.md §2.4) -------------------------------------------
 # A post-hoc reading of the recorded samples of the partial Result; the kernel only says whether the
 # state became non-finite or the tracking error left the bound.
 SATURATED_SHARE = 0.5  # "saturated": a rotor at a limit in >= this share of the last second's samples
@@ -198,7 +198,7 @@ def growing_oscillation(t_s: np.ndarray, s: np.ndarray, *, min_swing: float, sig
 
 def classify_failure(nonfinite: bool, *, t_s: np.ndarray, error_m: np.ndarray, euler_rad: np.ndarray,
                      rotor_saturated: np.ndarray, sample_s: float, diverge_error_m: float) -> Failure:
-    """How a diverged run failed, from its samples before the divergence (docs/architecture.md §2.4):
+    """How a diverged run failed, from its samples before the divergence (docs/internals.md §2.4):
     'non-finite' if the state became NaN/inf (`nonfinite`); else 'oscillation' if a position-error
     component or roll/pitch shows a growing oscillation (`growing_oscillation`; the largest swing
     >= 10 % of the bound for positions, >= 0.5 rad for angles), whether or not the rotors then

@@ -279,7 +279,7 @@ class Result:
         Why the run stopped, in words.
     failure : str or None
         None unless the run diverged, then how: 'non-finite', 'saturated', 'oscillation' or
-        'drift' (`metrics.classify_failure`, docs/architecture.md §2.4).
+        'drift' (`metrics.classify_failure`, docs/internals.md §2.4).
     wind_mps : (N, 3) ndarray or None
         The wind [m/s].
     measured : (N, 12) ndarray or None

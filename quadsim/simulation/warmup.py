@@ -1,7 +1,7 @@
 """Build kernel variants ahead of their first real run (compile them, or load them from numba's
 disk cache), so that run starts at once. Cheap to call twice; safe from a background thread.
 
-The kernel compiles one variant per feature set (docs/architecture.md §3.3): the controller, and
+The kernel compiles one variant per feature set (docs/internals.md §3.3): the controller, and
 ideal motors, motor dynamics or identified rotors (the same variant flies calm and disturbed
 worlds, and records a flight or not), and a parallel loop around each for batches. A process builds
 a variant on its first use anyway; warming up moves that wait to a moment of the caller's choosing,

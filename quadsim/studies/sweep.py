@@ -38,6 +38,7 @@ from quadsim.simulation.simulate import Gains, Scenario
 
 METRIC_COLUMNS = ("status", "mse_m2", "rmse_m", "max_error_m", "final_error_m", "rotor_limit_fraction",
                   "flight_time_s", "iterations", "control_effort_N2s")
+"""The metrics of every row of a sweep's table, after the swept values and the seed."""
 _FIELD = re.compile(r"^(?:(\w+)\.)?(\w+)\[(\d+)\]$")
 MAX_SWEEP_RUNS = 2_000_000
 

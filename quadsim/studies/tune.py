@@ -59,16 +59,25 @@ if TYPE_CHECKING:
     from quadsim.studies.sweep import Backend
 
 OBJECTIVES = ("nominal", "robust-mean", "robust-p95")
+"""The objectives: one flight's cost, or the mean or 95th percentile over plants drawn around the vehicle."""
 METHODS = ("cma-es", "random")
-SAT_WEIGHT = 20.0  # cost = MSE·(1 + SAT_WEIGHT·share of samples with a rotor at a limit)
-DIVERGED_COST = 1e4  # [m²]: above any flown run's cost, at most (1 + SAT_WEIGHT)·(10 m bound)² = 2100
-INFEASIBLE_COST = 1e5  # above any feasible cost (≤ DIVERGED_COST)
-VIOLATION_SCALE = 1e4  # the cost of one unit of violation, above INFEASIBLE_COST
+"""The search methods: CMA-ES (the cmaes package) or uniform random points in the search box."""
+SAT_WEIGHT = 20.0
+"""A run's cost is MSE·(1 + SAT_WEIGHT·the share of its samples with a rotor at a limit)."""
+DIVERGED_COST = 1e4
+"""A diverged run's cost [m²]: above any flown run's, at most (1 + SAT_WEIGHT)·(10 m bound)² = 2100."""
+INFEASIBLE_COST = 1e5
+"""The least cost of a candidate that breaks a constraint: above any feasible cost (≤ DIVERGED_COST)."""
+VIOLATION_SCALE = 1e4
+"""The cost of one unit of constraint violation, above INFEASIBLE_COST (graded, so a search walks back)."""
 IMPROVE_REL = 1e-3  # improved: best_cost < (1 − IMPROVE_REL)·start_cost
-PLANT_SPREAD_PCT = {"mass": 10.0, "inertia": 10.0, "k_f": 5.0, "motor": 30.0}  # uniform ± these [%]
+PLANT_SPREAD_PCT = {"mass": 10.0, "inertia": 10.0, "k_f": 5.0, "motor": 30.0}
+"""The robust objectives' plants: each parameter drawn uniform within ± these [%] of the vehicle's."""
 POSITION_LINK = (("kp_pos", (0, 1)), ("kd_pos", (0, 1)), ("kx", (0, 1)), ("kv", (0, 1)))  # x = y
-WARM_START = 1000  # the robust objectives' nominal pre-stage: candidates, one flight each
-WARM_SIGMA = 0.1  # CMA-ES's step after a warm start (a share of the box; 0.25 from a cold one)
+WARM_START = 1000
+"""The robust objectives' nominal pre-stage: its candidates, one flight each."""
+WARM_SIGMA = 0.1
+"""CMA-ES's step after a warm start, a share of the search box (0.25 from a cold start)."""
 LOG_FLOOR = 1e-3  # a log-space gain's lower bound, as a fraction of its upper bound, when the metadata says 0
 
 
@@ -230,7 +239,8 @@ def _costs_and_mse(scenario: Scenario, candidates: Sequence[Gains], objective: s
     return c.mean(axis=1), mse.mean(axis=1)
 
 
-FRESH_SEED = 987_654  # the fresh checks' default seed (a tune seeds its plants with its own seed, 0 by default)
+FRESH_SEED = 987_654
+"""The fresh checks' default seed (a tune seeds its plants with its own seed, 0 by default)."""
 
 
 @dataclass(frozen=True)

@@ -162,6 +162,7 @@ class ControllerSpec:
 
 
 REGISTRY: Registry[ControllerSpec] = Registry("controller")
+"""Every controller by name: its gains record, presets, TOML section, compiled law and analysis form."""
 
 
 def register(spec: ControllerSpec) -> ControllerSpec:
