@@ -48,6 +48,7 @@ nav:
   - Vehicles and worlds: vehicles-and-worlds.md
   - Controllers and trajectories: controllers-and-trajectories.md
   - Analysis: analysis.md
+  - The firmware's controllers: firmware.md
   - Files and firmware parameters: files.md
   - Command line: cli.md
   - Examples: examples.md
@@ -63,4 +64,5 @@ nav:
       - Analysis: api/analysis.md
       - Studies: api/studies.md
       - Files: api/files.md
+      - Firmware: api/firmware.md
       - Runtime and extras: api/runtime.md

@@ -309,9 +309,17 @@ class ControllerFolder:
                 else:
                     continue
                 cw.inputs[f.name] = GainInput(f.name, kind, [h])
+            group, folder = "", None  # a group of fields (a cascade's loop): one folder, collapsed
             for f in fields:
                 if kinds[f.name] in ("vector", "scalar"):
-                    cw.inputs[f.name] = self._build_sliders(gui, spec, f, values[f.name])
+                    if f.metadata.get("group", "") != group:
+                        group = f.metadata.get("group", "")
+                        folder = gui.add_folder(group, expand_by_default=False) if group else None
+                    if folder is None:
+                        cw.inputs[f.name] = self._build_sliders(gui, spec, f, values[f.name])
+                    else:
+                        with folder:
+                            cw.inputs[f.name] = self._build_sliders(gui, spec, f, values[f.name], whole_name=True)
             logs = [f for f in fields if kinds[f.name] == "log"]
             if logs:
                 gui.add_markdown("<small>Type a weight in its box (2000, 1e-5), or drag the log₁₀ "
@@ -338,14 +346,17 @@ class ControllerFolder:
                                   hint=f"{a} and {b} gains move together ({', '.join(n for n, _, _ in pairs)})")
             cw.links.append((cb, pairs))
 
-    def _build_sliders(self, gui, spec: ControllerSpec, f: dataclasses.Field, value) -> GainInput:
+    def _build_sliders(self, gui, spec: ControllerSpec, f: dataclasses.Field, value, *,
+                       whole_name: bool = False) -> GainInput:
+        """A field's sliders, labelled '<first word of its name> <entry>' ('Kp x'), or with whole_name
+        '<its name> <entry>' ('Rate kp roll': the loop named, as its group's folder does)."""
         m = f.metadata
         lo, hi = float(m.get("lo", 0.0)), float(m.get("hi", 1.0))
         step = nice_step(hi - lo)
         vector = isinstance(value, tuple)
         vals = value if vector else (value,)
         names = m.get("labels") or ()
-        prefix = capitalised(f.name.split("_")[0])
+        prefix = capitalised(f.name.replace("_", " ") if whole_name else f.name.split("_")[0])
         labels = tuple((f"{prefix} {names[i]}" if i < len(names) else f"{prefix} {i}") if vector
                        else capitalised(f.name.replace("_", " ")) for i in range(len(vals)))
         unit = m.get("unit", "")

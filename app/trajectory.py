@@ -210,7 +210,7 @@ class TrajectoryFolder:
         return vector_input(self._gui, self.limits, label, value, limits, step, **kw)
 
     def _build_trajectories(self, gui) -> None:
-        names = [DEFAULT_TRAJECTORY, *(n for n in TRAJECTORIES if n != DEFAULT_TRAJECTORY)]
+        names = [DEFAULT_TRAJECTORY, *(n for n in TRAJECTORIES if n != DEFAULT_TRAJECTORY and TRAJECTORIES[n].in_app)]
         self._by_label = {trajectory_label(TRAJECTORIES[n]): n for n in names}
         self._label = {n: label for label, n in self._by_label.items()}
         self.dropdown = gui.add_dropdown("Trajectory", tuple(self._by_label),

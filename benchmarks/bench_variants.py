@@ -41,8 +41,19 @@ import quadsim as q  # noqa: E402
 from quadsim.kernel import loop  # noqa: E402
 from quadsim.kernel.jit import specialise  # noqa: E402
 from quadsim.kernel.laws import lqr_inner, pd_inner, pd_outer, se3_inner  # noqa: E402
-from quadsim.kernel.layout import CTRL_LQR, CTRL_MEL, CTRL_PD, CTRL_SE3, N_ACC, N_GAINS, Recorder, no_recorder  # noqa: E402
+from quadsim.kernel.layout import (  # noqa: E402
+    CTRL_LQR,
+    CTRL_MEL,
+    CTRL_PD,
+    CTRL_PID,
+    CTRL_SE3,
+    N_ACC,
+    N_GAINS,
+    Recorder,
+    no_recorder,
+)
 from quadsim.kernel.mellinger_law import mellinger_inner, mellinger_outer  # noqa: E402
+from quadsim.kernel.pid_law import pid_inner, pid_outer  # noqa: E402
 from quadsim.simulation.simulate import kernel_args  # noqa: E402
 from quadsim.simulation.warmup import _cases  # noqa: E402
 from quadsim.studies.report import case_scenario  # noqa: E402
@@ -57,6 +68,8 @@ def generic_outer(ref, k, m, gains, veh, cmd, mem, dt):
     """Every law's outer stage, chosen at run time by gains[TAG]."""
     if gains[TAG] == CTRL_PD:
         return pd_outer(ref, k, m, gains, veh, cmd, mem, dt)
+    if gains[TAG] == CTRL_PID:
+        return pid_outer(ref, k, m, gains, veh, cmd, mem, dt)
     return mellinger_outer(ref, k, m, gains, veh, cmd, mem, dt) if gains[TAG] == CTRL_MEL else cmd
 
 
@@ -70,6 +83,8 @@ def generic_inner(ref, k, cmd, m, gains, veh, mem, dt):
         return lqr_inner(ref, k, cmd, m, gains, veh, mem, dt)
     if c == CTRL_SE3:
         return se3_inner(ref, k, cmd, m, gains, veh, mem, dt)
+    if c == CTRL_PID:
+        return pid_inner(ref, k, cmd, m, gains, veh, mem, dt)
     return mellinger_inner(ref, k, cmd, m, gains, veh, mem, dt)
 
 
@@ -115,7 +130,7 @@ def compile_s(code: str, *args: str) -> float:
 
 
 def flight(ctrl: str, motors: str) -> q.Scenario:
-    gains = q.default_gains(ctrl, "firmware-cf2x_L250" if ctrl == "mellinger" else None)
+    gains = q.default_gains(ctrl, "firmware-cf2x_L250" if ctrl in ("mellinger", "pid") else None)
     return CIRCLE.with_(gains=gains, vehicle=MOTORS[motors])
 
 

@@ -269,8 +269,10 @@ def test_fly_all_controllers_flies_each_at_its_own_rates(tab):
     choose(s, "cf2x_L250")
     assert s.compare.fly_all() and s.compare.wait_idle(300) and s.compare.fresh
     results = s.compare.comparison.results
-    assert list(results) == ["pd", "lqr", "se3", "mellinger"]
+    assert list(results) == ["pd", "lqr", "se3", "mellinger", "pid"]
     assert results["mellinger"].scenario.config.inner_rate_hz == 500
+    cfg = results["pid"].scenario.config
+    assert (cfg.outer_rate_hz, cfg.inner_rate_hz) == (100, 500)
     assert results["pd"].scenario.config == quadsim.SimConfig()
 
 

@@ -48,7 +48,7 @@ LAYERS = (
     ("quadsim.model",),
     ("quadsim.simulation",),
     ("quadsim.analysis", "quadsim.files"),
-    ("quadsim.studies",),
+    ("quadsim.studies", "quadsim.firmware"),  # firmware: its own controllers, built from a checkout
     ("quadsim.cli",),
     ("quadsim.__main__", "quadsim"),
 )

@@ -20,7 +20,8 @@ from docblocks import PAGES, REPO, blocks, commands
 BIN = Path(sys.executable).parent  # the environment's console scripts: quadsim, mkdocs
 RUN = {"python", "bash", "sh", "console", "toml", "json"}  # code; text, yaml and plain fences are output or pictures
 PUBLIC = ("quadsim", "quadsim.analysis", "quadsim.files", "quadsim.files.figures", "quadsim.model.controllers",
-          "quadsim.simulation.batch", "quadsim.studies.montecarlo", "quadsim.studies.sweep", "quadsim.studies.tune")
+          "quadsim.simulation.batch", "quadsim.studies.montecarlo", "quadsim.studies.sweep", "quadsim.studies.tune",
+          "quadsim.firmware")
 
 
 def _env() -> dict:
@@ -151,5 +152,12 @@ def test_every_example_runs_and_says_what_it_must(script, tmp_path):
         params = doc["robot_types"]["cf2x_L250"]["firmware_params"]
         assert params["stabilizer"]["controller"] == 2 and len(params["ctrlMel"]) == 19
         assert "reached_goal" in out.splitlines()[0]
+    elif script.name == "firmware_pid.py":
+        lines = out.splitlines()
+        assert lines[0].startswith("hover needs 427") and "thrust_base is 36000" in lines[0]
+        sink = float(re.search(r"sinks ([0-9.]+) cm", lines[1]).group(1))
+        assert 5.0 < sink < 15.0  # thrust_base below the hover need: the integral catches up (docs/firmware.md)
+        rms = [float(m) for m in re.findall(r"RMS error ([0-9.]+) cm", out)]
+        assert len(rms) == 2 and rms[0] > 5 * rms[1]  # no velocity feed-forward: the PID lags the circle
     else:
         raise AssertionError(f"{script.name}: a new example needs its expectations here")

@@ -208,9 +208,9 @@ def test_warm_up_parts_share_out_every_variant_once_and_the_cli_runs_them_side_b
     from quadsim.simulation.warmup import _todo
 
     whole = _todo(True, (0, 1))
-    assert len(whole) == 10 and whole[0] == ("pd", "ideal")  # the default scenario's first
+    assert len(whole) == 11 and whole[0] == ("pd", "ideal")  # the default scenario's first
     parts = [_todo(True, (i, 3)) for i in range(3)]
-    assert sorted(x for p in parts for x in p) == sorted(whole) and sum(map(len, parts)) == 10  # each once
+    assert sorted(x for p in parts for x in p) == sorted(whole) and sum(map(len, parts)) == 11  # each once
     with pytest.raises(ValueError, match="part"):
         _todo(True, (2, 2))
     assert main(["warmup", "--jobs", "2"]) == 0  # the common variants, already built here: loaded

@@ -404,7 +404,7 @@ def test_cli_writes_the_export(tmp_path, capsys, fmt):
 @pytest.mark.parametrize(("text", "message"), [
     ('controller = "mellinger"\n[mellinger]\nkp = [0.4, -1, 1.25]\n', "gains.mellinger.kp[1]: must be >= 0"),
     ('controller = "mellinger"\n[mellinger]\nkp = [0.4, 0.5, 1.25]\n', "gains.mellinger.kp: the firmware's kp_xy"),
-    ('controller = "pd"\n', "gains.controller: file is for 'pd' but 'mellinger' was asked for"),
+    ('controller = "pd"\n', "gains: the firmware parameters are for a mellinger or pid gains file, got pd"),
 ])
 def test_cli_bad_gains_file_exits_2_with_one_line(tmp_path, capsys, text, message):
     path = tmp_path / "bad.toml"

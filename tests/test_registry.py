@@ -138,12 +138,12 @@ def test_a_toy_controller_and_trajectory_fly_through_the_registry_alone(toys, tm
 
 def test_unknown_names_list_what_is_registered(toys):
     with pytest.raises(q.FieldError,
-                       match="controller: unknown 'pid'; choose from pd, lqr, se3, mellinger, critical") as e:
-        q.default_gains("pid")
+                       match="controller: unknown 'indi'; choose from pd, lqr, se3, mellinger, pid, critical") as e:
+        q.default_gains("indi")
     assert e.value.path == "controller"  # a structured error, as the records' (the field the name goes to)
     with pytest.raises(q.FieldError, match="preset: unknown 'fast' for critical; choose from soft, stiff"):
         q.default_gains("critical", "fast")
-    with pytest.raises(ValueError, match="trajectory: unknown 'arc'; choose from .*, step, line"):
+    with pytest.raises(ValueError, match="trajectory: unknown 'arc'; choose from .*, step, pptraj, line"):
         q.make_trajectory("arc")
     with pytest.raises(ValueError, match="preset: unknown 'x' for critical; choose from soft, stiff"):
         CriticalGains.preset("x")

@@ -87,6 +87,9 @@ def _add_scenario_args(run) -> None:
                      help="trajectory parameter, e.g. radius_m=1.5, duration_s=10, yaw_mode=velocity (repeatable)")
     run.add_argument("--waypoints", type=_waypoints, default=None, metavar='"X,Y,Z;X,Y,Z;…"',
                      help="minimum-snap waypoints [m] (implies --trajectory minsnap)")
+    run.add_argument("--pptraj", metavar="FILE", default=None,
+                     help="fly a crazyswarm2 piecewise-polynomial CSV (implies --trajectory pptraj; see "
+                          "`quadsim pptraj`)")
     run.add_argument("--gains", metavar="FILE", help="gains TOML (see `quadsim gains`)")
     presets = sorted({p for spec in REGISTRY.values() for p in spec.presets})
     run.add_argument("--preset", choices=presets, default=None,
@@ -161,7 +164,7 @@ def _add_scenario_args(run) -> None:
 # options that define a scenario, which a --scenario file defines already (attribute, option)
 _SCENARIO_OPTIONS = (
     ("controller", "--controller"), ("trajectory", "--trajectory"), ("traj_param", "--traj-param"),
-    ("waypoints", "--waypoints"), ("initial_euler_deg", "--initial-euler-deg"),
+    ("waypoints", "--waypoints"), ("pptraj", "--pptraj"), ("initial_euler_deg", "--initial-euler-deg"),
     ("initial_velocity", "--initial-velocity"),
     ("gains", "--gains"), ("preset", "--preset"), ("start", "--start"), ("stop", "--stop"),
     ("physics_rate", "--physics-rate"), ("outer_rate", "--outer-rate"), ("inner_rate", "--inner-rate"),
@@ -281,6 +284,7 @@ def _disturbance(ns, base):
 
 def _build_parser() -> _Parser:
     from quadsim.model.controllers import REGISTRY
+    from quadsim.model.trajectories import TRAJECTORIES
     from quadsim.studies.tune import METHODS, OBJECTIVES
 
     p = _Parser(prog="quadsim", description="Quadrotor trajectory-tracking simulator (PD, LQR, SE(3)).")
@@ -386,8 +390,30 @@ def _build_parser() -> _Parser:
                    help="build them in N processes side by side (default 1; one per core is the fastest)")
     w.add_argument("--part", default=None, help=argparse.SUPPRESS)  # i/n: one of --jobs' processes
 
-    fw = sub.add_parser("firmware-params", help="write Mellinger gains as Crazyflie firmware parameters (ctrlMel)")
-    fw.add_argument("--gains", metavar="FILE", required=True, help="a mellinger gains file (TOML)")
+    pp = sub.add_parser("pptraj", help="write a trajectory as crazyswarm2's piecewise-polynomial CSV "
+                                       "(uploadTrajectory's file)")
+    pp.add_argument("--trajectory", choices=[n for n in TRAJECTORIES if n != "pptraj"], default="figure8")
+    pp.add_argument("--traj-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+                    help="trajectory parameter (repeatable), e.g. period_s=10")
+    pp.add_argument("--waypoints", type=_waypoints, default=None, metavar='"X,Y,Z;X,Y,Z;…"',
+                    help="minimum-snap waypoints [m] (implies --trajectory minsnap)")
+    pp.add_argument("--piece-s", type=float, default=0.1, metavar="S",
+                    help="piece length for trajectories that are not polynomial (default 0.1 s; minimum snap is "
+                         "written exactly, one piece per segment)")
+    pp.add_argument("--out", metavar="FILE", default=None, help="file to write (default: stdout)")
+
+    cc = sub.add_parser("crosscheck", help="fly a scenario with the firmware's own compiled controller and with "
+                                           "the kernel's port of it; print the largest position difference")
+    _add_scenario_args(cc)
+    cc.add_argument("--firmware", metavar="PATH", required=True,
+                    help="a crazyflie-firmware checkout (work tree or git directory): its controllers are compiled "
+                         "with gcc and cached")
+    cc.add_argument("--json", action="store_true", help="print one JSON object")
+    cc.set_defaults(controller="pid", vehicle="cf2x_L250", trajectory="circle", traj_param=[("duration_s", 10.0)])
+
+    fw = sub.add_parser("firmware-params", help="write Mellinger or PID gains as Crazyflie firmware parameters "
+                                                "(ctrlMel; pid_rate, pid_attitude, velCtlPid, posCtlPid)")
+    fw.add_argument("--gains", metavar="FILE", required=True, help="a mellinger or pid gains file (TOML)")
     fw.add_argument("--format", choices=["crazyswarm2", "cflib"], default="crazyswarm2",
                     help="crazyswarm2: the firmware_params block of crazyflies.yaml (default); cflib: a Python "
                          "script setting each parameter")
@@ -463,6 +489,12 @@ def _trajectory(ns, base):
     from quadsim.model.trajectories import make_trajectory
 
     name = ns.trajectory
+    if getattr(ns, "pptraj", None) is not None:
+        from quadsim.files.pptraj import load_pptraj
+
+        if name not in (None, "pptraj") or ns.waypoints is not None or ns.traj_param:
+            raise _UsageError("--pptraj: the file is the whole trajectory (no --trajectory, --waypoints, --traj-param)")
+        return load_pptraj(ns.pptraj)
     if ns.waypoints is not None:
         if name not in (None, "minsnap"):
             raise _UsageError(f"--waypoints: only for --trajectory minsnap, not {name}")
@@ -729,7 +761,10 @@ def _cmd_firmware_params(ns) -> int:
     from quadsim.files import load_gains
     from quadsim.files.firmware import cflib_script, crazyswarm2_yaml, firmware_params
 
-    params = firmware_params(load_gains(ns.gains, controller="mellinger"), ns.vehicle)
+    gains = load_gains(ns.gains)
+    if gains.name not in ("mellinger", "pid"):
+        raise ValueError(f"gains: the firmware parameters are for a mellinger or pid gains file, got {gains.name}")
+    params = firmware_params(gains, ns.vehicle)
     text = crazyswarm2_yaml(params) if ns.format == "crazyswarm2" else cflib_script(params)
     if ns.out:
         try:
@@ -738,6 +773,47 @@ def _cmd_firmware_params(ns) -> int:
             raise ValueError(f"out: cannot write {ns.out}: {exc.strerror or exc}") from None
     else:
         sys.stdout.write(text)
+    return 0
+
+
+def _cmd_pptraj(ns) -> int:
+    from pathlib import Path
+
+    from quadsim.files.pptraj import pptraj_csv
+    from quadsim.model.pptraj import CRAZYFLIE_PIECES
+
+    ns.pptraj = None
+    text = pptraj_csv(_trajectory(ns, None), piece_s=ns.piece_s)
+    n = len(text.splitlines()) - 1
+    if ns.out:
+        try:
+            Path(ns.out).write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise ValueError(f"out: cannot write {ns.out}: {exc.strerror or exc}") from None
+        print(f"wrote {ns.out}: {n} pieces" + (f" (more than the {CRAZYFLIE_PIECES} a Crazyflie's 4 KB trajectory "
+                                               "memory holds: raise --piece-s to upload it)" if n > CRAZYFLIE_PIECES
+                                               else ""))
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def _cmd_crosscheck(ns) -> int:
+    import json
+
+    from quadsim.firmware import crosscheck
+
+    sc = _scenario(ns)
+    c = crosscheck(sc, ns.firmware)
+    out = {"controller": sc.gains.name, "vehicle": ns.vehicle, "trajectory": sc.trajectory.name,
+           "firmware_commit": c.commit, "platform": c.platform, "flight_time_s": float(c.t_s[-1]),
+           "max_position_difference_m": c.max_diff_m, "at_s": c.at_s}
+    if ns.json:
+        print(json.dumps(out))
+    else:
+        print(f"{sc.gains.name} on {ns.vehicle}, {sc.trajectory.name} ({out['flight_time_s']:.2f} s): the firmware "
+              f"{c.commit[:12]} ({c.platform}) and the kernel's port differ by at most {c.max_diff_m:.3g} m "
+              f"(at t = {c.at_s:.2f} s)")
     return 0
 
 
@@ -846,7 +922,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_firmware_params(ns)
         commands = {"run": _cmd_run, "export": _cmd_export, "montecarlo": _cmd_montecarlo, "gains": _cmd_gains,
                     "table": _cmd_table, "warmup": _cmd_warmup, "compare": _cmd_compare, "analyze": _cmd_analyze,
-                    "tune": _cmd_tune, "sweep": _cmd_sweep, "vehicles": _cmd_vehicles}
+                    "tune": _cmd_tune, "sweep": _cmd_sweep, "vehicles": _cmd_vehicles, "crosscheck": _cmd_crosscheck,
+                    "pptraj": _cmd_pptraj}
         return commands[ns.command](ns)
     except (_UsageError, MissingExtra) as exc:
         print(f"quadsim: error: {exc}", file=sys.stderr)

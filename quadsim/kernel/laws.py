@@ -29,6 +29,7 @@ from quadsim.kernel.layout import (
     CTRL_LQR,
     CTRL_MEL,
     CTRL_PD,
+    CTRL_PID,
     CTRL_SE3,
     G_COS_YAW0,
     G_FEEDFORWARD,
@@ -54,6 +55,7 @@ from quadsim.kernel.layout import (
     REF_YAW_RATE,
 )
 from quadsim.kernel.mellinger_law import mellinger_inner, mellinger_outer
+from quadsim.kernel.pid_law import pid_inner, pid_outer
 from quadsim.kernel.rotation import euler_zxy_from_quat, wrap_angle
 from quadsim.kernel.se3_law import se3_law
 
@@ -152,6 +154,7 @@ LAWS = {  # controller id -> (outer, inner)
     CTRL_LQR: (hold, lqr_inner),
     CTRL_SE3: (hold, se3_inner),
     CTRL_MEL: (mellinger_outer, mellinger_inner),
+    CTRL_PID: (pid_outer, pid_inner),
 }
 
 

@@ -50,7 +50,9 @@ CTRL_SE3 = 2
 """The kernel's id of the SE(3) controller."""
 CTRL_MEL = 3
 """The kernel's id of the firmware Mellinger."""
-N_GAINS = 64
+CTRL_PID = 4
+"""The kernel's id of the firmware PID cascade."""
+N_GAINS = 96
 """The length of every packed gain vector."""
 N_CMD = 5  # outer-loop command: (F [N], φ_des, θ_des, ψ_des [rad], r_des [rad/s])
 # PD
@@ -69,8 +71,18 @@ G_MEL_MASS, G_MEL_MASS_THRUST, G_MEL_TORQUE_PWM_MAX = 27, 28, 29
 # The Mellinger controller's memory (slots of the N_MEM scratch, zero at a run's start): the position
 # integral [m·s] (3), the attitude integral [s] (3), the last body rate ω_b [rad/s] (3)
 M_MEL_POS_I, M_MEL_ATT_I, M_MEL_PREV_OMEGA = 0, 3, 6
+# The firmware PID cascade (controller_pid.c; quadsim.kernel.pid_law): its twelve PIDs, in this order,
+# N_PID_GAINS slots each from G_PID (kp, ki, kd, kff, i_limit, the D filter's cutoff [Hz], 0: none), then
+# the thrust base and minimum [PWM], the roll and pitch limits [deg], the velocity limits x, y, z [m/s]
+PID_RATE_ROLL, PID_RATE_PITCH, PID_RATE_YAW, PID_ATT_ROLL, PID_ATT_PITCH, PID_ATT_YAW = range(6)
+PID_VEL_X, PID_VEL_Y, PID_VEL_Z, PID_POS_X, PID_POS_Y, PID_POS_Z = range(6, 12)
+G_PID, N_PID_GAINS = 0, 6
+G_PID_THRUST_BASE, G_PID_THRUST_MIN, G_PID_RP_LIMIT, G_PID_VEL_MAX = 72, 73, 74, 76
+# Its memory: N_PID_MEM slots per PID from M_PID (integral, last measurement, the D filter's two delay
+# elements and five coefficients b0, b1, b2, a1, a2), then two flags (each stage's first call done)
+M_PID, N_PID_MEM, M_PID_READY = 0, 9, 108
 # A controller's memory between updates (integrators, the last rates): the loop's scratch array
-N_MEM = 16
+N_MEM = 112
 
 # ---- turbulence filter ----------------------------------------------------------------------------
 N_TURB = 5  # filter states: u (1), v (2), w (2)

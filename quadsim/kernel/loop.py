@@ -53,6 +53,7 @@ from quadsim.kernel.layout import (
     CTRL_LQR,
     CTRL_MEL,
     CTRL_PD,
+    CTRL_PID,
     CTRL_SE3,
     DIVERGED_ERROR,
     DIVERGED_NONFINITE,
@@ -403,7 +404,7 @@ class Variant(NamedTuple):
         return f"{CONTROLLER_NAMES[self.ctrl]}_{motors}"
 
 
-CONTROLLER_NAMES = {CTRL_PD: "pd", CTRL_LQR: "lqr", CTRL_SE3: "se3", CTRL_MEL: "mellinger"}
+CONTROLLER_NAMES = {CTRL_PD: "pd", CTRL_LQR: "lqr", CTRL_SE3: "se3", CTRL_MEL: "mellinger", CTRL_PID: "pid"}
 
 
 def features(ctrl_id, veh, veh_model=None) -> Variant:

@@ -38,7 +38,7 @@ def _kind_of(default, choices) -> str:
 
 def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, choices: tuple = (),
          lo: float | None = None, hi: float | None = None, scale: str = "lin", labels: tuple = (),
-         label: str = "", note: str = "", check: str = "finite"):
+         label: str = "", note: str = "", check: str = "finite", group: str = ""):
     """A record field with its metadata (the module docstring has an example).
 
     Parameters
@@ -54,6 +54,8 @@ def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, cho
     label : a short display name (default: the field's name).
     note : the comment a gains file writes after the entry.
     check : what a trajectory's float must be ('finite', 'positive', 'nonnegative').
+    group : the group a gain belongs to, e.g. a cascade's loop (the app shows a group's fields in
+        one folder with this title, each slider labelled with the field's whole name).
 
     Returns
     -------
@@ -71,7 +73,7 @@ def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, cho
         raise ValueError(f"spec: unknown kind {kind!r}; choose from {', '.join(KINDS)}")
     meta = {"doc": doc, "unit": unit, "kind": kind, "choices": tuple(choices), "optional": default is None,
             "lo": lo, "hi": hi, "scale": scale, "labels": tuple(labels), "label": label, "note": note,
-            "check": check}
+            "check": check, "group": group}
     if isinstance(default, list):
         default = tuple(default)
     return dataclasses.field(default=default, metadata=meta)

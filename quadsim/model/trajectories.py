@@ -109,6 +109,7 @@ class Trajectory:
     title: str = ""
     yaw_rad: float = 0.0
     yaw_mode: str = "constant"
+    in_app = True  # the app offers it in its trajectory dropdown (with an editor of its parameters)
 
     @functools.cached_property
     def start_m(self) -> tuple[float, float, float]:

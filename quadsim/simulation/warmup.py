@@ -15,6 +15,8 @@ import threading
 from typing import TYPE_CHECKING
 
 from quadsim.model.config import SimConfig
+from quadsim.model.controllers import REGISTRY
+from quadsim.model.vehicle import Vehicle
 
 if TYPE_CHECKING:
     from quadsim.simulation.simulate import Scenario
@@ -22,26 +24,23 @@ if TYPE_CHECKING:
 _lock = threading.Lock()
 _done: set[tuple[str, str, str]] = set()
 
-CONTROLLERS = ("pd", "lqr", "se3", "mellinger")
-MOTORS = ("ideal", "lag", "rotors")  # rotors: an identified vehicle's (the Mellinger flies those only)
+MOTORS = ("ideal", "lag", "rotors")  # rotors: an identified vehicle's (the firmware's laws fly those only)
+_VEHICLES = {"ideal": Vehicle(), "lag": Vehicle(motor_lag_per_s=20.0), "rotors": Vehicle.preset("cf2x_L250")}
 
 
 def _cases(every_variant: bool) -> list[tuple[str, str]]:
-    if not every_variant:
-        return [(c, "ideal") for c in CONTROLLERS if c != "mellinger"]
-    return [(c, m) for c, m in itertools.product(CONTROLLERS, MOTORS) if c != "mellinger" or m == "rotors"]
+    """(controller, motors) of every variant the registry's laws can fly (a law that refuses a vehicle,
+    `ControllerSpec.flies`, has no variant for its motors)."""
+    cases = [(c, m) for c, m in itertools.product(REGISTRY, MOTORS) if REGISTRY[c].flies(_VEHICLES[m])]
+    return cases if every_variant else [(c, m) for c, m in cases if m == "ideal"]
 
 
 def _scenario(controller: str, motors: str) -> Scenario:
-    from quadsim.model.controllers import GainsRecord, LQRGains, MellingerGains, PDGains, SE3Gains
-    from quadsim.model.vehicle import Vehicle
     from quadsim.simulation.simulate import Scenario
 
-    choices: dict[str, GainsRecord] = {"pd": PDGains(), "lqr": LQRGains.preset("tuned"), "se3": SE3Gains(),
-                                       "mellinger": MellingerGains()}
-    gains = choices[controller]
-    vehicle = {"ideal": Vehicle(), "lag": Vehicle(motor_lag_per_s=20.0), "rotors": Vehicle.preset("cf2x_L250")}
-    return Scenario(gains=gains, config=SimConfig(max_time_s=0.05), vehicle=vehicle[motors])
+    spec = REGISTRY[controller]
+    return Scenario(gains=spec.preset_for(_VEHICLES[motors]), config=SimConfig(max_time_s=0.05),
+                    vehicle=_VEHICLES[motors])
 
 
 def _todo(every_variant: bool, part: tuple[int, int]) -> list[tuple[str, str]]:
@@ -56,7 +55,8 @@ def warm_up(*, batch: bool = True, every_variant: bool = False, part: tuple[int,
     """Build kernel variants by flying 0.05 s runs: first the default scenario's (PD, ideal motors),
     then LQR's and SE(3)'s with ideal motors; with batch, each one's parallel batch loop too, right
     after it in the same process. every_variant=True builds every variant (PD, LQR, SE(3) × ideal
-    motors, motor dynamics, identified rotors, and the Mellinger on identified rotors: 10, ~15 s
+    motors, motor dynamics, identified rotors, and the firmware Mellinger and PID on identified rotors:
+    11, ~15 s
     each with its batch loop on the 2-core machine, once per machine). part=(i, n): only every n-th
     of them from the i-th, so that n processes can build them side by side (`quadsim warmup --jobs
     n`; numba's cache keeps each variant in its own entry). Returns what this call built

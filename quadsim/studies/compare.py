@@ -105,7 +105,7 @@ def scenarios(scenario: Scenario, controllers: Iterable[str] | None = None,
     >>> from quadsim.studies.compare import scenarios
     >>> flown = scenarios(Scenario())
     >>> list(flown), list(scenarios(Scenario(vehicle=Vehicle.preset("cf2x_P250"))))
-    (['pd', 'lqr', 'se3'], ['pd', 'lqr', 'se3', 'mellinger'])
+    (['pd', 'lqr', 'se3'], ['pd', 'lqr', 'se3', 'mellinger', 'pid'])
     >>> flown["pd"] == Scenario(), flown["lqr"].gains == LQRGains.preset("tuned")
     (True, True)
     >>> scenarios(Scenario(), ["pd", "pd"])

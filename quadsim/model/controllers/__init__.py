@@ -3,11 +3,12 @@
 Every controller is one registry entry (`registry.ControllerSpec`): a gains record whose fields
 carry units and ranges, with an integer id for the compiled dispatch (`quadsim.kernel.laws`), `packed()` (the
 kernel's flat gain vector), `to_dict()` (the TOML gains format; `quadsim.files` reads it back,
-checking every field) and its presets. Registered here: pd, lqr, se3, mellinger.
+checking every field) and its presets. Registered here: pd, lqr, se3, mellinger, pid.
 """
 
-from quadsim.kernel.layout import CTRL_LQR, CTRL_MEL, CTRL_PD, CTRL_SE3, N_GAINS
-from quadsim.model.controllers import lqr, mellinger, pd, se3
+from quadsim.kernel.layout import CTRL_LQR, CTRL_MEL, CTRL_PD, CTRL_PID, CTRL_SE3, N_GAINS
+from quadsim.model.controllers import firmware_pid, lqr, mellinger, pd, se3
+from quadsim.model.controllers.firmware_pid import FirmwarePIDGains
 from quadsim.model.controllers.lqr import LQRDesign, LQRGains, hover_linearization, lqr_gain
 from quadsim.model.controllers.mellinger import MellingerGains
 from quadsim.model.controllers.pd import PDGains
@@ -43,6 +44,13 @@ register(ControllerSpec("mellinger", "Mellinger (Crazyflie firmware)", Mellinger
                         # the firmware runs the whole controller at ATTITUDE_RATE (controller_mellinger.c
                         # l. 135-139; stabilizer_types.h: RATE_500_HZ)
                         rates_hz=(500.0, 500.0)))
+# The firmware's default controller: position and velocity loops at POSITION_RATE, attitude and rate loops
+# at ATTITUDE_RATE (stabilizer_types.h: RATE_100_HZ, RATE_500_HZ); no hover-linear form here yet.
+register(ControllerSpec("pid", "PID cascade (Crazyflie firmware default)", FirmwarePIDGains,
+                        tuple(firmware_pid.PRESETS), label="Firmware PID", tune_log=True,
+                        link=(("rate_kp", (0, 1)), ("rate_ki", (0, 1)), ("rate_kd", (0, 1)), ("att_kp", (0, 1)),
+                              ("att_ki", (0, 1)), ("vel_kp", (0, 1)), ("vel_ki", (0, 1)), ("pos_kp", (0, 1))),
+                        rates_hz=(100.0, 500.0)))
 
 
 def default_gains(name: str, preset: str | None = None):
@@ -51,13 +59,13 @@ def default_gains(name: str, preset: str | None = None):
     Parameters
     ----------
     name : str
-        A registered controller: 'pd', 'lqr', 'se3', 'mellinger'.
+        A registered controller: 'pd', 'lqr', 'se3', 'mellinger', 'pid'.
     preset : str or None, default None
         One of the controller's presets (None: its first, the default).
 
     Returns
     -------
-    PDGains, LQRGains, SE3Gains or MellingerGains
+    PDGains, LQRGains, SE3Gains, MellingerGains or FirmwarePIDGains
         The preset's gains record.
 
     Raises
@@ -80,7 +88,8 @@ def default_gains(name: str, preset: str | None = None):
 
 
 __all__ = [
-    "CTRL_LQR", "CTRL_MEL", "CTRL_PD", "CTRL_SE3", "Cascade", "ControllerSpec", "GainsRecord", "LQRDesign", "LQRGains",
+    "CTRL_LQR", "CTRL_MEL", "CTRL_PD", "CTRL_PID", "CTRL_SE3", "Cascade", "ControllerSpec", "FirmwarePIDGains",
+    "GainsRecord", "LQRDesign", "LQRGains",
     "MellingerGains", "N_GAINS", "PDGains", "REGISTRY", "SE3Gains", "StateFeedback", "default_gains", "gain_fields",
     "gains_types", "hover_linearization", "label_of", "lqr_gain", "presets_of", "register", "spec_of", "with_entries",
 ]

@@ -26,13 +26,15 @@ if TYPE_CHECKING:
 
 
 def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "lin", labels: tuple = (),
-         help: str = "", choices: tuple = (), note: str = ""):
+         help: str = "", choices: tuple = (), note: str = "", group: str = ""):
     """A gains field with its metadata (`quadsim.model.fields.spec`): unit, the widget's range
     [lo, hi] (soft: a wider value is valid where the record's check allows, and widens the widget),
     scale 'lin' or 'log' (a weight typed as a number, with a log₁₀ slider), labels of the vector's
     entries, choices of a text field (a dropdown); a bool is a checkbox. note: the comment a
-    gains file writes after the entry (default: the labels and the unit, else the help)."""
-    return spec(default, doc=help, unit=unit, lo=lo, hi=hi, scale=scale, labels=labels, choices=choices, note=note)
+    gains file writes after the entry (default: the labels and the unit, else the help). group: the
+    loop (or other group) the gain belongs to, as the app titles the folder it shows them in."""
+    return spec(default, doc=help, unit=unit, lo=lo, hi=hi, scale=scale, labels=labels, choices=choices, note=note,
+                group=group)
 
 
 def gain_fields(cls_or_obj) -> list[dataclasses.Field]:
@@ -191,7 +193,7 @@ def register(spec: ControllerSpec) -> ControllerSpec:
     ...
     ValueError: controller: 'pd' is already registered
     >>> list(REGISTRY)
-    ['pd', 'lqr', 'se3', 'mellinger']
+    ['pd', 'lqr', 'se3', 'mellinger', 'pid']
     """
     return REGISTRY.register(spec.name, spec)
 
@@ -238,9 +240,9 @@ def spec_of(name: str) -> ControllerSpec:
     --------
     >>> spec_of("lqr").presets, spec_of("se3").label
     (('report', 'tuned'), 'SE(3)')
-    >>> spec_of("pid")
+    >>> spec_of("indi")
     Traceback (most recent call last):
     ...
-    quadsim.model._validate.FieldError: controller: unknown 'pid'; choose from pd, lqr, se3, mellinger
+    quadsim.model._validate.FieldError: controller: unknown 'indi'; choose from pd, lqr, se3, mellinger, pid
     """
     return REGISTRY.entry(name)
