@@ -472,8 +472,7 @@ class ControllerFolder:
 
     def own_preset(self, controller: str) -> str | None:
         """The preset of `controller` named after the chosen vehicle (firmware-<vehicle>), if any."""
-        own = f"firmware-{self.vehicle_name}"
-        return own if own in self.controllers[controller].spec.presets else None
+        return self.controllers[controller].spec.own_preset(self.vehicle_name)
 
     # ---- writing ---------------------------------------------------------------------------------
 

@@ -66,7 +66,7 @@ def crazyflie_plan(scenario: quadsim.Scenario) -> dict[str, tuple[quadsim.Scenar
     for vname in IDENTIFIED:
         nominal = VEHICLES.entry(vname).vehicle
         gains = spec.preset_for(nominal) if unedited else scenario.gains
-        preset = next((p for p in spec.presets if p == f"firmware-{vname}"), "") if unedited else ""
+        preset = (spec.own_preset(vname) or "") if unedited else ""
         if unedited and not preset:
             preset = spec.presets[-1]
         plant, model = ((nominal.with_errors(**errors), nominal) if any(errors.values()) else (nominal, None))

@@ -4,6 +4,9 @@ A page marks an example with a line `<!-- example: NAME.py -->`; the build runs
 `examples/NAME.py` once (in a fresh folder, in the interpreter that runs mkdocs), and the line
 becomes the script's source, what it printed, and every PNG it wrote (added to the site beside the
 page). A failing example fails the build, so the docs never show output the code no longer gives.
+What each example printed and every file it wrote are also kept in the site's `_examples/NAME/`
+(`stdout.txt` beside the files): tests/test_docs.py checks them there instead of running the
+examples a second time.
 """
 
 from __future__ import annotations
@@ -34,8 +37,9 @@ def _run(name: str) -> dict:
                                env=env)
             if p.returncode != 0:
                 raise RuntimeError(f"examples/{name} failed (exit {p.returncode}):\n{p.stderr[-3000:]}")
-            pngs = {f.name: f.read_bytes() for f in sorted(Path(cwd).glob("*.png"))}
-        _runs[name] = {"stdout": p.stdout, "pngs": pngs, "s": time.perf_counter() - t0}
+            written = {f.name: f.read_bytes() for f in sorted(Path(cwd).iterdir()) if f.is_file()}
+        pngs = {n: data for n, data in written.items() if n.endswith(".png")}
+        _runs[name] = {"stdout": p.stdout, "pngs": pngs, "files": written, "s": time.perf_counter() - t0}
     return _runs[name]
 
 
@@ -62,3 +66,13 @@ def on_page_markdown(markdown, page, config, files):
                 f"```text\n{run['stdout'].rstrip()}\n```{figures}")
 
     return MARK.sub(block, markdown)
+
+
+def on_post_build(config):
+    """Keep what every example printed and wrote under the site's _examples/NAME/."""
+    for name, run in _runs.items():
+        out = Path(config["site_dir"]) / "_examples" / name
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "stdout.txt").write_text(run["stdout"], encoding="utf-8")
+        for fname, data in run["files"].items():
+            (out / fname).write_bytes(data)

@@ -48,8 +48,7 @@ def cell(vehicle_name: str, ctrl: str, preset: str | None, world: str, trajector
         else:
             errors.append(np.linalg.norm(r.error_m, axis=1))
     e = np.concatenate(errors) if errors else np.array([np.nan])
-    own = f"firmware-{vehicle_name}"
-    name = preset or (own if own in spec.presets else spec.presets[-1])  # what preset_for chose
+    name = preset or spec.own_preset(vehicle_name) or spec.presets[-1]  # what preset_for chose
     return {"vehicle": vehicle_name, "controller": ctrl, "gains": name, "world": world,
             "trajectory": trajectory, "runs": n, "diverged": diverged, "p95_m": float(np.percentile(e, 95)),
             "rms_m": float(math.sqrt(np.mean(e * e)))}

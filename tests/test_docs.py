@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tomllib
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -30,11 +31,40 @@ def _env() -> dict:
     return env
 
 
-@pytest.fixture(scope="module")
-def site(tmp_path_factory):
-    out = tmp_path_factory.mktemp("site")
-    p = subprocess.run([str(BIN / "mkdocs"), "build", "--strict", "--site-dir", str(out)], cwd=REPO, env=dict(
+def _build_site(out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / "mkdocs"), "build", "--strict", "--site-dir", str(out)], cwd=REPO, env=dict(
         _env(), NO_MKDOCS_2_WARNING="1"), capture_output=True, text=True, timeout=900)
+
+
+def _run_block(block, cwd: Path) -> subprocess.CompletedProcess:
+    """Run a python or shell block in the folder cwd (examples/ linked into it)."""
+    (cwd / "examples").symlink_to(REPO / "examples")
+    if block.lang == "python":
+        argv = [sys.executable, "-c", block.code]
+    else:
+        lines = commands(block.code)
+        assert lines, block.where
+        argv = ["bash", "-euo", "pipefail", "-c", "\n".join(lines)]
+    return subprocess.run(argv, cwd=cwd, env=_env(), capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def jobs(tmp_path_factory):
+    """The site's build and every runnable block, two at a time (the machine's two cores: each is a
+    process of its own, independent of the others), started once for the module."""
+    pool = ThreadPoolExecutor(max_workers=2)
+    out = tmp_path_factory.mktemp("site")
+    site_job = pool.submit(_build_site, out)
+    runs = {b.where: pool.submit(_run_block, b, tmp_path_factory.mktemp("block")) for b in _blocks()
+            if b.not_run is None and b.lang not in ("toml", "json")}
+    yield out, site_job, runs
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.fixture(scope="module")
+def site(jobs):
+    out, site_job, _ = jobs
+    p = site_job.result()
     assert p.returncode == 0, p.stderr[-4000:]
     return out
 
@@ -68,11 +98,10 @@ def _blocks():
 
 
 @pytest.mark.parametrize("block", _blocks(), ids=lambda b: b.where)
-def test_every_code_block_runs_or_says_why_not(block, tmp_path):
+def test_every_code_block_runs_or_says_why_not(block, jobs):
     if block.not_run is not None:
         assert len(block.not_run) > 10, f"{block.where}: give the reason a block is not run"
         pytest.skip(f"marked not run: {block.not_run}")
-    (tmp_path / "examples").symlink_to(REPO / "examples")
     if block.lang == "toml":
         doc = tomllib.loads(block.code)
         if "controller" in doc:  # a gains file: the one reader of gains files takes it
@@ -83,13 +112,7 @@ def test_every_code_block_runs_or_says_why_not(block, tmp_path):
     if block.lang == "json":
         json.loads(block.code)
         return
-    if block.lang == "python":
-        argv = [sys.executable, "-c", block.code]
-    else:
-        lines = commands(block.code)
-        assert lines, block.where
-        argv = ["bash", "-euo", "pipefail", "-c", "\n".join(lines)]
-    p = subprocess.run(argv, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=300)
+    p = jobs[2][block.where].result()
     assert p.returncode == 0, f"{block.where}\n{p.stdout[-1500:]}\n{p.stderr[-3000:]}"
 
 
@@ -128,11 +151,12 @@ EXAMPLES = sorted((REPO / "examples").glob("*.py"))
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
-def test_every_example_runs_and_says_what_it_must(script, tmp_path):
-    p = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=_env(), capture_output=True, text=True,
-                       timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    out = p.stdout
+def test_every_example_runs_and_says_what_it_must(script, site):
+    """Every example is shown in the docs, so the build ran it (a failing one fails the build); what it
+    printed and wrote is kept in the site's _examples/ (scripts/docs_hooks.py)."""
+    folder = site / "_examples" / script.name
+    assert (folder / "stdout.txt").exists(), f"{script.name} is shown on no page (<!-- example: {script.name} -->)"
+    out = (folder / "stdout.txt").read_text(encoding="utf-8")
     if script.name == "report_table.py":
         # the PD rows fly the report's setup: its iterations and times, our MSE (kernel-only numbers)
         assert ("| pd (report) | diamond | (0, 0, 0) → (1, 0, 0) | 180 it, 9 s, 0.012 | 180, 9.00 s, reached_goal "
@@ -144,11 +168,11 @@ def test_every_example_runs_and_says_what_it_must(script, tmp_path):
         means = [float(m) for m in re.findall(r"mean MSE ([0-9.]+) m²", out)]
         assert len(means) == 2 and means[1] < means[0]  # the tuned gains beat the report's on fresh runs
     elif script.name == "montecarlo_wind.py":
-        assert out.startswith("400 runs:") and (tmp_path / "montecarlo_wind.png").stat().st_size > 10_000
+        assert out.startswith("400 runs:") and (folder / "montecarlo_wind.png").stat().st_size > 10_000
     elif script.name == "firmware_params.py":
         import yaml
 
-        doc = yaml.safe_load((tmp_path / "mellinger_cf2x_L250.yaml").read_text(encoding="utf-8"))
+        doc = yaml.safe_load((folder / "mellinger_cf2x_L250.yaml").read_text(encoding="utf-8"))
         params = doc["robot_types"]["cf2x_L250"]["firmware_params"]
         assert params["stabilizer"]["controller"] == 2 and len(params["ctrlMel"]) == 19
         assert "reached_goal" in out.splitlines()[0]

@@ -442,8 +442,8 @@ def _scenario(ns):
     else:
         spec = REGISTRY.entry(ns.controller or "pd")
         preset = ns.preset
-        if preset is None and ns.vehicle is not None and f"firmware-{ns.vehicle}" in spec.presets:
-            preset = f"firmware-{ns.vehicle}"  # the firmware's gains for that vehicle
+        if preset is None:
+            preset = spec.own_preset(ns.vehicle)  # the firmware's gains for that vehicle, if any
         gains = default_gains(spec.name, preset)
     cfg_fields: dict[str, float] = {}
     rates = REGISTRY.entry(gains.name).rates_hz

@@ -36,6 +36,7 @@ import dataclasses
 from typing import Any
 
 from quadsim.model._validate import FieldError
+from quadsim.model.controllers import REGISTRY
 from quadsim.model.controllers.firmware_pid import FirmwarePIDGains
 from quadsim.model.controllers.mellinger import MellingerGains
 
@@ -199,7 +200,11 @@ def gains_from_firmware_params(groups: dict, vehicle_name: str = "cf2x_L250") ->
     if ctrl not in (PID_CONTROLLER, MELLINGER_CONTROLLER):
         raise FieldError("stabilizer.controller", f"quadsim reads 1 (PID) or 2 (Mellinger), got {ctrl!r}")
     cls = FirmwarePIDGains if ctrl == PID_CONTROLLER else MellingerGains
-    base = cls.preset(f"firmware-{vehicle_name}")
+    own = REGISTRY[cls.name].own_preset(vehicle_name)
+    if own is None:
+        raise FieldError("vehicle", f"no firmware defaults for {vehicle_name!r}: choose an identified Crazyflie "
+                         f"({', '.join(p.removeprefix('firmware-') for p in REGISTRY[cls.name].presets)})")
+    base = cls.preset(own)
     if ctrl == MELLINGER_CONTROLLER:
         known: dict[str, dict[str, tuple[str, int | None]]] = {"ctrlMel": dict(CTRL_MEL_PARAMS)}
         pairs = {v: k for k, v in _PAIRS.items()}

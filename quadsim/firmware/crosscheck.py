@@ -22,6 +22,7 @@ from quadsim.kernel.dynamics import mix_identified, rk4_identified
 from quadsim.kernel.layout import P_FMAX, P_KAPPA, P_L, P_MIX, REF_ACC, REF_POS, REF_VEL, REF_YAW
 from quadsim.kernel.pid_law import euler_legacy_deg
 from quadsim.model._validate import FieldError
+from quadsim.model.controllers import REGISTRY
 from quadsim.model.vehicles import name_of
 from quadsim.simulation.simulate import Scenario, reference_table, simulate
 
@@ -49,8 +50,8 @@ def _check(scenario: Scenario) -> str:
     if name not in ("pid", "mellinger"):
         raise FieldError("controller", f"the firmware in the loop flies pid or mellinger, not {name!r}")
     vehicle = name_of(scenario.vehicle)
-    preset = f"firmware-{vehicle}"
-    if vehicle is None or scenario.gains != type(scenario.gains).preset(preset):
+    preset = REGISTRY[name].own_preset(vehicle)
+    if vehicle is None or preset is None or scenario.gains != REGISTRY[name].preset(preset):
         raise FieldError("gains", f"the firmware flies the defaults compiled into it: use the {name} preset "
                          f"firmware-<vehicle> of a catalogue Crazyflie (got other gains or vehicle)")
     cfg = scenario.config

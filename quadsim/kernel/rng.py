@@ -91,14 +91,6 @@ def _normal_rest(state, inc, hz, iz):
             return state, hz * ZIG_W[iz]
 
 
-@jit(inline=True)
-def normal_pair(state, inc):
-    """(next state, z1, z2): two independent standard normal numbers."""
-    state, a = normal(state, inc)
-    state, b = normal(state, inc)
-    return state, a, b
-
-
 @jit
 def _fill_normals(state, inc, out) -> int:
     for i in range(out.shape[0]):

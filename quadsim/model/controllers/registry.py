@@ -154,13 +154,18 @@ class ControllerSpec:
             return False
         return True
 
+    def own_preset(self, vehicle_name: str | None) -> str | None:
+        """The preset named after a catalogue vehicle, 'firmware-<vehicle>' (the firmware's defaults
+        for that Crazyflie), if the controller has one: the one place that rule is written."""
+        own = f"firmware-{vehicle_name}"
+        return own if vehicle_name is not None and own in self.presets else None
+
     def preset_for(self, vehicle: Vehicle):
-        """The gains a comparison flies on `vehicle`: the preset named after its catalogue entry
-        ('firmware-cf2x_L250' on that Crazyflie), else the best tuned one (the last preset)."""
+        """The gains a comparison flies on `vehicle`: its own preset (`own_preset`, e.g.
+        'firmware-cf2x_L250' on that Crazyflie), else the best tuned one (the last preset)."""
         from quadsim.model.vehicles import name_of
 
-        own = f"firmware-{name_of(vehicle)}"
-        return self.preset(own if own in self.presets else self.presets[-1])
+        return self.preset(self.own_preset(name_of(vehicle)) or self.presets[-1])
 
 
 REGISTRY: Registry[ControllerSpec] = Registry("controller")
