@@ -8,7 +8,7 @@ summary.json (the whole run); every error in it is listed under the Load button 
 error line. "Export run"
 asks the browser for a 1920×1080 render of the 3D view, writes `export_run`'s files into
 `exports_root/<timestamp>/` and offers them as a zip download. "Crazyflie firmware" offers the
-Mellinger controller's gains as the firmware's parameters (`quadsim.files.firmware`): the
+Mellinger's or the firmware PID's gains as the firmware's parameters (`quadsim.files.firmware`): the
 `firmware_params` block of a crazyswarm2 crazyflies.yaml and a cflib script that sets them, both
 named after the chosen vehicle; for another controller the buttons are disabled (`follow_controller`).
 Downloads use `save_immediately` (one click, no notification).
@@ -30,9 +30,10 @@ from quadsim_app.plots import fmt_point
 log = logging.getLogger(__name__)
 
 EXPORT_SIZE_PX = (1920, 1080)  # scene.png (width, height), whatever the browser's canvas size
-FIRMWARE_CONTROLLER = "mellinger"  # the controller the firmware downloads are for
-FIRMWARE_NOTE = "<small>for the Mellinger controller (choose it in Tune → Controller)</small>"
-FIRMWARE_ON_NOTE = "<small>the Mellinger gains of the Tune tab, for the vehicle of World → Vehicle</small>"
+FIRMWARE_CONTROLLERS = ("mellinger", "pid")  # the controllers the firmware downloads are for
+FIRMWARE_NOTE = ("<small>for the Mellinger or the Firmware PID controller (choose one in Tune → "
+                 "Controller)</small>")
+FIRMWARE_ON_NOTE = "<small>the gains of the Tune tab, for the vehicle of World → Vehicle</small>"
 
 
 class FilesFolder:
@@ -41,7 +42,7 @@ class FilesFolder:
     drawn() → (the drawn run or None, its ghost or None). Writers: load_gains(gains, name,
     trajectory=, disturbance=) and load_scenario(scenario, name) (ValueError naming what they
     cannot show). show_error(text) names a problem in the tab's error line. firmware() → (the
-    Mellinger folder's gains, the chosen vehicle's name) for the firmware downloads."""
+    selected controller's gains, the chosen vehicle's name) for the firmware downloads."""
 
     def __init__(self, gui, *, client, gains: Callable[[], object], saved_trajectory: Callable[[], object],
                  load_gains: Callable[..., None], load_scenario: Callable[..., None],
@@ -66,11 +67,11 @@ class FilesFolder:
             self.file_md = gui.add_markdown("", visible=False)
         with gui.add_folder("Crazyflie firmware", order=order + 5):
             self.yaml_button = gui.add_button("crazyswarm2 YAML", icon="download", disabled=True,
-                                              hint="the Mellinger gains as the firmware_params block of a "
-                                                   "crazyswarm2 crazyflies.yaml (robot type: the vehicle)")
+                                              hint="the Mellinger or PID gains as the firmware_params block "
+                                                   "of a crazyswarm2 crazyflies.yaml (robot type: the vehicle)")
             self.cflib_button = gui.add_button("cflib script", icon="download", disabled=True,
-                                               hint="a Python script that sets the Mellinger gains on a "
-                                                    "Crazyflie with cflib")
+                                               hint="a Python script that sets the Mellinger or PID gains "
+                                                    "on a Crazyflie with cflib")
             self.firmware_md = gui.add_markdown(FIRMWARE_NOTE)
         with gui.add_folder("Export", order=order + 10):
             self.export_button = gui.add_button("Export run", hint="3D view PNG, plot PNGs, JSON summary, "
@@ -85,8 +86,8 @@ class FilesFolder:
     # ---- firmware parameters ---------------------------------------------------------------------
 
     def follow_controller(self, controller: str) -> None:
-        """The selected controller: the firmware buttons are for the Mellinger only."""
-        off = controller != FIRMWARE_CONTROLLER or self._firmware is None
+        """The selected controller: the firmware buttons are for the firmware's controllers only."""
+        off = controller not in FIRMWARE_CONTROLLERS or self._firmware is None
         for b in (self.yaml_button, self.cflib_button):
             if b.disabled != off:
                 b.disabled = off
@@ -100,7 +101,7 @@ class FilesFolder:
         gains, vehicle = self._firmware()
         robot = vehicle if vehicle not in ("report", "custom") else None
         params = firmware_params(gains, robot)
-        stem = f"mellinger_{vehicle}"
+        stem = f"{gains.name}_{vehicle}"
         if kind == "yaml":
             return f"{stem}_crazyflies.yaml", crazyswarm2_yaml(params)
         return f"{stem}_cflib.py", cflib_script(params)

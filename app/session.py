@@ -264,7 +264,7 @@ class Session:
                                          load_scenario=panel.load_scenario, drawn=self._drawn,
                                          show_error=self.show_error, exports_root=exports_root,
                                          render_timeout_s=render_timeout_s, order=20,
-                                         firmware=lambda: (panel.controller.gains_of("mellinger"),
+                                         firmware=lambda: (panel.controller.gains_of(panel.controller.name),
                                                            panel.vehicle_folder.name))
             self._limits.update(panel.limits)
             self._limits.update(self.montecarlo.limits)

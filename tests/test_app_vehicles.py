@@ -13,6 +13,7 @@ import quadsim
 from quadsim import Vehicle
 from quadsim.model.controllers import REGISTRY
 from quadsim.model.vehicles import VEHICLES
+from quadsim_app.controller import controller_label
 from quadsim_app.crazyflies import IDENTIFIED, crazyflie_plan
 from quadsim_app.panel import config_for
 from quadsim_app.world import CUSTOM_VEHICLE, vehicle_option
@@ -237,11 +238,11 @@ def test_the_mellinger_flies_each_crazyflies_preset_unless_edited(tab):
 # ---- firmware downloads ----------------------------------------------------------------------------
 
 
-def test_the_firmware_downloads_are_for_the_mellinger(tab):
+def test_the_firmware_downloads_are_for_the_firmwares_controllers(tab):
     _, s = tab
     f = s.files
     assert f.yaml_button.disabled and f.cflib_button.disabled
-    assert "for the Mellinger controller" in f.firmware_md.content
+    assert "for the Mellinger or the Firmware PID controller" in f.firmware_md.content
     choose(s, "cf2x_T350")
     mellinger(s)
     assert not f.yaml_button.disabled and not f.cflib_button.disabled
@@ -259,9 +260,14 @@ def test_the_firmware_downloads_are_for_the_mellinger(tab):
     settle(s)
     f._send_firmware("cflib")
     assert s.error is not None and "gains.mellinger.kp" in s.error
+    s.panel.controller.dropdown.value = controller_label(REGISTRY["pid"])  # the PID: its groups, controller 1
+    settle(s)
+    assert not f.yaml_button.disabled
+    name, text = f.firmware_file("yaml")
+    assert name == "pid_cf2x_T350_crazyflies.yaml" and "controller: 1  # PID" in text and "thrustBase: 36000" in text
     s.panel.controller.dropdown.value = "PD"
     settle(s)
-    assert f.yaml_button.disabled and "for the Mellinger controller" in f.firmware_md.content
+    assert f.yaml_button.disabled and "for the Mellinger or the Firmware PID" in f.firmware_md.content
 
 
 def test_fly_all_controllers_flies_each_at_its_own_rates(tab):

@@ -203,6 +203,13 @@ def mellinger_inner(ref, k, cmd, s, gains, veh, mem, dt):
         f1 = _clip(p1, pwm_min, pwm_max) / pwm_max * fmax
         f2 = _clip(p2, pwm_min, pwm_max) / pwm_max * fmax
         f3 = _clip(p3, pwm_min, pwm_max) / pwm_max * fmax
+    return motor_wrench(f0, f1, f2, f3, veh)
+
+
+@jit(inline=True)
+def motor_wrench(f0, f1, f2, f3, veh):
+    """The wrench (Σf [N], L·S₀·f, L·S₁·f, κ·S₂·f [N·m]) of the four motor forces f [N] on the vehicle
+    whose sign matrix S, moment arm L and thrust-to-torque ratio κ are P_MIX, P_L, P_KAPPA."""
     arm = veh[P_L]
     m = P_MIX
     return (f0 + f1 + f2 + f3,

@@ -39,10 +39,13 @@ POSITION_RATE and ATTITUDE_RATE at the firmware's rates). A thrust of exactly 0 
 thrust_min 0) sets every motor to 0 and reinitialises the cascade, as the firmware does.
 
 Unlike the firmware: float64 throughout (the firmware computes in float32: the golden vectors'
-tolerances, tests/test_firmware_pid.py, say what that costs); the yaw setpoint is always absolute
+tolerances, tests/test_firmware_vectors.py, say what that costs); the yaw setpoint is always absolute
 and the position setpoint always absolute (the high-level commander's mode: the position PID's output
 replaces the setpoint's velocity, so a trajectory's velocity is not fed forward); the reinitialisation
-on zero thrust happens at the attitude loop's ticks (the firmware: at every 1 kHz tick).
+on zero thrust happens at the attitude loop's ticks (the firmware: at every 1 kHz tick); the motor
+commands are always the battery-compensated thrust (no supply voltage is modelled), and a command
+below the motor's THRUST_MIN flies the identified rotors' least thrust where motors.c's compensation
+stops the motor (the loop's mixer, `dynamics.mix_identified`, clips each thrust to [f_min, f_max]).
 
 Gains (layout.G_PID_*): per PID j (PID_RATE_ROLL .. PID_POS_Z) six slots kp, ki, kd, kff, i_limit,
 the D filter's cutoff [Hz] (0: none); thrust base and minimum [PWM], the roll and pitch limits [deg],
@@ -67,9 +70,6 @@ from quadsim.kernel.layout import (
     N_PID_GAINS,
     N_PID_MEM,
     P_FMAX,
-    P_KAPPA,
-    P_L,
-    P_MIX,
     PID_ATT_PITCH,
     PID_ATT_ROLL,
     PID_ATT_YAW,
@@ -85,6 +85,7 @@ from quadsim.kernel.layout import (
     REF_POS,
     REF_YAW,
 )
+from quadsim.kernel.mellinger_law import motor_wrench
 
 DEG = 180.0 / math.pi  # rad -> deg (the firmware's degrees(), RAD_TO_DEG)
 UINT16_MAX = 65535.0
@@ -284,10 +285,4 @@ def pid_inner(ref, k, cmd, s, gains, veh, mem, dt):
     c = pid_control(ref, k, cmd, s, gains, mem, dt)
     m = legacy_motors(c[0], c[1], c[2], c[3])
     scale = veh[P_FMAX] / UINT16_MAX
-    f0, f1, f2, f3 = m[0] * scale, m[1] * scale, m[2] * scale, m[3] * scale
-    arm = veh[P_L]
-    x = P_MIX
-    return (f0 + f1 + f2 + f3,
-            arm * (veh[x] * f0 + veh[x + 1] * f1 + veh[x + 2] * f2 + veh[x + 3] * f3),
-            arm * (veh[x + 4] * f0 + veh[x + 5] * f1 + veh[x + 6] * f2 + veh[x + 7] * f3),
-            veh[P_KAPPA] * (veh[x + 8] * f0 + veh[x + 9] * f1 + veh[x + 10] * f2 + veh[x + 11] * f3))
+    return motor_wrench(m[0] * scale, m[1] * scale, m[2] * scale, m[3] * scale, veh)

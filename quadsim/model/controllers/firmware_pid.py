@@ -34,7 +34,7 @@ from quadsim.kernel.layout import (
 )
 from quadsim.model import _validate as v
 from quadsim.model._validate import FieldError
-from quadsim.model.controllers.registry import gain, presets_of
+from quadsim.model.controllers.registry import gain, presets_of, require_crazyflie
 
 _RPY, _XYZ = ("roll", "pitch", "yaw"), ("x", "y", "z")
 LOOPS = ("rate", "att", "vel", "pos")
@@ -191,9 +191,7 @@ class FirmwarePIDGains:
         ValueError
             A FieldError naming `vehicle`.
         """
-        if not vehicle.identified or vehicle.pwm_range == (0.0, 0.0):
-            raise FieldError("vehicle", "the firmware's PID cascade (Firmware PID) needs an identified Crazyflie "
-                             "with the firmware's PWM range (e.g. Vehicle.preset('cf2x_L250'), --vehicle cf2x_L250)")
+        require_crazyflie(vehicle, "the firmware's PID cascade (Firmware PID)")
 
     def pid(self, loop: str, axis: int) -> tuple[float, ...]:
         """The six numbers of one PID (TERMS order) of loop ('rate', 'att', 'vel', 'pos') and axis 0-2."""

@@ -37,8 +37,7 @@ from quadsim.kernel.layout import (
     N_GAINS,
 )
 from quadsim.model import _validate as v
-from quadsim.model._validate import FieldError
-from quadsim.model.controllers.registry import gain, presets_of
+from quadsim.model.controllers.registry import gain, presets_of, require_crazyflie
 
 _XYZ, _RPY = ("x", "y", "z"), ("roll", "pitch", "yaw")
 _VECTORS = ("kp", "kd", "ki", "i_range", "kr", "kw", "ki_m", "kd_omega", "i_range_m", "torque_pwm_max")
@@ -163,9 +162,7 @@ class MellingerGains:
         ValueError
             A FieldError naming `vehicle`.
         """
-        if not vehicle.identified or vehicle.pwm_range == (0.0, 0.0):
-            raise FieldError("vehicle", "the Mellinger controller needs an identified Crazyflie with the firmware's "
-                             "PWM range (e.g. Vehicle.preset('cf2x_L250'), --vehicle cf2x_L250)")
+        require_crazyflie(vehicle, "the Mellinger controller")
 
     def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
         """(N_GAINS,) kernel gain vector (the vehicle is not read: the controller's mass is a gain)."""

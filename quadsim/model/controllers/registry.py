@@ -37,6 +37,16 @@ def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "
                 group=group)
 
 
+def require_crazyflie(vehicle, law: str) -> None:
+    """Refuse, naming `vehicle`, a vehicle a firmware law cannot fly: its commands are PWM, so it needs
+    an identified Crazyflie with the firmware's PWM range (`law`: how the message names the law)."""
+    from quadsim.model._validate import FieldError
+
+    if not vehicle.identified or vehicle.pwm_range == (0.0, 0.0):
+        raise FieldError("vehicle", f"{law} needs an identified Crazyflie with the firmware's PWM range "
+                         "(e.g. Vehicle.preset('cf2x_L250'), --vehicle cf2x_L250)")
+
+
 def gain_fields(cls_or_obj) -> list[dataclasses.Field]:
     """The gains fields of a record (declared with `gain`), in order."""
     return specs(cls_or_obj)
