@@ -33,7 +33,7 @@ PID_RATES = SimConfig(outer_rate_hz=100.0, inner_rate_hz=500.0, max_time_s=12.0)
 
 
 def test_the_defaults_are_the_firmwares_per_platform():
-    """platform_defaults_cf2.h and platform_defaults_cf21bl.h (firmware 2a18fc29), as ../DESIGN §10 lists them."""
+    """platform_defaults_cf2.h and platform_defaults_cf21bl.h (firmware 2a18fc29), as docs/firmware.md cites them."""
     g = FirmwarePIDGains.preset("firmware-cf2x_L250")
     assert g == FirmwarePIDGains() == FirmwarePIDGains.preset("firmware-cf2x_T350")
     assert (g.rate_kp, g.rate_ki, g.rate_kd, g.rate_i_limit) == ((250, 250, 120), (500, 500, 16.7), (2.5, 2.5, 0),
