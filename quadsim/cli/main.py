@@ -782,7 +782,6 @@ def _cmd_pptraj(ns) -> int:
     from quadsim.files.pptraj import pptraj_csv
     from quadsim.model.pptraj import CRAZYFLIE_PIECES
 
-    ns.pptraj = None
     text = pptraj_csv(_trajectory(ns, None), piece_s=ns.piece_s)
     n = len(text.splitlines()) - 1
     if ns.out:

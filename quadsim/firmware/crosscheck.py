@@ -19,7 +19,8 @@ import numpy as np
 
 from quadsim.firmware.build import Build, Firmware, build, platform_of
 from quadsim.kernel.dynamics import mix_identified, rk4_identified
-from quadsim.kernel.layout import P_FMAX, P_KAPPA, P_L, P_MIX, REF_ACC, REF_POS, REF_VEL, REF_YAW
+from quadsim.kernel.layout import P_FMAX, REF_ACC, REF_POS, REF_VEL, REF_YAW
+from quadsim.kernel.mellinger_law import motor_wrench
 from quadsim.kernel.pid_law import euler_legacy_deg
 from quadsim.model._validate import FieldError
 from quadsim.model.controllers import REGISTRY
@@ -35,14 +36,6 @@ def firmware_inputs(ref_row: np.ndarray, s) -> np.ndarray:
     roll, pitch, yaw = euler_legacy_deg(s[6], s[7], s[8], s[9])
     return np.array([*ref_row[REF_POS:REF_POS + 3], *ref_row[REF_VEL:REF_VEL + 3], *ref_row[REF_ACC:REF_ACC + 3],
                      ref_row[REF_YAW] * DEG, *s[:10], roll, pitch, yaw, s[10] * DEG, s[11] * DEG, s[12] * DEG])
-
-
-def motor_wrench(pwm, veh: np.ndarray) -> tuple[float, float, float, float]:
-    """The wrench (F [N], τx, τy, τz [N·m]) of four motor commands [PWM] on the vehicle (packed)."""
-    f = np.asarray(pwm, dtype=float) * (veh[P_FMAX] / 65535.0)
-    s = veh[P_MIX:P_MIX + 12].reshape(3, 4)
-    return (float(f[0] + f[1] + f[2] + f[3]), float(veh[P_L] * (s[0] @ f)), float(veh[P_L] * (s[1] @ f)),
-            float(veh[P_KAPPA] * (s[2] @ f)))
 
 
 def _check(scenario: Scenario) -> str:
@@ -78,7 +71,8 @@ def fly_firmware(scenario: Scenario, built: Build, n_steps: int) -> np.ndarray:
         if k % per_sample == 0:
             out.append(x[:3])
         o = fw.step(k, firmware_inputs(ref[k], x[:13]))
-        _, omega_des, _ = mix_identified(motor_wrench(o[4:8], veh), veh)
+        f = o[4:8] * (veh[P_FMAX] / 65535.0)  # the motor commands [PWM] as thrust, as pid_inner reads them
+        _, omega_des, _ = mix_identified(motor_wrench(f[0], f[1], f[2], f[3], veh), veh)
         x = rk4_identified(x, omega_des, veh, dt, calm)
     if n_steps % per_sample == 0:
         out.append(x[:3])

@@ -19,8 +19,9 @@ with 0.25 s pieces, 1e-11 m with the default 0.1 s). A Crazyflie holds 4096 byte
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,10 +33,6 @@ N_COEFF = 8  # a 7th-order polynomial
 CRAZYFLIE_PIECES = 4096 // (4 * (1 + 4 * N_COEFF))  # the pieces (float32 each) a Crazyflie's trajectory memory holds
 ROW = 1 + 4 * N_COEFF  # duration, then x, y, z, yaw coefficients
 _HOLD = ((2.0, 0.0, *(0.0,) * 7, 0.0, *(0.0,) * 7, 1.0, *(0.0,) * 7, 0.0, *(0.0,) * 7),)  # 2 s at (0, 0, 1)
-
-
-def _fac(r: int, k: int) -> float:
-    return math.factorial(k) / math.factorial(k - r) if k >= r else 0.0
 
 
 @TRAJECTORIES.named()
@@ -70,8 +67,6 @@ class PiecewisePolynomial(Trajectory):
     name = "pptraj"
     title = "piecewise polynomial (firmware)"
     in_app = False  # no editor for pieces: loaded from a file (quadsim.files.pptraj)
-    _arr: np.ndarray = field(init=False, repr=False, compare=False)
-    _knots: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         rows = []
@@ -83,9 +78,16 @@ class PiecewisePolynomial(Trajectory):
                 raise FieldError(f"trajectory.pieces[{i}]", f"the duration must be > 0 s, got {r[0]!r}")
             rows.append(r)
         object.__setattr__(self, "pieces", tuple(rows))
-        arr = np.array(rows)
-        object.__setattr__(self, "_arr", arr)
-        object.__setattr__(self, "_knots", np.concatenate([[0.0], np.cumsum(arr[:, 0])]))
+
+    @functools.cached_property
+    def _arr(self) -> np.ndarray:
+        """The pieces as one (n, 33) array."""
+        return np.array(self.pieces)
+
+    @functools.cached_property
+    def _knots(self) -> np.ndarray:
+        """(n + 1,) the pieces' start times and the end [s]."""
+        return np.concatenate([[0.0], np.cumsum(self._arr[:, 0])])
 
     @property
     def duration_s(self) -> float:
@@ -108,7 +110,7 @@ class PiecewisePolynomial(Trajectory):
         for r in range(order + 1):
             acc = np.zeros((len(t), 4))
             for k in range(N_COEFF - 1, r - 1, -1):  # Horner on the r-th derivative
-                acc = acc * tau[:, None] + _fac(r, k) * coef[:, :, k]
+                acc = acc * tau[:, None] + math.perm(k, r) * coef[:, :, k]
             out[r] = acc
         after = t > knots[-1]
         out[1:, after] = 0.0  # the end: the last point held, at rest
@@ -135,9 +137,9 @@ def _hermite(h: float, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     m = np.zeros((8, 8))
     rhs = np.concatenate([a, b])
     for r in range(4):
-        m[r, r] = _fac(r, r)
+        m[r, r] = math.perm(r, r)
         for k in range(r, 8):
-            m[4 + r, k] = _fac(r, k) * h ** (k - r)
+            m[4 + r, k] = math.perm(k, r) * h ** (k - r)
     return np.linalg.solve(m, rhs)
 
 
