@@ -118,8 +118,11 @@ def fragile_text(analysis: Analysis, vehicle: str) -> str:
 
 
 def bode_grid(analysis: Analysis, loop: str, points: int = BODE_POINTS) -> np.ndarray:
-    """Frequencies [rad/s] of the Bode plot: 1e-2 … 1e4 rad/s, wider when the crossover is high."""
+    """Frequencies [rad/s] of the Bode plot: 1e-2 … 1e4 rad/s, wider when the crossover is high; a
+    discrete loop's (the firmware PID's) up to its Nyquist frequency."""
     m = analysis.loops[loop]
+    if loop in analysis.w_max:
+        return np.logspace(math.log10(W_MIN_RPS), math.log10(analysis.w_max[loop]), points)
     wc = max((w for w in (m.wc_rps, m.wc_rps_no_delay) if w is not None and math.isfinite(w)), default=0.0)
     top = max(1e4, 10.0 ** math.ceil(math.log10(3.0 * wc))) if wc > 0 else 1e4
     return np.logspace(math.log10(W_MIN_RPS), math.log10(min(top, 1e9)), points)

@@ -6,6 +6,8 @@ under random plant-parameter errors. Three modules by job:
                                 the sampled closed loop
     quadsim.analysis.frequency  the margins of one loop gain: grid, crossovers, disk and MIMO disk margins
     quadsim.analysis.report     the analysis of a scenario: analyze, loop_margins, margins_under_errors
+    quadsim.analysis.firmware_pid  the firmware PID cascade's twelve discrete loops at their own rates
+                                (its model and checks: that module)
 
 and this package's face re-exports their public names.
 
@@ -13,6 +15,9 @@ and this package's face re-exports their public names.
     a.loops["z"].pm_deg, a.bode("roll"), a.poles, a.format_table(), a.to_dict()
     quadsim.analysis.loop_margins(scenario)   # what a tuner reads of it: disk, delay, phase and gain
                                               # margins per loop and the sampled stability, faster
+
+The rest of this docstring describes the continuous laws (PD, SE(3), LQR); the firmware PID's
+loops are discrete (`quadsim.analysis.firmware_pid`), the Mellinger has no linear form here.
 
 **Linear model.** The hover linearisation of `controllers.lqr.hover_linearization` (12 states
 q = (r, ṙ, (φ, θ, ψ), (p, q, r)), inputs u = (F − m·g, M1, M2, M3)) of the *plant*

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.model.controllers import REGISTRY, Cascade, StateFeedback
+from quadsim.model.controllers import REGISTRY, Cascade, FirmwareCascade, StateFeedback
 from quadsim.model.controllers.lqr import hover_linearization
 from quadsim.model.vehicle import Vehicle
 from quadsim.model.vehicles import rotor_rates_at_hover
@@ -259,13 +259,16 @@ class _Ctx:
 @dataclass(frozen=True)
 class _Parts:
     """What a controller's analysis provides: loop functions L(s, delay) by name, the
-    linear gain K (4, 12) (u = K·(q_des − q)), the closed loop, and LQR's K (None for PD)."""
+    linear gain K (4, 12) (u = K·(q_des − q)), the closed loop, and LQR's K (None for PD). A
+    discrete law (the firmware PID) has no static gain or continuous closed loop (None): it gives
+    its margins (`margins_of(delay) -> {name: margins}`), its sampled closed loop (`sampled()`)
+    and each loop's top frequency (`w_max`, its Nyquist frequency [rad/s])."""
 
     loops: dict
     descriptions: dict
-    K_law: np.ndarray
-    A_cl: np.ndarray
-    B_ref: np.ndarray
+    K_law: np.ndarray | None
+    A_cl: np.ndarray | None
+    B_ref: np.ndarray | None
     K: np.ndarray | None
     delays: dict  # name -> the hold and latency delay on the loop's path [s]
     grid_values: Callable | None = None  # (w, delay) -> {name: L(jw)} (shared work), or None
@@ -273,6 +276,9 @@ class _Parts:
     scalars: dict | None = None  # name -> f(ω [rad/s], delay) = L(jω), fast, for the root finder
     pair: _Pair | None = None  # the plant's small-signal numbers (the sampled closed loop, the MIMO loop)
     ctx: _Ctx | None = None  # the rates, delays and timing (with the law's outer rate)
+    margins_of: Callable | None = None  # delay -> {name: margins dict}, a discrete law's own
+    sampled: Callable | None = None  # () -> the sampled closed loop's dict, a discrete law's own
+    w_max: dict | None = None  # name -> the top of the loop's frequency axis [rad/s] (discrete loops)
 
 
 def pd_gain_matrix(gains, model: Vehicle) -> np.ndarray:
@@ -563,7 +569,14 @@ def _cascade_parts(law: Cascade, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _
 
 # The linear analysis of each form a controller's law takes at hover (its registry entry's
 # `linearised`); no controller is named here.
-_FORMS: dict[type, Callable[..., _Parts]] = {Cascade: _cascade_parts, StateFeedback: _state_feedback_parts}
+def _firmware_parts(law: FirmwareCascade, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
+    from quadsim.analysis.firmware_pid import pid_parts  # it builds on this module
+
+    return pid_parts(law.gains, model, plant, ctx)
+
+
+_FORMS: dict[type, Callable[..., _Parts]] = {Cascade: _cascade_parts, StateFeedback: _state_feedback_parts,
+                                             FirmwareCascade: _firmware_parts}
 
 
 def _ctx_of(scenario, drag: bool) -> _Ctx:

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from quadsim.analysis.frequency import (
+    W_MIN_RPS,
     W_TOP_LIMIT_RPS,
     LoopFn,
     _disk_numbers,
@@ -172,9 +173,9 @@ class Analysis:
     poles: np.ndarray
     K: np.ndarray | None
     warnings: tuple
-    K_law: np.ndarray
-    A_cl: np.ndarray
-    B_ref: np.ndarray
+    K_law: np.ndarray | None
+    A_cl: np.ndarray | None
+    B_ref: np.ndarray | None
     settings: dict
     stable: bool = True
     max_abs_pole_z: float = math.nan
@@ -184,6 +185,7 @@ class Analysis:
     sampled: dict = field(default_factory=dict)
     poles_z: np.ndarray = field(default_factory=lambda: np.zeros(0, complex), repr=False)
     _fns: dict = field(default_factory=dict, repr=False)
+    w_max: dict = field(default_factory=dict, repr=False)
 
     def loop_fn(self, loop: str, *, delay: bool = True) -> LoopFn:
         """L(s) of a loop (complex s, vectorised), with or without the hold and latency delays."""
@@ -198,6 +200,8 @@ class Analysis:
         crossover (with delays; PM = phase + 180° there) when there is one on w."""
         fn = self.loop_fn(loop, delay=delay)
         m = self.loops[loop]
+        if w is None and loop in self.w_max:  # a discrete loop: up to its Nyquist frequency
+            w = np.logspace(math.log10(W_MIN_RPS), math.log10(self.w_max[loop]), 1000)
         ref = m.wc_rps if math.isfinite(m.wc_rps) else m.wc_rps_no_delay
         return bode_of(fn, w, w_ref=ref if math.isfinite(ref) else None)
 
@@ -205,6 +209,9 @@ class Analysis:
         """python-control StateSpace of the delay-free closed loop: input q_des (12), output q (12)."""
         import control
 
+        if self.A_cl is None:
+            raise ValueError(f"closed_loop_ss: the {label_of(self.controller)} is a discrete law: no continuous "
+                             "closed loop (its sampled one: Analysis.poles_z)")
         n = self.A_cl.shape[0]
         C = np.zeros((12, n))
         C[:, :12] = np.eye(12)
@@ -252,7 +259,8 @@ class Analysis:
                          f"±{_fmt(sm['disk_pm_deg'], 1.0, 1)}°)")
         if len(self.poles):
             re = self.poles.real
-            lines.append(f"poles without delays: {len(self.poles)}, slowest Re {re.max():.4g} 1/s, "
+            what = "without delays" if self.A_cl is not None else "as sampled (s = ln z/T)"
+            lines.append(f"poles {what}: {len(self.poles)}, slowest Re {re.max():.4g} 1/s, "
                          f"fastest Re {re.min():.4g} 1/s")
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
@@ -271,6 +279,9 @@ def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
     for delay, on in ((True, with_delay), (False, no_delay)):
         if not on:
             continue
+        if parts.margins_of is not None:
+            out[delay] = parts.margins_of(delay)
+            continue
         fns = {k: functools.partial(f, delay=delay) for k, f in parts.loops.items()}
         at = {k: functools.partial(g, delay=delay) for k, g in (parts.scalars or {}).items()}
         tops = {k: _grid_top(f, at.get(k)) for k, f in fns.items()}  # the loops' grids differ by their tops only
@@ -286,6 +297,14 @@ def _loop_margins(parts: _Parts, with_delay=True, no_delay=True) -> dict:
             vals.update({k: (w, got[k]) for k in fns if tops[k] == top})
         out[delay] = {k: margins(f, vals[k][0], Lw=vals[k][1], at=at.get(k)) for k, f in fns.items()}
     return out
+
+
+def _sampled(parts: _Parts) -> dict:
+    """The sampled closed loop of the parts: a discrete law's own, else `sampled_closed_loop`."""
+    if parts.sampled is not None:
+        return parts.sampled()
+    assert parts.pair is not None and parts.ctx is not None and parts.K_law is not None  # every other law's
+    return sampled_closed_loop(parts.pair, parts.K_law, parts.ctx)
 
 
 def depends_on(scenario) -> tuple:
@@ -337,27 +356,32 @@ def analyze(scenario, *, drag: bool = True) -> Analysis:
         loops[k] = LoopMargins(**a, gm_db_no_delay=b["gm_db"], pm_deg_no_delay=b["pm_deg"],
                                wc_rps_no_delay=b["wc_rps"], dm_s_no_delay=b["dm_s"], delay_s=parts.delays[k],
                                description=parts.descriptions.get(k, ""))
-    poles = np.linalg.eigvals(parts.A_cl)
-    poles = poles[np.lexsort((poles.imag, poles.real))]
+    disc = _sampled(parts)
+    if parts.A_cl is not None:
+        poles = np.linalg.eigvals(parts.A_cl)
+        poles = poles[np.lexsort((poles.imag, poles.real))]
+    else:  # a discrete law: its sampled closed loop's poles as s = ln(z)/T
+        poles = disc.pop("poles_s")
     plant = scenario.vehicle
     settings = {"inner_delay_s": ctx.inner_delay_s, "outer_delay_s": ctx.outer_delay_s,
                 "latency_s": ctx.latency_s,
                 "motor_tau_s": motor_tau_s(plant),
                 "drag": ctx.drag, "yaw_rad": ctx.yaw_rad if name != "pd" else 0.0}
-    assert parts.pair is not None and parts.ctx is not None  # every law's parts carry them
-    disc = sampled_closed_loop(parts.pair, parts.K_law, parts.ctx)
-    w = frequency_grid()
-    sim = simultaneous_disk_margin(mimo_loop_at_input(parts.pair, parts.K_law, parts.ctx, w), w)
+    if parts.K_law is not None and parts.pair is not None and parts.ctx is not None:
+        w = frequency_grid()
+        sim = simultaneous_disk_margin(mimo_loop_at_input(parts.pair, parts.K_law, parts.ctx, w), w)
+    else:  # a dynamic law: no static gain to break the MIMO loop with
+        sim = {}
     worst = min(loops, key=lambda k: (loops[k].disk_margin if math.isfinite(loops[k].disk_margin) else math.inf))
     stable = disc["stable"]
-    if not stable:  # a disk margin presumes a stable closed loop: none left
+    if not stable and sim:  # a disk margin presumes a stable closed loop: none left
         sim = {**sim, **_disk_numbers(0.0)}
     return Analysis(controller=name, loops=loops, poles=poles, K=parts.K,
                     warnings=tuple(_warnings(loops, poles, disc)),
                     K_law=parts.K_law, A_cl=parts.A_cl, B_ref=parts.B_ref, settings=settings,
                     stable=stable, max_abs_pole_z=disc["max_abs_pole_z"], pole_re_per_s=disc["re_per_s"],
                     worst_loop=worst, simultaneous=sim, sampled={k: v for k, v in disc.items() if k != "poles_z"},
-                    poles_z=disc["poles_z"], _fns=dict(parts.loops))
+                    poles_z=disc["poles_z"], _fns=dict(parts.loops), w_max=dict(parts.w_max or {}))
 
 
 @dataclass(frozen=True)
@@ -429,8 +453,7 @@ def loop_margins(scenario: Scenario, *, drag: bool = True) -> MarginSummary:
     """
     parts, _, name = _parts_of(scenario, None, drag)
     m = _loop_margins(parts, with_delay=True, no_delay=False)[True]
-    assert parts.pair is not None and parts.ctx is not None  # every law's parts carry them
-    disc = sampled_closed_loop(parts.pair, parts.K_law, parts.ctx)
+    disc = _sampled(parts)
     loops = {k: {"disk_margin": m[k]["disk_margin"], "dm_s": m[k]["dm_s"], "delay_s": parts.delays[k],
                  "pm_deg": m[k]["pm_deg"], "gm_db": m[k]["gm_db"]} for k in parts.loops}
     return MarginSummary(controller=name, loops=loops, stable=bool(disc["stable"]),

@@ -16,6 +16,7 @@ from quadsim.model.controllers.registry import (
     REGISTRY,
     Cascade,
     ControllerSpec,
+    FirmwareCascade,
     GainsRecord,
     StateFeedback,
     gain_fields,
@@ -45,9 +46,10 @@ register(ControllerSpec("mellinger", "Mellinger (Crazyflie firmware)", Mellinger
                         # l. 135-139; stabilizer_types.h: RATE_500_HZ)
                         rates_hz=(500.0, 500.0)))
 # The firmware's default controller: position and velocity loops at POSITION_RATE, attitude and rate loops
-# at ATTITUDE_RATE (stabilizer_types.h: RATE_100_HZ, RATE_500_HZ); no hover-linear form here yet.
+# at ATTITUDE_RATE (stabilizer_types.h: RATE_100_HZ, RATE_500_HZ); analysed as its discrete loops.
 register(ControllerSpec("pid", "PID cascade (Crazyflie firmware default)", FirmwarePIDGains,
                         tuple(firmware_pid.PRESETS), label="Firmware PID", tune_log=True,
+                        linearised=FirmwareCascade,
                         link=(("rate_kp", (0, 1)), ("rate_ki", (0, 1)), ("rate_kd", (0, 1)), ("att_kp", (0, 1)),
                               ("att_ki", (0, 1)), ("vel_kp", (0, 1)), ("vel_ki", (0, 1)), ("pos_kp", (0, 1))),
                         rates_hz=(100.0, 500.0)))

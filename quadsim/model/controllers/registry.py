@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -97,6 +97,15 @@ class StateFeedback:
 
 
 @dataclass(frozen=True)
+class FirmwareCascade:
+    """The law at hover, linearised, is the Crazyflie firmware's PID cascade with these gains
+    (`FirmwarePIDGains`): discrete loops at their own rates, analysed as such
+    (`quadsim.analysis.firmware_pid`)."""
+
+    gains: Any
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """A registered controller: what every layer above the kernel knows of it.
 
@@ -118,8 +127,8 @@ class ControllerSpec:
     label : str
         The short display name (PD, LQR, SE(3)); default: the name in capitals.
     linearised : callable or None
-        gains -> `Cascade` or `StateFeedback`: the law at hover for the linear analysis (None: the
-        analysis says it has none for this controller).
+        gains -> `Cascade`, `StateFeedback` or `FirmwareCascade`: the law at hover for the linear
+        analysis (None: the analysis says it has none for this controller).
     preset_titles, reset_label
         How the app titles a preset, and its button when one preset is left.
     rates_hz : (outer, inner) or None
@@ -144,7 +153,7 @@ class ControllerSpec:
     link: tuple = ()
     tune_log: bool = False  # auto-tuning searches every gain in log₁₀ (quadsim.studies.tune)
     label: str = ""  # the short display name (PD, LQR, SE(3)); default: the name in capitals
-    linearised: Callable[..., Cascade | StateFeedback] | None = None
+    linearised: Callable[..., Cascade | StateFeedback | FirmwareCascade] | None = None
     preset_titles: tuple[tuple[str, str], ...] = ()  # (preset, how the app titles it), e.g. "report Table 1"
     reset_label: str = ""  # the app's button when one preset is left (default "Reset to <its title>")
     rates_hz: tuple[float, float] | None = None  # (outer, inner) rates it runs at on its vehicle (CLI and app default)
