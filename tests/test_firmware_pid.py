@@ -96,10 +96,71 @@ def test_firmware_params_go_out_and_come_back_bit_for_bit():
     (dict(att_filter_hz=(15.0, 15.0, 0.0)), "att_filter_hz"),
     (dict(rate_filter_hz=(30.0, 0.0, 30.0)), "rate_filter_hz"),
     (dict(thrust_base=36000.5), "thrust_base"),
+    (dict(battery_v=3.7), "battery_v"),  # a build option (CONFIG_ENABLE_THRUST_BAT_COMPENSATED)
 ])
 def test_the_export_refuses_what_no_firmware_parameter_holds(change, field):
     with pytest.raises(ValueError, match=rf"gains\.pid\.{field}"):
         firmware_params(FirmwarePIDGains(**change))
+
+
+# ---- battery compensation --------------------------------------------------------------------------
+
+
+def _firmware_compensated_command(i_thrust, supply_v, cubic, thrust_max):
+    """motors.c's motorsCompensateBatteryVoltage, as the firmware writes it (Cardano's inversion of
+    the voltage-to-thrust cubic): the PWM command that makes the thrust i_thrust/65535·THRUST_MAX."""
+    c0, c1, c2, c3 = cubic
+    thrust = i_thrust / 65535.0 * thrust_max
+    p = -c2 / (3 * c3)
+    qq = p**3 + (c2 * c1 - 3 * c3 * (c0 - thrust)) / (6 * c3 * c3)
+    r = c1 / (3 * c3)
+    qrp = np.sqrt(qq * qq + (r - p * p) ** 3)
+    v = np.cbrt(qq + qrp) + np.cbrt(qq - qrp) + p
+    return 65535.0 * v / supply_v
+
+
+@pytest.mark.parametrize("vehicle", ["cf2x_L250", "cf2x_P250", "cf2x_T350", "cf21B_500"])
+def test_an_uncompensated_motor_makes_what_the_firmwares_compensation_inverts(vehicle):
+    """Without compensation a motor makes the cubic of battery·command/65535 volts (the kernel's
+    motor_thrust). Fed the command that the firmware's own compensation computes for a thrust,
+    it makes that thrust: the kernel's forward cubic against motors.c's closed-form inverse."""
+    from quadsim.kernel.pid_law import motor_thrust
+
+    v = q.Vehicle.preset(vehicle)
+    g = FirmwarePIDGains(battery_v=3.7)
+    packed = g.packed(v)
+    f_max = v.rotor_thrust_limits_N[1]
+    for i_thrust in (12000.0, 30000.0, 42000.0, 50000.0):
+        cmd = _firmware_compensated_command(i_thrust, 3.7, g.motor_cubic(v), f_max)
+        assert 0.0 < cmd < 65535.0
+        assert motor_thrust(cmd, 3.7, packed) == pytest.approx(i_thrust / 65535.0 * f_max, rel=1e-12)
+
+
+def test_without_compensation_the_cold_start_sink_follows_the_battery():
+    """The 2.x thrust base 36000 is near an uncompensated cf2x_L250's hover command on a full
+    battery (38.4k PWM at 4.2 V; compensated 42.7k; 53.7k at 3.0 V): from rest it sinks least on a
+    full battery and most on an empty one, as deep as the linear model of the same build says
+    (within 10 %: the cubic's curvature over the transient and the rotors' unequal spin-up and
+    spin-down rates are what it linearises)."""
+    from quadsim.analysis.firmware_pid import step_response
+
+    v = q.Vehicle.preset("cf2x_L250")
+    sinks = {}
+    for battery in (4.2, 0.0, 3.0):
+        sc = q.Scenario(trajectory=make_trajectory("hover", duration_s=5.0), gains=FirmwarePIDGains(battery_v=battery),
+                        vehicle=v, config=PID_RATES, start_m=(0.0, 0.0, 1.0))
+        sinks[battery] = 1.0 - q.simulate(sc).pos_m[:, 2].min()
+        _, lin = step_response(sc, (0.0, 0.0, 0.0), 5.0)
+        assert sinks[battery] == pytest.approx(-lin[:, 2].min(), rel=0.10), battery
+    assert 0.0 < sinks[4.2] < 0.5 * sinks[0.0] < sinks[0.0] < 0.5 * sinks[3.0]
+
+
+def test_an_uncompensated_build_needs_a_voltage_and_a_motor_fit():
+    with pytest.raises(ValueError, match=r"gains\.pid\.battery_v: must be 0 \(battery-compensated\) or within"):
+        FirmwarePIDGains(battery_v=1.5)
+    with pytest.raises(ValueError, match=r"gains\.pid\.battery_v: an uncompensated build needs"):
+        FirmwarePIDGains(battery_v=3.7).packed(q.Vehicle.preset("cf2x_L250").with_errors(mass_pct=5.0))
+    assert FirmwarePIDGains().motor_cubic(None) == (0.0, 0.0, 0.0, 0.0)
 
 
 def test_a_parameter_the_firmware_has_not_is_refused_by_name():

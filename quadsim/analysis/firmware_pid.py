@@ -93,14 +93,41 @@ _AXES = (
 )
 
 
-def command_wrench(model: Vehicle) -> np.ndarray:
+def command_wrench(model: Vehicle, gains=None, thrust_N: float | None = None) -> np.ndarray:
     """W (4, 4): the commanded wrench (F [N], τx, τy, τz [N·m]) per unit of the mixer's inputs
-    (thrust [PWM], roll, pitch, yaw as control_t holds them): the legacy mixer, f_i = m_i·f_max/65535
-    and `motor_wrench` of the model vehicle, without the truncations."""
+    (thrust [PWM], roll, pitch, yaw as control_t holds them): the legacy mixer, each motor's thrust
+    per PWM unit and `motor_wrench` of the model vehicle, without the truncations. A motor's thrust
+    per PWM unit is f_max/65535 (battery-compensated), or with `gains.battery_v` set the slope
+    c'(v)·V/65535 of the motors' cubic at the voltage v where a motor makes `thrust_N` [N] (the
+    hover's; default a quarter of the model's weight)."""
     veh = model.packed()
     S = np.asarray(veh[P_MIX:P_MIX + 12], dtype=float).reshape(3, 4)
     J = np.vstack([np.ones(4), veh[P_L] * S[0], veh[P_L] * S[1], veh[P_KAPPA] * S[2]])
-    return J @ _MIXER * (veh[P_FMAX] / _PWM)
+    per_pwm = veh[P_FMAX] / _PWM
+    if gains is not None and gains.battery_v > 0.0:
+        c = gains.motor_cubic(model)
+        v = motor_voltage(c, model.hover_thrust_N / 4.0 if thrust_N is None else thrust_N)
+        per_pwm = (c[1] + v * (2.0 * c[2] + 3.0 * v * c[3])) * gains.battery_v / _PWM
+    return J @ _MIXER * per_pwm
+
+
+def motor_voltage(cubic, thrust_N: float) -> float:
+    """The motor voltage [V] at which the voltage-to-thrust cubic makes thrust_N [N]: the root of
+    its increasing branch (Newton from 3 V; the firmware inverts the same cubic in closed form)."""
+    c0, c1, c2, c3 = cubic
+    v = 3.0
+    for _ in range(50):
+        f = c0 + v * (c1 + v * (c2 + v * c3)) - thrust_N
+        v -= f / (c1 + v * (2.0 * c2 + 3.0 * v * c3))
+    return v
+
+
+def hover_command(gains, model: Vehicle, thrust_N: float) -> float:
+    """The motor command [PWM] at which a motor makes thrust_N [N]: thrust_N/f_max·65535 when
+    battery-compensated, else the cubic's voltage over the supply's."""
+    if gains.battery_v > 0.0:
+        return motor_voltage(gains.motor_cubic(model), thrust_N) / gains.battery_v * _PWM
+    return thrust_N / model.rotor_thrust_limits_N[1] * _PWM
 
 
 def _filter(cutoff_hz: float, T: float) -> tuple[float, ...] | None:
@@ -359,8 +386,8 @@ def _discrete_margins(L, period_s: float) -> dict:
     return m
 
 
-def _check_vehicle(model: Vehicle) -> np.ndarray:
-    W = command_wrench(model)
+def _check_vehicle(model: Vehicle, gains, p: _Pair, plant: Vehicle) -> np.ndarray:
+    W = command_wrench(model, gains, _motor_thrust_at_hover(p, plant))
     off = W - np.diag(np.diag(W))
     if np.max(np.abs(off)) > 1e-12 * np.max(np.abs(W)):
         raise ValueError("analysis: the firmware PID's mixer couples the axes on this vehicle (not an X "
@@ -368,10 +395,15 @@ def _check_vehicle(model: Vehicle) -> np.ndarray:
     return W
 
 
+def _motor_thrust_at_hover(p: _Pair, plant: Vehicle) -> float:
+    """The thrust [N] each motor is commanded at hover: the plant's weight over 4 and its kF ratio."""
+    return plant.mass_kg * plant.gravity_mps2 / (4.0 * p.act[0])
+
+
 def pid_parts(gains, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
     """The analysis parts of the firmware PID cascade (module docstring)."""
     p = _pair(model, plant, 0.0, ctx.drag)
-    W = _check_vehicle(model)
+    W = _check_vehicle(model, gains, p, plant)
     _, h, n_in, n_out, _, _, _ = _timing(ctx, True)
     T_in, T_out = n_in * h, n_in * n_out * h
     loops, periods, desc, delays = {}, {}, {}, {}
@@ -441,8 +473,8 @@ def step_response(scenario, offset_m=(0.0, 0.0, 0.0), duration_s: float = 3.0) -
     ctx = _ctx_of(scenario, True)
     model, plant, gains = scenario.design_vehicle, scenario.vehicle, scenario.gains
     p = _pair(model, plant, 0.0, True)
-    W = _check_vehicle(model)
-    hover_pwm = plant.mass_kg * plant.gravity_mps2 / (p.act[0] * W[0, 0])
+    W = _check_vehicle(model, gains, p, plant)
+    hover_pwm = hover_command(gains, model, _motor_thrust_at_hover(p, plant))
     out = {}
     for axis in _AXES:
         if axis.name == "yaw":

@@ -140,6 +140,10 @@ def firmware_params(gains: MellingerGains | FirmwarePIDGains, vehicle_name: str 
 
 
 def _pid_params(gains: FirmwarePIDGains) -> dict:
+    if gains.battery_v != 0.0:
+        raise FieldError("gains.pid.battery_v", "battery compensation is a build option of the firmware "
+                         f"(CONFIG_ENABLE_THRUST_BAT_COMPENSATED), not a parameter: export battery_v 0, got "
+                         f"{gains.battery_v:g}")
     fixed = FirmwarePIDGains()
     for field in _PID_FIXED:
         if getattr(gains, field) != getattr(fixed, field):

@@ -73,11 +73,14 @@ G_MEL_MASS, G_MEL_MASS_THRUST, G_MEL_TORQUE_PWM_MAX = 27, 28, 29
 M_MEL_POS_I, M_MEL_ATT_I, M_MEL_PREV_OMEGA = 0, 3, 6
 # The firmware PID cascade (controller_pid.c; quadsim.kernel.pid_law): its twelve PIDs, in this order,
 # N_PID_GAINS slots each from G_PID (kp, ki, kd, kff, i_limit, the D filter's cutoff [Hz], 0: none), then
-# the thrust base and minimum [PWM], the roll and pitch limits [deg], the velocity limits x, y, z [m/s]
+# the thrust base and minimum [PWM], the roll and pitch limits [deg], the velocity limits x, y, z [m/s],
+# the supply voltage of an uncompensated build [V] (0: the battery-compensated thrust) and the motors'
+# voltage-to-thrust cubic's four coefficients (thrust [N] per motor of the motor voltage [V])
 PID_RATE_ROLL, PID_RATE_PITCH, PID_RATE_YAW, PID_ATT_ROLL, PID_ATT_PITCH, PID_ATT_YAW = range(6)
 PID_VEL_X, PID_VEL_Y, PID_VEL_Z, PID_POS_X, PID_POS_Y, PID_POS_Z = range(6, 12)
 G_PID, N_PID_GAINS = 0, 6
 G_PID_THRUST_BASE, G_PID_THRUST_MIN, G_PID_RP_LIMIT, G_PID_VEL_MAX = 72, 73, 74, 76
+G_PID_BATTERY_V, G_PID_VMOTOR = 79, 80
 # Its memory: N_PID_MEM slots per PID from M_PID (integral, last measurement, the D filter's two delay
 # elements and five coefficients b0, b1, b2, a1, a2), then two flags (each stage's first call done)
 M_PID, N_PID_MEM, M_PID_READY = 0, 9, 108

@@ -24,7 +24,9 @@ z), ω_b in rad/s); the firmware's own units inside: angles in degrees with the 
             p = pitch/2 truncated to integers, m_i truncated, then powerDistributionCap (every motor
             lowered by the excess of the highest over 65535; below 0: 0, the idle thrust)
         f_i = m_i/65535·f_max [N] (the battery-compensated command of cf2_defconfig: the mixer's
-            value means thrust); wrench = (Σf, L·S₀·f, L·S₁·f, κ·S₂·f), S the vehicle's sign matrix
+            value means thrust), or, as an option, an uncompensated build on a supply of V volts:
+            f_i = cubic(V·m_i/65535), the platform's motor voltage-to-thrust fit (`motor_thrust`);
+            wrench = (Σf, L·S₀·f, L·S₁·f, κ·S₂·f), S the vehicle's sign matrix
 
 PID (pid.c's pidUpdate, in the order it sums): e = sp − y (wrapped for yaw), out = kp·e;
 d = −(y − y_prev)/dt (wrapped for yaw), through lpf2p where the loop filters (position and velocity
@@ -42,14 +44,15 @@ Unlike the firmware: float64 throughout (the firmware computes in float32: the g
 tolerances, tests/test_firmware_vectors.py, say what that costs); the yaw setpoint is always absolute
 and the position setpoint always absolute (the high-level commander's mode: the position PID's output
 replaces the setpoint's velocity, so a trajectory's velocity is not fed forward); the reinitialisation
-on zero thrust happens at the attitude loop's ticks (the firmware: at every 1 kHz tick); the motor
-commands are always the battery-compensated thrust (no supply voltage is modelled), and a command
+on zero thrust happens at the attitude loop's ticks (the firmware: at every 1 kHz tick); the supply
+voltage of an uncompensated build is a constant (no battery discharge or sag), and a command
 below the motor's THRUST_MIN flies the identified rotors' least thrust where motors.c's compensation
 stops the motor (the loop's mixer, `dynamics.mix_identified`, clips each thrust to [f_min, f_max]).
 
 Gains (layout.G_PID_*): per PID j (PID_RATE_ROLL .. PID_POS_Z) six slots kp, ki, kd, kff, i_limit,
 the D filter's cutoff [Hz] (0: none); thrust base and minimum [PWM], the roll and pitch limits [deg],
-the velocity limits x, y, z [m/s]. Memory (layout.M_PID_*): per PID nine slots: its integral, last
+the velocity limits x, y, z [m/s]; the supply voltage [V] (0: compensated) and the motor cubic's
+four coefficients. Memory (layout.M_PID_*): per PID nine slots: its integral, last
 measurement, the filter's two delay elements and its five coefficients; two flags, set by each
 stage's first call (which sets its filters' coefficients for its period).
 """
@@ -61,10 +64,12 @@ import math
 from quadsim.kernel.jit import jit
 from quadsim.kernel.layout import (
     G_PID,
+    G_PID_BATTERY_V,
     G_PID_RP_LIMIT,
     G_PID_THRUST_BASE,
     G_PID_THRUST_MIN,
     G_PID_VEL_MAX,
+    G_PID_VMOTOR,
     M_PID,
     M_PID_READY,
     N_PID_GAINS,
@@ -284,5 +289,20 @@ def pid_inner(ref, k, cmd, s, gains, veh, mem, dt):
     τz [N·m]) for the command cmd of pid_outer and the measurement s (13-tuple), period dt [s]."""
     c = pid_control(ref, k, cmd, s, gains, mem, dt)
     m = legacy_motors(c[0], c[1], c[2], c[3])
+    battery = gains[G_PID_BATTERY_V]
+    if battery > 0.0:  # uncompensated: the motor sees battery·m/65535 volts
+        return motor_wrench(motor_thrust(m[0], battery, gains), motor_thrust(m[1], battery, gains),
+                            motor_thrust(m[2], battery, gains), motor_thrust(m[3], battery, gains), veh)
     scale = veh[P_FMAX] / UINT16_MAX
     return motor_wrench(m[0] * scale, m[1] * scale, m[2] * scale, m[3] * scale, veh)
+
+
+@jit(inline=True)
+def motor_thrust(command, battery_v, gains):
+    """The thrust [N] of a motor whose PWM command is not battery-compensated: the motor voltage
+    v = battery·command/65535 through the firmware's voltage-to-thrust cubic (platform_defaults_*.h's
+    VMOTOR2THRUST0..3: thrust = c0 + c1·v + c2·v² + c3·v³), at least 0."""
+    v = battery_v * command / UINT16_MAX
+    c = G_PID_VMOTOR
+    f = gains[c] + v * (gains[c + 1] + v * (gains[c + 2] + v * gains[c + 3]))
+    return max(f, 0.0)

@@ -25,10 +25,12 @@ import numpy as np
 from quadsim.kernel.layout import (
     CTRL_PID,
     G_PID,
+    G_PID_BATTERY_V,
     G_PID_RP_LIMIT,
     G_PID_THRUST_BASE,
     G_PID_THRUST_MIN,
     G_PID_VEL_MAX,
+    G_PID_VMOTOR,
     N_GAINS,
     N_PID_GAINS,
 )
@@ -44,6 +46,20 @@ TERMS = ("kp", "ki", "kd", "kff", "i_limit", "filter_hz")
 # The firmware's default integral limit where a loop sets none (pid.c: DEFAULT_PID_INTEGRATION_LIMIT)
 _I_LIMIT_DEFAULT = 5000.0
 
+
+# The motors' voltage-to-thrust fit per platform (platform_defaults_cf2.h and _cf21bl.h, commit 2a18fc29:
+# VMOTOR2THRUST0..3, thrust [N] per motor = c0 + c1·v + c2·v² + c3·v³ of the motor voltage v [V]): the
+# legacy propellers (L250), the 2.1+ propellers (P250), the thrust upgrade kit (T350), the 2.1 Brushless
+VMOTOR2THRUST = {
+    "cf2x_L250": (-0.014830744918356092, 0.04724465241828281, -0.01847364358025878, 0.005960923942142),
+    "cf2x_P250": (-0.02476537915958403, 0.06523793527519485, -0.026792504967750107, 0.006776789303971145),
+    "cf2x_T350": (0.006728127583707208, 0.01011557616217668, 0.010263198062061085, 0.0028358638322392503),
+    "cf21B_500": (-0.014058926705279723, 0.04265273261724981, 0.0018327760144017432, 0.0020576974784587178),
+}
+"""A vehicle's motor voltage-to-thrust cubic (c0..c3), as the firmware's platform defaults fit it."""
+BATTERY_V = (2.0, 4.35)
+"""The supply voltages [V] an uncompensated build may fly on (the firmware's sanity bound 2 V; a 1S
+high-voltage LiPo's 4.35 V)."""
 
 _GROUPS = {"rate": "Rate loop, 500 Hz (pid_rate)", "att": "Attitude loop, 500 Hz (pid_attitude)",
            "vel": "Velocity loop, 100 Hz (velCtlPid)", "pos": "Position loop, 100 Hz (posCtlPid)"}
@@ -95,6 +111,12 @@ class FirmwarePIDGains:
     vel_max : (3,) float, default (1, 1, 1)
         The position loop's velocity limits [m/s] (posCtlPid.xVelMax, …; applied ×1.1, z at
         least 0.5 m/s).
+    battery_v : float, default 0
+        0: the motor commands are battery-compensated thrust (cf2_defconfig's
+        CONFIG_ENABLE_THRUST_BAT_COMPENSATED): command/65535 of the maximum thrust. Else the
+        supply voltage [V] of a build without it, in [2, 4.35]: a motor sees battery·command/65535
+        volts and makes the platform's voltage-to-thrust cubic of it (`VMOTOR2THRUST`; a build
+        option, no parameter: the firmware export refuses it).
 
     Raises
     ------
@@ -142,6 +164,8 @@ class FirmwarePIDGains:
     thrust_min: float = gain(20000.0, unit="PWM", lo=0.0, hi=65535.0, help="least thrust (thrustMin)", group=_LIMITS)
     rp_limit: tuple = _g((20.0, 20.0), "deg", 60.0, ("roll", "pitch"), group=_LIMITS)
     vel_max: tuple = _g((1.0, 1.0, 1.0), "m/s", 5.0, _XYZ, group=_LIMITS)
+    battery_v: float = gain(0.0, unit="V", lo=0.0, hi=BATTERY_V[1], group="Motors (motors.c)",
+                            help="supply voltage of a build without battery compensation; 0: compensated")
 
     name: ClassVar[str] = "pid"
     ctrl_id: ClassVar[int] = CTRL_PID
@@ -150,11 +174,15 @@ class FirmwarePIDGains:
         for f in dataclasses.fields(self):
             val = getattr(self, f.name)
             where = f"gains.pid.{f.name}"
-            if f.name in ("thrust_base", "thrust_min"):
+            if f.name in ("thrust_base", "thrust_min", "battery_v"):
                 if isinstance(val, bool | np.bool_):
                     raise v.FieldError(where, f"expected a number, got {val!r}")
                 x = v.finite(where, val)
-                if not 0.0 <= x <= 65535.0:
+                if f.name == "battery_v":
+                    if x != 0.0 and not BATTERY_V[0] <= x <= BATTERY_V[1]:
+                        raise FieldError(where, f"must be 0 (battery-compensated) or within [{BATTERY_V[0]:g}, "
+                                                f"{BATTERY_V[1]:g}] V, got {x!r}")
+                elif not 0.0 <= x <= 65535.0:
                     raise FieldError(where, f"must be within [0, 65535], got {x!r}")
                 object.__setattr__(self, f.name, x)
             else:
@@ -197,8 +225,29 @@ class FirmwarePIDGains:
         """The six numbers of one PID (TERMS order) of loop ('rate', 'att', 'vel', 'pos') and axis 0-2."""
         return tuple(getattr(self, f"{loop}_{t}")[axis] for t in TERMS)
 
+    def motor_cubic(self, vehicle) -> tuple[float, float, float, float]:
+        """The voltage-to-thrust cubic the motors of `vehicle` fly with when `battery_v` is set
+        (`VMOTOR2THRUST`); zeros when the thrust is battery-compensated.
+
+        Raises
+        ------
+        ValueError
+            A FieldError naming gains.pid.battery_v for a vehicle the firmware has no fit of.
+        """
+        if self.battery_v == 0.0:
+            return (0.0, 0.0, 0.0, 0.0)
+        from quadsim.model.vehicles import name_of
+
+        name = None if vehicle is None else name_of(vehicle)
+        if name not in VMOTOR2THRUST:
+            raise FieldError("gains.pid.battery_v", "an uncompensated build needs the motors' voltage-to-thrust fit "
+                             f"of a catalogue Crazyflie ({', '.join(VMOTOR2THRUST)}), got "
+                             f"{name or 'another vehicle'}")
+        return VMOTOR2THRUST[name]
+
     def packed(self, vehicle=None, *, design_yaw_rad: float = 0.0) -> np.ndarray:
-        """(N_GAINS,) kernel gain vector (layout.G_PID_*; the vehicle is not read)."""
+        """(N_GAINS,) kernel gain vector (layout.G_PID_*; the vehicle gives the motors' cubic when
+        `battery_v` is set)."""
         g = np.zeros(N_GAINS)
         for li, loop in enumerate(LOOPS):
             for axis in range(3):
@@ -207,6 +256,8 @@ class FirmwarePIDGains:
         g[G_PID_THRUST_BASE], g[G_PID_THRUST_MIN] = self.thrust_base, self.thrust_min
         g[G_PID_RP_LIMIT:G_PID_RP_LIMIT + 2] = self.rp_limit
         g[G_PID_VEL_MAX:G_PID_VEL_MAX + 3] = self.vel_max
+        g[G_PID_BATTERY_V] = self.battery_v
+        g[G_PID_VMOTOR:G_PID_VMOTOR + 4] = self.motor_cubic(vehicle)
         return g
 
     def to_dict(self) -> dict:
