@@ -210,6 +210,10 @@ class AnalysisPanel:
         self._warn(list(analysis.warnings))
         self._draw_bode()
         re, im = pole_series(analysis.poles)
+        title = ("Closed-loop poles (delay free; asinh axes)" if analysis.A_cl is not None
+                 else "Closed-loop poles (as sampled, s = ln z/T; asinh axes)")  # a discrete law's
+        if self.poles.title != title:
+            self.poles.title = title
         self.poles.scales = _pole_scales(re, im)
         self.poles.data = (re, im)
 

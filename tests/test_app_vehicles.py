@@ -6,6 +6,8 @@ real-Crazyflies table and the firmware downloads."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from apphelpers import wait_for
 
@@ -182,6 +184,15 @@ def test_the_result_names_gains_fragile_on_the_vehicle(tab):
     wait_for(lambda: s.analysis.worker.wait_idle(1) and "not available" in s.analysis.folder.label, 30.0,
              "the analysis' refusal")
     assert not s.fragile_md.visible
+    s.panel.controller.dropdown.value = controller_label(REGISTRY["pid"])  # the firmware PID: its discrete loops
+    settle(s)
+    a = analysed(s)
+    assert a.controller == "pid" and tuple(s.analysis.loop.options) == tuple(a.loops) and "rate_roll" in a.loops
+    s.analysis.loop.value = "pos_x"
+    wait_for(lambda: "pos_x" in s.analysis.magnitude.title, 10.0, "the pos_x Bode plot")
+    w = s.analysis.magnitude.data[0]
+    assert w[-1] == pytest.approx(math.pi * 100.0)  # a 100 Hz loop: up to its Nyquist frequency
+    assert "as sampled" in s.analysis.poles.title
 
 
 # ---- the real Crazyflies ---------------------------------------------------------------------------
