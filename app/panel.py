@@ -32,7 +32,8 @@ from collections.abc import Callable
 from quadsim import Scenario, SimConfig, Vehicle
 from quadsim.model.controllers import REGISTRY
 from quadsim.model.vehicles import VEHICLES
-from quadsim_app.controller import ControllerFolder, check_gains
+from quadsim_app.controller import ControllerFolder
+from quadsim_app.gain_widgets import check_gains
 from quadsim_app.history import Controls
 from quadsim_app.trajectory import TrajectoryFolder
 from quadsim_app.widgets import Mute

@@ -67,7 +67,7 @@ from quadsim.analysis import Analysis
 from quadsim.model.controllers import label_of
 from quadsim.model.vehicles import name_of
 from quadsim.simulation.metrics import step_response
-from quadsim.simulation.simulate import kernel_ready
+from quadsim.simulation.packing import kernel_ready
 from quadsim_app.analysis import AnalysisFolder, fragile_text
 from quadsim_app.compare import CompareFolder
 from quadsim_app.crazyflies import CrazyfliesFolder

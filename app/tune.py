@@ -48,8 +48,8 @@ from typing import Any
 
 import quadsim
 from quadsim.model.controllers import label_of
+from quadsim.model.scenario import Gains
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Gains
 from quadsim.studies.tune import (
     FRESH_SEED,
     PLANT_SPREAD_PCT,

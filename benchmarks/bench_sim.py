@@ -78,7 +78,7 @@ def floor_figures(out: dict) -> None:
 
     from quadsim.kernel import loop
     from quadsim.kernel.layout import N_ACC, Recorder, no_recorder
-    from quadsim.simulation.simulate import kernel_args, world_of
+    from quadsim.simulation.packing import kernel_args, world_of
 
     args, cap = floor_case(CIRCLE)
     r = q.simulate(CIRCLE)
@@ -242,7 +242,7 @@ def main() -> None:
     out["mc_1000_per_core_ns_per_step"] = threads * out["mc_1000_ns_per_step_2cores"]
     from quadsim.kernel.layout import N_ACC, no_recorder
     from quadsim.kernel.loop import run_one
-    from quadsim.simulation.simulate import kernel_args
+    from quadsim.simulation.packing import kernel_args
     kargs, acc, x0 = kernel_args(mc_sc), np.zeros(N_ACC), mc_sc.initial_state()
     single_ms = median_thread_ms(lambda: run_one(x0.copy(), **kargs, rec=no_recorder(), acc=acc), n=11)
     single_steps = round(q.simulate(mc_sc).metrics.flight_time_s * 1000)

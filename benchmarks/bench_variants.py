@@ -54,7 +54,7 @@ from quadsim.kernel.layout import (  # noqa: E402
 )
 from quadsim.kernel.mellinger_law import mellinger_inner, mellinger_outer  # noqa: E402
 from quadsim.kernel.pid_law import pid_inner, pid_outer  # noqa: E402
-from quadsim.simulation.simulate import kernel_args  # noqa: E402
+from quadsim.simulation.packing import kernel_args  # noqa: E402
 from quadsim.simulation.warmup import _cases  # noqa: E402
 from quadsim.studies.report import case_scenario  # noqa: E402
 
@@ -110,7 +110,7 @@ sys.path.insert(0, sys.argv[2])
 import numpy as np
 from bench_variants import TAG, generic
 from quadsim.kernel.layout import N_ACC, no_recorder
-from quadsim.simulation.simulate import kernel_args
+from quadsim.simulation.packing import kernel_args
 from quadsim.simulation.warmup import _scenario
 sc = _scenario("pd", sys.argv[1])
 kargs = kernel_args(sc)

@@ -77,7 +77,7 @@ def floor_run(x0, veh, gains, ref, steps_per_sample, samples_per_iter, max_iter,
 def floor_case(scenario):
     """The floor's arguments for `scenario` (which must be the floor's case), built with quadsim's
     own packing: (args tuple, samples capacity)."""
-    from quadsim.simulation.simulate import kernel_args
+    from quadsim.simulation.packing import kernel_args
 
     a = kernel_args(scenario)
     loop = a["loop"]

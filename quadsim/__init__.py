@@ -29,6 +29,7 @@ from quadsim.model._validate import FieldError
 from quadsim.model.config import SimConfig
 from quadsim.model.controllers import REGISTRY, LQRGains, PDGains, SE3Gains, default_gains
 from quadsim.model.disturbance import Disturbance, Gust, Turbulence
+from quadsim.model.scenario import Scenario
 from quadsim.model.trajectories import (
     CircleHelix,
     DiamondHelix,
@@ -42,7 +43,7 @@ from quadsim.model.trajectories import (
 from quadsim.model.vehicle import Vehicle, crazyflie
 from quadsim.simulation.metrics import Metrics
 from quadsim.simulation.plant import state_derivative
-from quadsim.simulation.simulate import Result, Scenario, simulate
+from quadsim.simulation.simulate import Result, simulate
 from quadsim.studies.montecarlo import MonteCarloResult, montecarlo
 
 __all__ = [

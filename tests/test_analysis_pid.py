@@ -16,9 +16,9 @@ import quadsim as q
 from quadsim.analysis import analyze, loop_margins
 from quadsim.analysis.firmware_pid import LOOPS, _discrete_margins, command_wrench, nyquist_rps, step_response
 from quadsim.analysis.linear import motor_tau_s
+from quadsim.model.config import SimConfig
 from quadsim.model.controllers import FirmwarePIDGains
 from quadsim.model.trajectories import make_trajectory
-from quadsim.simulation.simulate import SimConfig
 
 DEG = 180.0 / math.pi
 CFG = SimConfig(outer_rate_hz=100.0, inner_rate_hz=500.0, max_time_s=12.0)

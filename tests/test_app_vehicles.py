@@ -15,8 +15,8 @@ import quadsim
 from quadsim import Vehicle
 from quadsim.model.controllers import REGISTRY
 from quadsim.model.vehicles import VEHICLES
-from quadsim_app.controller import controller_label
 from quadsim_app.crazyflies import IDENTIFIED, crazyflie_plan
+from quadsim_app.gain_widgets import controller_label
 from quadsim_app.panel import config_for
 from quadsim_app.world import CUSTOM_VEHICLE, vehicle_option
 

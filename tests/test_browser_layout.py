@@ -14,6 +14,7 @@ import pytest
 from apphelpers import BROWSER, app_fixture, chromium, open_page, settle, wait_for
 
 from quadsim.model.disturbance import PRESETS
+from quadsim_app.guard import TYPING_COMMIT_S
 from quadsim_app.plots import fmt_mse
 from quadsim_app.viser_internals import widget_id
 
@@ -102,26 +103,45 @@ def test_the_result_stays_in_view_while_a_world_value_is_edited(tab):
     assert in_viewport(page, mse), mse.bounding_box()
 
 
+def _typed_quickly(field, text: str) -> bool:
+    """Type text into field key by key, 25 ms apart; False when the browser took longer than the
+    app's typing pause for it (a stalled renderer on a loaded machine: what it sent then is a
+    user's pause, and committing a half-typed value is right)."""
+    t0 = time.monotonic()
+    field.press_sequentially(text, delay=25)
+    return time.monotonic() - t0 < TYPING_COMMIT_S
+
+
 def test_typing_a_duration_character_by_character_flies_only_the_final_value(tab):
     page, s = tab
     flown = Flown(s)
     duration = s.panel.trajectory.inputs["diamond"]["duration_s"]
     field = box_of(page, duration)
     field.scroll_into_view_if_needed()
-    field.click()
-    field.press("Control+a")
-    field.press_sequentially("12", delay=25)  # "1" is a valid 1 s diamond of its own
-    wait_for(lambda: 12.0 in flown.durations() and s.worker.wait_idle(1), 30, "the 12 s run")
-    time.sleep(1.0)
-    assert flown.durations() == [12.0]
-
-    field.press("Control+a")
-    field.press_sequentially("500", delay=25)  # 5 and 50 are valid; 500 is beyond the app's 120 s
+    for _attempt in range(3):  # a typing the browser stalled in proves nothing: type it again
+        flown.runs.clear()
+        field.click()
+        field.press("Control+a")
+        quick = _typed_quickly(field, "12")  # "1" is a valid 1 s diamond of its own
+        wait_for(lambda: duration.value == 12.0 and s.worker.wait_idle(1) and s.shown is not None
+                 and s.shown.scenario.trajectory.duration_s == 12.0, 30, "the 12 s run")
+        time.sleep(1.0)
+        if not quick:
+            continue
+        assert set(flown.durations()) <= {12.0}, "a half-typed duration was flown"
+        flown.runs.clear()
+        field.press("Control+a")
+        if _typed_quickly(field, "500"):  # 5 and 50 are valid; 500 is beyond the app's 120 s
+            break
+        time.sleep(1.0)
+        settle(s)
+    else:
+        pytest.fail("the browser stalled in each of 3 typings: the test shows nothing")
     note = page.get_by_text(re.compile(r"rejected 500\.?0?: must be within \[0\.5, 120\]"))
     note.first.wait_for(timeout=20000)
     time.sleep(1.0)
     settle(s)
-    assert flown.durations() == [12.0], "a half-typed duration was flown"
+    assert flown.durations() == [], "a half-typed duration was flown"
     assert field.input_value() == "500", "the refused text must stay visible"
     assert duration.value == 12.0 and s.shown.scenario.trajectory.duration_s == 12.0
     assert in_viewport(page, note.first)  # under the field (the pinned error line says it too)

@@ -13,9 +13,9 @@ from quadsim.kernel.laws import controller_inner, controller_outer
 from quadsim.kernel.loop import controller_view, measurement
 from quadsim.kernel.rotation import body_rates_to_euler_rates, euler_zxy_from_quat, euler_zxy_to_rot, rot_to_quat
 from quadsim.model.controllers import LQRGains, PDGains, hover_linearization, lqr_gain
+from quadsim.model.scenario import initial_state
 from quadsim.model.trajectories import FlatOutputs
 from quadsim.model.vehicle import Vehicle
-from quadsim.simulation.simulate import initial_state
 
 VEH = Vehicle(drag_Nspm=(0.0, 0.0, 0.0))  # the report's linear model has no drag
 

@@ -32,7 +32,8 @@ MODULES = _module_names()
 # The public API whose docstrings carry numpydoc sections and examples.
 DOCUMENTED = {
     "quadsim": ["__doc__"],
-    "quadsim.simulation.simulate": ["Scenario", "Result", "simulate"],
+    "quadsim.model.scenario": ["Scenario"],
+    "quadsim.simulation.simulate": ["Result", "simulate"],
     "quadsim.simulation.batch": ["simulate_batch"],
     "quadsim.simulation.reference": ["simulate_reference"],
     "quadsim.simulation.metrics": ["Metrics"],

@@ -9,8 +9,8 @@ from scipy.integrate import solve_ivp
 from quadsim.kernel.dynamics import derivative, mix, rk4_step, state_derivative
 from quadsim.kernel.layout import N_STATE
 from quadsim.kernel.rotation import euler_zxy_to_rot, rot_to_quat
+from quadsim.model.scenario import initial_state
 from quadsim.model.vehicle import Vehicle
-from quadsim.simulation.simulate import initial_state
 
 VEH = Vehicle()
 MG = VEH.mass_kg * VEH.gravity_mps2

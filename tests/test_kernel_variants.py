@@ -18,7 +18,7 @@ from quadsim.kernel import loop
 from quadsim.kernel.jit import specialise
 from quadsim.kernel.layout import CTRL_LQR, CTRL_PD, N_ACC, N_STATE, no_recorder
 from quadsim.simulation.batch import simulate_batch
-from quadsim.simulation.simulate import kernel_args, sample_reference, world_of
+from quadsim.simulation.packing import kernel_args, sample_reference, world_of
 
 GAINS = {"pd": "q.PDGains()", "lqr": "q.LQRGains.preset('tuned')", "se3": "q.SE3Gains()"}
 # a world that takes every disturbed path: constant wind, a gust, turbulence, sensor noise, latency
@@ -188,7 +188,7 @@ def test_the_cached_sample_reference_is_the_evaluation_at_the_run_s_own_sample_t
 
 READY = """
 import json, quadsim
-from quadsim.simulation.simulate import kernel_ready
+from quadsim.simulation.packing import kernel_ready
 sc = quadsim.Scenario(gains=quadsim.SE3Gains(), config=quadsim.SimConfig(max_time_s=0.1))
 before = kernel_ready(sc)
 quadsim.simulate(sc)

@@ -19,7 +19,7 @@ from quadsim.files import gains_file_from_toml, gains_to_toml
 from quadsim.model.controllers import REGISTRY, ControllerSpec, PDGains, SE3Gains, gain_fields, register
 from quadsim.model.controllers.registry import gain
 from quadsim.model.trajectories import CircleHelix, DiamondHelix, FigureEight, Hover, MinimumSnap, Step
-from quadsim_app.controller import controller_label
+from quadsim_app.gain_widgets import controller_label
 from quadsim_app.limits import POINT_MAX_M
 from quadsim_app.panel import Panel
 from quadsim_app.trajectory import OPTIONAL

@@ -62,7 +62,7 @@ def test_the_lqr_is_designed_on_the_model():
     heavy = nominal.with_errors(mass_pct=20.0)
     g = q.LQRGains.preset("tuned")
     sc = q.Scenario(gains=g, vehicle=heavy, controller_vehicle=nominal)
-    from quadsim.simulation.simulate import kernel_args
+    from quadsim.simulation.packing import kernel_args
 
     np.testing.assert_array_equal(kernel_args(sc)["gains"], g.packed(nominal))
     assert not np.array_equal(kernel_args(sc)["gains"], g.packed(heavy))

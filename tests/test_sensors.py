@@ -22,7 +22,8 @@ from pinned import flight_record
 import quadsim as q
 from quadsim.kernel.rotation import euler_zxy_from_quat
 from quadsim.model.disturbance import Disturbance
-from quadsim.simulation.simulate import scenario_rule_errors, world_of
+from quadsim.model.scenario import scenario_rule_errors
+from quadsim.simulation.packing import world_of
 
 SHORT = q.SimConfig(max_time_s=1.0)
 

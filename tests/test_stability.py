@@ -111,7 +111,7 @@ def test_a_loop_with_several_gain_crossovers_reports_the_worst_and_lists_them():
 def test_sampled_poles_without_latency_are_those_of_the_zoh_closed_loop():
     sc = q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), gains=q.LQRGains.preset("report"),
                     config=q.SimConfig(physics_rate_hz=5000.0, outer_rate_hz=5000.0, inner_rate_hz=5000.0))
-    parts, ctx, _ = an.linear._parts_of(sc, None, True)
+    parts, ctx, _ = an.parts._parts_of(sc, None, True)
     Ap, Bp = an.linear._plant_ss(parts.pair)
     Phi, Gam = an.zoh(Ap, Bp, 2e-4)
     C = np.zeros((12, Ap.shape[0]))
@@ -222,7 +222,7 @@ def test_mimo_loop_closed_form_is_the_batched_solve():
     w = an.frequency_grid()
     s = 1j * w
     for sc in cases:
-        parts, _, _ = an.linear._parts_of(sc, None, True)
+        parts, _, _ = an.parts._parts_of(sc, None, True)
         p, K, ctx = parts.pair, parts.K_law, parts.ctx
         G = np.linalg.solve(s[:, None, None] * np.eye(12) - p.A, np.broadcast_to(p.B, (len(s), 12, 4)))
         E = p.act / (p.tau * s[:, None] + 1.0)
@@ -242,7 +242,7 @@ def test_scalar_loop_functions_are_the_vectorised_ones():
     w = np.logspace(-2, 4, 37)
     for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
                q.Scenario(gains=q.LQRGains.preset("tuned"), vehicle=q.Vehicle(motor_lag_per_s=30.0))):
-        parts, _, _ = an.linear._parts_of(sc, None, True)
+        parts, _, _ = an.parts._parts_of(sc, None, True)
         assert parts.scalars is not None and set(parts.scalars) == set(parts.loops)
         for k, L in parts.loops.items():
             for delay in (True, False):
@@ -282,7 +282,7 @@ def test_grid_values_are_the_loop_functions():
     w = an.frequency_grid()
     for sc in (q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0), disturbance=q.Disturbance(latency_s=0.003)),
                q.Scenario(gains=q.SE3Gains()), q.Scenario(gains=q.LQRGains.preset("tuned"))):
-        parts, _, _ = an.linear._parts_of(sc, None, True)
+        parts, _, _ = an.parts._parts_of(sc, None, True)
         assert parts.grid_values is not None
         for delay in (True, False):
             got = parts.grid_values(w, delay)
@@ -329,7 +329,7 @@ def test_mu_bound_of_a_diagonal_matrix_is_its_largest_entry():
 def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
     """K·(sI − A)⁻¹·B by the hover closed form, by the batched-solve fallback (an A outside the hover
     form), on a grid, into a (16, N) array and at one frequency."""
-    parts, _, _ = an.linear._parts_of(q.Scenario(gains=q.LQRGains.preset("tuned")), None, True)
+    parts, _, _ = an.parts._parts_of(q.Scenario(gains=q.LQRGains.preset("tuned")), None, True)
     A, B, K = parts.pair.A, parts.pair.B, parts.K_law
     s = 1j * np.logspace(-1, 3, 50)
     for A_ in (A, A + np.diag(np.full(12, -1e-3))):  # the second is not of the hover form
@@ -346,7 +346,7 @@ def test_loop_gain_closed_form_and_its_fallback_agree_with_a_solve():
 def test_simultaneous_disk_margin_of_decoupled_channels():
     """Where the loop at the plant input is diagonal (the PD's channels at hover) S = diag(1/(1 + L_ii))
     without an inverse: the same margins as through the inverse (an off-diagonal at round-off)."""
-    parts, _, _ = an.linear._parts_of(q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0)), None, True)
+    parts, _, _ = an.parts._parts_of(q.Scenario(vehicle=q.Vehicle(motor_lag_per_s=30.0)), None, True)
     w = an.frequency_grid()
     Lw = an.mimo_loop_at_input(parts.pair, parts.K_law, parts.ctx, w)
     assert an.frequency._diagonal(Lw).all()

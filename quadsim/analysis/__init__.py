@@ -8,6 +8,7 @@ under random plant-parameter errors. Three modules by job:
     quadsim.analysis.report     the analysis of a scenario: analyze, loop_margins, margins_under_errors
     quadsim.analysis.firmware_pid  the firmware PID cascade's twelve discrete loops at their own rates
                                 (its model and checks: that module)
+    quadsim.analysis.parts      which of those a scenario's controller gets (its `linearised` form)
 
 and this package's face re-exports their public names.
 

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.analysis.frequency import W_MIN_RPS, W_POINTS, margins
-from quadsim.analysis.linear import _Ctx, _Pair, _pair, _Parts, _plant_ss, zoh
+from quadsim.analysis.linear import _Ctx, _ctx_of, _Pair, _pair, _Parts, _plant_ss, zoh
 from quadsim.kernel.layout import P_FMAX, P_KAPPA, P_L, P_MIX
 from quadsim.model.vehicle import Vehicle
 
@@ -468,8 +468,6 @@ def step_response(scenario, offset_m=(0.0, 0.0, 0.0), duration_s: float = 3.0) -
     flight): (t (n,) [s], position (n, 3) [m] relative to the
     setpoint), one sample per outer period. The check of the model against the kernel
     (tests/test_analysis_pid.py)."""
-    from quadsim.analysis.linear import _ctx_of
-
     ctx = _ctx_of(scenario, True)
     model, plant, gains = scenario.design_vehicle, scenario.vehicle, scenario.gains
     p = _pair(model, plant, 0.0, True)

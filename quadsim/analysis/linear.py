@@ -14,11 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.model.controllers import REGISTRY, Cascade, FirmwareCascade, StateFeedback
+from quadsim.model.controllers import Cascade, StateFeedback
 from quadsim.model.controllers.lqr import hover_linearization
 from quadsim.model.vehicle import Vehicle
 from quadsim.model.vehicles import rotor_rates_at_hover
-from quadsim.simulation.simulate import Scenario
 
 PD_LOOPS = ("x", "y", "z", "roll", "pitch", "yaw")
 """The loops of a cascade (PD, SE(3)), as `Analysis.loops` names them."""
@@ -567,18 +566,6 @@ def _cascade_parts(law: Cascade, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _
     return _pd_parts(law, model, plant, ctx)
 
 
-# The linear analysis of each form a controller's law takes at hover (its registry entry's
-# `linearised`); no controller is named here.
-def _firmware_parts(law: FirmwareCascade, model: Vehicle, plant: Vehicle, ctx: _Ctx) -> _Parts:
-    from quadsim.analysis.firmware_pid import pid_parts  # it builds on this module
-
-    return pid_parts(law.gains, model, plant, ctx)
-
-
-_FORMS: dict[type, Callable[..., _Parts]] = {Cascade: _cascade_parts, StateFeedback: _state_feedback_parts,
-                                             FirmwareCascade: _firmware_parts}
-
-
 def _ctx_of(scenario, drag: bool) -> _Ctx:
     cfg = scenario.config
     d = getattr(scenario, "disturbance", None)
@@ -595,17 +582,3 @@ def _ctx_of(scenario, drag: bool) -> _Ctx:
                 steps_per_inner=int(cfg.steps_per_inner),
                 inner_per_outer=int(cfg.steps_per_outer // cfg.steps_per_inner),
                 latency_steps=int(round(lat / dt)), latency_pos_steps=int(round(pos_lat / dt)), pos_every=pos_every)
-
-
-def _parts_of(scenario, plant: Vehicle | None, drag: bool) -> tuple[_Parts, _Ctx, str]:
-    if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario: expected a Scenario, got {type(scenario).__name__}")
-    name = getattr(scenario.gains, "name", type(scenario.gains).__name__)
-    spec = REGISTRY.get(name)
-    if spec is None or spec.linearised is None:
-        available = ", ".join(n for n, s in REGISTRY.items() if s.linearised is not None)
-        raise ValueError(f"analysis: no linear analysis for controller {name!r}; available: {available}")
-    law = spec.linearised(scenario.gains)
-    ctx = _ctx_of(scenario, drag)
-    plant = scenario.vehicle if plant is None else plant
-    return _FORMS[type(law)](law, scenario.design_vehicle, plant, ctx), ctx, name

@@ -21,9 +21,10 @@ from quadsim.analysis.frequency import (
     margins,
     simultaneous_disk_margin,
 )
-from quadsim.analysis.linear import INPUTS, _Parts, _parts_of, mimo_loop_at_input, motor_tau_s, sampled_closed_loop
+from quadsim.analysis.linear import INPUTS, _Parts, mimo_loop_at_input, motor_tau_s, sampled_closed_loop
+from quadsim.analysis.parts import _parts_of
 from quadsim.model.controllers.registry import label_of
-from quadsim.simulation.simulate import Scenario
+from quadsim.model.scenario import Scenario
 
 PM_WARN_DEG = 30.0
 """A loop's phase margin below this [deg] is warned about."""
@@ -162,7 +163,7 @@ class Analysis:
     Examples
     --------
     >>> from quadsim.analysis import analyze
-    >>> from quadsim.simulation.simulate import Scenario
+    >>> from quadsim.model.scenario import Scenario
     >>> a = analyze(Scenario())
     >>> a.controller, round(a.loops["z"].pm_deg, 1), a.warnings, a.K is None
     ('pd', 87.2, (), True)
@@ -343,7 +344,7 @@ def analyze(scenario, *, drag: bool = True) -> Analysis:
     Examples
     --------
     >>> from quadsim.analysis import analyze
-    >>> from quadsim.simulation.simulate import Scenario
+    >>> from quadsim.model.scenario import Scenario
     >>> a = analyze(Scenario())
     >>> list(a.loops), round(a.loops["z"].pm_deg, 1)
     (['x', 'y', 'z', 'roll', 'pitch', 'yaw'], 87.2)
@@ -444,7 +445,7 @@ def loop_margins(scenario: Scenario, *, drag: bool = True) -> MarginSummary:
     Examples
     --------
     >>> from quadsim.analysis import analyze, loop_margins
-    >>> from quadsim.simulation.simulate import Scenario
+    >>> from quadsim.model.scenario import Scenario
     >>> m = loop_margins(Scenario())
     >>> m.stable, list(m.loops), round(m.loops["roll"]["disk_margin"], 3), round(1e3 * m.loops["roll"]["dm_s"], 2)
     (True, ['x', 'y', 'z', 'roll', 'pitch', 'yaw'], 1.552, 17.01)
@@ -530,7 +531,7 @@ def margins_under_errors(scenario, n: int = 200, seed: int = 0, *, mass_error: f
     Examples
     --------
     >>> from quadsim.analysis import margins_under_errors
-    >>> from quadsim.simulation.simulate import Scenario
+    >>> from quadsim.model.scenario import Scenario
     >>> e = margins_under_errors(Scenario(), n=5)
     >>> e.errors_pct.shape, round(e.loops["z"]["pm_deg_min"], 1)
     ((5, 4), 87.2)

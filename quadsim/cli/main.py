@@ -427,8 +427,8 @@ def _scenario(ns):
     from quadsim import files
     from quadsim.model.config import SimConfig
     from quadsim.model.controllers import REGISTRY, default_gains
+    from quadsim.model.scenario import Scenario
     from quadsim.model.vehicle import Vehicle
-    from quadsim.simulation.simulate import Scenario
 
     if ns.scenario:
         given = [opt for attr, opt in _SCENARIO_OPTIONS if getattr(ns, attr) not in (None, False, [])]

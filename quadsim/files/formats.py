@@ -44,10 +44,10 @@ from quadsim.model.config import SimConfig
 from quadsim.model.controllers import REGISTRY, gain_fields
 from quadsim.model.disturbance import Disturbance, Gust, Turbulence
 from quadsim.model.fields import fields_dict
+from quadsim.model.scenario import Scenario, scenario_rule_errors
 from quadsim.model.trajectories import TRAJECTORIES, DiamondHelix
 from quadsim.model.vehicle import Vehicle
 from quadsim.simulation.serialize import SCENARIO_KEYS, disturbance_to_dict, scenario_to_dict
-from quadsim.simulation.simulate import Scenario, scenario_rule_errors
 
 
 class GainsFile(NamedTuple):
@@ -640,7 +640,7 @@ def save_scenario(path: str | Path, sc) -> Path:
     >>> import tempfile, pathlib
     >>> from quadsim.files.formats import load_scenario, save_scenario
     >>> from quadsim.model.trajectories import Hover
-    >>> from quadsim.simulation.simulate import Scenario
+    >>> from quadsim.model.scenario import Scenario
     >>> sc = Scenario(trajectory=Hover(duration_s=1.0))
     >>> path = save_scenario(pathlib.Path(tempfile.mkdtemp()) / "sc.json", sc)
     >>> path.name, load_scenario(path) == sc
@@ -755,7 +755,8 @@ def write_csv(result, path: str | Path) -> Path:
     >>> from quadsim.files.formats import write_csv
     >>> from quadsim.model.config import SimConfig
     >>> from quadsim.model.trajectories import Hover
-    >>> from quadsim.simulation.simulate import Scenario, simulate
+    >>> from quadsim.model.scenario import Scenario
+    >>> from quadsim.simulation.simulate import simulate
     >>> run = simulate(Scenario(trajectory=Hover(duration_s=1.0), config=SimConfig(max_time_s=0.1)))
     >>> path = write_csv(run, pathlib.Path(tempfile.mkdtemp()) / "run.csv")
     >>> path.read_text().splitlines()[0][:20]

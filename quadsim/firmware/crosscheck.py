@@ -24,8 +24,10 @@ from quadsim.kernel.mellinger_law import motor_wrench
 from quadsim.kernel.pid_law import euler_legacy_deg
 from quadsim.model._validate import FieldError
 from quadsim.model.controllers import REGISTRY
+from quadsim.model.scenario import Scenario
 from quadsim.model.vehicles import name_of
-from quadsim.simulation.simulate import Scenario, reference_table, simulate
+from quadsim.simulation.packing import reference_table
+from quadsim.simulation.simulate import simulate
 
 DEG = 180.0 / math.pi
 

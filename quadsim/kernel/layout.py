@@ -142,7 +142,7 @@ def no_recorder() -> Recorder:
 
 
 class World(NamedTuple):
-    """The disturbances as the kernel reads them (`simulate.world_of` builds it from a
+    """The disturbances as the kernel reads them (`quadsim.simulation.packing.world_of` builds it from a
     quadsim.Disturbance): wind (3,) constant [m/s]; gust (5,) amplitude x, y, z [m/s], start [s],
     length [s] (length 0: none); turbulence: on, physics steps per update, the exact discrete
     filter z ← ad·z + ld·n, wind = c·z (5 states) and p_chol, the Cholesky factor of its stationary

@@ -13,8 +13,9 @@ from quadsim import kernel
 from quadsim.kernel.jit import worker_threads
 from quadsim.kernel.layout import N_ACC, N_STATE, no_recorder
 from quadsim.model.disturbance import rng_stream
+from quadsim.model.scenario import Gains, Scenario, check_start
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Gains, Scenario, check_start, kernel_args
+from quadsim.simulation.packing import kernel_args
 
 
 class RunArrays:

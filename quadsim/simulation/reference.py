@@ -21,7 +21,7 @@ from quadsim.kernel.dynamics import actuate, derivative, rotor_speed, same_vehic
 from quadsim.kernel.laws import controller_inner, controller_outer
 from quadsim.kernel.layout import N_STATE
 from quadsim.kernel.loop import goal_reached, measurement
-from quadsim.simulation.simulate import Scenario
+from quadsim.model.scenario import Scenario
 
 
 @dataclass(frozen=True)

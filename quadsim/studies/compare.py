@@ -21,8 +21,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from quadsim.model.controllers import REGISTRY, label_of, spec_of
+from quadsim.model.scenario import Gains, Scenario
 from quadsim.simulation.serialize import scenario_to_dict
-from quadsim.simulation.simulate import Gains, Result, Scenario, simulate
+from quadsim.simulation.simulate import Result, simulate
 
 COLUMNS = (("controller", "controller", ""), ("status", "status", ""), ("mse_m2", "MSE", "m²"),
            ("max_error_m", "max error", "m"), ("rotor_limit_pct", "rotor at limit", "%"),

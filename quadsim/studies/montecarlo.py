@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from quadsim.model.scenario import Scenario
 from quadsim.simulation.batch import RunArrays, simulate_batch
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Result, Scenario, simulate
+from quadsim.simulation.simulate import Result, simulate
 
 if TYPE_CHECKING:
     from quadsim.studies.sweep import Backend

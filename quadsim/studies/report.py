@@ -6,8 +6,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from quadsim.model.controllers import default_gains
+from quadsim.model.scenario import Scenario
 from quadsim.model.trajectories import CircleHelix, DiamondHelix
-from quadsim.simulation.simulate import Scenario, simulate
+from quadsim.simulation.simulate import simulate
 
 # (controller, preset, trajectory, start, stop, report's iterations, flight time [s], MSE [m²])
 CASES = (

@@ -32,9 +32,9 @@ import numpy as np
 
 from quadsim.extras import require
 from quadsim.model.controllers import gain_fields, spec_of, with_entries
+from quadsim.model.scenario import Gains, Scenario
 from quadsim.simulation.batch import simulate_batch
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Gains, Scenario
 
 METRIC_COLUMNS = ("status", "mse_m2", "rmse_m", "max_error_m", "final_error_m", "rotor_limit_fraction",
                   "flight_time_s", "iterations", "control_effort_N2s")

@@ -49,10 +49,10 @@ import numpy as np
 
 from quadsim.extras import require
 from quadsim.model.controllers import gain_fields, spec_of, with_entries
+from quadsim.model.scenario import Gains, Scenario
 from quadsim.model.vehicle import Vehicle
 from quadsim.simulation.batch import simulate_batch
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.simulate import Gains, Scenario
 
 if TYPE_CHECKING:
     from quadsim.analysis import MarginSummary
@@ -670,114 +670,29 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
                                    or warm_start < 0 or warm_start == 1):
         raise ValueError(f"warm_start: expected 0 or an integer ≥ 2 (candidates), got {warm_start!r}")
     n_warm = 0 if objective == "nominal" else int(WARM_START if warm_start is None else warm_start)
-    base = scenario.gains
-    sym = all(v.inertia_kgm2[0] == v.inertia_kgm2[1] for v in (scenario.vehicle, scenario.design_vehicle))
-    dims = search_space(base, link=bool(link) and sym)
-    bounds = _bounds(dims)
+    search = _Search(scenario, objective, runs, seed, method, threads, backend, constraints, link)
     CMA: Any = None
     if method == "cma-es":  # a missing extra is named before anything is flown
         CMA = require("cmaes", "tune", "auto-tuning with CMA-ES (--method random needs no extra)").CMA
-    n_runs = 1 if objective == "nominal" else int(runs)
-    plants = None if objective == "nominal" else plant_draws(scenario.vehicle, n_runs, seed)
-    t0 = time.perf_counter()
-    checked: dict[Any, tuple[bool, float, list[str], dict[str, Any]]] = {}  # gains -> check_constraints
-    shares: dict[Any, float] = {}  # gains -> its flights' rotor-limit share
-
-    def check(g: Gains, share: float) -> tuple[bool, float, list[str], dict[str, Any]]:
-        assert constraints is not None
-        out = check_constraints(scenario.with_(gains=g), constraints, rotor_limit_share=share)
-        checked[g] = out
-        return out
-
-    def evaluate(cands: Sequence[Gains], incumbent: float) -> tuple[np.ndarray, np.ndarray]:
-        """The (penalised) costs and MSE of a generation: the rotor-limit share from the flights for
-        all, the margins only for the candidates that could beat the incumbent, cheapest first,
-        until one is feasible (the rest cost at least its cost: they keep their flight cost)."""
-        sat: list[float] = []
-        c, mse = _costs_and_mse(scenario, cands, objective, n_runs, threads, backend, plants, sat)
-        if constraints is None:
-            return c, mse
-        c = c.copy()
-        for g, sh in zip(cands, sat, strict=True):
-            shares[g] = sh
-        for i in np.argsort(c, kind="stable"):
-            over = sat[i] > constraints.rotor_limit_share
-            if c[i] >= incumbent and not over:
-                continue
-            if over and c[i] >= incumbent:  # infeasible whatever its margins: the rotors grade it
-                c[i] = penalised(c[i], (sat[i] - constraints.rotor_limit_share)
-                                 / max(constraints.rotor_limit_share, 1e-3))
-                continue
-            ok, viol, _, _ = check(cands[i], sat[i])
-            c[i] = penalised(c[i], viol)
-            if ok:
-                incumbent = min(incumbent, c[i])
-        return c, mse
-
     warm: Gains | None = None
-    pre_runs = 0
-    if n_warm:
+    if n_warm:  # the nominal pre-stage: its best gains are a second start
         pre = tune(scenario, objective="nominal", budget=n_warm, seed=seed, popsize=popsize, sigma=sigma,
                    method=method, should_stop=should_stop, threads=threads, backend=backend, constraints=constraints,
                    link=link)
-        pre_runs = pre.evaluations
-        warm = pre.best_gains if pre.best_gains != base else None
+        search.pre_runs = pre.evaluations
+        warm = pre.best_gains if pre.best_gains != search.base else None
         if sigma is None and warm is not None:
             sigma = WARM_SIGMA
-    first = [base] if warm is None else [base, warm]
-    c0, m0 = evaluate(first, math.inf)
-    start_cost = float(c0[0])
-    i0 = int(np.argmin(c0))
-    best_cost, best_gains, best_mse = float(c0[i0]), first[i0], float(m0[i0])
-    evals, history, stopped = len(first), [(len(first), best_cost)], False
+    search.start([search.base] if warm is None else [search.base, warm])
     rng = np.random.default_rng(seed)
-    lam = popsize or 2 * (4 + int(3 * math.log(len(dims))))
-    opt = None
-    if method == "cma-es":
-        width = bounds[:, 1] - bounds[:, 0]
-        x0 = np.clip(_to_search(dims, best_gains), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)
-        # a per-dimension scale through the bounds: CMA's sigma is relative to the box
-        opt = CMA(mean=(x0 - bounds[:, 0]) / width, sigma=0.25 if sigma is None else float(sigma),
-                  bounds=np.column_stack([np.zeros(len(dims)), np.ones(len(dims))]), seed=int(seed),
-                  population_size=lam)
-
-    def snapshot() -> TuneResult:
-        feasible: bool = True
-        violations: tuple[str, ...] = ()
-        margins: dict[str, Any] = {}
-        if constraints is not None:
-            got = checked.get(best_gains)
-            feasible, _, msgs, margins = got if got is not None else check(best_gains, shares[best_gains])
-            violations = tuple(msgs)
-        x = _to_search(dims, best_gains)
-        tol = 1e-6 * (bounds[:, 1] - bounds[:, 0])
-        at = tuple(n for d, xi, (lo, hi), t in zip(dims, x, bounds, tol, strict=True)
-                   if xi <= lo + t or xi >= hi - t for n in d.names)
-        improved = best_cost < (1.0 - IMPROVE_REL) * start_cost
-        if improved:
-            msg = f"improved: cost {start_cost:.4g} → {best_cost:.4g} ({start_cost / best_cost:.3g}× lower)"
-        else:
-            msg = (f"no improvement: no candidate beat the start's cost {start_cost:.4g} by "
-                   f"{100 * IMPROVE_REL:g} %; the start's gains are returned")
-        if constraints is not None:
-            msg += "; feasible" if feasible else f"; INFEASIBLE: {'; '.join(violations)}"
-            if not analysable(best_gains):
-                msg += " (no linear analysis for this controller: rotor-limit share only)"
-        if at:
-            msg += f"; at a search bound: {', '.join(at)}"
-        return TuneResult(best_gains=best_gains, best_cost=best_cost, best_mse_m2=best_mse, start_cost=start_cost,
-                          evaluations=evals, runs_flown=evals * n_runs + pre_runs, wall_s=time.perf_counter() - t0,
-                          objective=objective,
-                          runs=n_runs, method=method, history=tuple(history), warm_start_evaluations=pre_runs,
-                          stopped=stopped,
-                          constrained=constraints is not None, feasible=feasible, violations=violations,
-                          margins=margins, at_bounds=at, improved=improved, message=msg)
-
-    while evals < budget:
+    lam = popsize or 2 * (4 + int(3 * math.log(len(search.dims))))
+    opt = None if CMA is None else search.optimizer(CMA, seed, sigma, lam)
+    bounds = search.bounds
+    while search.evals < budget:
         if should_stop is not None and should_stop():
-            stopped = True
+            search.stopped = True
             break
-        k = min(lam, budget - evals)
+        k = min(lam, budget - search.evals)
         if opt is not None and k < lam:
             break  # CMA-ES learns from whole generations only: the budget is an upper bound
         if opt is not None:
@@ -786,19 +701,125 @@ def tune(scenario: Scenario, *, objective: str = "nominal", budget: int = 2000, 
         else:
             unit = None
             pts = [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(k)]
-        cands = [gains_at(dims, base, p) for p in pts]
-        c, mse = evaluate(cands, best_cost)
+        c = search.generation([gains_at(search.dims, search.base, p) for p in pts])
         if opt is not None and unit is not None:  # unit: the generation CMA-ES asked for
             opt.tell(list(zip(unit, c.tolist(), strict=True)))
-        evals += len(cands)
-        i = int(np.argmin(c))
-        if c[i] < best_cost:
-            best_cost, best_gains, best_mse = float(c[i]), cands[i], float(mse[i])
-        history.append((evals, best_cost))
         if on_generation is not None:
-            on_generation(snapshot())
-    return snapshot()
+            on_generation(search.snapshot())
+    return search.snapshot()
 
+
+class _Search:
+    """One tuning's state (`tune`): its search space, the flights' and margins' checks done, the
+    best so far and the history; `tune` drives the optimiser over it."""
+
+    def __init__(self, scenario: Scenario, objective: str, runs: int, seed: int, method: str, threads: int | None,
+                 backend: Backend | None, constraints: Constraints | None, link: bool):
+        self.scenario, self.objective, self.method = scenario, objective, method
+        self.threads, self.backend, self.constraints = threads, backend, constraints
+        self.base = scenario.gains
+        sym = all(v.inertia_kgm2[0] == v.inertia_kgm2[1] for v in (scenario.vehicle, scenario.design_vehicle))
+        self.dims = search_space(self.base, link=bool(link) and sym)
+        self.bounds = _bounds(self.dims)
+        self.n_runs = 1 if objective == "nominal" else int(runs)
+        self.plants = None if objective == "nominal" else plant_draws(scenario.vehicle, self.n_runs, seed)
+        self.t0 = time.perf_counter()
+        self.checked: dict[Any, tuple[bool, float, list[str], dict[str, Any]]] = {}  # gains -> check_constraints
+        self.shares: dict[Any, float] = {}  # gains -> its flights' rotor-limit share
+        self.pre_runs = 0  # the warm start's evaluations
+        self.stopped = False
+
+    def check(self, g: Gains, share: float) -> tuple[bool, float, list[str], dict[str, Any]]:
+        assert self.constraints is not None
+        out = check_constraints(self.scenario.with_(gains=g), self.constraints, rotor_limit_share=share)
+        self.checked[g] = out
+        return out
+
+    def evaluate(self, cands: Sequence[Gains], incumbent: float) -> tuple[np.ndarray, np.ndarray]:
+        """The (penalised) costs and MSE of a generation: the rotor-limit share from the flights for
+        all, the margins only for the candidates that could beat the incumbent, cheapest first,
+        until one is feasible (the rest cost at least its cost: they keep their flight cost)."""
+        sat: list[float] = []
+        c, mse = _costs_and_mse(self.scenario, cands, self.objective, self.n_runs, self.threads, self.backend,
+                                self.plants, sat)
+        limits = self.constraints
+        if limits is None:
+            return c, mse
+        c = c.copy()
+        for g, sh in zip(cands, sat, strict=True):
+            self.shares[g] = sh
+        for i in np.argsort(c, kind="stable"):
+            over = sat[i] > limits.rotor_limit_share
+            if c[i] >= incumbent and not over:
+                continue
+            if over and c[i] >= incumbent:  # infeasible whatever its margins: the rotors grade it
+                c[i] = penalised(c[i], (sat[i] - limits.rotor_limit_share) / max(limits.rotor_limit_share, 1e-3))
+                continue
+            ok, viol, _, _ = self.check(cands[i], sat[i])
+            c[i] = penalised(c[i], viol)
+            if ok:
+                incumbent = min(incumbent, c[i])
+        return c, mse
+
+    def start(self, first: list[Gains]) -> None:
+        """Fly the start points (the scenario's gains, and a warm start's best): the start cost and
+        the best so far."""
+        c0, m0 = self.evaluate(first, math.inf)
+        self.start_cost = float(c0[0])
+        i0 = int(np.argmin(c0))
+        self.best_cost, self.best_gains, self.best_mse = float(c0[i0]), first[i0], float(m0[i0])
+        self.evals, self.history = len(first), [(len(first), self.best_cost)]
+
+    def optimizer(self, CMA: Any, seed: int, sigma: float | None, lam: int) -> Any:
+        """CMA-ES from the best start, in the unit box of the bounds (its sigma is relative to the box)."""
+        bounds, n = self.bounds, len(self.dims)
+        width = bounds[:, 1] - bounds[:, 0]
+        x0 = np.clip(_to_search(self.dims, self.best_gains), bounds[:, 0] + 1e-9 * width, bounds[:, 1] - 1e-9 * width)
+        return CMA(mean=(x0 - bounds[:, 0]) / width, sigma=0.25 if sigma is None else float(sigma),
+                   bounds=np.column_stack([np.zeros(n), np.ones(n)]), seed=int(seed), population_size=lam)
+
+    def generation(self, cands: list[Gains]) -> np.ndarray:
+        """Fly one generation: its penalised costs; the best so far and the history updated."""
+        c, mse = self.evaluate(cands, self.best_cost)
+        self.evals += len(cands)
+        i = int(np.argmin(c))
+        if c[i] < self.best_cost:
+            self.best_cost, self.best_gains, self.best_mse = float(c[i]), cands[i], float(mse[i])
+        self.history.append((self.evals, self.best_cost))
+        return c
+
+    def snapshot(self) -> TuneResult:
+        """The TuneResult of the best so far: its constraints checked, the search bounds it sits at."""
+        best, start = self.best_gains, self.start_cost
+        feasible: bool = True
+        violations: tuple[str, ...] = ()
+        margins: dict[str, Any] = {}
+        if self.constraints is not None:
+            got = self.checked.get(best)
+            feasible, _, msgs, margins = got if got is not None else self.check(best, self.shares[best])
+            violations = tuple(msgs)
+        x = _to_search(self.dims, best)
+        tol = 1e-6 * (self.bounds[:, 1] - self.bounds[:, 0])
+        at = tuple(n for d, xi, (lo, hi), t in zip(self.dims, x, self.bounds, tol, strict=True)
+                   if xi <= lo + t or xi >= hi - t for n in d.names)
+        improved = self.best_cost < (1.0 - IMPROVE_REL) * start
+        if improved:
+            msg = f"improved: cost {start:.4g} → {self.best_cost:.4g} ({start / self.best_cost:.3g}× lower)"
+        else:
+            msg = (f"no improvement: no candidate beat the start's cost {start:.4g} by "
+                   f"{100 * IMPROVE_REL:g} %; the start's gains are returned")
+        if self.constraints is not None:
+            msg += "; feasible" if feasible else f"; INFEASIBLE: {'; '.join(violations)}"
+            if not analysable(best):
+                msg += " (no linear analysis for this controller: rotor-limit share only)"
+        if at:
+            msg += f"; at a search bound: {', '.join(at)}"
+        return TuneResult(best_gains=best, best_cost=self.best_cost, best_mse_m2=self.best_mse, start_cost=start,
+                          evaluations=self.evals, runs_flown=self.evals * self.n_runs + self.pre_runs,
+                          wall_s=time.perf_counter() - self.t0, objective=self.objective, runs=self.n_runs,
+                          method=self.method, history=tuple(self.history), warm_start_evaluations=self.pre_runs,
+                          stopped=self.stopped, constrained=self.constraints is not None, feasible=feasible,
+                          violations=violations, margins=margins, at_bounds=at, improved=improved, message=msg)
 
 __all__ = ["DIVERGED_COST", "FRESH_SEED", "INFEASIBLE_COST", "METHODS", "OBJECTIVES", "PLANT_SPREAD_PCT",
            "SAT_WEIGHT", "VIOLATION_SCALE", "WARM_SIGMA", "WARM_START", "Constraints", "Dimension", "FreshCheck",
