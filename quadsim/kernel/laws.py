@@ -22,6 +22,9 @@ stateful laws' only), dt [s] the stage's period.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import numpy as np
 
 from quadsim.kernel.jit import jit
@@ -149,22 +152,30 @@ def hold(ref, k, m, gains, veh, cmd, mem, dt):
     return cmd
 
 
-LAWS = {  # controller id -> (outer, inner)
-    CTRL_PD: (pd_outer, pd_inner),
-    CTRL_LQR: (hold, lqr_inner),
-    CTRL_SE3: (hold, se3_inner),
-    CTRL_MEL: (mellinger_outer, mellinger_inner),
-    CTRL_PID: (pid_outer, pid_inner),
+class Law(NamedTuple):
+    """A compiled law: its name (the variants' prefix: pd_ideal, …) and its two stages."""
+
+    name: str
+    outer: Callable
+    inner: Callable
+
+
+LAWS = {  # controller id -> its law: the kernel's one list of laws (a gains record's ctrl_id names one)
+    CTRL_PD: Law("pd", pd_outer, pd_inner),
+    CTRL_LQR: Law("lqr", hold, lqr_inner),
+    CTRL_SE3: Law("se3", hold, se3_inner),
+    CTRL_MEL: Law("mellinger", mellinger_outer, mellinger_inner),
+    CTRL_PID: Law("pid", pid_outer, pid_inner),
 }
 
 
 def controller_outer(ctrl_id, ref, k, m, gains, veh, cmd, mem=None, dt=0.0):
     """Outer-loop update of controller ctrl_id (called from Python: the reference integrator,
     tests): the new command (N_CMD-tuple). mem: the controller memory (default: zeros)."""
-    return LAWS[int(ctrl_id)][0](ref, k, m, gains, veh, cmd, np.zeros(N_MEM) if mem is None else mem, dt)
+    return LAWS[int(ctrl_id)].outer(ref, k, m, gains, veh, cmd, np.zeros(N_MEM) if mem is None else mem, dt)
 
 
 def controller_inner(ctrl_id, ref, k, cmd, m, gains, veh, mem=None, dt=0.0):
     """Inner-loop update of controller ctrl_id (called from Python): the commanded wrench
     (F [N], M1, M2, M3 [N·m])."""
-    return LAWS[int(ctrl_id)][1](ref, k, cmd, m, gains, veh, np.zeros(N_MEM) if mem is None else mem, dt)
+    return LAWS[int(ctrl_id)].inner(ref, k, cmd, m, gains, veh, np.zeros(N_MEM) if mem is None else mem, dt)

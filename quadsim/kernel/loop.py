@@ -50,11 +50,7 @@ from quadsim.kernel.layout import (
     A_SSE,
     A_STATUS,
     A_T_END,
-    CTRL_LQR,
-    CTRL_MEL,
     CTRL_PD,
-    CTRL_PID,
-    CTRL_SE3,
     DIVERGED_ERROR,
     DIVERGED_NONFINITE,
     N_ACC,
@@ -375,7 +371,7 @@ def _run_one(x, veh, veh_model, ctrl_id, gains, ref, stop, loop, world, stream, 
 # ---- the variants ---------------------------------------------------------------------------------
 # The template above reads these module globals as compile-time constants; `one_run` binds them per
 # feature set (jit.specialise), so a variant's compiled loop holds only the paths its runs take.
-OUTER, INNER = LAWS[CTRL_PD]  # the controller's two stages (laws.LAWS): its law alone is compiled in
+OUTER, INNER = LAWS[CTRL_PD].outer, LAWS[CTRL_PD].inner  # the law's two stages: it alone is compiled in
 LAG = True  # motor dynamics: the 17-state RK4 and the rotor-speed states (else ideal motors, 13 states)
 ROTORS = False  # identified rotors (with LAG): their mixer, thrust and torque curves, rotor dynamics
 # Pricing only (benchmarks/bench_sim.py turns them off to measure what they cost; every run keeps them):
@@ -401,17 +397,14 @@ class Variant(NamedTuple):
         """The variant's name, as in its compiled function's name: e.g. 'pd_ideal' ('rotors' in
         place of 'lag' / 'ideal' for identified rotors)."""
         motors = "rotors" if self.rotors else "lag" if self.lag else "ideal"
-        return f"{CONTROLLER_NAMES[self.ctrl]}_{motors}"
-
-
-CONTROLLER_NAMES = {CTRL_PD: "pd", CTRL_LQR: "lqr", CTRL_SE3: "se3", CTRL_MEL: "mellinger", CTRL_PID: "pid"}
+        return f"{LAWS[self.ctrl].name}_{motors}"
 
 
 def features(ctrl_id, veh, veh_model=None) -> Variant:
     """The variant that flies these arguments of `run_one`."""
     ctrl = int(ctrl_id)
-    if ctrl not in CONTROLLER_NAMES:
-        raise ValueError(f"ctrl_id: unknown controller id {ctrl_id!r}; choose from {sorted(CONTROLLER_NAMES)}")
+    if ctrl not in LAWS:
+        raise ValueError(f"ctrl_id: unknown controller id {ctrl_id!r}; choose from {sorted(LAWS)}")
     rotors = bool(veh[P_IDENTIFIED] > 0.5)
     if veh_model is not None and rotors != bool(veh_model[P_IDENTIFIED] > 0.5):
         raise ValueError("veh_model: the controller's model and the plant must have the same rotor model "
@@ -425,7 +418,7 @@ def one_run(v: Variant, *, world: bool = True, checks: bool = True, extras: bool
     call). world=False, checks=False or extras=False leave out those parts (world=False: calm air
     whatever the World says): for pricing them only."""
     name = v.name + ("" if world else "_noworld") + ("" if checks else "_nochecks") + ("" if extras else "_noextras")
-    outer, inner = LAWS[v.ctrl]
+    outer, inner = LAWS[v.ctrl].outer, LAWS[v.ctrl].inner
     return specialise(_run_one, name, OUTER=outer, INNER=inner, LAG=v.lag or v.rotors, ROTORS=v.rotors, WORLD=world,
                       CHECKS=checks, EXTRAS=extras)
 

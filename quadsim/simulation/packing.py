@@ -101,6 +101,7 @@ def kernel_ready(scenario: Scenario) -> bool:
     process, so the run starts at once; False when that simulate will first compile the variant
     (~10 s on a 2-core machine, once per machine) or load it from the disk cache (a fraction of a
     second). The same variant flies `simulate_batch(scenario, …)`. Loads numba (not the variant)."""
-    args = kernel_args(scenario)
+    veh = scenario.vehicle.packed()  # what picks the variant, not the whole packing (`kernel_args`)
+    model = veh if scenario.controller_vehicle is None else scenario.controller_vehicle.packed()
     loop = kernel.load()
-    return loop.is_built(loop.one_run(loop.features(args["ctrl_id"], args["veh"], args["veh_model"])))
+    return loop.is_built(loop.one_run(loop.features(scenario.gains.ctrl_id, veh, model)))
