@@ -39,6 +39,7 @@ the 3D view, a load, a test writing a widget) are timed by their requests. A run
 its gesture ends: the controls stayed still for `ghost_settle_s` (a timer), or another gesture
 began, or a history action (Undo / Redo / Restore / Pin) came. Committed runs, diverged ones too,
 go into the history (app/history.py); the in-between runs of a drag are drawn but not recorded.
+`commits` (app/commits.py) keeps these rules; the tab records what it commits (`_record`).
 
 The ghost ("previous") is the last committed non-diverged run before the current gesture, so after
 a drag it is the run from before the drag, not an in-between value (after a restore: the run on
@@ -56,24 +57,22 @@ from __future__ import annotations
 import collections
 import html
 import logging
-import math
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import quadsim
 from quadsim.analysis import Analysis
 from quadsim.model.controllers import label_of
 from quadsim.model.vehicles import name_of
-from quadsim.simulation.metrics import step_response
 from quadsim.simulation.packing import kernel_ready
 from quadsim_app.analysis import AnalysisFolder, fragile_text
+from quadsim_app.commits import Commits, RunMeta
 from quadsim_app.compare import CompareFolder
 from quadsim_app.crazyflies import CrazyfliesFolder
 from quadsim_app.files import FilesFolder
 from quadsim_app.guard import install_guard
-from quadsim_app.history import PAIR_SLOTS, Controls, Entry, History, HistoryFolder
+from quadsim_app.history import PAIR_SLOTS, Entry, History, HistoryFolder
 from quadsim_app.jobs import Scheduler
 from quadsim_app.keys import KEYBOARD_FIX_HTML, PIN_RESULT_HTML
 from quadsim_app.montecarlo import MonteCarloFolder
@@ -84,11 +83,11 @@ from quadsim_app.plots import (
     HEIGHT_PX,
     LARGE_HEIGHT_PX,
     Plots,
-    course_name,
     fmt_mse,
     readout_markdown,
     same_course,
 )
+from quadsim_app.readout import LEGEND_MD, compiling_markdown, error_markdown, no_run_markdown, step_metrics
 from quadsim_app.scene import SceneView, load_assets
 from quadsim_app.trajectory import WAYPOINTS_TRAJECTORY
 from quadsim_app.tune import TuneFolder
@@ -98,57 +97,10 @@ from quadsim_app.worker import Request, Worker
 
 log = logging.getLogger(__name__)
 
-LEGEND_MD = ("<small><b>3D view:</b> <span style='color:#285adc'>■</span> target · path colour = tracking "
-             "error, <span style='color:#2ca02c'>green</span> 0 → <span style='color:#d62728'>red</span> "
-             "≥ 20 cm · <span style='color:#999'>■</span> grey: previous run (same trajectory) · "
-             "<span style='color:#285adc'>●</span> the reference now · <span style='color:#c80000'>●</span> "
-             "where a run diverged · <span style='color:#141e78'>●</span> minimum-snap knots (drag the numbered "
-             "handles to move the waypoints). Plots: drag to zoom (all follow), double-click to reset.</small>")
 TUNE_COLOR = "#e377c2"  # the auto-tuner's best-so-far path
 # The right panel: the Result pinned on top, then one tab per kind of work.
 TAB_NAMES = ("Tune", "History", "World", "Compare", "Analysis", "Auto-tune", "Files")
 GHOST_SETTLE_S = 0.6  # a gesture ends when its control has been still this long
-
-
-@dataclass(frozen=True)
-class RunMeta:
-    """What a request carries for the history: the snapshot of the controls it was read with and,
-    for a restore (Undo, Redo, Restore), the entry restored."""
-
-    controls: Controls
-    restoring: Entry | None = None
-
-
-def _error_markdown(text: str, note: str = "") -> str:
-    """The error line: text (several lines become a list) and an optional note."""
-    note = f"<br/><small>{html.escape(note)}</small>" if note else ""
-    body = "<br/>".join(html.escape(line) for line in str(text).splitlines())
-    return f'<span style="color:#c62828"><b>Error:</b> {body}</span>{note}'
-
-
-def _no_run_markdown(last: quadsim.Result | None) -> str:
-    grey = ""
-    if last is not None:
-        sc = last.scenario
-        grey = (f" Grey in the 3D view: the last run ({label_of(sc.gains.name)}, "
-                f"{html.escape(course_name(last))}), for comparison.")
-    return f"**No run**: the controls describe no valid flight (see the error below).{grey}"
-
-
-def compiling_markdown(what: str, elapsed_s: float) -> str:
-    """The result line while a run waits on its kernel variant being compiled (or loaded)."""
-    return (f"⏳ **Compiling the simulator** (or loading it from the disk cache) for the {html.escape(what)}: "
-            f"{elapsed_s:.0f} s. The first run of a "
-            "controller / world / motor model on this machine compiles its kernel (about 15-25 s here); later "
-            "starts load it from the disk cache in about a second.")
-
-
-def _step_metrics(result: quadsim.Result) -> dict | None:
-    try:
-        return step_response(result)
-    except Exception:  # the readout must not fail over a metric
-        log.exception("step metrics failed")
-        return None
 
 
 class Session:
@@ -156,7 +108,6 @@ class Session:
                  simulate=quadsim.simulate, vehicle_scale: float = 4.0, ghost_settle_s: float = GHOST_SETTLE_S,
                  render_timeout_s: float = 10.0, playback: bool = True, plots_panel: bool = True):
         self.client = client
-        self.ghost_settle_s = ghost_settle_s
         self._lock = threading.RLock()  # serialises scene/GUI writes (worker vs playback vs callbacks)
         self._submit_lock = threading.Lock()  # one panel read + submit at a time (request_run)
         self._closed = threading.Event()
@@ -169,21 +120,10 @@ class Session:
         self.latencies_s: collections.deque[float] = collections.deque(maxlen=2000)  # event → run drawn
         self._error_seq = 0  # a shown non-run error stays until a run submitted after it is applied
         self._shown_seq = 0  # the request seq of the drawn run
-        # gestures (module docstring): the first request of each recent one, and how they are timed
-        self._gesture_seq = 1  # the first request of the current gesture
-        self._gesture_starts: collections.deque[int] = collections.deque([1], maxlen=256)
-        self._last_request_t = -math.inf
-        self._input_t = -math.inf  # monotonic time the guard last let a value through, its widget,
-        self._input_uuid: str | None = None  # the gestures it counted and the count at the last request
-        self._input_gesture = self._request_gesture = 0
-        self._input_count = self._request_input_count = 0
-        self._new_gesture = False  # the next request begins a gesture whatever its timing (after a restore)
         self._local = threading.local()  # .restoring: the entry a restore on this thread writes back
-        # committed runs and the history
-        self._uncommitted: Request | None = None  # the request of the drawn run, not yet committed
-        self._committed_seq = 0
-        self._committed_good: quadsim.Result | None = None  # the newest committed run that did not diverge
-        self._commit_timer: threading.Timer | None = None
+        self.commits = Commits(ghost_settle_s=ghost_settle_s, lock=self._lock, shown=lambda: self.shown,
+                               closed=lambda: self.closed, last_seq=lambda: self.worker.last_submitted_seq,
+                               record=self._record, flush=lambda: self.client.flush())
         self.history = History()
         self.pair: dict[str, Entry] = {}  # the history entries pinned as A and B (the Compare tab)
         # The scheduler and the worker first: a widget callback may fire as soon as the widget
@@ -197,7 +137,7 @@ class Session:
                              gate=self.scheduler.interactive)
         try:
             self._limits: dict[str, tuple] = {}  # the folders' app limits, read by the guard per message
-            install_guard(client, self._rejected, self._limits, on_value=self._input)
+            install_guard(client, self._rejected, self._limits, on_value=self.commits.on_input)
             self._build(client, exports_root=Path(exports_root), render_timeout_s=render_timeout_s,
                         vehicle_scale=vehicle_scale, playback=playback, plots_panel=plots_panel)
         except BaseException:
@@ -313,6 +253,15 @@ class Session:
         self.plots.set_cursor(t)
         self.compare.overlay.cursor(t)
 
+    @property
+    def ghost_settle_s(self) -> float:
+        """How long a control stays still before its gesture ends [s] (`commits`)."""
+        return self.commits.ghost_settle_s
+
+    @ghost_settle_s.setter
+    def ghost_settle_s(self, value: float) -> None:
+        self.commits.ghost_settle_s = value
+
     # ---- lifecycle -------------------------------------------------------------------------------
 
     @property
@@ -329,9 +278,7 @@ class Session:
     def close(self) -> None:
         """Stop the worker, the tab's jobs and the playback thread (the client is gone: nothing is removed)."""
         self._closed.set()
-        timer = self._commit_timer
-        if timer is not None:
-            timer.cancel()
+        self.commits.close()
         self.jobs.cancel_all()
         self.worker.close()
         for part in ("analysis", "tune", "playback"):  # absent when building the tab failed
@@ -350,7 +297,7 @@ class Session:
         t_event = time.time()
         restoring = getattr(self._local, "restoring", None)
         with self._submit_lock:
-            self._begin_request(restoring is not None)
+            self.commits.begin_request(restoring is not None)
             try:
                 self.panel.controller.refresh_label()
                 if getattr(self, "files", None) is not None:  # built after the panel
@@ -365,34 +312,6 @@ class Session:
                 return self.worker.submit(error=f"internal error: {type(exc).__name__}: {exc}", t_event=t_event)
             self.compare.controls_changed(scenario)
             return self.worker.submit(scenario, t_event=t_event, meta=RunMeta(controls, restoring))
-
-    def _input(self, uuid: str) -> None:
-        """The guard lets a value of widget `uuid` through (on the event loop: no locks). A value of
-        another widget, or one after the control was still for ghost_settle_s, begins a gesture."""
-        now = time.monotonic()
-        if uuid != self._input_uuid or now - self._input_t >= self.ghost_settle_s:
-            self._input_gesture += 1
-        self._input_uuid, self._input_t = uuid, now
-        self._input_count += 1
-
-    def _begin_request(self, restore: bool) -> None:
-        """Does this request begin a gesture (submit lock held)? A restore always does, and so does
-        the request after it. A request that follows values from the browser begins one when the
-        guard counted a new gesture among them; one that follows none (a change made on the server
-        or in the 3D view) when the last request is ghost_settle_s old."""
-        now = time.monotonic()
-        if restore or self._new_gesture:
-            new = True
-        elif self._input_count != self._request_input_count:
-            new = self._input_gesture != self._request_gesture
-        else:
-            new = now - self._last_request_t >= self.ghost_settle_s
-        if new:
-            self._gesture_seq = self.worker.last_submitted_seq + 1
-            self._gesture_starts.append(self._gesture_seq)
-        self._new_gesture = restore
-        self._request_gesture, self._request_input_count = self._input_gesture, self._input_count
-        self._last_request_t = now
 
     def _compute(self, scenario: quadsim.Scenario) -> quadsim.Result:
         """The worker's simulate: when the run must first compile (or load from the disk cache) its
@@ -445,15 +364,15 @@ class Session:
         """The controls describe no valid run: say why, draw none (the last one only as the ghost)."""
         self.error = error
         last = self.shown or self.last_good
-        self.error_md.content = _error_markdown(error, "Fix the field to fly again.")
+        self.error_md.content = error_markdown(error, "Fix the field to fly again.")
         self.error_md.visible = True
-        self.readout.content = _no_run_markdown(last)
+        self.readout.content = no_run_markdown(last)
         self.scene.show_no_run(last)
         self.drawn_ghost = last
         self.plots.clear()
-        self._try_commit()  # the run on screen, if its gesture ended
-        self._uncommitted = None
-        self.previous = self._committed_good
+        self.commits.try_commit()  # the run on screen, if its gesture ended
+        self.commits.drawn(None)
+        self.previous = self.commits.committed_good
         self.shown = None
         self.montecarlo.clear()
         self.analysis.show_no_run()
@@ -466,8 +385,8 @@ class Session:
         if request.seq > self._error_seq:
             self.error = None
             self.error_md.visible = False
-        self._try_commit()  # the run on screen, if its gesture ended
-        self.previous = self._committed_good  # the last committed run before this gesture
+        self.commits.try_commit()  # the run on screen, if its gesture ended
+        self.previous = self.commits.committed_good  # the last committed run before this gesture
         diverged = result.status == "diverged"
         ghost = self.last_good if diverged else self.previous
         before = self.shown
@@ -481,16 +400,16 @@ class Session:
             self.scene.frame(self.client.camera, result)
         self.playback.show(result)
         self.plots.update(result, self.playback.t)
-        self.readout.content = readout_markdown(result, ghost, step=_step_metrics(result))
+        self.readout.content = readout_markdown(result, ghost, step=step_metrics(result))
         self.compare.shown_changed()
         self.crazyflies.shown_changed(result)
         self.montecarlo.follow(result, request.t_event)
         cached = self.analysis.cached(result.scenario)  # else the warning waits for the analysis
         self._analysed(result.scenario, cached)
         self.analysis.follow(result, request.t_event)
-        self._uncommitted = request
-        self._try_commit()
-        if self._uncommitted is not None:  # Undo is possible at once (it commits this run first); Redo is not
+        self.commits.drawn(request)
+        self.commits.try_commit()
+        if self.commits.uncommitted is not None:  # Undo is possible at once (it commits this run first); Redo is not
             self._refresh_history()
 
     def _analysed(self, scenario: quadsim.Scenario, analysis: Analysis | None) -> None:
@@ -513,52 +432,9 @@ class Session:
 
     # ---- committed runs and the history ----------------------------------------------------------
 
-    def _try_commit(self) -> None:
-        """Commit the drawn run if its gesture has ended (the lock held): a later gesture began, or
-        it is the newest request and the controls have been still for ghost_settle_s (else a timer
-        looks again then). A restore's run, and the tab's first, are committed at once."""
-        request = self._uncommitted
-        if request is None or self.shown is None or self.closed:
-            return
-        if (request.seq + 1) not in self._gesture_starts:
-            if request.seq != self.worker.last_submitted_seq:
-                return  # a newer request of the same gesture is on its way: it decides
-            # a restore, or the tab's first run (no gesture made it), is committed at once
-            at_once = request.seq == 1 or isinstance(request.meta, RunMeta) and request.meta.restoring is not None
-            wait = max(self._input_t, self._last_request_t) + self.ghost_settle_s - time.monotonic()
-            if wait > 0 and not at_once:
-                self._schedule_commit(wait)
-                return
-        self._commit(request, self.shown)
-
-    def _schedule_commit(self, wait_s: float) -> None:
-        if self._commit_timer is not None:
-            self._commit_timer.cancel()
-        timer = self._commit_timer = threading.Timer(wait_s + 0.01, self._commit_due)
-        timer.daemon = True
-        timer.start()
-
-    def _commit_due(self) -> None:
-        with self._lock:
-            if not self.closed:
-                self._try_commit()
-                self.client.flush()
-
-    def _flush_commit(self) -> None:
-        """A history action ends the gesture on screen: commit its run now if nothing newer is on
-        its way (the lock held)."""
-        request = self._uncommitted
-        if request is not None and self.shown is not None and request.seq == self.worker.last_submitted_seq:
-            self._commit(request, self.shown)
-
-    def _commit(self, request: Request, result: quadsim.Result) -> None:
-        """The run ended its gesture: a history entry (a restore moves the cursor to its entry instead)."""
-        self._uncommitted = None
-        if request.seq <= self._committed_seq:
-            return
-        self._committed_seq = request.seq
-        if result.status != "diverged":
-            self._committed_good = result
+    def _record(self, request: Request, result: quadsim.Result) -> None:
+        """A committed run (`commits`; the lock held): a history entry (a restore moves the cursor
+        to its entry instead)."""
         meta = request.meta
         if not isinstance(meta, RunMeta):
             return
@@ -579,7 +455,7 @@ class Session:
 
     def _refresh_history(self) -> None:
         self.pair = {slot: e for slot, e in self.pair.items() if e in self.history.entries}
-        self.history_folder.refresh(self.history, self.pair, pending=self._uncommitted is not None)
+        self.history_folder.refresh(self.history, self.pair, pending=self.commits.uncommitted is not None)
 
     def _pair_cleared(self) -> None:
         """Compare's Clear also unpins the history pair (the lock held)."""
@@ -591,7 +467,7 @@ class Session:
         closed or there is no such entry."""
         if self.closed:
             return None
-        self._flush_commit()
+        self.commits.flush()
         return self.history.find(n)
 
     def restore(self, n: int) -> bool:
@@ -623,7 +499,7 @@ class Session:
 
     def _step(self, step: int) -> bool:
         with self._lock:
-            self._flush_commit()
+            self.commits.flush()
             entry = self.history.target(step)
         return entry is not None and self.restore(entry.n)
 
@@ -658,7 +534,7 @@ class Session:
         requested after it is drawn (a run already on its way must not hide it)."""
         with self._lock:
             self.error = text
-            self.error_md.content = _error_markdown(text, note)
+            self.error_md.content = error_markdown(text, note)
             self.error_md.visible = True
             self._error_seq = self.worker.last_submitted_seq
 
