@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import quadsim
 from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Gust, Turbulence
-from quadsim.model.fields import specs
+from quadsim.model.fields import declared
 from quadsim.model.vehicles import VEHICLES, name_of
 from quadsim_app.limits import ERROR_MAX_PCT, LATENCY_MAX_MS, NOISE_MAX, WIND_MAX_MPS, check_limit
 from quadsim_app.widgets import Mute, capitalised, number_input, show_number, vector_input
@@ -26,7 +26,7 @@ TURBULENCE = ("none", *W20_KT)
 
 
 def _meta(cls, name: str):
-    return next(f.metadata for f in specs(cls) if f.name == name)
+    return next(f.metadata for f in declared(cls) if f.name == name)
 
 
 def _label(cls, name: str, unit: str | None = None) -> str:

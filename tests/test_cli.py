@@ -339,7 +339,7 @@ def _scenario_of(*args) -> q.Scenario:
 def test_every_disturbance_and_turbulence_field_is_set_from_the_command_line():
     import dataclasses
 
-    from quadsim.model.fields import specs
+    from quadsim.model.fields import declared
 
     args, want = [], {}
     assert set(DISTURBANCE_OPTIONS) == {f.name for f in dataclasses.fields(q.Disturbance)}
@@ -348,7 +348,7 @@ def test_every_disturbance_and_turbulence_field_is_set_from_the_command_line():
             args += opts
             want[name] = value
     turb = {}
-    for f in specs(q.Turbulence):
+    for f in declared(q.Turbulence):
         text, value = SAMPLE[f.metadata["kind"]]
         if f.name in NUMBERS:
             text, value = str(NUMBERS[f.name]), NUMBERS[f.name]
@@ -430,12 +430,12 @@ def test_every_vehicle_and_config_field_is_set_from_the_command_line():
 def test_every_field_of_the_world_carries_its_metadata():
     import dataclasses
 
-    from quadsim.model.fields import describe, specs
+    from quadsim.model.fields import declared, describe
 
     for cls in (q.Disturbance, q.Gust, q.Turbulence, q.Vehicle, q.SimConfig):
-        assert [f.name for f in specs(cls)] == [f.name for f in dataclasses.fields(cls) if f.init], cls.__name__
-        for f in specs(cls):
+        assert [f.name for f in declared(cls)] == [f.name for f in dataclasses.fields(cls) if f.init], cls.__name__
+        for f in declared(cls):
             assert f.metadata["doc"] and describe(f).startswith(f.name), (cls.__name__, f.name)
     init = lambda cls: [f.name for f in dataclasses.fields(cls) if f.init]  # noqa: E731
     for cls in [s.gains for s in q.REGISTRY.values()] + list(TRAJECTORIES.values()):  # gains and trajectories too
-        assert [f.name for f in specs(cls)] == init(cls), cls.__name__
+        assert [f.name for f in declared(cls)] == init(cls), cls.__name__

@@ -57,7 +57,7 @@ DOCUMENTED = {
                               "FileErrors"],
     "quadsim.model.controllers.registry": ["ControllerSpec", "register", "spec_of"],
     "quadsim.model.registry": ["Registry"],
-    "quadsim.model.fields": ["spec", "describe", "parse_value"],
+    "quadsim.model.fields": ["declare", "describe", "parse_value"],
     "quadsim.cli.main": ["main"],
 }
 

@@ -176,7 +176,7 @@ def _long_turbulence(rate_hz: float, severity: str = "moderate", airspeed: float
                     disturbance=Disturbance(turbulence=t, seed=11))
     r = q.simulate(sc)
     assert r.status == "timeout"
-    sigma, length = t.spec(1.0)
+    sigma, length = t.sigma_and_scale(1.0)
     return r, sigma, length
 
 
@@ -202,7 +202,7 @@ def test_dryden_autocorrelation_matches_the_analytic_form():
 
 
 def test_dryden_discretisation_is_exact_for_any_step():
-    sigma, length = Turbulence("light").spec(1.0)
+    sigma, length = Turbulence("light").sigma_and_scale(1.0)
     for step in (0.001, 0.01, 0.1):
         ad, ld, c, p = dryden_filters(sigma, length, 5.0, step)
         # the stationary covariance is invariant under the discrete update, and gives σ² at the output
@@ -212,12 +212,12 @@ def test_dryden_discretisation_is_exact_for_any_step():
 
 def test_dryden_spec_follows_mil_f_8785c_low_altitude():
     t = Turbulence("moderate")
-    sigma, length = t.spec(3.048)  # 10 ft: the spec's floor
+    sigma, length = t.sigma_and_scale(3.048)  # 10 ft: the spec's floor
     w20 = 30 * 0.514444
     assert sigma[2] == pytest.approx(0.1 * w20)
     assert sigma[0] == pytest.approx(0.1 * w20 / (0.177 + 0.000823 * 10) ** 0.4)
     assert length[2] == pytest.approx(3.048) and length[0] == pytest.approx(10 / (0.177 + 0.00823) ** 1.2 * 0.3048)
-    assert Turbulence("light", sigma_mps=(1, 2, 3), length_m=(4, 5, 6)).spec(1.0)[0].tolist() == [1, 2, 3]
+    assert Turbulence("light", sigma_mps=(1, 2, 3), length_m=(4, 5, 6)).sigma_and_scale(1.0)[0].tolist() == [1, 2, 3]
     assert frozen_airspeed(Disturbance(turbulence=Turbulence(airspeed_mps=0.2)), q.Hover()) == 1.0  # the floor
 
 

@@ -103,10 +103,10 @@ def _add_scenario_args(run) -> None:
     run.add_argument("--stop", type=_point, metavar="X,Y,Z", help="goal point [m] (default: trajectory end)")
     from quadsim.model.config import SimConfig
     from quadsim.model.disturbance import PRESETS, W20_KT, Disturbance, Turbulence
-    from quadsim.model.fields import describe, specs
+    from quadsim.model.fields import declared, describe
     from quadsim.model.vehicle import Vehicle
 
-    cfg = {f.name: f for f in specs(SimConfig)}
+    cfg = {f.name: f for f in declared(SimConfig)}
     run.add_argument("--physics-rate", type=float, default=None, metavar="HZ",
                      help=f"{cfg['physics_rate_hz'].metadata['doc']} (default: {cfg['physics_rate_hz'].default:g})")
     run.add_argument("--outer-rate", type=float, default=None, metavar="HZ",
@@ -124,10 +124,10 @@ def _add_scenario_args(run) -> None:
                      help="pass the yaw moment through unclamped, as the course simulator did")
     run.add_argument("--vehicle-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
                      help="a field of the vehicle (repeatable; the options above win): "
-                          + "; ".join(describe(f) for f in specs(Vehicle)))
+                          + "; ".join(describe(f) for f in declared(Vehicle)))
     run.add_argument("--config-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
                      help="a field of the simulation settings (repeatable; the options above win): "
-                          + "; ".join(describe(f) for f in specs(SimConfig)))
+                          + "; ".join(describe(f) for f in declared(SimConfig)))
 
     d = run.add_argument_group("disturbances (default: calm; options override the preset and the gains file's "
                                "[disturbance] table)")
@@ -138,7 +138,7 @@ def _add_scenario_args(run) -> None:
     d.add_argument("--gust", type=_gust, metavar="AX,AY,AZ,START,LENGTH",
                    help="a 1−cos gust: amplitude [m/s], start [s], length [s]")
     d.add_argument("--turbulence", choices=list(W20_KT), default=None, help="Dryden turbulence (MIL-F-8785C)")
-    meta = {f.name: f.metadata for f in specs(Disturbance)}
+    meta = {f.name: f.metadata for f in declared(Disturbance)}
     for opt, name in (("--noise-pos", "noise_pos_m"), ("--noise-vel", "noise_vel_mps"),
                       ("--noise-att", "noise_att_rad"), ("--noise-rate", "noise_rate_rps")):
         d.add_argument(opt, type=float, default=None, metavar=meta[name]["unit"].upper(),
@@ -154,7 +154,7 @@ def _add_scenario_args(run) -> None:
     d.add_argument("--turbulence-param", type=_kv, action="append", default=[], metavar="KEY=VALUE",
                    help="a field of the Dryden turbulence (repeatable; 'none' unsets an optional one; without "
                         "--turbulence or a preset's turbulence it starts from light): "
-                        + "; ".join(describe(f) for f in specs(Turbulence)))
+                        + "; ".join(describe(f) for f in declared(Turbulence)))
     for opt, what in (("--mass-error", "mass"), ("--inertia-error", "inertia (all three axes)"),
                       ("--kf-error", "rotor thrust coefficient kF (kM with it)"), ("--arm-error", "arm length")):
         run.add_argument(opt, type=float, default=None, metavar="PCT",
@@ -231,9 +231,9 @@ def _gust(text: str):
 def _field_params(record_cls, pairs, option: str) -> dict:
     """The KEY=VALUE pairs of a --…-param option as field values of record_cls (its `spec`s),
     each checked for its shape; the record checks the ranges when it is built."""
-    from quadsim.model.fields import parse_value, specs
+    from quadsim.model.fields import declared, parse_value
 
-    known = {f.name: f for f in specs(record_cls)}
+    known = {f.name: f for f in declared(record_cls)}
     changes = {}
     for key, value in pairs:
         if key not in known:

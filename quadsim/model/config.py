@@ -9,7 +9,7 @@ import numpy as np
 
 from quadsim.model import _validate as v
 from quadsim.model._validate import FieldError
-from quadsim.model.fields import spec
+from quadsim.model.fields import declare
 
 MAX_TIME_LIMIT_S = 3600.0  # a longer run would need gigabytes for its reference table and samples
 
@@ -64,15 +64,15 @@ class SimConfig:
     quadsim.model._validate.FieldError: config.sample_s: 0.0015/0.001 = 1.5 is not a whole number >= 1
     """
 
-    physics_rate_hz: float = spec(1000.0, unit="Hz", doc="RK4 step rate")
-    outer_rate_hz: float = spec(1000.0, unit="Hz", doc="position-loop rate (must divide the physics rate)")
-    inner_rate_hz: float = spec(1000.0, unit="Hz", doc="attitude-loop rate (single-loop laws run here)")
-    iteration_s: float = spec(0.05, unit="s", doc="the report's iteration: termination is checked after each")
-    sample_s: float = spec(0.01, unit="s", doc="time-series sampling interval")
-    max_time_s: float = spec(30.0, unit="s", doc=f"timeout (at most {MAX_TIME_LIMIT_S:g} s)")
-    goal_pos_tol_m: float = spec(0.05, unit="m", doc="goal reached when ‖p - stop‖ is below this …")
-    goal_vel_tol_mps: float = spec(0.05, unit="m/s", doc="… and ‖v‖ below this")
-    diverge_error_m: float = spec(10.0, unit="m", doc="stopped as diverged when ‖p - p_des‖ exceeds this")
+    physics_rate_hz: float = declare(1000.0, unit="Hz", doc="RK4 step rate")
+    outer_rate_hz: float = declare(1000.0, unit="Hz", doc="position-loop rate (must divide the physics rate)")
+    inner_rate_hz: float = declare(1000.0, unit="Hz", doc="attitude-loop rate (single-loop laws run here)")
+    iteration_s: float = declare(0.05, unit="s", doc="the report's iteration: termination is checked after each")
+    sample_s: float = declare(0.01, unit="s", doc="time-series sampling interval")
+    max_time_s: float = declare(30.0, unit="s", doc=f"timeout (at most {MAX_TIME_LIMIT_S:g} s)")
+    goal_pos_tol_m: float = declare(0.05, unit="m", doc="goal reached when ‖p - stop‖ is below this …")
+    goal_vel_tol_mps: float = declare(0.05, unit="m/s", doc="… and ‖v‖ below this")
+    diverge_error_m: float = declare(10.0, unit="m", doc="stopped as diverged when ‖p - p_des‖ exceeds this")
     _derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

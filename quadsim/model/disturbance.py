@@ -40,7 +40,7 @@ import numpy as np
 from quadsim.kernel.layout import N_TURB
 from quadsim.model import _validate as v
 from quadsim.model._validate import FieldError
-from quadsim.model.fields import spec
+from quadsim.model.fields import declare
 from quadsim.model.registry import Registry
 
 FT = 0.3048  # m
@@ -80,10 +80,10 @@ class Gust:
     quadsim.model._validate.FieldError: disturbance.gust.length_s: must be > 0, got 0.0
     """
 
-    amplitude_mps: tuple[float, float, float] = spec((1.0, 0.0, 0.0), unit="m/s", kind="vec3",
+    amplitude_mps: tuple[float, float, float] = declare((1.0, 0.0, 0.0), unit="m/s", kind="vec3",
                                                      doc="peak wind of the gust in W", label="gust amplitude")
-    start_s: float = spec(1.0, unit="s", doc="when the gust begins", label="gust start")
-    length_s: float = spec(1.0, unit="s", doc="how long it lasts", label="gust length")
+    start_s: float = declare(1.0, unit="s", doc="when the gust begins", label="gust start")
+    length_s: float = declare(1.0, unit="s", doc="how long it lasts", label="gust length")
 
     def __post_init__(self):
         object.__setattr__(self, "amplitude_mps", v.vector("disturbance.gust.amplitude_mps", self.amplitude_mps, 3))
@@ -127,7 +127,7 @@ class Turbulence:
     Examples
     --------
     >>> from quadsim.model.disturbance import Turbulence
-    >>> sigma, length = Turbulence("moderate").spec(altitude_m=1.0)
+    >>> sigma, length = Turbulence("moderate").sigma_and_scale(altitude_m=1.0)
     >>> [round(float(x), 3) for x in sigma], round(float(length[2]), 3)
     ([3.03, 3.03, 1.543], 3.048)
     >>> Turbulence("extreme")
@@ -136,18 +136,18 @@ class Turbulence:
     quadsim.model._validate.FieldError: disturbance.turbulence.severity: 'extreme' is not one of light, moderate, severe
     """
 
-    severity: str = spec("light", kind="choice", choices=tuple(W20_KT),
+    severity: str = declare("light", kind="choice", choices=tuple(W20_KT),
                          doc="MIL-F-8785C light / moderate / severe: sets W20")
-    w20_mps: float | None = spec(None, unit="m/s", doc="the wind at 20 ft, instead of the severity's")
-    sigma_mps: tuple[float, float, float] | None = spec(None, unit="m/s", kind="vec3",
+    w20_mps: float | None = declare(None, unit="m/s", doc="the wind at 20 ft, instead of the severity's")
+    sigma_mps: tuple[float, float, float] | None = declare(None, unit="m/s", kind="vec3",
                                                         doc="σ of u, v, w, instead of the spec's")
-    length_m: tuple[float, float, float] | None = spec(None, unit="m", kind="vec3",
+    length_m: tuple[float, float, float] | None = declare(None, unit="m", kind="vec3",
                                                        doc="scale lengths L_u, L_v, L_w, instead of the spec's")
-    altitude_m: float | None = spec(None, unit="m", doc="the altitude of σ and L (default: the trajectory's start)")
-    airspeed_mps: float | None = spec(None, unit="m/s", doc="the frozen-turbulence speed (default: wind speed + "
+    altitude_m: float | None = declare(None, unit="m", doc="the altitude of σ and L (default: the trajectory's start)")
+    airspeed_mps: float | None = declare(None, unit="m/s", doc="the frozen-turbulence speed (default: wind speed + "
                                                             "the trajectory's mean ground speed)")
-    airspeed_floor_mps: float = spec(1.0, unit="m/s", doc="the least frozen-turbulence speed")
-    update_s: float = spec(0.01, unit="s", doc="the filter's update period (whole physics steps)")
+    airspeed_floor_mps: float = declare(1.0, unit="m/s", doc="the least frozen-turbulence speed")
+    update_s: float = declare(0.01, unit="s", doc="the filter's update period (whole physics steps)")
 
     def __post_init__(self):
         if self.severity not in W20_KT:
@@ -165,7 +165,7 @@ class Turbulence:
                            v.positive("disturbance.turbulence.airspeed_floor_mps", self.airspeed_floor_mps))
         object.__setattr__(self, "update_s", v.positive("disturbance.turbulence.update_s", self.update_s))
 
-    def spec(self, altitude_m: float) -> tuple[np.ndarray, np.ndarray]:
+    def sigma_and_scale(self, altitude_m: float) -> tuple[np.ndarray, np.ndarray]:
         """(σ (3,) [m/s], L (3,) [m]) of u, v, w at altitude_m (MIL-F-8785C low altitude)."""
         h = max((self.altitude_m if self.altitude_m is not None else altitude_m) / FT, 10.0)
         w20 = self.w20_mps if self.w20_mps is not None else W20_KT[self.severity] * KT
@@ -239,25 +239,25 @@ class Disturbance:
     quadsim.model._validate.FieldError: disturbance.latency_s: must be ≤ 1 s, got 2
     """
 
-    wind_mps: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="m/s", kind="vec3", doc="constant wind in W",
+    wind_mps: tuple[float, float, float] = declare((0.0, 0.0, 0.0), unit="m/s", kind="vec3", doc="constant wind in W",
                                                 label="wind")
-    gust: Gust | None = spec(None, kind="record", doc="a discrete 1−cos gust (Gust)")
-    turbulence: Turbulence | None = spec(None, kind="record", doc="Dryden turbulence (Turbulence)")
-    noise_pos_m: float = spec(0.0, unit="m", doc="σ of the noise on the measured position", label="noise position σ")
-    noise_vel_mps: float = spec(0.0, unit="m/s", doc="σ of the noise on the measured velocity",
+    gust: Gust | None = declare(None, kind="record", doc="a discrete 1−cos gust (Gust)")
+    turbulence: Turbulence | None = declare(None, kind="record", doc="Dryden turbulence (Turbulence)")
+    noise_pos_m: float = declare(0.0, unit="m", doc="σ of the noise on the measured position", label="noise position σ")
+    noise_vel_mps: float = declare(0.0, unit="m/s", doc="σ of the noise on the measured velocity",
                                 label="noise velocity σ")
-    noise_att_rad: float = spec(0.0, unit="rad", doc="σ of the noise on the measured attitude (a body-frame "
+    noise_att_rad: float = declare(0.0, unit="rad", doc="σ of the noise on the measured attitude (a body-frame "
                                                      "rotation, per axis)", label="noise attitude σ")
-    noise_rate_rps: float = spec(0.0, unit="rad/s", doc="σ of the noise on the measured body rates",
+    noise_rate_rps: float = declare(0.0, unit="rad/s", doc="σ of the noise on the measured body rates",
                                  label="noise rates σ")
-    latency_s: float = spec(0.0, unit="s", doc="the controller sees the state this long ago (whole physics steps)",
+    latency_s: float = declare(0.0, unit="s", doc="the controller sees the state this long ago (whole physics steps)",
                             label="latency")
-    position_latency_s: float | None = spec(None, unit="s", doc="the position source's latency (whole physics "
+    position_latency_s: float | None = declare(None, unit="s", doc="the position source's latency (whole physics "
                                             "steps; default: latency_s)", label="position latency")
-    position_rate_hz: float | None = spec(None, unit="Hz", doc="the position source's update rate: position and "
+    position_rate_hz: float | None = declare(None, unit="Hz", doc="the position source's update rate: position and "
                                           "velocity held in between (default: every controller update)",
                                           label="position rate")
-    seed: int = spec(0, kind="integer", doc="with the run index, all the randomness", label="seed")
+    seed: int = declare(0, kind="integer", doc="with the run index, all the randomness", label="seed")
 
     def __post_init__(self):
         object.__setattr__(self, "wind_mps", v.vector("disturbance.wind_mps", self.wind_mps, 3))

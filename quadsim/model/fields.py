@@ -1,15 +1,15 @@
 """Field metadata for every record of the model — the vehicle, the simulation settings, the
 disturbance, the gains, the trajectories: what a field means, in which unit, within which range,
-from which choices. One helper, `spec`, declares it; the CLI's options (`--vehicle-param`,
+from which choices. One helper, `declare`, declares it; the CLI's options (`--vehicle-param`,
 `--config-param`, `--turbulence-param`, …), their help, the gains files' comments and the app's
 widgets are generated from it.
 
     >>> from dataclasses import dataclass
-    >>> from quadsim.model.fields import spec, specs, describe
+    >>> from quadsim.model.fields import declare, declared, describe
     >>> @dataclass(frozen=True)
     ... class Rotor:
-    ...     radius_m: float = spec(0.023, unit="m", doc="blade tip radius", lo=0.01, hi=0.1)
-    >>> [describe(f) for f in specs(Rotor)]
+    ...     radius_m: float = declare(0.023, unit="m", doc="blade tip radius", lo=0.01, hi=0.1)
+    >>> [describe(f) for f in declared(Rotor)]
     ['radius_m [m]: blade tip radius']
 
 Kinds: 'float', 'integer', 'bool', 'vec3' (three numbers), 'vector' (a tuple of numbers),
@@ -36,9 +36,9 @@ def _kind_of(default, choices) -> str:
     return "float"
 
 
-def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, choices: tuple = (),
-         lo: float | None = None, hi: float | None = None, scale: str = "lin", labels: tuple = (),
-         label: str = "", note: str = "", check: str = "finite", group: str = ""):
+def declare(default, *, doc: str = "", unit: str = "", kind: str | None = None, choices: tuple = (),
+            lo: float | None = None, hi: float | None = None, scale: str = "lin", labels: tuple = (),
+            label: str = "", note: str = "", check: str = "finite", group: str = ""):
     """A record field with its metadata (the module docstring has an example).
 
     Parameters
@@ -64,13 +64,13 @@ def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, cho
 
     Examples
     --------
-    >>> f = spec((0.0, 0.0, 1.0), unit="m", kind="vec3", doc="hover point")
+    >>> f = declare((0.0, 0.0, 1.0), unit="m", kind="vec3", doc="hover point")
     >>> f.default, f.metadata["kind"], f.metadata["optional"]
     ((0.0, 0.0, 1.0), 'vec3', False)
     """
     kind = kind or _kind_of(default, choices)
     if kind not in KINDS:
-        raise ValueError(f"spec: unknown kind {kind!r}; choose from {', '.join(KINDS)}")
+        raise ValueError(f"declare: unknown kind {kind!r}; choose from {', '.join(KINDS)}")
     meta = {"doc": doc, "unit": unit, "kind": kind, "choices": tuple(choices), "optional": default is None,
             "lo": lo, "hi": hi, "scale": scale, "labels": tuple(labels), "label": label, "note": note,
             "check": check, "group": group}
@@ -79,8 +79,8 @@ def spec(default, *, doc: str = "", unit: str = "", kind: str | None = None, cho
     return dataclasses.field(default=default, metadata=meta)
 
 
-def specs(cls_or_obj) -> list[dataclasses.Field]:
-    """The fields of a record declared with `spec`, in order."""
+def declared(cls_or_obj) -> list[dataclasses.Field]:
+    """The fields of a record declared with `declare`, in order."""
     return [f for f in dataclasses.fields(cls_or_obj) if "doc" in f.metadata]
 
 
@@ -90,7 +90,7 @@ def describe(f: dataclasses.Field) -> str:
     Parameters
     ----------
     f : dataclasses.Field
-        A field declared with `spec`.
+        A field declared with `declare`.
 
     Returns
     -------
@@ -100,9 +100,9 @@ def describe(f: dataclasses.Field) -> str:
     Examples
     --------
     >>> from quadsim import Turbulence, Vehicle
-    >>> print(describe(next(f for f in specs(Vehicle) if f.name == "inertia_kgm2")))
+    >>> print(describe(next(f for f in declared(Vehicle) if f.name == "inertia_kgm2")))
     inertia_kgm2 [kg·m²] (X,Y,Z): principal inertia (Ixx, Iyy, Izz) about the body axes
-    >>> print(describe(specs(Turbulence)[0]))
+    >>> print(describe(declared(Turbulence)[0]))
     severity (light|moderate|severe): MIL-F-8785C light / moderate / severe: sets W20
     """
     m = f.metadata
@@ -118,7 +118,7 @@ def parse_value(f: dataclasses.Field, value):
     Parameters
     ----------
     f : dataclasses.Field
-        A field declared with `spec`.
+        A field declared with `declare`.
     value : float, tuple, str or bool
         A number, a 3-tuple, a word, true/false, or 'none' for an optional field.
 
@@ -134,7 +134,7 @@ def parse_value(f: dataclasses.Field, value):
     Examples
     --------
     >>> from quadsim import Vehicle
-    >>> lag = next(f for f in specs(Vehicle) if f.name == "motor_lag_per_s")
+    >>> lag = next(f for f in declared(Vehicle) if f.name == "motor_lag_per_s")
     >>> parse_value(lag, 50), parse_value(lag, "none")
     (50.0, None)
     >>> parse_value(lag, "fast")

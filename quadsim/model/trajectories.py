@@ -23,7 +23,7 @@ import numpy as np
 
 from quadsim.model import _validate as v
 from quadsim.model._validate import FieldError
-from quadsim.model.fields import spec, specs
+from quadsim.model.fields import declare, declared
 from quadsim.model.registry import Registry
 
 YAW_MODES = ("constant", "velocity")
@@ -36,12 +36,12 @@ def param(default, *, unit: str, lo: float | None = None, hi: float | None = Non
     beyond it are valid where the validation allows), label. kind: float, vec3, points, choice
     (yaw_mode), optional (a float or None). check: what a float must be (finite, positive,
     nonnegative); `Trajectory._check_params` applies it, naming trajectory.<field>."""
-    return spec(default, unit=unit, lo=lo, hi=hi, label=label, kind=kind, check=check)
+    return declare(default, unit=unit, lo=lo, hi=hi, label=label, kind=kind, check=check)
 
 
 def parameters(cls_or_obj) -> list[dataclasses.Field]:
     """The trajectory's parameter fields (those declared with `param`), in order."""
-    return specs(cls_or_obj)
+    return declared(cls_or_obj)
 
 
 @dataclass(frozen=True)

@@ -63,7 +63,7 @@ from quadsim.kernel.layout import (  # the packed vehicle vector's slots
 )
 from quadsim.model import _validate as v
 from quadsim.model._validate import FieldError
-from quadsim.model.fields import spec
+from quadsim.model.fields import declare
 from quadsim.model.registry import Registry
 
 PLUS_MIXING = ((0.0, 1.0, 0.0, -1.0), (-1.0, 0.0, 1.0, 0.0), (1.0, -1.0, 1.0, -1.0))  # the report's "+" rotors
@@ -146,35 +146,36 @@ class Vehicle:
     quadsim.model._validate.FieldError: vehicle.thrust_max_frac: must exceed vehicle.thrust_min_frac
     """
 
-    mass_kg: float = spec(0.030, unit="kg", doc="total mass m")
-    gravity_mps2: float = spec(9.81, unit="m/s²", doc="gravity g")
-    inertia_kgm2: tuple[float, float, float] = spec((1.43e-5, 1.43e-5, 2.89e-5), unit="kg·m²", kind="vec3",
+    mass_kg: float = declare(0.030, unit="kg", doc="total mass m")
+    gravity_mps2: float = declare(9.81, unit="m/s²", doc="gravity g")
+    inertia_kgm2: tuple[float, float, float] = declare((1.43e-5, 1.43e-5, 2.89e-5), unit="kg·m²", kind="vec3",
                                                     doc="principal inertia (Ixx, Iyy, Izz) about the body axes")
-    arm_length_m: float = spec(0.046, unit="m", doc="L, centre of mass to each rotor axis")
-    k_f: float = spec(6.11e-8, unit="N/rpm²", doc="thrust coefficient kF: F_i = kF·ω_i²")
-    k_m: float = spec(1.5e-9, unit="N·m/rpm²", doc="yaw-moment coefficient kM: M_i = ±kM·ω_i²")
-    thrust_min_frac: float = spec(0.05, doc="lowest thrust of one rotor, as a fraction of m·g/4")
-    thrust_max_frac: float = spec(2.5, doc="highest thrust of one rotor, as a fraction of m·g/4")
-    drag_Nspm: tuple[float, float, float] = spec((0.05, 0.05, 0.0), unit="N·s/m", kind="vec3",
+    arm_length_m: float = declare(0.046, unit="m", doc="L, centre of mass to each rotor axis")
+    k_f: float = declare(6.11e-8, unit="N/rpm²", doc="thrust coefficient kF: F_i = kF·ω_i²")
+    k_m: float = declare(1.5e-9, unit="N·m/rpm²", doc="yaw-moment coefficient kM: M_i = ±kM·ω_i²")
+    thrust_min_frac: float = declare(0.05, doc="lowest thrust of one rotor, as a fraction of m·g/4")
+    thrust_max_frac: float = declare(2.5, doc="highest thrust of one rotor, as a fraction of m·g/4")
+    drag_Nspm: tuple[float, float, float] = declare((0.05, 0.05, 0.0), unit="N·s/m", kind="vec3",
                                                  doc="linear drag along b1, b2, b3: f_w = -R·D·Rᵀ·v_w")
-    motor_lag_per_s: float | None = spec(None, unit="1/s", kind="optional",
+    motor_lag_per_s: float | None = declare(None, unit="1/s", kind="optional",
                                          doc="first-order motor lag k in ω̇ = k(ω_des - ω); none: ideal motors")
-    yaw_through_rotors: bool = spec(True, doc="the yaw moment is allocated to and limited by the rotors "
+    yaw_through_rotors: bool = declare(True, doc="the yaw moment is allocated to and limited by the rotors "
                                               "(false: passed through unclamped, as the course simulator)")
-    rotor_model: str = spec("report", choices=ROTOR_MODELS,
+    rotor_model: str = declare("report", choices=ROTOR_MODELS,
                             doc="report: kF·ω² rotors in + layout; identified: the fields below")
-    mixing: tuple = spec(PLUS_MIXING, kind="points",
+    mixing: tuple = declare(PLUS_MIXING, kind="points",
                          doc="sign matrix S (rows roll, pitch, yaw; a column per rotor): M = (L·S₀·f, L·S₁·f, S₂·τ)")
-    thrust_poly: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="N, N/rpm, N/rpm²", kind="vector",
+    thrust_poly: tuple[float, float, float] = declare((0.0, 0.0, 0.0), unit="N, N/rpm, N/rpm²", kind="vector",
                                                    doc="rotor thrust f = a0 + a1·ω + a2·ω² (identified rotors)")
-    torque_poly: tuple[float, float, float] = spec((0.0, 0.0, 0.0), unit="N·m, N·m/rpm, N·m/rpm²", kind="vector",
+    torque_poly: tuple[float, float, float] = declare((0.0, 0.0, 0.0), unit="N·m, N·m/rpm, N·m/rpm²", kind="vector",
                                                    doc="rotor drag torque τ = b0 + b1·ω + b2·ω² (identified rotors)")
-    rotor_dynamics: tuple[float, float, float, float] = spec(
+    rotor_dynamics: tuple[float, float, float, float] = declare(
         (0.0, 0.0, 0.0, 0.0), unit="1/s, 1/(rpm·s)", kind="vector",
         doc="ω̇ = k_up1(u − ω) + k_up2(u² − ω²) spinning up, k_dn1, k_dn2 spinning down (identified rotors)")
-    prop_inertia_kgm2: float = spec(0.0, unit="kg·m²", doc="one propeller's inertia about its axis")
-    thrust_to_torque_m: float = spec(0.0, unit="m", doc="κ: the mixer's yaw allocation τ = κ·f (identified rotors)")
-    pwm_range: tuple[float, float] = spec((0.0, 0.0), kind="vector", doc="the firmware's motor PWM range (0, 0: none)")
+    prop_inertia_kgm2: float = declare(0.0, unit="kg·m²", doc="one propeller's inertia about its axis")
+    thrust_to_torque_m: float = declare(0.0, unit="m", doc="κ: the mixer's yaw allocation τ = κ·f (identified rotors)")
+    pwm_range: tuple[float, float] = declare((0.0, 0.0), kind="vector",
+                                             doc="the firmware's motor PWM range (0, 0: none)")
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__

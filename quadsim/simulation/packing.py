@@ -71,7 +71,7 @@ def _world(d: Disturbance, cfg: SimConfig, trajectory: Trajectory, start: tuple[
     ad, ld, c, pc, every = z5, z5, np.zeros((3, 5)), z5, 1
     if d.turbulence is not None:
         t = d.turbulence
-        sigma, length = t.spec(start[2])
+        sigma, length = t.sigma_and_scale(start[2])
         ad, ld, c, p = dryden_filters(sigma, length, frozen_airspeed(d, trajectory), t.update_s)
         pc = psd_cholesky(p)
         every = int(round(t.update_s / cfg.dt_s))

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
-from quadsim.model.fields import spec, specs
+from quadsim.model.fields import declare, declared
 from quadsim.model.registry import Registry
 
 if TYPE_CHECKING:
@@ -27,13 +27,13 @@ if TYPE_CHECKING:
 
 def gain(default, *, unit: str, lo: float = 0.0, hi: float = 1.0, scale: str = "lin", labels: tuple = (),
          help: str = "", choices: tuple = (), note: str = "", group: str = ""):
-    """A gains field with its metadata (`quadsim.model.fields.spec`): unit, the widget's range
+    """A gains field with its metadata (`quadsim.model.fields.declare`): unit, the widget's range
     [lo, hi] (soft: a wider value is valid where the record's check allows, and widens the widget),
     scale 'lin' or 'log' (a weight typed as a number, with a log₁₀ slider), labels of the vector's
     entries, choices of a text field (a dropdown); a bool is a checkbox. note: the comment a
     gains file writes after the entry (default: the labels and the unit, else the help). group: the
     loop (or other group) the gain belongs to, as the app titles the folder it shows them in."""
-    return spec(default, doc=help, unit=unit, lo=lo, hi=hi, scale=scale, labels=labels, choices=choices, note=note,
+    return declare(default, doc=help, unit=unit, lo=lo, hi=hi, scale=scale, labels=labels, choices=choices, note=note,
                 group=group)
 
 
@@ -49,7 +49,7 @@ def require_crazyflie(vehicle, law: str) -> None:
 
 def gain_fields(cls_or_obj) -> list[dataclasses.Field]:
     """The gains fields of a record (declared with `gain`), in order."""
-    return specs(cls_or_obj)
+    return declared(cls_or_obj)
 
 
 def with_entries(gains, entries, values):
