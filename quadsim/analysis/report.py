@@ -339,7 +339,7 @@ def analyze(scenario, *, drag: bool = True) -> Analysis:
     Raises
     ------
     ValueError
-        For a controller without a linear analysis.
+        For a controller without a linear analysis (the message lists those with one).
 
     Examples
     --------
@@ -440,7 +440,7 @@ def loop_margins(scenario: Scenario, *, drag: bool = True) -> MarginSummary:
     Raises
     ------
     ValueError
-        For a controller without a linear analysis.
+        As `analyze`: for a controller without a linear analysis.
 
     Examples
     --------

@@ -342,7 +342,7 @@ class Disturbance:
         Raises
         ------
         ValueError
-            For an unknown name, listing the choices.
+            For a name that is not a world of the catalogue (calm, indoor, outdoor-light, outdoor-moderate).
 
         Examples
         --------

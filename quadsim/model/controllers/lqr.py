@@ -197,7 +197,7 @@ class LQRGains:
         Raises
         ------
         ValueError
-            For an unknown name, listing the choices.
+            For a name that is not one of its two presets, which the message lists.
 
         Examples
         --------

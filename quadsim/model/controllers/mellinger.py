@@ -142,7 +142,7 @@ class MellingerGains:
         Raises
         ------
         ValueError
-            For an unknown name, listing the choices.
+            For a name that is not firmware-<an identified vehicle> (the message lists them).
 
         Examples
         --------

@@ -69,7 +69,7 @@ class PDGains:
         Parameters
         ----------
         name : {'report', 'tuned'}, default 'report'
-            The preset's name.
+            The preset's name (both name Table 1).
 
         Returns
         -------
@@ -79,7 +79,7 @@ class PDGains:
         Raises
         ------
         ValueError
-            For an unknown name, listing the choices.
+            For a name other than 'report' and 'tuned' (the message lists the presets).
 
         Examples
         --------

@@ -258,7 +258,7 @@ def spec_of(name: str) -> ControllerSpec:
     Raises
     ------
     ValueError
-        For an unknown name, listing the choices.
+        For a name that is not registered (the message lists the registered ones).
 
     Examples
     --------

@@ -93,7 +93,7 @@ class SE3Gains:
         Raises
         ------
         ValueError
-            For an unknown name, listing the choices.
+            For a name other than 'crazyflie' (the message lists the presets).
 
         Examples
         --------
