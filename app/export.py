@@ -3,7 +3,7 @@ headless), the run's JSON summary, CSV samples and gains TOML, into `<exports>/<
 offers them as one zip download.
 
 scene.png (`render_scene`) is the browser's render from a camera framed to the run (the reference,
-start/goal, the flown path up to where it stopped, the ghost: `app.scene.bbox_camera` at the
+start/goal, the flown path up to where it stopped, the ghost: `app.scene_geometry.bbox_camera` at the
 render's own aspect), under a title band (controller, trajectory, MSE, status) with a legend of
 what is drawn burned in (`compose_scene`).
 
@@ -27,7 +27,7 @@ import numpy as np
 import quadsim
 from quadsim.files import json_safe, write_csv
 from quadsim.model.controllers import label_of
-from quadsim_app.scene import ERROR_COLOR_MAX_M, bbox_camera, hex_rgb, look_at_wxyz, run_points
+from quadsim_app.scene_geometry import ERROR_COLOR_MAX_M, bbox_camera, hex_rgb, look_at_wxyz, run_points
 
 TRAJECTORIES_SAVED_WITH_GAINS = ("minsnap",)  # trajectories written into gains files ([trajectory] table)
 SCENE_SIZE_PX = (1920, 1080)  # scene.png (width, height), whatever the window size

@@ -19,7 +19,8 @@ from collections.abc import Callable
 import numpy as np
 
 import quadsim
-from quadsim_app.scene import SPIN_VISUAL_SCALE, bbox_camera, framing_points
+from quadsim_app.scene import SPIN_VISUAL_SCALE
+from quadsim_app.scene_geometry import bbox_camera, framing_points
 
 log = logging.getLogger(__name__)
 

@@ -25,7 +25,7 @@ import quadsim
 from quadsim.runtime import limit_blas_threads
 from quadsim.simulation.warmup import warm_up_in_background
 from quadsim_app.jobs import Scheduler
-from quadsim_app.scene import bbox_camera
+from quadsim_app.scene_geometry import bbox_camera
 from quadsim_app.session import Session
 from quadsim_app.viser_internals import quiet_bad_frames
 

@@ -596,7 +596,7 @@ def test_save_gains_is_a_one_click_download(tab):
 
 
 def test_camera_reset_frames_the_reference_and_a_run_that_flew_far_off(tab):
-    from quadsim_app.scene import framing_points
+    from quadsim_app.scene_geometry import framing_points
 
     ref = quadsim.DiamondHelix().evaluate(np.linspace(0, 8, 100)).pos_m
     far = np.vstack([ref, [[9.0, -9.0, 9.0]], [[np.nan, 0.0, 0.0]]])

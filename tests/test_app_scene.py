@@ -13,7 +13,7 @@ from apphelpers import settle, wait_for
 
 import quadsim
 from quadsim_app.export import TITLE_PX, compose_scene, png_bytes, render_pose, scene_legend, scene_title
-from quadsim_app.scene import grid_spacing, project, run_points
+from quadsim_app.scene_geometry import grid_spacing, project, run_points
 
 
 def select(s, name: str) -> None:
