@@ -45,7 +45,8 @@ from quadsim.analysis import (
     margins_under_errors,
 )
 from quadsim.model.controllers import label_of
-from quadsim_app.jobs import FAILED, QUEUED, Job, TabJobs
+from quadsim_app.job import FAILED, QUEUED, Job
+from quadsim_app.jobs import TabJobs
 from quadsim_app.plots import PADDING, _series, x_axis, y_axis
 from quadsim_app.worker import Request, Worker
 

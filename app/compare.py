@@ -28,7 +28,8 @@ import quadsim
 from quadsim.model.controllers import REGISTRY, label_of
 from quadsim.studies.compare import Comparison
 from quadsim.studies.compare import scenarios as compare_scenarios
-from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, Job, TabJobs
+from quadsim_app.job import CANCELLED, FAILED, QUEUED, Job
+from quadsim_app.jobs import TabJobs
 from quadsim_app.panel import config_for
 from quadsim_app.plots import OverlayPlot, course_name, fmt_point, reason_text, same_course
 

@@ -27,7 +27,8 @@ from quadsim.analysis import analyze
 from quadsim.model.controllers import REGISTRY, label_of
 from quadsim.model.vehicles import VEHICLES
 from quadsim_app.compare import STATUS_SHORT
-from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, Job, TabJobs
+from quadsim_app.job import CANCELLED, FAILED, QUEUED, Job
+from quadsim_app.jobs import TabJobs
 from quadsim_app.panel import plant_errors
 
 IDENTIFIED = tuple(n for n, e in VEHICLES.items() if e.vehicle.identified)

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 import quadsim
-from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, RUNNING, Job, TabJobs
+from quadsim_app.job import CANCELLED, FAILED, QUEUED, RUNNING, Job
+from quadsim_app.jobs import TabJobs
 from quadsim_app.plots import PADDING, x_axis, y_axis
 from quadsim_app.viser_internals import widget_id
 

@@ -29,7 +29,7 @@ the result; a new auto-tune drops a pending one. After a take, "Undo auto-tune" 
 what was there: the gains and the link checkboxes ("Link roll & pitch": while it is on, the tuner
 keeps roll = pitch and x = y; off, the tuned roll and pitch gains may differ).
 
-Each generation and the check are flown in the job's batch chunks (`app.jobs.JobBackend`,
+Each generation and the check are flown in the job's batch chunks (`app.job.JobBackend`,
 `Job.batch`), so they pause for any tab's interactive run between chunks. Cancel during the tuning
 ends it after the generation in flight and the check still runs; Cancel during the check skips it
 (the margins are still shown). A failure of the check is named in the status line; the folder is
@@ -55,7 +55,8 @@ from quadsim.studies.tune import (
     fresh_scenarios,
     tune,
 )
-from quadsim_app.jobs import CANCELLED, FAILED, QUEUED, Job, JobBackend, TabJobs
+from quadsim_app.job import CANCELLED, FAILED, QUEUED, Job, JobBackend
+from quadsim_app.jobs import TabJobs
 from quadsim_app.tune_preview import Preview, check_gains, spreads
 
 log = logging.getLogger(__name__)

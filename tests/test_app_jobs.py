@@ -1,4 +1,4 @@
-"""The server-wide job scheduler (app/jobs.py): a tab's interactive run goes ahead of every job,
+"""The server-wide job scheduler (app/jobs.py, app/job.py): a tab's interactive run goes ahead of every job,
 a queued job knows (and its folder shows) its place, cancel works queued and running, the pool
 never runs more jobs than it has workers nor asks for more numba threads than there are cores,
 and closing a tab cancels its jobs. The checks are of order and state, never of speed."""
@@ -13,8 +13,9 @@ import pytest
 from apphelpers import new_session, wait_for
 from headless import HeadlessClient
 
-import quadsim_app.jobs as jobs
-from quadsim_app.jobs import CANCELLED, DONE, FAILED, QUEUED, RUNNING, InteractiveGate, Job, Scheduler, ordinal
+import quadsim_app.job as job_module
+from quadsim_app.job import CANCELLED, DONE, FAILED, QUEUED, RUNNING, InteractiveGate, Job, ordinal
+from quadsim_app.jobs import Scheduler
 from quadsim_app.worker import Worker
 
 
@@ -207,8 +208,8 @@ def test_the_pool_runs_at_most_its_workers_and_never_more_threads_than_cores(sch
             active["threads"] -= threads
         return Batch(len(run_indices))
 
-    monkeypatch.setattr(jobs, "simulate_batch", fake_batch)
-    monkeypatch.setattr(jobs, "batch_ready", lambda scenario: True)  # the fake needs no compiled kernel
+    monkeypatch.setattr(job_module, "simulate_batch", fake_batch)
+    monkeypatch.setattr(job_module, "batch_ready", lambda scenario: True)  # the fake needs no compiled kernel
 
     def work(job):
         with lock:
@@ -395,9 +396,9 @@ def test_a_chunk_that_builds_the_batch_kernel_says_so_and_the_first_chunk_stays_
         sizes.append(len(run_indices))
         return _Batch(len(run_indices))
 
-    monkeypatch.setattr(jobs, "simulate_batch", fake_batch)
-    monkeypatch.setattr(jobs, "batch_ready", lambda sc: built.is_set())
-    monkeypatch.setattr(jobs, "BUILD_NOTE_EVERY_S", 0.05)
+    monkeypatch.setattr(job_module, "simulate_batch", fake_batch)
+    monkeypatch.setattr(job_module, "batch_ready", lambda sc: built.is_set())
+    monkeypatch.setattr(job_module, "BUILD_NOTE_EVERY_S", 0.05)
     chunks: list[int] = []
 
     def work(job):
@@ -408,8 +409,8 @@ def test_a_chunk_that_builds_the_batch_kernel_says_so_and_the_first_chunk_stays_
     building = [n for n in notes if n]
     assert building and all(n.startswith("compiling the batch simulator") for n in building)
     assert job.note == ""  # said only while it built
-    assert sizes[0] == jobs.FIRST_CHUNK  # a build is not a measurement: the first chunk stays short
-    assert chunks[0] == jobs.FIRST_CHUNK and chunks[-1] == 100 and job.progress == 1.0  # from the first chunk on
+    assert sizes[0] == job_module.FIRST_CHUNK  # a build is not a measurement: the first chunk stays short
+    assert chunks[0] == job_module.FIRST_CHUNK and chunks[-1] == 100 and job.progress == 1.0  # from the first chunk on
 
 
 def test_run_1000_progress_moves_before_the_job_ends_and_a_cancel_labels_the_histogram(app):
@@ -439,7 +440,7 @@ def test_run_1000_progress_moves_before_the_job_ends_and_a_cancel_labels_the_his
         wait_for(lambda: mc.big_job is None, 300, "the 1000 runs")
         assert job.state == DONE and len(mc.big_result.metrics) == BIG_RUNS
         running = [p for state, p in seen if state == RUNNING]
-        first_chunk = 100.0 * jobs.FIRST_CHUNK / BIG_RUNS
+        first_chunk = 100.0 * job_module.FIRST_CHUNK / BIG_RUNS
         assert first_chunk in running  # the bar moves with the first chunk
         assert any(0.0 < p < 100.0 for p in running) and running == sorted(running)
         assert mc.histogram.visible and "Run 1000 of the drawn scenario (finished" in mc.histogram.title
