@@ -15,7 +15,7 @@ from quadsim.kernel.layout import N_ACC, N_STATE, no_recorder
 from quadsim.model.disturbance import rng_stream
 from quadsim.model.scenario import Gains, Scenario, check_start
 from quadsim.simulation.metrics import Metrics
-from quadsim.simulation.packing import kernel_args
+from quadsim.simulation.packing import kernel_args, variant_of
 
 
 class RunArrays:
@@ -150,9 +150,8 @@ def batch_ready(scenario: Scenario) -> bool:
     this process, so its first run starts at once; False when that call will first compile it (its
     one-run variant, if not loaded, and the parallel loop around it: ~15 s on a 2-core machine, once
     per machine) or load it from the disk cache. Loads numba (not the variant)."""
-    args = kernel_args(scenario)
     loop = kernel.load()
-    return loop.is_built(loop.batch_run(loop.features(args["ctrl_id"], args["veh"], args["veh_model"])))
+    return loop.is_built(loop.batch_run(variant_of(scenario)))
 
 
 __all__ = ["BatchResult", "batch_ready", "simulate_batch"]

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from quadsim.model.config import SimConfig
 from quadsim.model.disturbance import Disturbance, dryden_filters, frozen_airspeed, psd_cholesky, rng_stream
 from quadsim.model.scenario import Scenario
 from quadsim.model.trajectories import FlatOutputs, Trajectory
+
+if TYPE_CHECKING:
+    from quadsim.kernel.loop import Variant  # numba-compiled: loaded by kernel.load() when used
 
 
 @functools.lru_cache(maxsize=32)
@@ -86,9 +89,9 @@ def kernel_args(scenario: Scenario, run_index: int = 0) -> dict[str, Any]:
     (shared by simulate and the batch API); run_index picks the random stream."""
     sc = scenario
     psi0 = sc.trajectory.initial_yaw_rad
-    veh = sc.vehicle.packed()
+    veh, veh_model = _vehicles(sc)
     return dict(
-        veh=veh, veh_model=veh if sc.controller_vehicle is None else sc.controller_vehicle.packed(),
+        veh=veh, veh_model=veh_model,
         ctrl_id=sc.gains.ctrl_id,
         gains=sc.gains.packed(sc.design_vehicle, design_yaw_rad=psi0),
         ref=reference_table(sc.trajectory, sc.config), stop=np.asarray(sc.stop, dtype=float), loop=loop_of(sc),
@@ -101,7 +104,17 @@ def kernel_ready(scenario: Scenario) -> bool:
     process, so the run starts at once; False when that simulate will first compile the variant
     (~10 s on a 2-core machine, once per machine) or load it from the disk cache (a fraction of a
     second). The same variant flies `simulate_batch(scenario, …)`. Loads numba (not the variant)."""
-    veh = scenario.vehicle.packed()  # what picks the variant, not the whole packing (`kernel_args`)
-    model = veh if scenario.controller_vehicle is None else scenario.controller_vehicle.packed()
     loop = kernel.load()
-    return loop.is_built(loop.one_run(loop.features(scenario.gains.ctrl_id, veh, model)))
+    return loop.is_built(loop.one_run(variant_of(scenario)))
+
+
+def _vehicles(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(the plant's packed vehicle, the controller's model of it: the same array when it has none)."""
+    veh = scenario.vehicle.packed()
+    return veh, veh if scenario.controller_vehicle is None else scenario.controller_vehicle.packed()
+
+
+def variant_of(scenario: Scenario) -> Variant:
+    """The kernel variant (`quadsim.kernel.loop.Variant`) that flies `scenario`: read from its law and
+    vehicles only, not the whole packing (`kernel_args`). Loads numba (not the variant)."""
+    return kernel.load().features(scenario.gains.ctrl_id, *_vehicles(scenario))
