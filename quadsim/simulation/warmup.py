@@ -43,31 +43,12 @@ def _scenario(controller: str, motors: str) -> Scenario:
                     vehicle=_VEHICLES[motors])
 
 
-# Each variant's compile time [s] (its record loop; its batch loop takes about as long again), as
-# benchmarks/bench_variants.py measured them (docs/performance.md, 2026-12-25, 2 cores): what the
-# split into parts balances. A variant not listed counts as COMPILE_S_DEFAULT.
-COMPILE_S = {("pd", "ideal"): 10.8, ("pd", "lag"): 10.1, ("pd", "rotors"): 13.2, ("lqr", "ideal"): 12.7,
-             ("lqr", "lag"): 14.7, ("lqr", "rotors"): 17.9, ("se3", "ideal"): 15.7, ("se3", "lag"): 17.0,
-             ("se3", "rotors"): 21.0, ("mellinger", "rotors"): 17.9, ("pid", "rotors"): 31.8}
-COMPILE_S_DEFAULT = 20.0
-
-
 def _todo(every_variant: bool, part: tuple[int, int]) -> list[tuple[str, str]]:
-    """The variants warm_up(every_variant, part) builds, in order: the default scenario's first. The
-    n parts share the variants so that their compile times (COMPILE_S) are as even as a greedy
-    split makes them (the longest first, each to the part with the least so far; ties to the
-    lower part), each part in the registry's order."""
+    """The variants warm_up(every_variant, part) builds, in order: the default scenario's first."""
     i, n = part
     if isinstance(i, bool) or isinstance(n, bool) or not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
         raise ValueError(f"part: expected (i, n) with 0 ≤ i < n, got {part!r}")
-    cases = _cases(every_variant)
-    load = [0.0] * n
-    owner = {}
-    for case in sorted(cases, key=lambda c: -COMPILE_S.get(c, COMPILE_S_DEFAULT)):  # stable: registry order on ties
-        k = min(range(n), key=lambda j: (load[j], j))
-        owner[case] = k
-        load[k] += COMPILE_S.get(case, COMPILE_S_DEFAULT)
-    return [c for c in cases if owner[c] == i]
+    return _cases(every_variant)[i::n]
 
 
 def warm_up(*, batch: bool = True, every_variant: bool = False, part: tuple[int, int] = (0, 1)) -> list[str]:
@@ -76,9 +57,9 @@ def warm_up(*, batch: bool = True, every_variant: bool = False, part: tuple[int,
     after it in the same process. every_variant=True builds every variant (PD, LQR, SE(3) × ideal
     motors, motor dynamics, identified rotors, and the firmware Mellinger and PID on identified rotors:
     11, ~15 s
-    each with its batch loop on the 2-core machine, once per machine). part=(i, n): only the i-th of
-    n shares of them, even in compile time (`_todo`), so that n processes can build them side by
-    side (`quadsim warmup --jobs n`; numba's cache keeps each variant in its own entry). Returns what this call built
+    each with its batch loop on the 2-core machine, once per machine). part=(i, n): only every n-th
+    of them from the i-th, so that n processes can build them side by side (`quadsim warmup --jobs
+    n`; numba's cache keeps each variant in its own entry). Returns what this call built
     ('pd_ideal', 'pd_ideal_batch', …), in the order built."""
     todo = _todo(every_variant, part)
     built = []
