@@ -127,17 +127,16 @@ def hover_command(gains, model: Vehicle, thrust_N: float) -> float:
     battery-compensated, else the cubic's voltage over the supply's."""
     if gains.battery_v > 0.0:
         return motor_voltage(gains.motor_cubic(model), thrust_N) / gains.battery_v * _PWM
-    return thrust_N / model.rotor_thrust_limits_N[1] * _PWM
+    return thrust_N / model.packed()[P_FMAX] * _PWM
 
 
 def _filter(cutoff_hz: float, T: float) -> tuple[float, ...] | None:
-    """lpf2p's (b0, b1, b2, a1, a2) for the cutoff at the sample rate 1/T (filter.c), None: none."""
-    if cutoff_hz <= 0.0:
-        return None
-    ohm = math.tan(math.pi / ((1.0 / T) / cutoff_hz))
-    c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
-    b0 = ohm * ohm / c
-    return b0, 2.0 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+    """lpf2p's (b0, b1, b2, a1, a2) for the cutoff at the sample rate 1/T, as the kernel's law sets
+    them (`pid_law.lpf2p_coefficients`); None: no filter."""
+    from quadsim.kernel.pid_law import lpf2p_coefficients  # compiled: loaded by the PID's analysis only
+
+    c = tuple(float(x) for x in lpf2p_coefficients(float(cutoff_hz), float(T)))
+    return None if c[0] == 0.0 else c
 
 
 class _Rows:

@@ -121,20 +121,25 @@ def cap_angle(a):
 
 
 @jit(inline=True)
+def lpf2p_coefficients(cutoff_hz, dt):
+    """filter.c's lpf2pSetCutoffFreq: (b0, b1, b2, a1, a2) of the second-order Butterworth low-pass
+    at cutoff_hz [Hz] sampled every dt [s]; all 0 for no filter (cutoff_hz ≤ 0)."""
+    if cutoff_hz <= 0.0:
+        return (0.0, 0.0, 0.0, 0.0, 0.0)
+    ohm = math.tan(math.pi / ((1.0 / dt) / cutoff_hz))
+    c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
+    b0 = ohm * ohm / c
+    return (b0, 2.0 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c)
+
+
+@jit(inline=True)
 def _set_filters(mem, gains, lo, hi, dt):
     """lpf2pInit of the D filters of PIDs lo..hi−1 at the sample rate 1/dt (no filter: b0 = 0)."""
     for j in range(lo, hi):
         m = M_PID + N_PID_MEM * j
-        cutoff_hz = gains[G_PID + N_PID_GAINS * j + 5]
-        for i in range(2, 9):
-            mem[m + i] = 0.0
-        if cutoff_hz > 0.0:
-            ohm = math.tan(math.pi / ((1.0 / dt) / cutoff_hz))
-            c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
-            b0 = ohm * ohm / c
-            mem[m + 4], mem[m + 5], mem[m + 6] = b0, 2.0 * b0, b0
-            mem[m + 7] = 2.0 * (ohm * ohm - 1.0) / c
-            mem[m + 8] = (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+        mem[m + 2], mem[m + 3] = 0.0, 0.0
+        mem[m + 4], mem[m + 5], mem[m + 6], mem[m + 7], mem[m + 8] = lpf2p_coefficients(
+            gains[G_PID + N_PID_GAINS * j + 5], dt)
 
 
 @jit(inline=True)
